@@ -1,0 +1,139 @@
+"""Atomic writes and the provenance record every written file carries beside it.
+
+``figures/table_1a.md`` gets ``figures/table_1a.md.provenance.json`` holding the command, the
+profile, the git commit (and whether the tree was dirty), the date, the wall time, the machine and
+the versions of the packages that shape the numbers.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+from latentpi_lite import config
+
+_VERSIONED_PACKAGES = (
+    "latentpi_lite", "numpy", "scipy", "torch", "control", "mujoco", "gymnasium",
+    "gymnasium-robotics", "matplotlib", "meshcat",
+)
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
+    """Write ``data`` to ``path`` via a temporary file in the same folder and ``os.replace``.
+
+    A reader never sees a half-written file; an interrupted write leaves the old file intact.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(data)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
+    return atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def atomic_write_json(path: str | os.PathLike, obj: Any) -> Path:
+    return atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=True, default=str) + "\n")
+
+
+def git_commit() -> dict[str, Any]:
+    """``{"commit": sha or None, "dirty": bool or None}`` of the repository holding the package."""
+    try:
+        sha = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=config.REPO_ROOT, capture_output=True, text=True,
+            check=True, timeout=10,
+        ).stdout.strip()
+        status = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"], cwd=config.REPO_ROOT,
+            capture_output=True, text=True, check=True, timeout=10,
+        ).stdout
+        return {"commit": sha, "dirty": bool(status.strip())}
+    except (OSError, subprocess.SubprocessError):
+        return {"commit": None, "dirty": None}
+
+
+def package_versions() -> dict[str, str | None]:
+    versions: dict[str, str | None] = {}
+    for name in _VERSIONED_PACKAGES:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = None
+    return versions
+
+
+def machine() -> dict[str, Any]:
+    return {
+        "hostname": platform.node(),
+        "platform": platform.platform(),
+        "processor": platform.processor() or platform.machine(),
+        "cpu_count": os.cpu_count(),
+        "python": sys.version.split()[0],
+    }
+
+
+def provenance_record(command: str | None = None, wall_time_s: float | None = None,
+                      **extra: Any) -> dict[str, Any]:
+    """What a written file carries beside it. ``command`` defaults to this process's argv."""
+    return {
+        "command": command if command is not None else " ".join([Path(sys.argv[0]).name, *sys.argv[1:]]),
+        "profile": config.profile_name(),
+        "git": git_commit(),
+        "date_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "wall_time_s": None if wall_time_s is None else round(float(wall_time_s), 3),
+        "machine": machine(),
+        "versions": package_versions(),
+        **extra,
+    }
+
+
+def provenance_path(path: str | os.PathLike) -> Path:
+    path = Path(path)
+    return path.with_name(path.name + ".provenance.json")
+
+
+def write_provenance(path: str | os.PathLike, command: str | None = None,
+                     wall_time_s: float | None = None, **extra: Any) -> Path:
+    """Write ``<path>.provenance.json`` beside ``path`` (which must exist)."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"no file to describe: {path}")
+    record = provenance_record(command=command, wall_time_s=wall_time_s, file=path.name, **extra)
+    return atomic_write_json(provenance_path(path), record)
+
+
+def save_figure(fig, name: str, command: str | None = None, wall_time_s: float | None = None,
+                dpi: int = 120, **extra: Any) -> Path:
+    """Save a matplotlib figure atomically into :func:`config.figures_dir` with provenance.
+
+    ``name`` is a file name such as ``"01_step_responses.png"``; returns the written path.
+    """
+    import io
+
+    if Path(name).name != name:
+        raise ValueError(f"figure name must be a bare file name, got {name!r}")
+    path = config.figures_dir() / name
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format=path.suffix.lstrip(".") or "png", dpi=dpi, bbox_inches="tight",
+                metadata={"Software": None} if path.suffix == ".png" else None)
+    atomic_write_bytes(path, buffer.getvalue())
+    write_provenance(path, command=command, wall_time_s=wall_time_s, **extra)
+    return path
