@@ -1,0 +1,495 @@
+"""Task-agnostic sweep runner: jobs -> one cached JSON result per job, run in parallel with joblib.
+
+A *job* is a frozen dataclass naming everything that changes its result (:class:`Job`, or a
+task's own frozen dataclass with an ``experiment`` field). Its cache key (:func:`job_key`) is the
+sha256 of canonical JSON of the job's type name, its fields and :data:`RESULT_SCHEMA_VERSION`,
+so changing one setting re-runs only the jobs that carry it.
+
+:func:`run_jobs` calls ``job_fn(job) -> dict`` for every job whose result is not cached yet and
+writes ``<results_dir>/<experiment>/<key>.json`` atomically, inside the worker, as soon as the job
+ends; so an interrupted sweep loses at most the jobs that were running, and a rerun computes only
+what is missing. A result file (a *record*) holds::
+
+    key, schema_version, job_type, job (the fields), result (what job_fn returned),
+    wall_time_s, started_utc, finished_utc, provenance (git commit, machine, versions, profile)
+
+Jobs run through ``joblib.Parallel`` under ``joblib.parallel_config(backend=...)``: ``"loky"``
+(processes, the default), ``"threading"``, or any registered backend (``"dask"``, ``"ray"``) by
+name. ``job_fn`` must be picklable: a module-level function.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime as _dt
+import hashlib
+import json
+import logging
+import math
+import os
+import pickle
+import random
+import re
+import sys
+import time
+import traceback
+from collections.abc import Mapping
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any, Callable, Iterable
+
+import numpy as np
+
+from latentpi_lite import config, provenance
+
+logger = logging.getLogger(__name__)
+
+RESULT_SCHEMA_VERSION = 1
+"""Bump when the layout of a record or the meaning of a result changes: every key changes with it."""
+
+_SAFE_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.\-]*$")
+_SCALARS = (str, int, float, bool, type(None))
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
+
+
+class JobFailedError(RuntimeError):
+    """One or more jobs of a sweep raised; the message names them. Finished jobs stay cached."""
+
+
+# --------------------------------------------------------------------------- jobs
+
+
+def _check_param_value(value: Any, where: str) -> Any:
+    """Params hold JSON scalars or (nested) tuples of them; lists become tuples (hashable)."""
+    if isinstance(value, (list, tuple)):
+        return tuple(_check_param_value(item, where) for item in value)
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        raise ValueError(f"{where} must be finite, got {value!r}")
+    if not isinstance(value, _SCALARS):
+        raise ValueError(f"{where} must be a str, int, float, bool, None or a tuple of them, got {value!r}")
+    return value
+
+
+@dataclasses.dataclass(frozen=True)
+class Job:
+    """One unit of a sweep: train/evaluate one method, on one task, for one seed.
+
+    ============== ============= ==============================================================
+    field          type          meaning
+    ============== ============= ==============================================================
+    experiment     str           which table/figure it belongs to; the results sub-folder name
+    task           str           e.g. ``"fetchpush"``, ``"letters"``
+    method         str           e.g. ``"latent_pi"``, ``"latent_p"``, ``"mdn"``, ``"bc"``
+    n_skills       int or None   number of skills C (``None`` for methods without skills)
+    data_fraction  float         fraction of the demonstrations trained on, in ``(0, 1]``
+    seed           int >= 0      the training/evaluation seed
+    profile        str           ``"quick"`` or ``"full"``; defaults to the active profile, and
+                                 :func:`run_jobs` runs ``job_fn`` under it
+    params         tuple         every other setting that changes the result, as sorted
+                                 ``(name, value)`` pairs; a dict is accepted and sorted
+    ============== ============= ==============================================================
+    """
+
+    experiment: str
+    task: str
+    method: str
+    n_skills: int | None
+    data_fraction: float
+    seed: int
+    profile: str = dataclasses.field(default_factory=config.profile_name)
+    params: tuple = ()
+
+    def __post_init__(self) -> None:
+        for name in ("experiment", "task", "method"):
+            value = getattr(self, name)
+            if not isinstance(value, str) or not _SAFE_NAME.match(value):
+                raise ValueError(
+                    f"Job.{name} must be a non-empty name of letters, digits, '_', '-', '.', got {value!r}"
+                )
+        if self.n_skills is not None and not (_is_int(self.n_skills) and self.n_skills >= 1):
+            raise ValueError(f"Job.n_skills must be None or an int >= 1, got {self.n_skills!r}")
+        if isinstance(self.data_fraction, bool) or not isinstance(self.data_fraction, (int, float, np.number)):
+            raise ValueError(f"Job.data_fraction must be a number in (0, 1], got {self.data_fraction!r}")
+        if not 0.0 < float(self.data_fraction) <= 1.0:
+            raise ValueError(f"Job.data_fraction must be in (0, 1], got {self.data_fraction!r}")
+        if not (_is_int(self.seed) and self.seed >= 0):
+            raise ValueError(f"Job.seed must be an int >= 0, got {self.seed!r}")
+        if self.profile not in ("quick", "full"):
+            raise ValueError(f"Job.profile must be 'quick' or 'full', got {self.profile!r}")
+        # Normalise so that equal settings give equal keys: 1 and 1.0 are the same data fraction,
+        # numpy ints are ints, and params are sorted (name, value) pairs whatever order came in.
+        object.__setattr__(self, "data_fraction", float(self.data_fraction))
+        object.__setattr__(self, "seed", int(self.seed))
+        if self.n_skills is not None:
+            object.__setattr__(self, "n_skills", int(self.n_skills))
+        object.__setattr__(self, "params", self._normalise_params(self.params))
+
+    @staticmethod
+    def _normalise_params(params: Any) -> tuple:
+        items = params.items() if isinstance(params, Mapping) else params
+        try:
+            pairs = [tuple(item) for item in items]
+        except TypeError as exc:
+            raise ValueError(f"Job.params must be a dict or (name, value) pairs, got {params!r}") from exc
+        normalised = {}
+        for pair in pairs:
+            if len(pair) != 2 or not isinstance(pair[0], str) or not pair[0]:
+                raise ValueError(f"Job.params entries must be (name, value) with a str name, got {pair!r}")
+            name, value = pair
+            if name in normalised:
+                raise ValueError(f"Job.params names {name!r} twice")
+            normalised[name] = _check_param_value(value, f"Job.params[{name!r}]")
+        return tuple(sorted(normalised.items()))
+
+    def param(self, name: str, default: Any = ...) -> Any:
+        """The value of ``params[name]``; ``default`` if given and absent, else a KeyError naming it."""
+        for key, value in self.params:
+            if key == name:
+                return value
+        if default is ...:
+            raise KeyError(f"job has no param {name!r}; it has {[key for key, _ in self.params]}")
+        return default
+
+    @classmethod
+    def from_fields(cls, fields: Mapping[str, Any]) -> "Job":
+        """Rebuild a job from a record's ``"job"`` entry (JSON lists back to tuples)."""
+        return cls(**dict(fields))
+
+
+def _check_job(job: Any) -> None:
+    if not dataclasses.is_dataclass(job) or isinstance(job, type):
+        raise ValueError(f"a job must be a frozen dataclass instance, got {job!r}")
+    if not type(job).__dataclass_params__.frozen:
+        raise ValueError(f"job type {type(job).__name__} must be declared @dataclass(frozen=True)")
+    experiment = getattr(job, "experiment", None)
+    if not isinstance(experiment, str) or not _SAFE_NAME.match(experiment):
+        raise ValueError(
+            f"job {job!r} needs an 'experiment' field that is a folder name (letters, digits, '_', '-', '.')"
+        )
+
+
+def job_fields(job: Any) -> dict[str, Any]:
+    """The job's fields as JSON-ready values (tuples -> lists), in declaration order."""
+    _check_job(job)
+
+    def jsonable(value: Any, where: str) -> Any:
+        if isinstance(value, (list, tuple)):
+            return [jsonable(item, where) for item in value]
+        if isinstance(value, np.generic):
+            value = value.item()
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ValueError(f"job field {where} must be finite, got {value!r}")
+        if not isinstance(value, _SCALARS):
+            raise ValueError(f"job field {where} = {value!r} is not a JSON scalar or a tuple of them")
+        return value
+
+    return {field.name: jsonable(getattr(job, field.name), field.name) for field in dataclasses.fields(job)}
+
+
+def _canonical_job_json(job: Any) -> str:
+    payload = {"job_type": type(job).__name__, "fields": job_fields(job), "schema_version": RESULT_SCHEMA_VERSION}
+    return json.dumps(payload, sort_keys=True, separators=(",", ":"), ensure_ascii=True, allow_nan=False)
+
+
+def job_key(job: Any) -> str:
+    """sha256 (hex) of ``{"job_type", "fields", "schema_version"}`` as canonical JSON.
+
+    Canonical: keys sorted, no whitespace (``separators=(",", ":")``), ASCII, tuples as lists.
+    Stable across processes and Python runs (no ``hash()``), and changed by any field, by the
+    job's type name and by :data:`RESULT_SCHEMA_VERSION`.
+    """
+    return hashlib.sha256(_canonical_job_json(job).encode("ascii")).hexdigest()
+
+
+def result_path(job: Any, results_dir: str | os.PathLike | None = None) -> Path:
+    """``<results_dir>/<experiment>/<key>.json`` (``results_dir`` defaults to :func:`config.results_dir`)."""
+    root = Path(results_dir) if results_dir is not None else config.results_dir()
+    return root / job.experiment / f"{job_key(job)}.json"
+
+
+# --------------------------------------------------------------------------- records
+
+
+def _to_jsonable(obj: Any) -> Any:
+    """``json.dumps`` fallback: numpy scalars and arrays, paths; anything else is an error."""
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f"{type(obj).__name__} is not JSON-serialisable: {obj!r}")
+
+
+def _record_json(record: dict) -> str:
+    return json.dumps(record, indent=2, sort_keys=True, default=_to_jsonable) + "\n"
+
+
+def _read_valid_record(path: Path, expected_key: str | None = None,
+                       expected_fields: dict | None = None) -> dict | None:
+    """The record at ``path`` if it is complete and current, else ``None`` (with the reason logged)."""
+    try:
+        record = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        return None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        logger.warning("ignoring unreadable result file %s: %s", path, exc)
+        return None
+    problems = []
+    if not isinstance(record, dict):
+        problems.append("not a JSON object")
+    else:
+        missing = {"key", "schema_version", "job_type", "job", "result"} - record.keys()
+        if missing:
+            problems.append(f"missing {sorted(missing)}")
+        else:
+            if record["schema_version"] != RESULT_SCHEMA_VERSION:
+                problems.append(f"schema {record['schema_version']!r} != {RESULT_SCHEMA_VERSION}")
+            if record["key"] != path.stem:
+                problems.append(f"key {record['key']!r} does not match the file name")
+            if expected_key is not None and record["key"] != expected_key:
+                problems.append(f"key {record['key']!r} != expected {expected_key!r}")
+            if expected_fields is not None and record["job"] != expected_fields:
+                problems.append("job fields differ from the job")
+            if not isinstance(record["result"], dict):
+                problems.append("result is not a JSON object")
+    if problems:
+        logger.warning("ignoring result file %s: %s", path, "; ".join(problems))
+        return None
+    return record
+
+
+@contextmanager
+def _job_environment(job: Any):
+    """Run under the job's profile (workers may have been started under another) and seed.
+
+    Seeds ``random`` and numpy's global generator from ``job.seed`` (and torch's, if torch is
+    already imported in this process) so that a job that forgets to seed still gives the same
+    numbers in whichever worker, and order, it runs. ``job_fn`` should still seed what it uses.
+    """
+    saved = os.environ.get(config.QUICK_ENV_VAR)
+    profile = getattr(job, "profile", None)
+    try:
+        if profile in ("quick", "full"):
+            config.set_profile(profile)
+        seed = getattr(job, "seed", None)
+        if _is_int(seed) and seed >= 0:
+            random.seed(int(seed))
+            np.random.seed(int(seed) % 2**32)
+            if "torch" in sys.modules:
+                sys.modules["torch"].manual_seed(int(seed))
+        yield
+    finally:
+        if saved is None:
+            os.environ.pop(config.QUICK_ENV_VAR, None)
+        else:
+            os.environ[config.QUICK_ENV_VAR] = saved
+
+
+def _callable_name(fn: Callable) -> str:
+    name = getattr(fn, "__qualname__", None)
+    return f"{getattr(fn, '__module__', '?')}.{name}" if name else repr(fn)
+
+
+def _utc_now() -> str:
+    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="milliseconds")
+
+
+def _picklable_exception(exc: BaseException) -> BaseException:
+    try:
+        pickle.loads(pickle.dumps(exc))
+        return exc
+    except Exception:
+        return RuntimeError(f"{type(exc).__name__}: {exc}")
+
+
+def _run_and_store(job: Any, job_fn: Callable[[Any], dict], path: Path, key: str) -> dict:
+    """Worker side: run one job, write its record atomically, return ``{"record"}`` or ``{"error"}``.
+
+    Failures are returned, not raised, so one bad job does not cancel the others of the sweep.
+    """
+    started = _utc_now()
+    start = time.perf_counter()
+    try:
+        with _job_environment(job):
+            result = job_fn(job)
+            if not isinstance(result, dict):
+                raise TypeError(f"job_fn must return a dict, got {type(result).__name__}")
+            wall_time_s = time.perf_counter() - start
+            record = {
+                "key": key,
+                "schema_version": RESULT_SCHEMA_VERSION,
+                "job_type": type(job).__name__,
+                "job": job_fields(job),
+                "result": result,
+                "wall_time_s": round(wall_time_s, 6),
+                "started_utc": started,
+                "finished_utc": _utc_now(),
+                "provenance": provenance.provenance_record(
+                    command=f"sweep.run_jobs({_callable_name(job_fn)})"
+                ),
+            }
+            text = _record_json(record)
+        provenance.atomic_write_text(path, text)
+        # Hand back exactly what a later cached run will read: the JSON round trip.
+        return {"key": key, "record": json.loads(text)}
+    except Exception as exc:  # noqa: BLE001 -- reported to the parent with the job named
+        return {"key": key, "error": _picklable_exception(exc), "traceback": traceback.format_exc()}
+
+
+class SweepResults(list):
+    """The records of :func:`run_jobs`, in the order of its input jobs (a plain ``list`` of dicts),
+    with the bookkeeping of the run as attributes: ``n_computed`` and ``n_cached`` (distinct jobs
+    run now / read from the cache) and ``wall_time_s``."""
+
+    def __init__(self, records: Iterable[dict], n_computed: int, n_cached: int, wall_time_s: float):
+        super().__init__(records)
+        self.n_computed = n_computed
+        self.n_cached = n_cached
+        self.wall_time_s = wall_time_s
+
+    def summary(self) -> str:
+        distinct = self.n_computed + self.n_cached
+        return (f"{len(self)} jobs ({distinct} distinct): {self.n_computed} computed, "
+                f"{self.n_cached} cached, {self.wall_time_s:.1f} s")
+
+
+def run_jobs(jobs: Iterable[Any], job_fn: Callable[[Any], dict], results_dir: str | os.PathLike | None = None,
+             n_jobs: int = 1, backend: str = "loky", progress: bool = True) -> SweepResults:
+    """Run ``job_fn`` on every job not cached yet; return every job's record in input order.
+
+    ============ ================================================================================
+    argument     meaning
+    ============ ================================================================================
+    jobs         frozen dataclass instances with an ``experiment`` field (e.g. :class:`Job`);
+                 duplicates are computed once
+    job_fn       module-level (picklable) ``job_fn(job) -> dict`` of JSON-able values (numpy
+                 scalars/arrays are converted): metrics, per-episode outcomes, timings, device
+    results_dir  cache root; default :func:`config.results_dir`
+    n_jobs       joblib's ``n_jobs`` (``1``: in this process, ``-1``: one per core)
+    backend      joblib backend name: ``"loky"``, ``"threading"``, ``"multiprocessing"``, or a
+                 registered one such as ``"dask"``/``"ray"``
+    progress     show a tqdm bar over finished jobs
+    returns      :class:`SweepResults`, a list of records (see the module docstring)
+    ============ ================================================================================
+
+    A cached record is reused only if it parses, has the current schema version, and its key and
+    job fields match the job; anything else (corrupt, partial, stale) is recomputed. ``job_fn``
+    runs under ``job.profile`` with the global generators seeded from ``job.seed`` (with
+    ``backend="threading"`` the jobs share this process's profile and generators). If jobs
+    raise, the other jobs still run and are cached, then :class:`JobFailedError` names the failed
+    jobs (chained from the first job's exception, with its traceback in the message).
+    """
+    import joblib
+    from tqdm.auto import tqdm
+
+    jobs = list(jobs)
+    if not callable(job_fn):
+        raise ValueError(f"job_fn must be callable, got {job_fn!r}")
+    if isinstance(n_jobs, bool) or not isinstance(n_jobs, int) or n_jobs == 0:
+        raise ValueError(f"n_jobs must be a non-zero int (joblib convention, -1 = all cores), got {n_jobs!r}")
+    if not isinstance(backend, str) or not backend:
+        raise ValueError(f"backend must be a joblib backend name, got {backend!r}")
+    root = Path(results_dir) if results_dir is not None else config.results_dir()
+    if root.exists() and not root.is_dir():
+        raise ValueError(f"results_dir {root} exists and is not a folder")
+    if backend == "threading" and n_jobs != 1:
+        # Threads share os.environ: jobs cannot each switch the profile. (Nor do the global
+        # generators give per-job numbers: job_fn must use its own seeded generators.)
+        active = config.profile_name()
+        other = sorted({job.profile for job in jobs if getattr(job, "profile", None) not in (None, active)})
+        if other:
+            raise ValueError(
+                f"backend 'threading' runs jobs in this process's {config.profile_name()!r} profile; "
+                f"jobs with profile {other} need a process backend such as 'loky'"
+            )
+
+    start = time.perf_counter()
+    keys = [job_key(job) for job in jobs]            # validates every job before anything runs
+    records: dict[str, dict] = {}
+    pending: dict[str, Any] = {}                     # key -> job, first occurrence, input order
+    for job, key in zip(jobs, keys):
+        if key in records or key in pending:
+            continue
+        path = root / job.experiment / f"{key}.json"
+        record = _read_valid_record(path, expected_key=key, expected_fields=job_fields(job))
+        if record is not None:
+            records[key] = record
+        else:
+            pending[key] = job
+    n_cached = len(records)
+
+    failures: dict[str, dict] = {}                  # key -> {"error", "traceback"}
+    if pending:
+        tasks = (
+            joblib.delayed(_run_and_store)(job, job_fn, root / job.experiment / f"{key}.json", key)
+            for key, job in pending.items()
+        )
+        experiments = sorted({job.experiment for job in pending.values()})
+        bar = tqdm(total=len(pending), disable=not progress, unit="job",
+                   desc=f"{','.join(experiments)} ({n_cached} cached)")
+        try:
+            with joblib.parallel_config(backend=backend, n_jobs=n_jobs):
+                outputs = joblib.Parallel(return_as="generator_unordered")(tasks)
+                for output in outputs:
+                    if "record" in output:
+                        records[output["key"]] = output["record"]
+                    else:
+                        failures[output["key"]] = output
+                    bar.update(1)
+        finally:
+            bar.close()
+    failed_jobs = [job for key, job in pending.items() if key in failures]   # input order
+    if failed_jobs:
+        first_error = failures[job_key(failed_jobs[0])]
+        names = "\n  ".join(repr(job) for job in failed_jobs)
+        message = (
+            f"{len(failed_jobs)} of {len(pending)} jobs failed (the other {len(pending) - len(failed_jobs)} "
+            f"are cached under {root}):\n  {names}\nthe first of them raised "
+            f"{type(first_error['error']).__name__}: {first_error['error']}\n{first_error['traceback']}"
+        )
+        raise JobFailedError(message) from first_error["error"]
+
+    wall_time_s = time.perf_counter() - start
+    results = SweepResults([records[key] for key in keys], n_computed=len(pending), n_cached=n_cached,
+                           wall_time_s=wall_time_s)
+    logger.info("sweep %s", results.summary())
+    return results
+
+
+def load_results(results_dir: str | os.PathLike | None, experiment: str, strict: bool = True) -> list[dict]:
+    """Every current record of ``experiment`` under ``results_dir`` (``None``: the default cache).
+
+    Records of an older :data:`RESULT_SCHEMA_VERSION` are skipped (stale, not wrong). A file
+    that cannot be read as a record raises ``ValueError`` naming it (``strict=False``: skipped
+    with a warning). Sorted by job type and fields, so the order does not depend on the file
+    system. Note: this returns *all* cached jobs of the experiment, including ones from earlier
+    settings; to get exactly a given set of jobs, call :func:`run_jobs` on them (all cache hits).
+    """
+    if not isinstance(experiment, str) or not _SAFE_NAME.match(experiment):
+        raise ValueError(f"experiment must be a folder name (letters, digits, '_', '-', '.'), got {experiment!r}")
+    root = Path(results_dir) if results_dir is not None else config.results_dir()
+    folder = root / experiment
+    if not folder.is_dir():
+        raise ValueError(f"no results for experiment {experiment!r}: {folder} is not a folder")
+    records, bad = [], []
+    for path in sorted(folder.glob("*.json")):
+        record = _read_valid_record(path)
+        if record is not None:
+            records.append(record)
+            continue
+        try:
+            stale = json.loads(path.read_text(encoding="utf-8")).get("schema_version") != RESULT_SCHEMA_VERSION
+        except Exception:  # noqa: BLE001 -- unreadable counts as bad, not stale
+            stale = False
+        if not stale:
+            bad.append(path)
+    if bad and strict:
+        raise ValueError(f"{len(bad)} unreadable result file(s) in {folder}: {[str(p) for p in bad]}")
+    records.sort(key=lambda record: json.dumps([record["job_type"], record["job"]], sort_keys=True))
+    return records

@@ -1,0 +1,58 @@
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from latentpi_lite import config, provenance
+
+
+def test_is_quick_reads_the_variable(monkeypatch):
+    monkeypatch.setenv("LATENTPI_QUICK", "0")
+    assert not config.is_quick() and config.pick(quick=1, full=2) == 2
+    monkeypatch.setenv("LATENTPI_QUICK", "1")
+    assert config.is_quick() and config.pick(quick=1, full=2) == 1
+    monkeypatch.setenv("LATENTPI_QUICK", "maybe")
+    with pytest.raises(ValueError, match="maybe"):
+        config.is_quick()
+
+
+def test_set_profile_rejects_unknown_names():
+    with pytest.raises(ValueError, match="medium"):
+        config.set_profile("medium")
+
+
+def test_set_seed_repeats_every_generator():
+    config.set_seed(7)
+    first = (np.random.rand(3), torch.rand(3))
+    config.set_seed(7)
+    second = (np.random.rand(3), torch.rand(3))
+    np.testing.assert_array_equal(first[0], second[0])
+    assert torch.equal(first[1], second[1])
+    with pytest.raises(ValueError, match="-1"):
+        config.set_seed(-1)
+
+
+def test_atomic_write_leaves_no_temporary_files(tmp_path):
+    target = tmp_path / "sub" / "x.json"
+    provenance.atomic_write_json(target, {"a": 1})
+    provenance.atomic_write_json(target, {"a": 2})
+    assert json.loads(target.read_text()) == {"a": 2}
+    assert [p.name for p in target.parent.iterdir()] == ["x.json"]
+
+
+def test_save_figure_writes_provenance(tmp_path, monkeypatch):
+    import matplotlib.pyplot as plt
+
+    monkeypatch.setenv("LATENTPI_FIGURES_DIR", str(tmp_path))
+    fig, ax = plt.subplots()
+    ax.plot([0, 1], [1, 0])
+    path = provenance.save_figure(fig, "00_test.png", command="pytest", wall_time_s=1.5)
+    plt.close(fig)
+    record = json.loads(provenance.provenance_path(path).read_text())
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert record["command"] == "pytest" and record["profile"] == "quick" and record["wall_time_s"] == 1.5
+    for key in ("git", "date_utc", "machine", "versions"):
+        assert key in record
+    with pytest.raises(ValueError, match="bare file name"):
+        provenance.save_figure(fig, "../escape.png")

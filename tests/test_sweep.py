@@ -1,0 +1,289 @@
+"""The sweep runner: keys, caching, resume after failure, corrupt files, parallel = sequential.
+
+Job functions count their calls by writing one file per call (workers are separate processes).
+"""
+
+import dataclasses
+import hashlib
+import json
+import os
+import uuid
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from latentpi_lite import config, sweep
+from latentpi_lite.sweep import Job
+
+
+def counting_job(job):
+    """Record the call, fail when told to by a marker file, return seeded and profile-dependent values."""
+    calls_dir = Path(job.param("calls_dir"))
+    (calls_dir / f"{job.seed}-{uuid.uuid4().hex}.call").touch()
+    if (calls_dir / f"fail-{job.seed}").exists():
+        raise ValueError(f"told to fail on seed {job.seed}")
+    return {
+        "seed_squared": job.seed ** 2,
+        "draw": np.random.rand(),                       # global numpy RNG, seeded by the runner
+        "outcomes": np.arange(job.seed + 1) % 2 == 0,   # numpy arrays are converted
+        "profile_seen": config.profile_name(),
+        "size": config.pick(quick=3, full=300),
+    }
+
+
+def not_a_dict_job(job):
+    return [job.seed]
+
+
+def unserialisable_job(job):
+    return {"model": object()}
+
+
+def calls(calls_dir, seed=None):
+    pattern = "*.call" if seed is None else f"{seed}-*.call"
+    return len(list(Path(calls_dir).glob(pattern)))
+
+
+def make_jobs(calls_dir, seeds=(0, 1, 2, 3), experiment="unit_sweep", **overrides):
+    fields = dict(experiment=experiment, task="toy", method="latent_pi", n_skills=20, data_fraction=1.0,
+                  profile="quick", params={"calls_dir": str(calls_dir)})
+    fields.update(overrides)
+    return [Job(seed=seed, **fields) for seed in seeds]
+
+
+@pytest.fixture
+def dirs(tmp_path):
+    calls_dir, results_dir = tmp_path / "calls", tmp_path / "results"
+    calls_dir.mkdir()
+    return calls_dir, results_dir
+
+
+# --------------------------------------------------------------------------- keys
+
+
+def test_key_is_sha256_of_canonical_json():
+    job = Job("table_1a", "fetchpush", "latent_pi", 20, 0.5, 3, profile="full", params={"noise": (0.0, 0.1)})
+    canonical = json.dumps(
+        {"job_type": "Job", "schema_version": sweep.RESULT_SCHEMA_VERSION,
+         "fields": {"experiment": "table_1a", "task": "fetchpush", "method": "latent_pi", "n_skills": 20,
+                    "data_fraction": 0.5, "seed": 3, "profile": "full", "params": [["noise", [0.0, 0.1]]]}},
+        sort_keys=True, separators=(",", ":"))
+    assert sweep.job_key(job) == hashlib.sha256(canonical.encode()).hexdigest()
+
+
+def test_key_changes_with_every_field_and_nothing_else(monkeypatch):
+    base = Job("table_1a", "fetchpush", "latent_pi", 20, 1.0, 3, profile="quick",
+               params={"episodes": 100, "noise": (0.0, 0.1)})
+    same = Job("table_1a", "fetchpush", "latent_pi", np.int64(20), 1, np.int64(3), profile="quick",
+               params=[("noise", [0.0, 0.1]), ("episodes", 100)])     # other spellings, same settings
+    assert same == base and sweep.job_key(same) == sweep.job_key(base)
+    changes = dict(experiment="table_1b", task="letters", method="latent_p", n_skills=None,
+                   data_fraction=0.25, seed=4, profile="full", params={"episodes": 101, "noise": (0.0, 0.1)})
+    keys = {sweep.job_key(base)}
+    for name, value in changes.items():
+        keys.add(sweep.job_key(dataclasses.replace(base, **{name: value})))
+    assert len(keys) == 1 + len(changes)
+
+    @dataclasses.dataclass(frozen=True)
+    class OtherJob(Job):                      # same fields, another type: another key
+        pass
+    other = OtherJob(**{f.name: getattr(base, f.name) for f in dataclasses.fields(base)})
+    assert sweep.job_key(other) != sweep.job_key(base)
+    monkeypatch.setattr(sweep, "RESULT_SCHEMA_VERSION", sweep.RESULT_SCHEMA_VERSION + 1)
+    assert sweep.job_key(base) not in keys
+
+
+@pytest.mark.parametrize("overrides, match", [
+    (dict(experiment="a/b"), "experiment"), (dict(method=""), "method"),
+    (dict(n_skills=0), "n_skills"), (dict(n_skills=2.5), "n_skills"),
+    (dict(data_fraction=0.0), "data_fraction"), (dict(data_fraction=1.5), "data_fraction"),
+    (dict(seed=-1), "seed"), (dict(seed=1.0), "seed"), (dict(profile="fast"), "profile"),
+    (dict(params={"x": [1, {"a": 2}]}), r"params\['x'\]"), (dict(params={"x": float("nan")}), "finite"),
+    (dict(params=[("x", 1), ("x", 2)]), "twice"), (dict(params=[("x",)]), "name, value"),
+])
+def test_job_validates_fields(overrides, match):
+    fields = dict(experiment="e", task="t", method="m", n_skills=5, data_fraction=0.5, seed=0)
+    fields.update(overrides)
+    with pytest.raises(ValueError, match=match):
+        Job(**fields)
+
+
+def test_job_params_and_round_trip_through_a_record():
+    job = Job("e", "t", "m", None, 0.75, 2, params={"b": 1, "a": [1, 2]})
+    assert job.params == (("a", (1, 2)), ("b", 1))
+    assert job.param("a") == (1, 2) and job.param("zzz", default=None) is None
+    assert job.profile == config.profile_name() == "quick"          # conftest sets quick mode
+    with pytest.raises(KeyError, match="zzz"):
+        job.param("zzz")
+    fields = json.loads(json.dumps(sweep.job_fields(job)))
+    assert Job.from_fields(fields) == job
+
+
+# --------------------------------------------------------------------------- running and caching
+
+
+def test_results_are_cached_and_a_second_run_calls_nothing(dirs):
+    calls_dir, results_dir = dirs
+    jobs = make_jobs(calls_dir)
+    first = sweep.run_jobs(jobs, counting_job, results_dir=results_dir, progress=False)
+    assert calls(calls_dir) == 4 and (first.n_computed, first.n_cached) == (4, 0)
+    for job, record in zip(jobs, first):
+        path = results_dir / "unit_sweep" / f"{sweep.job_key(job)}.json"
+        assert path.is_file() and json.loads(path.read_text()) == record
+        assert record["key"] == sweep.job_key(job) and record["schema_version"] == sweep.RESULT_SCHEMA_VERSION
+        assert record["job"] == sweep.job_fields(job) and record["job_type"] == "Job"
+        assert record["result"]["seed_squared"] == job.seed ** 2
+        assert record["result"]["outcomes"] == [i % 2 == 0 for i in range(job.seed + 1)]
+        assert record["wall_time_s"] >= 0 and record["started_utc"] <= record["finished_utc"]
+        assert record["provenance"]["profile"] == "quick"
+    second = sweep.run_jobs(jobs, counting_job, results_dir=results_dir, progress=False)
+    assert calls(calls_dir) == 4 and (second.n_computed, second.n_cached) == (0, 4)
+    assert list(second) == list(first)
+    assert "0 computed, 4 cached" in second.summary()
+
+
+def test_duplicates_run_once_and_order_follows_the_input(dirs):
+    calls_dir, results_dir = dirs
+    jobs = make_jobs(calls_dir, seeds=(3, 1, 3, 0, 1))
+    records = sweep.run_jobs(jobs, counting_job, results_dir=results_dir, progress=False)
+    assert calls(calls_dir) == 3
+    assert [record["job"]["seed"] for record in records] == [3, 1, 3, 0, 1]
+    assert records[0] == records[2]
+
+
+def test_job_runs_under_its_profile_and_seed_and_restores_the_parent(dirs):
+    calls_dir, results_dir = dirs
+    before = os.environ.get(config.QUICK_ENV_VAR)
+    quick, full = sweep.run_jobs(make_jobs(calls_dir, seeds=(5,)) + make_jobs(calls_dir, seeds=(5,), profile="full"),
+                                 counting_job, results_dir=results_dir, progress=False)
+    assert (quick["result"]["profile_seen"], quick["result"]["size"]) == ("quick", 3)
+    assert (full["result"]["profile_seen"], full["result"]["size"]) == ("full", 300)
+    assert os.environ.get(config.QUICK_ENV_VAR) == before
+    np.random.seed(5)
+    assert quick["result"]["draw"] == full["result"]["draw"] == np.random.rand()
+
+
+def test_failed_job_is_named_others_stay_cached_and_rerun_computes_only_it(dirs):
+    calls_dir, results_dir = dirs
+    jobs = make_jobs(calls_dir)
+    (calls_dir / "fail-2").touch()
+    with pytest.raises(sweep.JobFailedError, match=r"1 of 4 jobs failed") as caught:
+        sweep.run_jobs(jobs, counting_job, results_dir=results_dir, progress=False)
+    message = str(caught.value)
+    assert "seed=2" in message and "told to fail on seed 2" in message
+    assert "seed=0" not in message and "seed=3" not in message       # jobs after the failure ran too
+    assert isinstance(caught.value.__cause__, ValueError)
+    cached = {path.stem for path in (results_dir / "unit_sweep").glob("*.json")}
+    assert cached == {sweep.job_key(job) for job in jobs if job.seed != 2}
+    (calls_dir / "fail-2").unlink()
+    before = calls(calls_dir)
+    records = sweep.run_jobs(jobs, counting_job, results_dir=results_dir, progress=False)
+    assert calls(calls_dir) - before == 1 and calls(calls_dir, seed=2) == 2
+    assert (records.n_computed, records.n_cached) == (1, 3)
+    assert [record["result"]["seed_squared"] for record in records] == [0, 1, 4, 9]
+
+
+def test_bad_results_fail_with_the_job_named(dirs):
+    calls_dir, results_dir = dirs
+    jobs = make_jobs(calls_dir, seeds=(7,))
+    with pytest.raises(sweep.JobFailedError, match=r"seed=7(.|\n)*must return a dict"):
+        sweep.run_jobs(jobs, not_a_dict_job, results_dir=results_dir, progress=False)
+    with pytest.raises(sweep.JobFailedError, match="object is not JSON-serialisable"):
+        sweep.run_jobs(jobs, unserialisable_job, results_dir=results_dir, progress=False)
+    assert not (results_dir / "unit_sweep").exists() or not list((results_dir / "unit_sweep").glob("*.json"))
+
+
+def test_corrupt_partial_or_stale_files_are_recomputed(dirs):
+    calls_dir, results_dir = dirs
+    jobs = make_jobs(calls_dir)
+    first = sweep.run_jobs(jobs, counting_job, results_dir=results_dir, progress=False)
+    paths = [results_dir / "unit_sweep" / f"{sweep.job_key(job)}.json" for job in jobs]
+    text = paths[0].read_text()
+    paths[0].write_text(text[: len(text) // 2])                          # partial write
+    record = json.loads(paths[1].read_text())
+    record["schema_version"] = 0                                         # stale schema
+    paths[1].write_text(json.dumps(record))
+    record = json.loads(paths[2].read_text())
+    record["job"]["seed"] = 99                                           # fields do not match the job
+    paths[2].write_text(json.dumps(record))
+    paths[3].write_text("[]")                                            # not a record
+    again = sweep.run_jobs(jobs, counting_job, results_dir=results_dir, progress=False)
+    assert calls(calls_dir) == 8 and again.n_computed == 4
+    assert [r["result"] for r in again] == [r["result"] for r in first]
+    assert all(json.loads(path.read_text())["key"] == path.stem for path in paths)
+
+
+def test_loky_with_two_workers_gives_the_sequential_results_in_input_order(dirs, tmp_path):
+    calls_dir, results_dir = dirs
+    jobs = make_jobs(calls_dir, seeds=(4, 0, 3, 1, 2, 5))
+    parallel = sweep.run_jobs(jobs, counting_job, results_dir=results_dir, n_jobs=2, backend="loky", progress=True)
+    sequential = sweep.run_jobs(jobs, counting_job, results_dir=tmp_path / "sequential", n_jobs=1, progress=False)
+    assert calls(calls_dir) == 12
+    assert [r["job"]["seed"] for r in parallel] == [4, 0, 3, 1, 2, 5]
+    assert [r["result"] for r in parallel] == [r["result"] for r in sequential]
+    assert [r["key"] for r in parallel] == [r["key"] for r in sequential]
+    assert len({r["result"]["draw"] for r in parallel}) == len(jobs)    # seeded per job, not per worker
+
+
+def test_run_jobs_validates_its_input(dirs):
+    calls_dir, results_dir = dirs
+
+    @dataclasses.dataclass
+    class MutableJob:
+        experiment: str = "e"
+
+    with pytest.raises(ValueError, match="frozen"):
+        sweep.run_jobs([MutableJob()], counting_job, results_dir=results_dir, progress=False)
+    with pytest.raises(ValueError, match="frozen dataclass instance"):
+        sweep.run_jobs([{"experiment": "e"}], counting_job, results_dir=results_dir, progress=False)
+    with pytest.raises(ValueError, match="n_jobs"):
+        sweep.run_jobs(make_jobs(calls_dir), counting_job, results_dir=results_dir, n_jobs=0)
+    with pytest.raises(ValueError, match="callable"):
+        sweep.run_jobs(make_jobs(calls_dir), "counting_job", results_dir=results_dir)
+    assert calls(calls_dir) == 0
+
+
+@dataclasses.dataclass(frozen=True)
+class LetterJob:
+    """A task's own job type: only ``experiment`` is required by the runner."""
+
+    experiment: str
+    letter: str
+    seed: int
+    calls_dir: str
+
+    def param(self, name):
+        return getattr(self, name)
+
+
+def test_a_task_specific_job_type_works_and_load_results_reads_an_experiment(dirs):
+    calls_dir, results_dir = dirs
+    jobs = [LetterJob("fig2", letter, seed, str(calls_dir)) for letter, seed in (("m", 1), ("a", 0))]
+    records = sweep.run_jobs(jobs, counting_job, results_dir=results_dir, progress=False)
+    assert [r["job"]["letter"] for r in records] == ["m", "a"] and records[0]["job_type"] == "LetterJob"
+    sweep.run_jobs(make_jobs(calls_dir, seeds=(0,)), counting_job, results_dir=results_dir, progress=False)
+    loaded = sweep.load_results(results_dir, "fig2")
+    assert [r["job"]["letter"] for r in loaded] == ["a", "m"]          # sorted by fields, not by file
+    assert {r["key"] for r in loaded} == {r["key"] for r in records}
+    # An old-schema record is skipped; an unreadable file is an error unless strict=False.
+    stale = json.loads((results_dir / "fig2" / f"{records[0]['key']}.json").read_text())
+    stale["schema_version"] = 0
+    (results_dir / "fig2" / f"{'0' * 64}.json").write_text(json.dumps(stale))
+    assert len(sweep.load_results(results_dir, "fig2")) == 2
+    (results_dir / "fig2" / f"{'1' * 64}.json").write_text("{not json")
+    with pytest.raises(ValueError, match="1 unreadable result file"):
+        sweep.load_results(results_dir, "fig2")
+    assert len(sweep.load_results(results_dir, "fig2", strict=False)) == 2
+    with pytest.raises(ValueError, match="no results for experiment 'table_9'"):
+        sweep.load_results(results_dir, "table_9")
+
+
+def test_threading_backend_refuses_jobs_of_another_profile(dirs):
+    calls_dir, results_dir = dirs
+    with pytest.raises(ValueError, match=r"profile \['full'\]"):
+        sweep.run_jobs(make_jobs(calls_dir, profile="full"), counting_job, results_dir=results_dir,
+                       n_jobs=2, backend="threading", progress=False)
+    records = sweep.run_jobs(make_jobs(calls_dir), counting_job, results_dir=results_dir,
+                             n_jobs=2, backend="threading", progress=False)
+    assert [r["result"]["seed_squared"] for r in records] == [0, 1, 4, 9] and calls(calls_dir) == 4
