@@ -1,0 +1,308 @@
+"""FetchPush: env layout, fast stepping, scripted expert, demonstrations, noisy batched evaluation.
+
+Every env step costs ~1 ms, so the episodes here are few; each check compares against the env's own
+``step`` / ``is_success`` or a closed form, so it fails if the behaviour were wrong.
+"""
+
+import numpy as np
+import pytest
+
+from latentpi_lite import fetchpush as fp
+
+
+@pytest.fixture(scope="module")
+def gym_env():
+    env = fp.make_env()
+    yield env
+    env.close()
+
+
+def initial_goal_distance(gym_env, seed):
+    obs, _ = gym_env.reset(seed=int(seed))
+    return float(np.linalg.norm(obs["achieved_goal"] - obs["desired_goal"]))
+
+
+# ----------------------------------------------------------------------------------- seeds
+
+def test_seed_ranges_are_disjoint_and_checked():
+    fp.check_seed_ranges_disjoint()
+    for first in fp.SEED_RANGES:
+        for second in fp.SEED_RANGES:
+            if first is not second:
+                assert not (set(range(first.start, first.start + 10)) & set(range(second.start, second.stop)))
+                assert not first.overlaps(second)
+    with pytest.raises(ValueError, match="overlap"):
+        fp.check_seed_ranges_disjoint((fp.SeedRange("a", 0, 10), fp.SeedRange("b", 9, 20)))
+    fp.check_seed_ranges_disjoint((fp.SeedRange("a", 0, 10), fp.SeedRange("b", 10, 20)))
+    fp.TRAIN_SEEDS.check(fp.TRAIN_SEEDS.stop - 5, 5)
+    with pytest.raises(ValueError, match="train"):
+        fp.TRAIN_SEEDS.check(fp.TRAIN_SEEDS.stop - 5, 6)
+    assert fp.DEFAULT_TEST_SEED in fp.TEST_SEEDS
+    with pytest.raises(ValueError, match="validation"):
+        fp.collect_demonstrations(1, seed=fp.TRAIN_SEEDS.start, seed_range=fp.VALIDATION_SEEDS)
+
+
+# ----------------------------------------------------------------------- env and observation
+
+def test_observation_layout_is_28d_with_goal_last(gym_env):
+    obs, _ = gym_env.reset(seed=5)
+    vector = fp.policy_observation(obs)
+    assert vector.shape == (fp.OBS_DIM,) == (28,)
+    np.testing.assert_array_equal(vector[:25], obs["observation"])
+    np.testing.assert_array_equal(vector[25:], obs["desired_goal"])
+    np.testing.assert_array_equal(vector[fp.OBS_FIELDS["object_pos"]], obs["achieved_goal"])
+    covered = np.concatenate([np.arange(28)[s] for s in fp.OBS_FIELDS.values()])
+    np.testing.assert_array_equal(np.sort(covered), np.arange(28))
+    np.testing.assert_allclose(vector[fp.OBS_FIELDS["object_rel_pos"]],
+                               vector[fp.OBS_FIELDS["object_pos"]] - vector[fp.OBS_FIELDS["grip_pos"]])
+    with pytest.raises(ValueError, match="observation dict"):
+        fp.policy_observation({"observation": np.zeros(25)})
+
+
+def test_fast_batch_reproduces_env_step_exactly(gym_env):
+    """FetchPushBatch's reader and stepper give the same numbers as gym's env.step, step by step."""
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1.2, 1.2, size=(fp.EPISODE_STEPS, 3))     # beyond [-1, 1]: both clip
+    batch = fp.shared_batch(1)
+    seed = 17
+    obs, _ = gym_env.reset(seed=seed)
+    fast = batch.reset([seed])
+    np.testing.assert_array_equal(fast[0], fp.policy_observation(obs))
+    for t in range(fp.EPISODE_STEPS):
+        obs, _, _, truncated, info = gym_env.step(np.append(actions[t], 0.0))
+        fast = batch.step(actions[t:t + 1])
+        np.testing.assert_array_equal(fast[0], fp.policy_observation(obs))   # bit for bit
+        assert batch.success()[0] == bool(info["is_success"])
+    assert truncated      # the env's own time limit agrees that an episode is 50 steps
+
+
+# ---------------------------------------------------------------------------- scripted expert
+
+def test_scripted_expert_succeeds_through_gym_env(gym_env):
+    for seed in (fp.VALIDATION_SEEDS.start, fp.VALIDATION_SEEDS.start + 1, fp.VALIDATION_SEEDS.start + 2):
+        expert = fp.ScriptedExpert(fp.ExpertSettings.for_episode(seed))
+        obs, _ = gym_env.reset(seed=seed)
+        assert initial_goal_distance(gym_env, seed) > fp.SUCCESS_DISTANCE_M   # not solved at start
+        obs, _ = gym_env.reset(seed=seed)
+        for _ in range(fp.EPISODE_STEPS):
+            action = expert.act(obs)
+            assert action.shape == (4,) and action[3] == 0.0 and np.all(np.abs(action) <= 1)
+            obs, _, _, _, info = gym_env.step(action)
+        assert info["is_success"] == 1.0, seed
+
+
+def test_expert_phases_from_geometry():
+    settings = fp._stack_settings([fp.ExpertSettings()])
+    goal = np.array([[1.5, 0.75, 0.425]])
+    block = np.array([[1.3, 0.75, 0.425]])
+    # low, behind the block on the block-goal line: push toward +x, no sideways motion
+    action = fp.expert_actions(np.array([[1.26, 0.75, 0.42]]), block, goal, settings)[0]
+    assert action[0] > 0.1 and abs(action[1]) < 1e-12
+    # low beside the block: lift straight up first
+    action = fp.expert_actions(np.array([[1.3, 0.80, 0.42]]), block, goal, settings)[0]
+    assert action[2] > 0 and np.all(action[:2] == 0)
+    # block already on the goal: hold still
+    assert np.all(fp.expert_actions(np.array([[1.2, 0.7, 0.5]]), goal, goal, settings) == 0)
+
+
+# ------------------------------------------------------------------------------ demonstrations
+
+def test_collection_is_deterministic_and_keeps_only_successes(gym_env, monkeypatch):
+    first_seed = fp.TRAIN_SEEDS.start + 100
+    doomed_seed = first_seed + 1
+    assert initial_goal_distance(gym_env, doomed_seed) > fp.SUCCESS_DISTANCE_M
+    real_for_episode = fp.ExpertSettings.for_episode.__func__
+
+    def sabotaged(cls, env_seed):      # a zero-gain expert never moves: that episode must fail
+        settings = real_for_episode(cls, env_seed)
+        return fp.ExpertSettings(**{**settings.__dict__, "gain": 0.0}) if env_seed == doomed_seed else settings
+
+    monkeypatch.setattr(fp.ExpertSettings, "for_episode", classmethod(sabotaged))
+    demos = fp.collect_demonstrations(3, seed=first_seed, batch_size=2)
+    again = fp.collect_demonstrations(3, seed=first_seed, batch_size=3)   # other batching, same data
+    for name in ("observations", "actions", "episode_ids", "episode_starts", "seeds", "expert_settings"):
+        np.testing.assert_array_equal(getattr(demos, name), getattr(again, name), err_msg=name)
+    assert demos.seeds.tolist() == [first_seed, first_seed + 2, first_seed + 3]
+    assert demos.rejected_seeds.tolist() == [doomed_seed]
+    assert demos.observations.shape == (3 * fp.EPISODE_STEPS, 28) and demos.actions.shape == (150, 3)
+    assert demos.episode_starts.tolist() == [0, 50, 100, 150]
+    np.testing.assert_array_equal(np.bincount(demos.episode_ids), [50, 50, 50])
+    names = fp.ExpertSettings.names()
+    for e, seed in enumerate(demos.seeds):
+        np.testing.assert_array_equal(demos.expert_settings[e], fp.ExpertSettings.for_episode(int(seed)).as_array())
+    assert len(set(demos.expert_settings[:, names.index("gain")])) == 3          # varied per episode
+
+    # every kept episode replays, through gym's env.step, to the stored observations and a success
+    observations, actions = demos.padded()
+    for e, seed in enumerate(demos.seeds):
+        obs, _ = gym_env.reset(seed=int(seed))
+        for t in range(fp.EPISODE_STEPS):
+            np.testing.assert_allclose(observations[e, t], fp.policy_observation(obs), atol=1e-6)
+            obs, _, _, _, info = gym_env.step(np.append(actions[e, t].astype(np.float64), 0.0))
+        assert info["is_success"] == 1.0
+
+
+@pytest.fixture(scope="module")
+def small_demos():
+    return fp.collect_demonstrations(2, seed=fp.TRAIN_SEEDS.start + 300, batch_size=2)
+
+
+def test_save_load_round_trip(small_demos, tmp_path):
+    path = fp.save_demonstrations(small_demos, tmp_path / "demos.npz")
+    loaded = fp.load_demonstrations(path)
+    for name in ("observations", "actions", "episode_ids", "episode_starts", "seeds", "expert_settings",
+                 "rejected_seeds"):
+        np.testing.assert_array_equal(getattr(loaded, name), getattr(small_demos, name), err_msg=name)
+    assert loaded.settings_names == small_demos.settings_names
+    assert loaded.collection_seed == small_demos.collection_seed
+    assert loaded.format_version == fp.FORMAT_VERSION
+    assert loaded.versions["mujoco"].startswith("3.11") and "gymnasium-robotics" in loaded.versions
+    assert not list(tmp_path.glob(".*.tmp"))                       # atomic write left nothing behind
+    sub = loaded.subset([1])
+    np.testing.assert_array_equal(sub.observations, loaded.observations[50:100])
+    assert sub.seeds.tolist() == [loaded.seeds[1]] and sub.episode_ids.tolist() == [0] * 50
+
+
+def _rewrite(path, **changes):
+    with np.load(path) as archive:
+        arrays = {name: archive[name] for name in archive.files}
+    arrays.update(changes)
+    for name in [n for n, v in changes.items() if v is None]:
+        del arrays[name]
+    np.savez(path, **arrays)
+
+
+def test_bad_demonstration_files_raise_naming_path_and_field(small_demos, tmp_path):
+    good = fp.save_demonstrations(small_demos, tmp_path / "good.npz")
+    with pytest.raises(ValueError, match="no such"):
+        fp.load_demonstrations(tmp_path / "missing.npz")
+    junk = tmp_path / "junk.npz"
+    junk.write_bytes(b"not a zip file")
+    with pytest.raises(ValueError, match="junk.npz"):
+        fp.load_demonstrations(junk)
+    with pytest.raises(ValueError, match=r"\.npz"):
+        fp.save_demonstrations(small_demos, tmp_path / "demos.pkl")
+    cases = {
+        "format_version": dict(format_version=np.array(fp.FORMAT_VERSION + 1)),
+        "actions": dict(actions=np.zeros((100, 4), dtype=np.float32)),
+        "observations": dict(observations=np.zeros((100, 25), dtype=np.float32)),
+        "episode_starts": dict(episode_starts=np.array([0, 40, 100])),
+        "episode_ids": dict(episode_ids=np.zeros(100, dtype=int)),
+        "expert_settings": dict(expert_settings=np.zeros((3, len(fp.ExpertSettings.names())))),
+        "seeds": dict(seeds=None),
+    }
+    for field_name, change in cases.items():
+        path = tmp_path / f"bad_{field_name}.npz"
+        path.write_bytes(good.read_bytes())
+        _rewrite(path, **change)
+        with pytest.raises(ValueError) as error:
+            fp.load_demonstrations(path)
+        assert str(path) in str(error.value) and field_name in str(error.value), (field_name, error.value)
+
+
+# --------------------------------------------------------------------------------- evaluation
+
+class OpenLoopPolicy:
+    """Ignores its observations (records them): a fixed, deterministic action sequence."""
+
+    def reset(self, batch_size):
+        self.t, self.seen = 0, []
+
+    def act(self, obs):
+        self.seen.append(obs.copy())
+        self.t += 1
+        phase = 0.3 * self.t + np.arange(len(obs))[:, None]
+        return np.concatenate([np.sin(phase), np.cos(phase), 0.5 * np.sin(2 * phase)], axis=1)
+
+
+def test_noise_reaches_only_the_policy():
+    policy = OpenLoopPolicy()
+    clean = fp.evaluate(policy, 2, seed=fp.TEST_SEEDS.start, obs_noise_std=0.0, batch_size=2, record=True)
+    noisy = fp.evaluate(policy, 2, seed=fp.TEST_SEEDS.start, obs_noise_std=0.05, batch_size=2, record=True)
+    # the simulator never saw the noise: identical trajectories, outcomes
+    np.testing.assert_array_equal(clean.observations, noisy.observations)
+    np.testing.assert_array_equal(clean.actions, noisy.actions)
+    np.testing.assert_array_equal(clean.success, noisy.success)
+    # ... but the policy did, with the requested std, and the recorded view is what it got
+    np.testing.assert_array_equal(np.stack(policy.seen, axis=1), noisy.policy_observations)
+    assert noisy.policy_observations.dtype == np.float32
+    np.testing.assert_allclose(clean.policy_observations, clean.observations[:, :-1].astype(np.float32))
+    added = noisy.policy_observations - noisy.observations[:, :-1]
+    assert abs(added.std() - 0.05) < 0.003 and abs(added.mean()) < 0.003
+    # a policy that reads its observations is moved by the noise (the noise is not a no-op)
+    expert_clean = fp.evaluate(fp.ExpertPolicy(), 2, seed=fp.TEST_SEEDS.start, batch_size=2, record=True)
+    expert_noisy = fp.evaluate(fp.ExpertPolicy(), 2, seed=fp.TEST_SEEDS.start, obs_noise_std=0.05,
+                               batch_size=2, record=True)
+    assert not np.allclose(expert_clean.observations, expert_noisy.observations)
+
+
+def test_episode_noise_independent_of_batching_and_scaled():
+    noise = fp.episode_noise(1000, 3, 0.02)
+    np.testing.assert_array_equal(noise[1], fp.episode_noise(1001, 1, 0.02)[0])
+    np.testing.assert_allclose(fp.episode_noise(1000, 3, 0.05), noise * 2.5)
+    assert noise.shape == (3, fp.EPISODE_STEPS, fp.OBS_DIM)
+    assert not np.allclose(noise[0], noise[1])
+
+
+def test_batched_evaluation_equals_one_by_one():
+    seed, n = fp.TEST_SEEDS.start + 10, 4
+    kwargs = dict(n_episodes=n, seed=seed, obs_noise_std=0.02, record=True)
+    together = fp.evaluate(fp.ExpertPolicy(), batch_size=4, **kwargs)
+    uneven = fp.evaluate(fp.ExpertPolicy(), batch_size=3, **kwargs)
+    alone = [fp.evaluate(fp.ExpertPolicy(), n_episodes=1, seed=seed + k, obs_noise_std=0.02,
+                         batch_size=1, record=True) for k in range(n)]
+    np.testing.assert_array_equal(together.seeds, seed + np.arange(n))
+    np.testing.assert_array_equal(uneven.observations, together.observations)
+    np.testing.assert_array_equal(uneven.success, together.success)
+    for k in range(n):
+        np.testing.assert_array_equal(alone[k].observations[0], together.observations[k])
+        np.testing.assert_array_equal(alone[k].policy_observations[0], together.policy_observations[k])
+        assert alone[k].success[0] == together.success[k]
+        assert alone[k].final_distance[0] == together.final_distance[k]
+
+
+def test_zero_policy_succeeds_exactly_where_the_block_starts_on_the_goal(gym_env):
+    seed, n = fp.TEST_SEEDS.start, 6
+    result = fp.evaluate(fp.ZeroPolicy(), n, seed=seed, batch_size=3)
+    expected = np.array([initial_goal_distance(gym_env, seed + k) < fp.SUCCESS_DISTANCE_M for k in range(n)])
+    np.testing.assert_array_equal(result.success, expected)
+    assert result.success_rate == expected.mean() and result.success_percent == 100 * expected.mean()
+    assert result.n_episodes == n and result.obs_noise_std == 0.0
+
+
+def test_evaluate_rejects_bad_input():
+    class WrongShape:
+        def reset(self, batch_size):
+            pass
+
+        def act(self, obs):
+            return np.zeros((len(obs), 4))
+
+    with pytest.raises(ValueError, match=r"\(2, 3\)"):
+        fp.evaluate(WrongShape(), 2, batch_size=2)
+    with pytest.raises(ValueError, match="obs_noise_std"):
+        fp.evaluate(fp.ZeroPolicy(), 2, obs_noise_std=-0.1)
+    with pytest.raises(ValueError, match="policy"):
+        fp.evaluate(object(), 2)
+    with pytest.raises(ValueError, match="seed"):
+        fp.evaluate(fp.ZeroPolicy(), 2, seed=-1)
+    with pytest.raises(ValueError, match="n_episodes"):
+        fp.evaluate(fp.ZeroPolicy(), 0)
+
+
+def test_noise_curve_uses_the_same_episodes_at_each_level():
+    levels = (0.0, 0.03)
+    curve = fp.evaluate_noise_curve(fp.ExpertPolicy(), levels, n_episodes=2, seed=fp.TEST_SEEDS.start, batch_size=2)
+    assert [r.obs_noise_std for r in curve] == list(levels)
+    for result in curve:
+        np.testing.assert_array_equal(result.seeds, fp.TEST_SEEDS.start + np.arange(2))
+    single = fp.evaluate(fp.ExpertPolicy(), 2, seed=fp.TEST_SEEDS.start, obs_noise_std=0.03, batch_size=2)
+    np.testing.assert_array_equal(curve[1].final_distance, single.final_distance)
+
+
+# ------------------------------------------------------------------------------ robustness AUC
+
+def test_noise_grid_is_documented_shape():
+    levels = np.array(fp.NOISE_LEVELS)
+    assert levels[0] == 0.0 and np.all(np.diff(levels) > 0)
+    assert fp.n_test_episodes() == 10          # conftest sets the quick profile
