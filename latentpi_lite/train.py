@@ -1,0 +1,266 @@
+"""The generic, task-agnostic trainer for :class:`latentpi_lite.model.SwitchingSkillModel`.
+
+Input is a set of padded sequences with masks: ``obs (N, T, obs_dim)``, ``actions (N, T, act_dim)``,
+``mask (N, T)`` bool (True on real steps, padding after them). FetchPush demos are 50-step
+episodes (all True); letters are variable-length and padded. ::
+
+    trainer = Trainer(ModelConfig(obs_dim=28, act_dim=3, head="pi"), TrainConfig(seed=0))
+    history = trainer.fit(obs, actions, mask)
+    trainer.save("model.pt")                 # + model.pt.json, both written atomically
+    policy = Trainer.load("model.pt").policy()
+
+Adam on minibatches of whole sequences (every step of a batch is encoded at once, the windowed
+integrals come from cumulative sums), a seeded validation split of whole sequences, early stopping
+on the validation loss, and the best epoch's parameters restored at the end.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import io
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from latentpi_lite import config, provenance
+from latentpi_lite.model import ModelConfig, SkillPolicy, SwitchingSkillModel, check_sequences
+
+_FORMAT = "latentpi_lite.trainer/1"
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Optimisation settings. Profile-dependent sizes come from :func:`latentpi_lite.config.pick`."""
+
+    # Predecessor: 1e-4. On the point-mass task of notebook 02 (64 demos, 150 epochs) 1e-3 reached
+    # a validation -ELBO/step of 3.8 (pi) / 4.3 (p) against 5.5 / 8.0 at 1e-4; not yet checked on FetchPush.
+    learning_rate: float = 1e-3
+    batch_size: int = 32                                # sequences per minibatch (predecessor: 32)
+    max_epochs: int = field(default_factory=lambda: config.pick(quick=20, full=1000))  # predecessor: 1000
+    patience: int = field(default_factory=lambda: config.pick(quick=10, full=100))     # epochs w/o val gain
+    val_fraction: float = 0.1                           # share of sequences held out (at least 1 if N >= 2)
+    grad_clip_norm: float = 100.0                       # global gradient-norm clip (predecessor's letters: 100)
+    weight_decay: float = 0.0                           # Adam L2 penalty; 0 = plain Adam
+    seed: int = 0                                       # seeds init, split, shuffles and latent samples
+    device: str = "auto"                                # "auto" = CUDA when available, else CPU
+
+    def __post_init__(self) -> None:
+        checks = {
+            "learning_rate": self.learning_rate > 0,
+            "batch_size": isinstance(self.batch_size, (int, np.integer)) and self.batch_size >= 1,
+            "max_epochs": isinstance(self.max_epochs, (int, np.integer)) and self.max_epochs >= 1,
+            "patience": isinstance(self.patience, (int, np.integer)) and self.patience >= 1,
+            "val_fraction": 0 <= self.val_fraction < 1,
+            "grad_clip_norm": self.grad_clip_norm > 0,
+            "weight_decay": self.weight_decay >= 0,
+            "seed": isinstance(self.seed, (int, np.integer)) and self.seed >= 0,
+        }
+        for name, ok in checks.items():
+            if not ok or isinstance(getattr(self, name), bool):
+                raise ValueError(f"TrainConfig.{name} is invalid: {getattr(self, name)!r}")
+        if self.device != "auto":
+            try:
+                torch.device(self.device)
+            except (RuntimeError, TypeError) as error:
+                raise ValueError(f"TrainConfig.device {self.device!r} is not a torch device") from error
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> "TrainConfig":
+        unknown = set(values) - {f.name for f in dataclasses.fields(cls)}
+        if unknown:
+            raise ValueError(f"unknown TrainConfig fields {sorted(unknown)}")
+        return cls(**values)
+
+    def resolved_device(self) -> torch.device:
+        if self.device == "auto":
+            return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+        return torch.device(self.device)
+
+
+@dataclass
+class TrainHistory:
+    """Per-epoch losses (per valid step) and the outcome of one :meth:`Trainer.fit`."""
+
+    train_loss: list[float] = field(default_factory=list)       # mean minibatch loss of each epoch
+    val_loss: list[float] = field(default_factory=list)         # full validation loss after each epoch
+    train_terms: list[dict[str, float]] = field(default_factory=list)  # each ELBO term, epoch means
+    val_terms: list[dict[str, float]] = field(default_factory=list)
+    best_epoch: int = -1                                         # 0-based epoch whose parameters are kept
+    best_val_loss: float = float("inf")
+    stopped_early: bool = False
+    n_train: int = 0
+    n_val: int = 0
+    val_indices: list[int] = field(default_factory=list)        # held-out sequences (rows of obs)
+    wall_time_s: float = 0.0
+    samples_per_s: float = 0.0                                   # training sequences per second
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+class Trainer:
+    """Owns a model, its configs and its training history. See the module docstring."""
+
+    def __init__(self, model_config: ModelConfig, train_config: TrainConfig | None = None) -> None:
+        if not isinstance(model_config, ModelConfig):
+            raise ValueError(f"model_config must be a ModelConfig, got {type(model_config).__name__}")
+        self.model_config = model_config
+        self.train_config = train_config if train_config is not None else TrainConfig()
+        self.device = self.train_config.resolved_device()
+        config.set_seed(int(self.train_config.seed))          # parameter init is seeded
+        self.model = SwitchingSkillModel(model_config).to(self.device)
+        self.history = TrainHistory()
+
+    # ------------------------------------------------------------------ training
+    def fit(self, obs: Any, actions: Any, mask: Any, progress: bool = False) -> TrainHistory:
+        """Train on padded sequences; returns (and keeps) the :class:`TrainHistory`.
+
+        ======= ==================== ===================================
+        obs     ``(N, T, obs_dim)``  numpy or tensor
+        actions ``(N, T, act_dim)``
+        mask    ``(N, T)`` bool       True on real steps
+        ======= ==================== ===================================
+        """
+        cfg, tc = self.model_config, self.train_config
+        obs, actions, mask = check_sequences(obs, actions, mask, cfg.obs_dim, cfg.act_dim, self.device)
+        n_sequences = obs.shape[0]
+        rng = np.random.default_rng(int(tc.seed))
+        order = rng.permutation(n_sequences)
+        n_val = 0 if tc.val_fraction == 0 or n_sequences < 2 else max(1, round(tc.val_fraction * n_sequences))
+        val_index = torch.as_tensor(np.sort(order[:n_val]), device=self.device)
+        train_index = torch.as_tensor(np.sort(order[n_val:]), device=self.device)
+
+        self.model.normalizer.fit(obs[train_index], mask[train_index])
+        optimiser = torch.optim.Adam(self.model.parameters(), lr=tc.learning_rate,
+                                     weight_decay=tc.weight_decay)
+        shuffle_generator = torch.Generator().manual_seed(int(tc.seed))
+        noise_generator = torch.Generator(device=self.device).manual_seed(int(tc.seed) + 1)
+
+        history = TrainHistory(n_train=len(train_index), n_val=n_val, val_indices=val_index.tolist())
+        best_state = copy.deepcopy(self.model.state_dict())
+        start = time.perf_counter()
+        epochs_without_gain = 0
+        iterator = range(tc.max_epochs)
+        if progress:
+            from tqdm.auto import tqdm
+            iterator = tqdm(iterator, desc=f"train {cfg.head}")
+        for epoch in iterator:
+            self.model.train()
+            permutation = train_index[torch.randperm(len(train_index), generator=shuffle_generator)
+                                      .to(self.device)]
+            epoch_terms: list[tuple[int, dict[str, float]]] = []
+            for batch_index in permutation.split(tc.batch_size):
+                batch_obs, batch_actions, batch_mask = _crop(obs[batch_index], actions[batch_index],
+                                                             mask[batch_index])
+                loss, terms = self.model.loss(batch_obs, batch_actions, batch_mask,
+                                              generator=noise_generator)
+                optimiser.zero_grad(set_to_none=True)
+                loss.backward()
+                torch.nn.utils.clip_grad_norm_(self.model.parameters(), tc.grad_clip_norm)
+                optimiser.step()
+                epoch_terms.append((int(batch_mask.sum()), terms))
+            history.train_terms.append(_weighted_mean(epoch_terms))
+            history.train_loss.append(-history.train_terms[-1]["elbo"])
+
+            monitor = val_index if n_val else train_index
+            val_terms = self.evaluate(obs[monitor], actions[monitor], mask[monitor])
+            history.val_terms.append(val_terms)
+            history.val_loss.append(-val_terms["elbo"])
+            if progress:
+                iterator.set_postfix(train=history.train_loss[-1], val=history.val_loss[-1])
+            if history.val_loss[-1] < history.best_val_loss:
+                history.best_val_loss, history.best_epoch = history.val_loss[-1], epoch
+                best_state = copy.deepcopy(self.model.state_dict())
+                epochs_without_gain = 0
+            else:
+                epochs_without_gain += 1
+                if epochs_without_gain >= tc.patience:
+                    history.stopped_early = True
+                    break
+        self.model.load_state_dict(best_state)
+        self.model.eval()
+        history.wall_time_s = time.perf_counter() - start
+        n_epochs = len(history.train_loss)
+        history.samples_per_s = n_epochs * len(train_index) / max(history.wall_time_s, 1e-9)
+        self.history = history
+        return history
+
+    @torch.no_grad()
+    def evaluate(self, obs: Any, actions: Any, mask: Any, batch_size: int = 256) -> dict[str, float]:
+        """Each term of the objective per valid step on the given sequences (a fixed noise seed,
+        so evaluations of the same parameters are equal). ``elbo`` is the negative loss."""
+        self.model.eval()
+        generator = torch.Generator(device=self.device).manual_seed(int(self.train_config.seed) + 2)
+        obs, actions, mask = check_sequences(obs, actions, mask, self.model_config.obs_dim,
+                                             self.model_config.act_dim, self.device)
+        parts = []
+        for index in torch.arange(obs.shape[0], device=self.device).split(batch_size):
+            batch = _crop(obs[index], actions[index], mask[index])
+            _, terms = self.model.loss(*batch, generator=generator)
+            parts.append((int(batch[2].sum()), terms))
+        return _weighted_mean(parts)
+
+    def policy(self, reset_window_on_switch: bool = True) -> SkillPolicy:
+        """A :class:`SkillPolicy` over the trained model (``reset(B)`` then ``act(obs)``)."""
+        return SkillPolicy(self.model, reset_window_on_switch=reset_window_on_switch)
+
+    # ------------------------------------------------------------------ persistence
+    def save(self, path: str | Path) -> Path:
+        """Write ``path`` (state dict + configs + history, one torch file) and ``path.json``
+        (configs + history, readable), both atomically. :meth:`load` reads ``path`` alone."""
+        path = Path(path)
+        metadata = {
+            "format": _FORMAT,
+            "model_config": self.model_config.to_dict(),
+            "train_config": self.train_config.to_dict(),
+            "history": self.history.to_dict(),
+        }
+        state = {name: tensor.detach().cpu() for name, tensor in self.model.state_dict().items()}
+        buffer = io.BytesIO()
+        torch.save({"metadata_json": json.dumps(metadata), "state_dict": state}, buffer)
+        provenance.atomic_write_bytes(path, buffer.getvalue())
+        provenance.atomic_write_json(path.with_name(path.name + ".json"), metadata)
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path, device: str | None = None) -> "Trainer":
+        """The trainer saved at ``path``; parameters bit-identical. ``device`` overrides the saved one."""
+        path = Path(path)
+        if not path.is_file():
+            raise ValueError(f"no saved model at {path}")
+        blob = torch.load(path, map_location="cpu", weights_only=True)
+        if not isinstance(blob, dict) or "metadata_json" not in blob:
+            raise ValueError(f"{path} is not a file written by Trainer.save")
+        metadata = json.loads(blob["metadata_json"])
+        if metadata.get("format") != _FORMAT:
+            raise ValueError(f"{path} has format {metadata.get('format')!r}, expected {_FORMAT!r}")
+        train_values = dict(metadata["train_config"])
+        if device is not None:
+            train_values["device"] = device
+        trainer = cls(ModelConfig.from_dict(metadata["model_config"]), TrainConfig.from_dict(train_values))
+        trainer.model.load_state_dict(blob["state_dict"])
+        trainer.model.eval()
+        trainer.history = TrainHistory(**metadata["history"])
+        return trainer
+
+
+def _crop(obs: torch.Tensor, actions: torch.Tensor, mask: torch.Tensor
+          ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Drop trailing steps padded in every sequence of the batch (the model is causal, so the
+    valid steps' outputs do not change)."""
+    length = int(mask.any(dim=0).nonzero().max()) + 1
+    return obs[:, :length], actions[:, :length], mask[:, :length]
+
+
+def _weighted_mean(parts: list[tuple[int, dict[str, float]]]) -> dict[str, float]:
+    total = sum(weight for weight, _ in parts)
+    return {name: sum(weight * terms[name] for weight, terms in parts) / total for name in parts[0][1]}

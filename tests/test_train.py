@@ -1,0 +1,186 @@
+"""The trainer (latentpi_lite.train) and the synthetic point-mass task (latentpi_lite.synthetic)."""
+
+import itertools
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from latentpi_lite import synthetic
+from latentpi_lite.model import ModelConfig
+from latentpi_lite.train import Trainer, TrainConfig
+
+TINY = dict(latent_dim=3, n_skills=3, integral_window=3, encoder_hidden=(16,), decoder_hidden=(16,),
+            lstm_hidden=8)
+
+
+def padded_data(n=10, steps=8, obs_dim=4, act_dim=2, seed=0):
+    rng = np.random.default_rng(seed)
+    obs = rng.normal(size=(n, steps, obs_dim))
+    actions = np.tanh(obs[..., :act_dim] + 0.1 * rng.normal(size=(n, steps, act_dim)))
+    lengths = rng.integers(3, steps + 1, size=n)
+    mask = np.arange(steps)[None] < lengths[:, None]
+    return obs, actions, mask
+
+
+def tiny_trainer(head="pi", seed=0, epochs=3, **model_kw):
+    cfg = ModelConfig(obs_dim=4, act_dim=2, head=head, **{**TINY, **model_kw})
+    return Trainer(cfg, TrainConfig(max_epochs=epochs, patience=epochs, batch_size=4, seed=seed,
+                                    learning_rate=3e-3))
+
+
+def parameters(trainer):
+    return {name: value.detach().clone() for name, value in trainer.model.state_dict().items()}
+
+
+@pytest.mark.parametrize("head", ["pi", "p", "mdn", "bc"])
+def test_same_seed_same_parameters_different_seed_different(head):
+    obs, actions, mask = padded_data()
+    runs = []
+    for seed in (0, 0, 1):
+        trainer = tiny_trainer(head, seed=seed)
+        trainer.fit(obs, actions, mask)
+        runs.append(parameters(trainer))
+    assert runs[0].keys() == runs[1].keys()
+    for name in runs[0]:
+        assert torch.equal(runs[0][name], runs[1][name]), name
+    assert any(not torch.equal(runs[0][name], runs[2][name]) for name in runs[0] if name.endswith("weight"))
+
+
+def test_lstm_model_trains_on_padded_sequences():
+    obs, actions, mask = padded_data()
+    trainer = tiny_trainer("pi", epochs=2, use_lstm=True)
+    history = trainer.fit(obs, actions, mask)
+    assert len(history.train_loss) == 2 and all(np.isfinite(history.train_loss))
+
+
+def test_loss_falls_and_best_epoch_is_restored():
+    obs, actions, mask = padded_data(n=24)
+    trainer = tiny_trainer("pi", epochs=15)
+    history = trainer.fit(obs, actions, mask)
+    assert history.train_loss[-1] < history.train_loss[0] - 0.5
+    assert history.n_val == 2 and history.n_train == 22 and len(history.val_indices) == 2
+    # The parameters kept are the best epoch's: re-evaluating the held-out split gives its loss.
+    held_out = history.val_indices
+    again = trainer.evaluate(obs[held_out], actions[held_out], mask[held_out])
+    assert again["elbo"] == pytest.approx(-history.best_val_loss, rel=1e-6)
+    assert history.best_val_loss == min(history.val_loss)
+
+
+def test_early_stopping_stops_after_patience_epochs_without_gain():
+    obs, actions, mask = padded_data(n=12)
+    cfg = ModelConfig(obs_dim=4, act_dim=2, head="p", **TINY)
+    # A learning rate this large makes the validation loss jump about; patience 1 stops at the
+    # first epoch that does not improve.
+    trainer = Trainer(cfg, TrainConfig(max_epochs=50, patience=1, batch_size=4, learning_rate=0.5))
+    history = trainer.fit(obs, actions, mask)
+    assert history.stopped_early and len(history.val_loss) < 50
+    assert history.val_loss[-1] > history.best_val_loss
+    assert all(b < a for a, b in zip(history.val_loss[:-1], history.val_loss[1:-1]))
+    # The best epoch's parameters, not the last epoch's, are kept.
+    held_out = history.val_indices
+    again = trainer.evaluate(obs[held_out], actions[held_out], mask[held_out])
+    assert again["elbo"] == pytest.approx(-history.best_val_loss, rel=1e-6)
+
+
+def test_normalisation_uses_training_split_only():
+    obs, actions, mask = padded_data(n=20)
+    trainer = tiny_trainer("p", epochs=1)
+    history = trainer.fit(obs, actions, mask)
+    train_rows = np.setdiff1d(np.arange(20), history.val_indices)
+    steps = obs[train_rows][mask[train_rows]]                               # (n_valid, obs_dim)
+    np.testing.assert_allclose(trainer.model.normalizer.mean.numpy(), steps.mean(0), atol=1e-5)
+    np.testing.assert_allclose(trainer.model.normalizer.std.numpy(), steps.std(0), atol=1e-5)
+
+
+def test_padding_content_does_not_change_training():
+    obs, actions, mask = padded_data()
+    dirty_obs, dirty_actions = obs.copy(), actions.copy()
+    dirty_obs[~mask], dirty_actions[~mask] = np.nan, 1e9
+    first, second = tiny_trainer(), tiny_trainer()
+    first.fit(obs, actions, mask)
+    second.fit(dirty_obs, dirty_actions, mask)
+    for name, value in parameters(first).items():
+        assert torch.equal(value, parameters(second)[name]), name
+
+
+@pytest.mark.parametrize("head", ["pi", "mdn", "bc"])
+def test_save_load_round_trips_exactly(tmp_path, head):
+    obs, actions, mask = padded_data()
+    trainer = tiny_trainer(head, use_lstm=head == "pi")
+    trainer.fit(obs, actions, mask)
+    path = trainer.save(tmp_path / "model.pt")
+    assert json.loads((tmp_path / "model.pt.json").read_text())["model_config"]["head"] == head
+    loaded = Trainer.load(path)
+    assert loaded.model_config == trainer.model_config and loaded.train_config == trainer.train_config
+    assert loaded.history.val_loss == trainer.history.val_loss
+    for name, value in parameters(trainer).items():
+        assert torch.equal(value, parameters(loaded)[name]), name
+    actions_before, actions_after = [], []
+    for policy, store in ((trainer.policy(), actions_before), (loaded.policy(), actions_after)):
+        policy.reset(3)
+        for t in range(6):
+            store.append(policy.act(obs[:3, t]))
+    np.testing.assert_array_equal(np.stack(actions_before), np.stack(actions_after))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["model.pt", "model.pt.json"]  # no temp files
+
+
+def test_bad_input_raises_value_error(tmp_path):
+    obs, actions, mask = padded_data()
+    trainer = tiny_trainer()
+    with pytest.raises(ValueError, match=r"obs_dim=4.*\(10, 8, 5\)"):
+        trainer.fit(np.zeros((10, 8, 5)), actions, mask)
+    with pytest.raises(ValueError, match=r"actions \(B, T\) = \(9, 8\)"):
+        trainer.fit(obs, actions[:9], mask)
+    bad = obs.copy()
+    bad[0, 0, 1] = np.nan
+    with pytest.raises(ValueError, match="nan"):
+        trainer.fit(bad, actions, mask)
+    with pytest.raises(ValueError, match="learning_rate.*-1"):
+        TrainConfig(learning_rate=-1)
+    with pytest.raises(ValueError, match="val_fraction.*1.5"):
+        TrainConfig(val_fraction=1.5)
+    with pytest.raises(ValueError, match="no saved model"):
+        Trainer.load(tmp_path / "missing.pt")
+    with pytest.raises(ValueError, match="must be a ModelConfig"):
+        Trainer({"obs_dim": 4})
+
+
+# ------------------------------------------------------------------ the synthetic task
+
+def test_expert_follows_the_pi_formula_and_switches_in_order():
+    task = synthetic.PointMassTask()
+    runs = synthetic.demonstrations(task, n_episodes=6, seed=0, n_steps=(20, 30))
+    assert runs.obs.shape == (6, 30, 2) and runs.mask[:, :20].all()
+    for episode in range(6):
+        positions = runs.positions[episode]
+        for t in range(30):
+            skill = task.skill_of(positions[t])
+            past = positions[max(0, t - task.window + 1): t + 1]
+            expected = (task.gain_p[skill] * (task.goals[skill] - positions[t])
+                        + task.gain_i[skill] * (task.goals[skill] - past).sum(0))
+            np.testing.assert_allclose(runs.actions[episode, t], expected, atol=1e-12)
+            assert runs.skills[episode, t] == skill
+            if t + 1 < 30:
+                np.testing.assert_allclose(
+                    positions[t + 1], positions[t] + task.dt * (expected + runs.disturbances[episode]))
+        labels = runs.skills[episode][runs.mask[episode]]
+        assert labels[0] == 0 and np.all(np.diff(labels) >= 0), "skills run 0, 1, 2 in order"
+    assert np.all(np.linalg.norm(runs.disturbances, axis=1) <= task.disturbance_max)
+    again = synthetic.demonstrations(task, n_episodes=6, seed=0, n_steps=(20, 30))
+    np.testing.assert_array_equal(again.obs, runs.obs)
+
+
+def test_match_skills_equals_best_permutation_by_brute_force():
+    rng = np.random.default_rng(0)
+    true = rng.integers(0, 3, size=200)
+    predicted = np.where(rng.uniform(size=200) < 0.7, (true + 1) % 3, rng.integers(0, 3, size=200))
+    accuracy, mapping = synthetic.match_skills(predicted, true, 3, 3)
+    best = max(np.mean(np.array(perm)[true] == predicted) for perm in itertools.permutations(range(3)))
+    assert accuracy == pytest.approx(best)
+    np.testing.assert_array_equal(mapping, [1, 2, 0])
+    assert synthetic.chance_accuracy(predicted, true, 3, 3) < accuracy - 0.2
+    # More predicted skills than true ones: unmatched predictions count as wrong.
+    accuracy_4, mapping_4 = synthetic.match_skills(np.where(true == 0, 3, true), true, 4, 3)
+    assert accuracy_4 == 1.0 and mapping_4[0] == 3
