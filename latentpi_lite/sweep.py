@@ -28,15 +28,13 @@ import logging
 import math
 import os
 import pickle
-import random
 import re
-import sys
 import time
 import traceback
 from collections.abc import Mapping
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any, Callable, Iterable
+from typing import Any, Callable, Iterable, Iterator
 
 import numpy as np
 
@@ -268,9 +266,9 @@ def _read_valid_record(path: Path, expected_key: str | None = None,
 def _job_environment(job: Any):
     """Run under the job's profile (workers may have been started under another) and seed.
 
-    Seeds ``random`` and numpy's global generator from ``job.seed`` (and torch's, if torch is
-    already imported in this process) so that a job that forgets to seed still gives the same
-    numbers in whichever worker, and order, it runs. ``job_fn`` should still seed what it uses.
+    Seeds ``random``, numpy's global generator and torch's from ``job.seed`` (:func:`config.set_seed`)
+    so that a job that forgets to seed still gives the same numbers in whichever worker, backend
+    and order it runs. ``job_fn`` should still seed what it uses.
     """
     saved = os.environ.get(config.QUICK_ENV_VAR)
     profile = getattr(job, "profile", None)
@@ -279,10 +277,7 @@ def _job_environment(job: Any):
             config.set_profile(profile)
         seed = getattr(job, "seed", None)
         if _is_int(seed) and seed >= 0:
-            random.seed(int(seed))
-            np.random.seed(int(seed) % 2**32)
-            if "torch" in sys.modules:
-                sys.modules["torch"].manual_seed(int(seed))
+            config.set_seed(int(seed))
         yield
     finally:
         if saved is None:
@@ -359,8 +354,54 @@ class SweepResults(list):
                 f"{self.n_cached} cached, {self.wall_time_s:.1f} s")
 
 
+@contextmanager
+def cluster_backend(backend: str, n_jobs: int, scheduler_address: str | None = None) -> Iterator[None]:
+    """Make ``backend`` usable by joblib for the duration of the block.
+
+    ``"dask"``: connect a ``dask.distributed.Client`` to ``scheduler_address`` (a running
+    cluster, e.g. ``tcp://head:8786``), or start a ``LocalCluster`` of ``n_jobs`` single-threaded
+    worker processes when no address is given; the client (and a local cluster) close at the end.
+    ``"ray"``: register Ray's joblib backend and ``ray.init(address=scheduler_address)``.
+    Any other backend (``loky``, ``threading``, ...) needs nothing. Dask and Ray are optional
+    extras (``pip install -e .[dask]`` / ``.[ray]``); a missing one raises ``ValueError`` saying so.
+    """
+    if backend == "dask":
+        try:
+            from dask.distributed import Client, LocalCluster
+        except ImportError as error:
+            raise ValueError("backend 'dask' needs dask.distributed: pip install -e '.[dask]'") from error
+        if scheduler_address:
+            with Client(scheduler_address):
+                yield
+        else:
+            workers = n_jobs if n_jobs > 0 else (os.cpu_count() or 1)
+            with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                              dashboard_address=None) as cluster, Client(cluster):
+                yield
+    elif backend == "ray":
+        try:
+            import ray
+            from ray.util.joblib import register_ray
+        except ImportError as error:
+            raise ValueError("backend 'ray' needs Ray: pip install -e '.[ray]'") from error
+        register_ray()
+        started_here = not ray.is_initialized()
+        if started_here:
+            ray.init(address=scheduler_address)
+        try:
+            yield
+        finally:
+            if started_here:
+                ray.shutdown()
+    else:
+        if scheduler_address:
+            raise ValueError(f"scheduler_address is only used by the 'dask' and 'ray' backends, not {backend!r}")
+        yield
+
+
 def run_jobs(jobs: Iterable[Any], job_fn: Callable[[Any], dict], results_dir: str | os.PathLike | None = None,
-             n_jobs: int = 1, backend: str = "loky", progress: bool = True) -> SweepResults:
+             n_jobs: int = 1, backend: str = "loky", progress: bool = True,
+             scheduler_address: str | None = None) -> SweepResults:
     """Run ``job_fn`` on every job not cached yet; return every job's record in input order.
 
     ============ ================================================================================
@@ -373,8 +414,9 @@ def run_jobs(jobs: Iterable[Any], job_fn: Callable[[Any], dict], results_dir: st
     results_dir  cache root; default :func:`config.results_dir`
     n_jobs       joblib's ``n_jobs`` (``1``: in this process, ``-1``: one per core)
     backend      joblib backend name: ``"loky"``, ``"threading"``, ``"multiprocessing"``, or a
-                 registered one such as ``"dask"``/``"ray"``
+                 cluster backend, ``"dask"`` or ``"ray"`` (see :func:`cluster_backend`)
     progress     show a tqdm bar over finished jobs
+    scheduler_address  ``"dask"``/``"ray"`` only: the cluster to use (default: a local one)
     returns      :class:`SweepResults`, a list of records (see the module docstring)
     ============ ================================================================================
 
@@ -434,7 +476,8 @@ def run_jobs(jobs: Iterable[Any], job_fn: Callable[[Any], dict], results_dir: st
         bar = tqdm(total=len(pending), disable=not progress, unit="job",
                    desc=f"{','.join(experiments)} ({n_cached} cached)")
         try:
-            with joblib.parallel_config(backend=backend, n_jobs=n_jobs):
+            with cluster_backend(backend, n_jobs, scheduler_address), \
+                    joblib.parallel_config(backend=backend, n_jobs=n_jobs):
                 outputs = joblib.Parallel(return_as="generator_unordered")(tasks)
                 for output in outputs:
                     if "record" in output:

@@ -287,3 +287,39 @@ def test_threading_backend_refuses_jobs_of_another_profile(dirs):
     records = sweep.run_jobs(make_jobs(calls_dir), counting_job, results_dir=results_dir,
                              n_jobs=2, backend="threading", progress=False)
     assert [r["result"]["seed_squared"] for r in records] == [0, 1, 4, 9] and calls(calls_dir) == 4
+
+
+def tiny_training_job(job):
+    """A few seeded Adam steps of a small torch regression: float results that a worker could perturb."""
+    import torch
+
+    generator = torch.Generator().manual_seed(job.seed)
+    inputs = torch.randn(64, 5, generator=generator)
+    targets = inputs @ torch.randn(5, 2, generator=generator)
+    layer = torch.nn.Linear(5, 2)
+    optimiser = torch.optim.Adam(layer.parameters(), lr=1e-2)
+    for _ in range(20):
+        optimiser.zero_grad()
+        loss = ((layer(inputs) - targets) ** 2).mean()
+        loss.backward()
+        optimiser.step()
+    return {"loss": float(loss), "weight": layer.weight.detach().numpy(), "draw": np.random.rand()}
+
+
+def test_dask_local_cluster_gives_the_loky_results_bit_for_bit(dirs, tmp_path):
+    pytest.importorskip("dask.distributed", reason="the dask extra is in environment.txt; CI has it")
+    calls_dir, _ = dirs
+    jobs = make_jobs(calls_dir, seeds=(3, 1, 2), experiment="dask_sweep")
+    on_loky = sweep.run_jobs(jobs, tiny_training_job, results_dir=tmp_path / "loky", n_jobs=2, backend="loky",
+                             progress=False)
+    on_dask = sweep.run_jobs(jobs, tiny_training_job, results_dir=tmp_path / "dask", n_jobs=2, backend="dask",
+                             progress=False)
+    assert on_dask.n_computed == 3
+    assert [r["key"] for r in on_dask] == [r["key"] for r in on_loky]
+    assert [r["result"] for r in on_dask] == [r["result"] for r in on_loky]   # exact float equality
+
+
+def test_cluster_backend_rejects_an_address_for_local_backends():
+    with pytest.raises(ValueError, match="scheduler_address"):
+        with sweep.cluster_backend("loky", 2, scheduler_address="tcp://nowhere:8786"):
+            pass
