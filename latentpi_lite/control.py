@@ -46,16 +46,8 @@ def window_integral(latent_history: np.ndarray, goal: np.ndarray, window: int) -
     Computed with a cumulative sum (no loop over time). Missing terms before the start of the
     sequence are dropped and the divisor stays ``W`` (see the module docstring).
     """
-    if isinstance(window, bool) or not isinstance(window, (int, np.integer)) or window < 1:
-        raise ValueError(f"window must be an int >= 1, got {window!r}")
-    latent_history = np.asarray(latent_history, dtype=float)
-    goal = np.asarray(goal, dtype=float)
-    if latent_history.ndim < 2:
-        raise ValueError(f"latent_history must have shape (..., T, d), got {latent_history.shape}")
-    if goal.shape[-1:] != latent_history.shape[-1:]:
-        raise ValueError(
-            f"goal last dim {goal.shape} does not match latent_history (..., T, d) = {latent_history.shape}"
-        )
+    window = _check_window(window)
+    latent_history, goal = _check_history(latent_history, goal)
     error = goal[..., None, :] - latent_history                       # (..., T, d)
     csum = np.cumsum(error, axis=-2)
     lagged = np.zeros_like(csum)
