@@ -1,0 +1,656 @@
+"""Fig. 2: letter writing with latent P and PI controllers under observation and plant noise.
+
+What the paper reports (Sec. IV-C, Fig. 2): for the letters a, m, o, q, the Frechet distance
+over time between the distribution of generated trajectories and that of the training
+trajectories, the top row sweeping observation noise and the bottom row plant (actuation) noise,
+latent PI (blue) against latent P (orange). Settings not published (noise levels, numbers of
+rollouts and models, the latent size for the letters, the integral window) are ours and listed in
+:func:`fig2_settings`.
+
+The pipeline, one sweep job per (head, model seed) through :func:`latentpi_lite.sweep.run_jobs`:
+
+1. :func:`letter_job` trains one model (MLP + LSTM encoder shared by all heads; head ``pi`` or
+   ``p``) on all demonstrations of the four letters, one model for all of them conditioned on the
+   letter's one-hot (the predecessor's setup: the skills are shared across letters and every
+   skill sees ~270 sequences instead of 57-83), then, per letter, rolls out ``n_rollouts``
+   closed-loop letters at every noise level in one policy batch
+   (:func:`latentpi_lite.letters.rollout_letter`) and computes the per-step Frechet curves in the
+   model's latent space and in the 3-D position space (:func:`latentpi_lite.letters.frechet_curves`).
+2. :func:`collect_fig2` stacks the cached records into arrays ``(n_seeds, n_levels, T)``.
+3. :func:`write_fig2_files` draws ``fig2_frechet.png`` (latent) and ``fig2_frechet_position.png``
+   and writes the CSV behind each and a summary CSV (PI vs P per letter, noise kind and level,
+   with bootstrap CIs over seeds), each with provenance.
+
+:func:`fig2` does all three (the ``reproduce`` stage ``fig2``); notebook 05 calls the same steps.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from latentpi_lite import config, letters, metrics, provenance, sweep
+
+EXPERIMENT = "fig2_letters"
+METHOD_HEADS = {"latent_pi": "pi", "latent_p": "p"}          # sweep method name -> model head
+METHOD_LABELS = {"latent_pi": "latent PI", "latent_p": "latent P"}
+METHOD_COLOURS = {"latent_pi": "Blues", "latent_p": "Oranges"}  # the paper: PI blue, P orange
+NOISE_KINDS = ("observation", "plant")
+SPACES = ("latent", "position")
+FIGURE_NAMES = {"latent": "fig2_frechet.png", "position": "fig2_frechet_position.png"}
+N_EXAMPLE_ROLLOUTS = 3                                        # rollouts kept per level for drawing
+
+
+@dataclass(frozen=True)
+class Fig2Settings:
+    """Every setting of the Fig. 2 sweep. Sizes differ by profile (:func:`fig2_settings`).
+
+    Noise levels are standard deviations in normalised units: a fraction of each channel's
+    half-range (positions for observation noise, per-step displacements for plant noise; see
+    :mod:`latentpi_lite.letters`). Level 0 is run once and is the first point of both rows.
+    """
+
+    letters: tuple[str, ...] = letters.PAPER_LETTERS
+    observation_levels: tuple[float, ...] = (0.03, 0.1, 0.3)   # sigma_obs > 0, x3 apart
+    plant_levels: tuple[float, ...] = (0.1, 0.3, 1.0)          # sigma_plant > 0, ~x3 apart
+    n_rollouts: int = 64                      # N rollouts per letter and level (one batch per letter)
+    seeds: tuple[int, ...] = (0, 1, 2)        # model seeds per head (also seed the rollout noise)
+    latent_dim: int = 16                      # d; the predecessor's 128 exceeds the 57-83 samples per
+                                              # letter, so the data's covariance would be singular
+    n_skills: int = 10                        # C, the predecessor's letter model
+    integral_window: int = 10                 # W (unpublished): 50 ms at 200 Hz, ~1/20 of a letter
+    encoder_hidden: tuple[int, ...] = (64, 64)  # MLP widths (predecessor: 256, 256; see fig2_settings)
+    lstm_hidden: int = 64                     # LSTM state size after the MLP
+    decoder_hidden: tuple[int, ...] = (64,)   # decoder MLP widths
+    max_epochs: int = 80                      # full passes over the data (early stopping may end sooner)
+    patience: int = 20                        # epochs without validation gain before stopping
+    learning_rate: float = 3e-3               # Adam; see fig2_settings
+    batch_size: int = 16                      # sequences per minibatch (predecessor: 32)
+
+    def __post_init__(self) -> None:
+        for name in ("observation_levels", "plant_levels"):
+            levels = tuple(float(level) for level in getattr(self, name))
+            if not levels or any(not math.isfinite(level) or level <= 0 for level in levels):
+                raise ValueError(f"{name} must be positive finite noise stds (0 is added), got {levels!r}")
+            if list(levels) != sorted(set(levels)):
+                raise ValueError(f"{name} must be strictly increasing, got {levels!r}")
+            object.__setattr__(self, name, levels)
+        unknown = [letter for letter in self.letters if not isinstance(letter, str) or len(letter) != 1]
+        if not self.letters or unknown:
+            raise ValueError(f"letters must be single letters, got {self.letters!r}")
+        for name in ("n_rollouts", "latent_dim", "n_skills", "integral_window", "lstm_hidden",
+                     "max_epochs", "patience", "batch_size"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise ValueError(f"{name} must be an int >= 1, got {value!r}")
+        if self.n_rollouts < 2:
+            raise ValueError(f"n_rollouts must be >= 2 (a covariance needs 2 samples), got {self.n_rollouts}")
+        if not self.seeds or len(set(self.seeds)) != len(self.seeds) or any(
+                isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 0 for s in self.seeds):
+            raise ValueError(f"seeds must be distinct ints >= 0, got {self.seeds!r}")
+        object.__setattr__(self, "letters", tuple(self.letters))
+        object.__setattr__(self, "seeds", tuple(int(s) for s in self.seeds))
+        object.__setattr__(self, "encoder_hidden", tuple(int(w) for w in self.encoder_hidden))
+        object.__setattr__(self, "decoder_hidden", tuple(int(w) for w in self.decoder_hidden))
+        if not (isinstance(self.learning_rate, (int, float)) and self.learning_rate > 0):
+            raise ValueError(f"learning_rate must be > 0, got {self.learning_rate!r}")
+
+    def levels(self, kind: str) -> tuple[float, ...]:
+        """The levels of one noise kind, zero first: ``(0.0, *observation_levels)``."""
+        if kind not in NOISE_KINDS:
+            raise ValueError(f"noise kind must be one of {NOISE_KINDS}, got {kind!r}")
+        return (0.0, *(self.observation_levels if kind == "observation" else self.plant_levels))
+
+    def job_params(self) -> dict[str, Any]:
+        """What a job needs besides head and seed (all of it enters the cache key)."""
+        return {name: getattr(self, name) for name in (
+            "letters", "observation_levels", "plant_levels", "n_rollouts", "latent_dim",
+            "integral_window", "encoder_hidden", "lstm_hidden", "decoder_hidden", "max_epochs",
+            "patience", "learning_rate", "batch_size")}
+
+
+def fig2_settings(**overrides: Any) -> Fig2Settings:
+    """The active profile's settings; ``overrides`` replace single fields (e.g. for tests).
+
+    Full: 3 seeds per head, 64 rollouts per letter and level, 80 epochs of a 64-wide MLP + LSTM
+    encoder. Measured on this shared 2-core machine, 1 torch thread per job, 2 jobs at a time:
+    109-138 s per job (training ~95%), 6.2 min wall for the 6 jobs, 12 min summed. Sized by measurement on the PI head (teacher-forced action MSE,
+    normalised units; the actions' variance is 0.22): width 128, lr 1e-3, batch 32, 40 epochs:
+    0.127 in 49 s; width 64, lr 3e-3, batch 16: 0.097 after 40 epochs (32 s), 0.085 after 100
+    (146 s under load); lr 1e-2 was worse (0.171). The predecessor trained 1000 epochs of a
+    256-wide encoder; we cannot afford that here, so the models write rough letters (see
+    notebook 05). Quick: a few seconds per job (16-wide networks, 3 epochs, 2 seeds, fewer
+    rollouts); the noise levels and every code path are the same.
+    """
+    sizes = config.pick(
+        quick=dict(n_rollouts=24, seeds=(0, 1), encoder_hidden=(16, 16), lstm_hidden=16,
+                   decoder_hidden=(16,), max_epochs=3, patience=3),
+        full=dict(n_rollouts=64, seeds=(0, 1, 2), encoder_hidden=(64, 64), lstm_hidden=64,
+                  decoder_hidden=(64,), max_epochs=80, patience=20),
+    )
+    sizes.update(overrides)
+    return Fig2Settings(**sizes)
+
+
+def fig2_jobs(settings: Fig2Settings | None = None) -> list[sweep.Job]:
+    """One :class:`~latentpi_lite.sweep.Job` per (head, seed): P first, then PI, seeds in order."""
+    settings = settings if settings is not None else fig2_settings()
+    return [
+        sweep.Job(experiment=EXPERIMENT, task="letters", method=method, n_skills=settings.n_skills,
+                  data_fraction=1.0, seed=seed, params=settings.job_params())
+        for method in ("latent_p", "latent_pi") for seed in settings.seeds
+    ]
+
+
+# --------------------------------------------------------------------------------- the job
+
+
+def _rounded(values: np.ndarray, digits: int = 6) -> list:
+    """Floats with ``digits`` significant digits for compact JSON; NaN -> None."""
+    flat = np.asarray(values, dtype=np.float64)
+    out = np.vectorize(lambda v: None if not np.isfinite(v) else float(f"{v:.{digits}g}"),
+                       otypes=[object])(flat) if flat.size else flat
+    return out.tolist()
+
+
+def letter_job(job: sweep.Job) -> dict[str, Any]:
+    """Train one model and measure Fig. 2's curves for all its letters and noise levels.
+
+    ``job.method`` is ``latent_pi`` or ``latent_p``; ``job.params`` are
+    :meth:`Fig2Settings.job_params`. Uses one torch thread (jobs run in parallel processes).
+
+    Training: ``Trainer.fit(observations, actions, action_mask)``. The trainer's mask weights
+    every loss term and marks the steps the encoder sees; ``action_mask`` (valid states minus the
+    last one) is right because the last state has no action: under ``mask`` its padded action
+    (0 in normalised units, which is *not* "no motion") would be fitted. The encoder is causal
+    (MLP + forward LSTM), so dropping the last state changes no other step's latent; only that
+    state's reconstruction and KL terms go (1 step of ~190).
+
+    Returns (JSON-able) ``letters``: per letter ``n_steps``, ``levels`` per noise kind,
+    ``curves[space][kind]`` as ``(n_levels, T)`` lists and ``examples[kind]`` (positions
+    ``(n_levels, N_EXAMPLE_ROLLOUTS, T, 3)``); ``training`` (losses, epochs, the teacher-forced
+    action MSE summed over the 3 normalised channels beside the actions' variance); ``timings``.
+    """
+    import torch
+
+    from latentpi_lite.model import ModelConfig
+    from latentpi_lite.train import TrainConfig, Trainer
+
+    if job.method not in METHOD_HEADS:
+        raise ValueError(f"job.method must be one of {sorted(METHOD_HEADS)}, got {job.method!r}")
+    params = dict(job.params)
+    settings = Fig2Settings(n_skills=job.n_skills, seeds=(job.seed,), **params)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        started = time.perf_counter()
+        dataset = letters.load_character_trajectories()
+        sequences = letters.to_padded_sequences(dataset, settings.letters)
+        model_config = ModelConfig(
+            obs_dim=sequences.obs_dim, act_dim=3, head=METHOD_HEADS[job.method],
+            latent_dim=settings.latent_dim, n_skills=settings.n_skills,
+            integral_window=settings.integral_window, encoder_hidden=settings.encoder_hidden,
+            decoder_hidden=settings.decoder_hidden, use_lstm=True, lstm_hidden=settings.lstm_hidden)
+        train_config = TrainConfig(learning_rate=settings.learning_rate, batch_size=settings.batch_size,
+                                   max_epochs=settings.max_epochs, patience=settings.patience,
+                                   seed=job.seed, device="cpu")
+        trainer = Trainer(model_config, train_config)
+        history = trainer.fit(sequences.observations, sequences.actions, sequences.action_mask)
+        trained = time.perf_counter()
+
+        latents_of_data = letters.data_latents(trainer.model, sequences)
+        # How well the model fits the demonstrated actions when fed the data (teacher forcing).
+        predicted = trainer.model.predict(sequences.observations, sequences.mask)["action"].cpu().numpy()
+        squared_error = ((predicted - sequences.actions) ** 2).sum(-1)[sequences.action_mask]
+        action_variance = sequences.actions[sequences.action_mask].var(axis=0).sum()
+        policy = trainer.policy()
+        # One batch per letter: level 0, then each kind's positive levels, N rollouts each.
+        groups = [("zero", 0.0, 0.0)]
+        groups += [("observation", level, 0.0) for level in settings.observation_levels]
+        groups += [("plant", 0.0, level) for level in settings.plant_levels]
+        group_of_rollout = np.repeat(np.arange(len(groups)), settings.n_rollouts)
+        obs_std = np.array([groups[g][1] for g in group_of_rollout])
+        plant_std = np.array([groups[g][2] for g in group_of_rollout])
+        per_letter = {}
+        for letter_index, letter in enumerate(settings.letters):
+            rows = sequences.labels == letter_index
+            n_steps = int(sequences.lengths[rows].max())
+            rollouts = letters.rollout_letter(policy, sequences, letter, n_steps,
+                                              obs_noise_std=obs_std, plant_noise_std=plant_std,
+                                              seed=(job.seed, letter_index))
+            curves_by_group, examples_by_group = [], []
+            for group in range(len(groups)):
+                subset = rollouts.where(group_of_rollout == group)
+                curves_by_group.append(letters.frechet_curves(subset, sequences, latents_of_data))
+                examples_by_group.append(subset.positions[:N_EXAMPLE_ROLLOUTS])
+            curves = {space: {} for space in SPACES}
+            examples = {}
+            for kind in NOISE_KINDS:
+                members = [0] + [g for g, (name, _, _) in enumerate(groups) if name == kind]
+                for space in SPACES:
+                    curves[space][kind] = _rounded(np.stack([curves_by_group[g][space] for g in members]))
+                examples[kind] = _rounded(np.stack([examples_by_group[g] for g in members]), 5)
+            per_letter[letter] = {
+                "n_steps": n_steps,
+                "n_data_sequences": int(rows.sum()),
+                "levels": {kind: list(settings.levels(kind)) for kind in NOISE_KINDS},
+                "curves": curves,
+                "examples": examples,
+                "skills_used_zero_noise": sorted(set(rollouts.skills[group_of_rollout == 0][0].tolist())),
+            }
+        finished = time.perf_counter()
+    finally:
+        torch.set_num_threads(threads)
+    return {
+        "letters": per_letter,
+        "training": {
+            "n_epochs": len(history.train_loss),
+            "best_epoch": history.best_epoch,
+            "first_train_loss": history.train_loss[0],
+            "last_train_loss": history.train_loss[-1],
+            "best_val_loss": history.best_val_loss,
+            "teacher_forced_action_mse": float(squared_error.mean()),
+            "action_variance": float(action_variance),
+            "n_train": history.n_train,
+            "n_val": history.n_val,
+            "model_config": model_config.to_dict(),
+        },
+        "data": {"source": sequences.source, "sha256": sequences.sha256, "n_sequences": len(sequences)},
+        "timings": {"train_s": trained - started, "rollouts_and_metrics_s": finished - trained,
+                    "total_s": finished - started},
+        "device": "cpu",
+    }
+
+
+def run_fig2_jobs(settings: Fig2Settings | None = None, n_jobs: int = 1, progress: bool = True,
+                  results_dir: str | Path | None = None) -> sweep.SweepResults:
+    """Run (or read from the cache) every job of :func:`fig2_jobs`."""
+    return sweep.run_jobs(fig2_jobs(settings), letter_job, results_dir=results_dir, n_jobs=n_jobs,
+                          progress=progress)
+
+
+# --------------------------------------------------------------------------------- aggregation
+
+
+@dataclass
+class Fig2Results:
+    """The sweep's curves stacked over seeds.
+
+    ================= ============================================= ==================================
+    field             shape                                         meaning
+    ================= ============================================= ==================================
+    curves            ``{(space, letter, kind, method):``           Frechet distance per model seed,
+                      ``(n_seeds, n_levels, T_letter)}``            noise level (zero first) and step
+    levels            ``{kind: (n_levels,)}``                       noise stds, normalised units
+    examples          ``{(letter, kind, method):``                  rollout positions of the first
+                      ``(n_levels, N_EXAMPLE_ROLLOUTS, T, 3)}``     seed, data units
+    noise_free_paths  ``{(letter, method): (n_seeds, T, 3)}``       each seed's noise-free rollout
+    seeds             ``{method: tuple}``                           the seeds stacked, in order
+    ================= ============================================= ==================================
+    """
+
+    letters: tuple[str, ...]
+    methods: tuple[str, ...]
+    levels: dict[str, np.ndarray]
+    seeds: dict[str, tuple[int, ...]]
+    curves: dict[tuple[str, str, str, str], np.ndarray]
+    examples: dict[tuple[str, str, str], np.ndarray]
+    noise_free_paths: dict[tuple[str, str], np.ndarray] = field(default_factory=dict)
+    wall_time_s: float = 0.0                                  # summed job times
+    records: list[dict] = field(default_factory=list, repr=False)
+
+
+def _as_array(values: Any) -> np.ndarray:
+    return np.array(values, dtype=np.float64)                # None (NaN in the job) -> nan
+
+
+def collect_fig2(records: list[dict]) -> Fig2Results:
+    """Stack the records of :func:`run_fig2_jobs` (any order) into :class:`Fig2Results`."""
+    if not records:
+        raise ValueError("no records to collect")
+    first = records[0]["job"]
+    params = dict((name, value) for name, value in first["params"])
+    letter_names = tuple(params["letters"])
+    by_method: dict[str, list[dict]] = {}
+    for record in records:
+        job = record["job"]
+        if job["experiment"] != EXPERIMENT or job["method"] not in METHOD_HEADS:
+            raise ValueError(f"record {record.get('key')} is not a {EXPERIMENT} job: {job}")
+        if job["params"] != first["params"] or job["n_skills"] != first["n_skills"]:
+            raise ValueError(f"records mix settings: {job['params']} vs {first['params']}")
+        by_method.setdefault(job["method"], []).append(record)
+    methods = tuple(method for method in METHOD_HEADS if method in by_method)
+    levels = {kind: _as_array(records[0]["result"]["letters"][letter_names[0]]["levels"][kind])
+              for kind in NOISE_KINDS}
+    curves, examples, seeds, noise_free_paths = {}, {}, {}, {}
+    for method in methods:
+        method_records = sorted(by_method[method], key=lambda record: record["job"]["seed"])
+        seeds[method] = tuple(record["job"]["seed"] for record in method_records)
+        if len(set(seeds[method])) != len(seeds[method]):
+            raise ValueError(f"{method}: seeds repeated in the records: {seeds[method]}")
+        for letter in letter_names:
+            for kind in NOISE_KINDS:
+                for space in SPACES:
+                    curves[(space, letter, kind, method)] = np.stack(
+                        [_as_array(record["result"]["letters"][letter]["curves"][space][kind])
+                         for record in method_records])
+                examples[(letter, kind, method)] = _as_array(
+                    method_records[0]["result"]["letters"][letter]["examples"][kind])
+            noise_free_paths[(letter, method)] = np.stack([      # level 0, first kept rollout
+                _as_array(record["result"]["letters"][letter]["examples"][NOISE_KINDS[0]])[0, 0]
+                for record in method_records])
+    return Fig2Results(letters=letter_names, methods=methods, levels=levels, seeds=seeds,
+                       curves=curves, examples=examples, noise_free_paths=noise_free_paths,
+                       wall_time_s=float(sum(record.get("wall_time_s", 0.0) for record in records)),
+                       records=list(records))
+
+
+def path_length(positions: np.ndarray) -> np.ndarray:
+    """Length of 3-D paths ``positions (..., T, 3)`` -> ``(...)``: the sum of step lengths."""
+    positions = np.asarray(positions, dtype=np.float64)
+    if positions.ndim < 2 or positions.shape[-1] != 3:
+        raise ValueError(f"positions must have shape (..., T, 3), got {positions.shape}")
+    return np.linalg.norm(np.diff(positions, axis=-2), axis=-1).sum(axis=-1)
+
+
+def writing_extent(results: Fig2Results, sequences: letters.LetterSequences) -> list[dict[str, Any]]:
+    """How much of each letter the noise-free rollouts write, against the data.
+
+    Per letter and head: the path length of each seed's noise-free rollout (mean and range over
+    seeds) beside the data's mean path length, and the distance of the rollout's end point from
+    the data's mean end point, all in data units (3-D, pen force included).
+    """
+    rows = []
+    for letter in results.letters:
+        members = np.flatnonzero(sequences.labels == sequences.letter_key.index(letter))
+        length = int(sequences.lengths[members].max())
+        data_paths = sequences.positions[members, :length]
+        data_length = float(path_length(data_paths).mean())
+        data_end = data_paths[:, -1].mean(axis=0)
+        for method in results.methods:
+            paths = results.noise_free_paths[(letter, method)]               # (S, T, 3)
+            lengths = path_length(paths)
+            rows.append({"letter": letter, "method": method,
+                         "rollout_path_length": float(lengths.mean()),
+                         "rollout_path_length_min": float(lengths.min()),
+                         "rollout_path_length_max": float(lengths.max()),
+                         "data_path_length": data_length,
+                         "end_point_error": float(np.linalg.norm(paths[:, -1] - data_end, axis=-1).mean())})
+    return rows
+
+
+def curve_table(results: Fig2Results, space: str) -> list[dict[str, Any]]:
+    """Long-form rows behind one figure: mean, std (ddof=1) and count over seeds, per step."""
+    if space not in SPACES:
+        raise ValueError(f"space must be one of {SPACES}, got {space!r}")
+    rows = []
+    for letter in results.letters:
+        for kind in NOISE_KINDS:
+            for method in results.methods:
+                values = results.curves[(space, letter, kind, method)]      # (S, L, T)
+                n_seeds = values.shape[0]
+                mean = values.mean(axis=0)
+                std = values.std(axis=0, ddof=1) if n_seeds > 1 else np.full_like(mean, np.nan)
+                for level_index, level in enumerate(results.levels[kind]):
+                    for step in range(values.shape[2]):
+                        rows.append({
+                            "space": space, "letter": letter, "noise_kind": kind,
+                            "noise_level": float(level), "method": method, "step": step,
+                            "mean": mean[level_index, step], "std": std[level_index, step],
+                            "n_seeds": n_seeds})
+    return rows
+
+
+def mean_over_time(results: Fig2Results, space: str, letter: str, kind: str, method: str) -> np.ndarray:
+    """``(n_seeds, n_levels)``: each model's Frechet distance averaged over the letter's steps."""
+    return np.nanmean(results.curves[(space, letter, kind, method)], axis=2)
+
+
+def compare_heads(results: Fig2Results, space: str, n_resamples: int = 10_000,
+                  seed: int = 0) -> list[dict[str, Any]]:
+    """PI against P per letter, noise kind and level (the paper's claim: PI lies below P).
+
+    Per row: the mean-over-time distance of each head (mean over seeds), ``p_minus_pi``
+    with a percentile bootstrap CI over seeds (:func:`latentpi_lite.metrics.bootstrap_difference`;
+    positive = PI closer to the data), ``fraction_steps_pi_below`` (steps where PI's seed-mean
+    curve is below P's) and ``verdict`` of the claim "P - PI > 0"
+    (:func:`latentpi_lite.metrics.claim_verdict`). Needs >= 2 seeds per head.
+    """
+    if space not in SPACES:
+        raise ValueError(f"space must be one of {SPACES}, got {space!r}")
+    missing = [method for method in ("latent_pi", "latent_p") if method not in results.methods]
+    if missing:
+        raise ValueError(f"compare_heads needs both heads; missing {missing}")
+    rows = []
+    for letter in results.letters:
+        for kind in NOISE_KINDS:
+            pi_over_time = mean_over_time(results, space, letter, kind, "latent_pi")   # (S, L)
+            p_over_time = mean_over_time(results, space, letter, kind, "latent_p")
+            pi_curve = results.curves[(space, letter, kind, "latent_pi")].mean(axis=0)  # (L, T)
+            p_curve = results.curves[(space, letter, kind, "latent_p")].mean(axis=0)
+            for level_index, level in enumerate(results.levels[kind]):
+                difference = metrics.bootstrap_difference(
+                    p_over_time[:, level_index], pi_over_time[:, level_index],
+                    n_resamples=n_resamples, seed=seed)
+                valid = np.isfinite(pi_curve[level_index]) & np.isfinite(p_curve[level_index])
+                rows.append({
+                    "space": space, "letter": letter, "noise_kind": kind, "noise_level": float(level),
+                    "pi_mean_over_time": float(pi_over_time[:, level_index].mean()),
+                    "p_mean_over_time": float(p_over_time[:, level_index].mean()),
+                    "p_minus_pi": difference["mean_diff"],
+                    "ci_low": difference["ci_low"], "ci_high": difference["ci_high"],
+                    "fraction_steps_pi_below": float(np.mean(
+                        pi_curve[level_index][valid] < p_curve[level_index][valid])),
+                    "verdict": metrics.claim_verdict(difference, direction="greater"),
+                })
+    return rows
+
+
+def noise_growth(results: Fig2Results, space: str) -> list[dict[str, Any]]:
+    """Per letter, kind and head: mean-over-time distance (mean over seeds) at each level.
+
+    ``largest_over_zero`` is the ratio of the largest level's value to the zero level's.
+    """
+    rows = []
+    for letter in results.letters:
+        for kind in NOISE_KINDS:
+            for method in results.methods:
+                per_level = mean_over_time(results, space, letter, kind, method).mean(axis=0)
+                rows.append({"space": space, "letter": letter, "noise_kind": kind, "method": method,
+                             "by_level": per_level.tolist(),
+                             "largest_over_zero": float(per_level[-1] / per_level[0])})
+    return rows
+
+
+# --------------------------------------------------------------------------------- writing
+
+
+def rows_to_csv(rows: list[dict[str, Any]]) -> str:
+    """CSV text with a header from the first row's keys; floats with 6 significant digits."""
+    if not rows:
+        raise ValueError("no rows to write")
+    columns = list(rows[0])
+    buffer = io.StringIO()
+    buffer.write(",".join(columns) + "\n")
+    for row in rows:
+        cells = []
+        for column in columns:
+            value = row[column]
+            if isinstance(value, (float, np.floating)):
+                cells.append("nan" if not np.isfinite(value) else f"{value:.6g}")
+            else:
+                cells.append(str(value))
+        buffer.write(",".join(cells) + "\n")
+    return buffer.getvalue()
+
+
+def plot_fig2(results: Fig2Results, space: str = "latent"):
+    """The figure: rows = noise kinds, columns = letters, one line per head and level.
+
+    Lines are the mean over model seeds, shading mean +- std over seeds; darker = more noise.
+    Log y axis: the levels span orders of magnitude. The first steps are near 0 by construction
+    (rollouts and data all start at the origin), so the axis starts below the smallest value
+    after step 5 instead of at those.
+    """
+    import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
+
+    if space not in SPACES:
+        raise ValueError(f"space must be one of {SPACES}, got {space!r}")
+    figure, axes = plt.subplots(len(NOISE_KINDS), len(results.letters),
+                                figsize=(3.4 * len(results.letters), 5.6), squeeze=False,
+                                sharex="col", sharey="row")
+    for row, kind in enumerate(NOISE_KINDS):
+        levels = results.levels[kind]
+        shades = np.linspace(0.35, 0.95, len(levels))
+        lowest = np.inf
+        for column, letter in enumerate(results.letters):
+            axis = axes[row, column]
+            for method in results.methods:
+                values = results.curves[(space, letter, kind, method)]       # (S, L, T)
+                colour_map = plt.get_cmap(METHOD_COLOURS[method])
+                steps = np.arange(values.shape[2])
+                mean = values.mean(axis=0)
+                later = mean[:, 5:]
+                if np.any(later > 0):
+                    lowest = min(lowest, float(np.min(later[later > 0])))
+                for level_index in range(len(levels)):
+                    colour = colour_map(shades[level_index])
+                    axis.plot(steps, mean[level_index], color=colour, lw=1.2)
+                    if values.shape[0] > 1:
+                        std = values[:, level_index].std(axis=0, ddof=1)
+                        low = np.maximum(mean[level_index] - std, mean[level_index] * 0.05)
+                        axis.fill_between(steps, low, mean[level_index] + std, color=colour,
+                                          alpha=0.18, lw=0)
+            axis.set_yscale("log")
+            axis.grid(alpha=0.3, which="both", lw=0.4)
+            if row == 0:
+                axis.set_title(f"letter '{letter}'")
+            if row == len(NOISE_KINDS) - 1:
+                axis.set_xlabel("time step")
+            if column == 0:
+                axis.set_ylabel(f"{kind} noise\nsquared Fréchet distance")
+        if np.isfinite(lowest):
+            axes[row, 0].set_ylim(bottom=lowest / 3)
+        handles = [Line2D([], [], color=plt.get_cmap(METHOD_COLOURS[method])(0.8), lw=2,
+                          label=METHOD_LABELS[method]) for method in results.methods]
+        handles += [Line2D([], [], color=str(0.85 - 0.75 * shade), lw=1.5, label=f"σ = {level:g}")
+                    for level, shade in zip(levels, shades)]
+        axes[row, -1].legend(handles=handles, fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0),
+                             title=f"{kind} noise", title_fontsize=7)
+    n_seeds = ", ".join(f"{METHOD_LABELS[m]}: {len(s)}" for m, s in results.seeds.items())
+    where = ("each model's latent space" if space == "latent"
+             else "the shared 3-D position space (data units$^2$)")
+    figure.suptitle(f"Fréchet distance of generated to training trajectories per step, in {where} "
+                    f"(mean ± std over model seeds; {n_seeds})", fontsize=10)
+    figure.tight_layout()
+    return figure
+
+
+def plot_data_letters(sequences: letters.LetterSequences, letter_names: tuple[str, ...] | None = None,
+                      n_per_letter: int = 5):
+    """x-y pen paths of the first ``n_per_letter`` samples of each letter, with the per-step mean.
+
+    Only the x and y channels are drawn; the third state channel (pen force) is in the models'
+    state and in the position-space Frechet distance but not in these pictures.
+    """
+    import matplotlib.pyplot as plt
+
+    letter_names = tuple(letter_names) if letter_names is not None else sequences.letter_key
+    figure, axes = plt.subplots(1, len(letter_names), figsize=(2.8 * len(letter_names), 2.8), squeeze=False)
+    for axis, letter in zip(axes[0], letter_names):
+        members = np.flatnonzero(sequences.labels == sequences.letter_key.index(letter))
+        for member in members[:n_per_letter]:
+            axis.plot(*sequences.positions[member, :sequences.lengths[member], :2].T, color="0.4", lw=0.8)
+        length = int(sequences.lengths[members].max())
+        mean_path = sequences.positions[members, :length, :2].mean(axis=0)
+        axis.plot(*mean_path.T, color="tab:red", lw=1.4, ls="--", label="mean of all")
+        axis.set_title(f"'{letter}': {len(members)} samples, {length} steps", fontsize=9)
+        axis.set_aspect("equal", adjustable="datalim")
+        axis.tick_params(labelsize=7)
+    axes[0, 0].legend(fontsize=7)
+    figure.tight_layout()
+    return figure
+
+
+def plot_letter_examples(results: Fig2Results, sequences: letters.LetterSequences,
+                         n_data: int = 5, level_index: int = -1):
+    """x-y pen paths: a few data samples per letter, then each head's rollouts.
+
+    Columns: letters; rows: the data, then per head the zero-noise rollout (black) with
+    ``N_EXAMPLE_ROLLOUTS`` rollouts at ``levels[kind][level_index]`` of each kind.
+    """
+    import matplotlib.pyplot as plt
+
+    rows = 1 + len(results.methods)
+    figure, axes = plt.subplots(rows, len(results.letters), figsize=(2.8 * len(results.letters), 2.6 * rows),
+                                squeeze=False)
+    for column, letter in enumerate(results.letters):
+        label = sequences.letter_key.index(letter)
+        members = np.flatnonzero(sequences.labels == label)[:n_data]
+        axis = axes[0, column]
+        for member in members:
+            length = sequences.lengths[member]
+            axis.plot(*sequences.positions[member, :length, :2].T, color="0.3", lw=1)
+        axis.set_title(f"'{letter}': {len(members)} data samples", fontsize=9)
+        for row, method in enumerate(results.methods, start=1):
+            axis = axes[row, column]
+            for kind, colour in zip(NOISE_KINDS, ("tab:green", "tab:red")):
+                paths = results.examples[(letter, kind, method)]            # (L, K, T, 3)
+                level = results.levels[kind][level_index]
+                for k, path in enumerate(paths[level_index]):
+                    axis.plot(path[:, 0], path[:, 1], color=colour, lw=0.8, alpha=0.7,
+                              label=f"{kind} σ={level:g}" if k == 0 else None)
+            zero = results.examples[(letter, NOISE_KINDS[0], method)][0, 0]
+            axis.plot(zero[:, 0], zero[:, 1], color="black", lw=1.4, label="no noise")
+            axis.set_title(f"{METHOD_LABELS[method]} (seed {results.seeds[method][0]})", fontsize=9)
+            if column == 0:
+                axis.legend(fontsize=6, loc="best")
+    for axis in axes.flat:
+        axis.set_aspect("equal", adjustable="datalim")
+        axis.tick_params(labelsize=7)
+    figure.tight_layout()
+    return figure
+
+
+def write_fig2_files(results: Fig2Results, command: str | None = None,
+                     wall_time_s: float | None = None) -> list[Path]:
+    """Both figures, the CSV behind each, and a summary CSV (PI vs P), all with provenance."""
+    import matplotlib.pyplot as plt
+
+    written = []
+    extra = {"experiment": EXPERIMENT, "seeds": {m: list(s) for m, s in results.seeds.items()},
+             "levels": {kind: results.levels[kind].tolist() for kind in NOISE_KINDS},
+             "job_keys": sorted(record["key"] for record in results.records),
+             "jobs_wall_time_s": round(results.wall_time_s, 3)}
+    for space in SPACES:
+        figure = plot_fig2(results, space)
+        written.append(provenance.save_figure(figure, FIGURE_NAMES[space], command=command,
+                                              wall_time_s=wall_time_s, **extra))
+        plt.close(figure)
+        csv_path = config.figures_dir() / FIGURE_NAMES[space].replace(".png", ".csv")
+        provenance.atomic_write_text(csv_path, rows_to_csv(curve_table(results, space)))
+        provenance.write_provenance(csv_path, command=command, wall_time_s=wall_time_s, **extra)
+        written.append(csv_path)
+    if all(len(results.seeds.get(method, ())) >= 2 for method in ("latent_pi", "latent_p")):
+        summary = [row for space in SPACES for row in compare_heads(results, space)]
+        summary_path = config.figures_dir() / "fig2_frechet_summary.csv"
+        provenance.atomic_write_text(summary_path, rows_to_csv(summary))
+        provenance.write_provenance(summary_path, command=command, wall_time_s=wall_time_s, **extra)
+        written.append(summary_path)
+    return written
+
+
+def fig2(command: str | None = None, n_jobs: int = 1, settings: Fig2Settings | None = None,
+         progress: bool = True) -> list[Path]:
+    """The ``reproduce`` stage: run (or read) the jobs, write Fig. 2's files, return their paths."""
+    started = time.perf_counter()
+    records = run_fig2_jobs(settings, n_jobs=n_jobs, progress=progress)
+    results = collect_fig2(list(records))
+    return write_fig2_files(results, command=command, wall_time_s=time.perf_counter() - started)

@@ -1,0 +1,322 @@
+"""Letter rollouts under observation and plant noise, per-step Frechet curves, the Fig. 2 job.
+
+Rollouts are checked against a policy loop written out here by hand and against the noise draws
+of :func:`letters.rollout_noise`; the Frechet curves against per-step calls of
+:func:`metrics.gaussian_frechet_distance`; the job function runs at tiny sizes through the sweep
+runner. Models are small and untrained (or trained for one epoch): the mechanics, not the skill,
+are under test here.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from latentpi_lite import config, experiments_letters as exl, letters, metrics, sweep
+from latentpi_lite.model import ModelConfig, SkillPolicy, SwitchingSkillModel
+
+
+@pytest.fixture(scope="module")
+def sequences() -> letters.LetterSequences:
+    dataset = letters.load_character_trajectories()
+    return letters.to_padded_sequences(dataset, ("a", "o"))
+
+
+@pytest.fixture(scope="module")
+def model(sequences) -> SwitchingSkillModel:
+    config.set_seed(3)
+    cfg = ModelConfig(obs_dim=sequences.obs_dim, act_dim=3, head="pi", latent_dim=4, n_skills=3,
+                      integral_window=3, encoder_hidden=(16,), decoder_hidden=(8,), use_lstm=True,
+                      lstm_hidden=8)
+    model = SwitchingSkillModel(cfg)
+    model.normalizer.fit(torch.as_tensor(sequences.observations, dtype=torch.float32),
+                         torch.as_tensor(sequences.mask))
+    return model.eval()
+
+
+def _one_hot(sequences, letter, n):
+    code = np.zeros((n, len(sequences.letter_key)))
+    code[:, sequences.letter_key.index(letter)] = 1.0
+    return code
+
+
+def _hand_loop(model, sequences, letter, n_steps, n_rollouts, obs_add=None, plant_add=None):
+    """The dynamics of letters.rollout_letter, one rollout step at a time, written out plainly."""
+    policy = SkillPolicy(model)
+    policy.reset(n_rollouts)
+    position = np.zeros((n_rollouts, 3))
+    positions, seen_all = [position.copy()], []
+    for step in range(n_steps):
+        seen = sequences.position_scale.normalise(position)
+        if obs_add is not None:
+            seen = seen + obs_add[:, step]
+        observation = np.concatenate([seen, _one_hot(sequences, letter, n_rollouts)], axis=1)
+        seen_all.append(observation)
+        action = policy.act(observation)
+        if step + 1 < n_steps:
+            if plant_add is not None:
+                action = action + plant_add[:, step]
+            position = position + sequences.action_scale.denormalise(action)
+            positions.append(position.copy())
+    return np.stack(positions, axis=1), np.stack(seen_all, axis=1)
+
+
+# ---------------------------------------------------------------------------------- rollouts
+
+def test_zero_noise_is_deterministic_identical_across_the_batch_and_equals_a_hand_loop(model, sequences):
+    first = letters.rollout_letter(SkillPolicy(model), sequences, "o", 30, n_rollouts=3, seed=5)
+    again = letters.rollout_letter(SkillPolicy(model), sequences, "o", 30, n_rollouts=3, seed=99)
+    np.testing.assert_array_equal(first.positions, again.positions)     # no noise: seed irrelevant
+    np.testing.assert_array_equal(first.positions[0], first.positions[2])
+    by_hand, seen = _hand_loop(model, sequences, "o", 30, 3)
+    np.testing.assert_allclose(first.positions, by_hand, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(first.observations, seen, rtol=0, atol=1e-12)
+    assert first.positions.shape == (3, 30, 3) and first.latents.shape == (3, 30, 4)
+    assert np.all(first.positions[:, 0] == 0.0)                     # the data's start state
+    assert np.abs(first.positions[0, -1]).max() > 1e-3              # the pen moved
+
+
+def test_plant_noise_changes_only_the_plant(model, sequences):
+    sigma, seed, n, steps = 0.3, (7, 1), 4, 25
+    rollouts = letters.rollout_letter(SkillPolicy(model), sequences, "a", steps, n_rollouts=n,
+                                      plant_noise_std=sigma, seed=seed)
+    _, eta = letters.rollout_noise(seed, n, steps)
+    # The model saw the (noisy) plant state exactly, with no observation noise.
+    clean_view = sequences.position_scale.normalise(rollouts.positions)
+    np.testing.assert_allclose(rollouts.observations[..., :3], clean_view, atol=1e-12)
+    # The plant moved by the commanded displacement plus sigma * eta in normalised action units.
+    moved = np.diff(rollouts.positions, axis=1)
+    commanded = sequences.action_scale.denormalise(rollouts.actions[:, :-1])
+    np.testing.assert_allclose(moved - commanded, sequences.action_scale.half_range * sigma * eta[:, :-1],
+                               atol=1e-9)
+    by_hand, _ = _hand_loop(model, sequences, "a", steps, n, plant_add=sigma * eta)
+    np.testing.assert_allclose(rollouts.positions, by_hand, atol=1e-9)
+    assert not np.allclose(rollouts.positions[0], rollouts.positions[1])
+
+
+def test_observation_noise_changes_only_what_the_model_sees(model, sequences):
+    sigma, seed, n, steps = 0.2, 11, 4, 25
+    rollouts = letters.rollout_letter(SkillPolicy(model), sequences, "a", steps, n_rollouts=n,
+                                      obs_noise_std=sigma, seed=seed)
+    eps, _ = letters.rollout_noise(seed, n, steps)
+    np.testing.assert_allclose(
+        rollouts.observations[..., :3] - sequences.position_scale.normalise(rollouts.positions),
+        sigma * eps, atol=1e-9)
+    np.testing.assert_array_equal(rollouts.observations[..., 3:], np.broadcast_to(
+        _one_hot(sequences, "a", n)[:, None], (n, steps, 2)))
+    # The plant applies the commanded displacement exactly.
+    np.testing.assert_allclose(np.diff(rollouts.positions, axis=1),
+                               sequences.action_scale.denormalise(rollouts.actions[:, :-1]), atol=1e-9)
+    by_hand, _ = _hand_loop(model, sequences, "a", steps, n, obs_add=sigma * eps)
+    np.testing.assert_allclose(rollouts.positions, by_hand, atol=1e-9)
+
+
+def test_mixed_levels_in_one_batch_do_not_interact(model, sequences):
+    clean = letters.rollout_letter(SkillPolicy(model), sequences, "o", 20, n_rollouts=2)
+    mixed = letters.rollout_letter(SkillPolicy(model), sequences, "o", 20,
+                                   obs_noise_std=np.array([0.0, 0.5, 0.0, 0.0]),
+                                   plant_noise_std=np.array([0.0, 0.0, 0.0, 0.3]), seed=4)
+    # Noise-free rows of a batch behave as if alone; noisy rows do not.
+    np.testing.assert_allclose(mixed.positions[[0, 2]], clean.positions, atol=1e-9)
+    assert not np.allclose(mixed.positions[1], clean.positions[0])
+    assert not np.allclose(mixed.positions[3], clean.positions[0])
+    picked = mixed.where(np.array([False, True, False, True]))
+    assert picked.obs_noise_std.tolist() == [0.5, 0.0] and picked.plant_noise_std.tolist() == [0.0, 0.3]
+    with pytest.raises(ValueError, match="bool array"):
+        mixed.where(np.array([1, 0, 1, 0]))
+
+
+def test_rollout_latents_match_whole_sequence_encoding(model, sequences):
+    rollouts = letters.rollout_letter(SkillPolicy(model), sequences, "a", 40, n_rollouts=2,
+                                      obs_noise_std=0.1, seed=0)
+    encoded = model.predict(rollouts.observations)["latent"].numpy()
+    np.testing.assert_allclose(rollouts.latents, encoded, atol=1e-5)
+    data = letters.data_latents(model, sequences)
+    assert data.shape == (len(sequences), sequences.max_length, 4)
+    assert np.all(data[~sequences.mask] == 0)
+    clean = letters.rollout_letter(SkillPolicy(model), sequences, "a", 5, n_rollouts=1)
+    first_a = np.flatnonzero(sequences.labels == 0)[0]
+    np.testing.assert_allclose(clean.latents[0, 0], data[first_a, 0], atol=1e-5)   # same start
+
+
+def test_rollout_noise_is_seeded_and_kinds_are_separate_streams():
+    eps, eta = letters.rollout_noise((1, 2), 3, 4)
+    eps2, eta2 = letters.rollout_noise((1, 2), 3, 4)
+    np.testing.assert_array_equal(eps, eps2)
+    np.testing.assert_array_equal(eta, eta2)
+    rng = np.random.default_rng((1, 2))
+    np.testing.assert_array_equal(eps, rng.standard_normal((3, 4, 3)))
+    np.testing.assert_array_equal(eta, rng.standard_normal((3, 4, 3)))
+    assert not np.allclose(eps, letters.rollout_noise((1, 3), 3, 4)[0])
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(letter="z", n_steps=5, n_rollouts=2), "letter 'z'"),
+    (dict(letter="a", n_steps=0, n_rollouts=2), "n_steps"),
+    (dict(letter="a", n_steps=5), "give n_rollouts"),
+    (dict(letter="a", n_steps=5, obs_noise_std=np.zeros(3), n_rollouts=2), r"shape \(2,\)"),
+    (dict(letter="a", n_steps=5, plant_noise_std=-0.1, n_rollouts=2), ">= 0"),
+    (dict(letter="a", n_steps=5, obs_noise_std=np.nan, n_rollouts=2), "finite"),
+])
+def test_bad_rollout_arguments_raise(model, sequences, kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        letters.rollout_letter(SkillPolicy(model), sequences, **kwargs)
+
+
+def test_a_model_for_other_observations_or_not_a_policy_is_refused(model, sequences):
+    with pytest.raises(ValueError, match="SkillPolicy"):
+        letters.rollout_letter(model, sequences, "a", 3, n_rollouts=2)
+    other = SwitchingSkillModel(ModelConfig(obs_dim=6, act_dim=3, latent_dim=2, n_skills=2,
+                                            encoder_hidden=(4,), decoder_hidden=(4,)))
+    with pytest.raises(ValueError, match="obs_dim=6"):
+        letters.rollout_letter(SkillPolicy(other), sequences, "a", 3, n_rollouts=2)
+
+
+# ------------------------------------------------------------------------------ Frechet curves
+
+def test_frechet_curves_equal_per_step_brute_force_and_vanish_on_the_data(model, sequences):
+    steps = 30
+    rollouts = letters.rollout_letter(SkillPolicy(model), sequences, "o", steps, n_rollouts=6,
+                                      obs_noise_std=0.2, plant_noise_std=0.3, seed=1)
+    data = letters.data_latents(model, sequences)
+    curves = letters.frechet_curves(rollouts, sequences, data)
+    assert curves["latent"].shape == curves["position"].shape == (steps,)
+    rows = np.flatnonzero(sequences.labels == sequences.letter_key.index("o"))
+    for step in (1, 12, 29):
+        expected_latent = metrics.gaussian_frechet_distance(rollouts.latents[:, step], data[rows, step])
+        expected_position = metrics.gaussian_frechet_distance(rollouts.positions[:, step],
+                                                              sequences.positions[rows, step])
+        assert curves["latent"][step] == pytest.approx(expected_latent, rel=1e-6, abs=1e-9)
+        assert curves["position"][step] == pytest.approx(expected_position, rel=1e-6, abs=1e-9)
+    # The data's own positions, posing as rollouts, are at distance 0 from the data.
+    as_rollouts = dataclasses.replace(rollouts, positions=sequences.positions[rows[:40], :steps],
+                                      latents=data[rows[:40], :steps])
+    own = letters.frechet_curves(as_rollouts, dataclasses.replace(sequences, labels=np.where(
+        np.isin(np.arange(len(sequences)), rows[:40]), sequences.labels, 0)), data)
+    np.testing.assert_allclose(own["position"][1:], 0.0, atol=1e-6)
+    np.testing.assert_allclose(own["latent"][1:], 0.0, atol=1e-6)
+
+
+def test_frechet_curves_are_nan_beyond_the_data_and_check_shapes(model, sequences):
+    length_o = int(sequences.lengths[sequences.labels == 1].max())
+    padded = letters.to_padded_sequences(letters.load_character_trajectories(), ("a", "o"),
+                                         pad_to=length_o + 25)
+    steps = length_o + 25
+    rollouts = letters.rollout_letter(SkillPolicy(model), padded, "o", steps, n_rollouts=3,
+                                      plant_noise_std=0.1, seed=0)
+    curves = letters.frechet_curves(rollouts, padded, letters.data_latents(model, padded))
+    assert np.all(np.isfinite(curves["position"][:length_o]))
+    assert np.all(np.isnan(curves["position"][length_o:]))
+    assert np.all(np.isnan(curves["latent"][length_o:]))
+    with pytest.raises(ValueError, match="latent dims differ"):
+        letters.frechet_curves(rollouts, padded, np.zeros((len(padded), padded.max_length, 7)))
+    with pytest.raises(ValueError, match="does not match"):
+        letters.frechet_curves(rollouts, padded, np.zeros((3, padded.max_length, 4)))
+    with pytest.raises(ValueError, match="only"):
+        letters.frechet_curves(rollouts, sequences, letters.data_latents(model, sequences))
+
+
+# ------------------------------------------------------------------------ the job and Fig. 2
+
+TINY = dict(letters=("a", "o"), observation_levels=(0.05, 0.2), plant_levels=(0.1, 0.4),
+            n_rollouts=4, seeds=(0, 1), latent_dim=3, n_skills=2, integral_window=2,
+            encoder_hidden=(8,), lstm_hidden=8, decoder_hidden=(8,), max_epochs=1, patience=1)
+
+
+def test_settings_validate_and_levels_start_at_zero():
+    settings = exl.fig2_settings(**TINY)
+    assert settings.levels("plant") == (0.0, 0.1, 0.4)
+    with pytest.raises(ValueError, match="strictly increasing"):
+        exl.Fig2Settings(observation_levels=(0.2, 0.1))
+    with pytest.raises(ValueError, match="positive"):
+        exl.Fig2Settings(plant_levels=(0.0, 0.1))
+    with pytest.raises(ValueError, match="n_rollouts"):
+        exl.Fig2Settings(n_rollouts=1)
+    with pytest.raises(ValueError, match="noise kind"):
+        settings.levels("sensor")
+    jobs = exl.fig2_jobs(settings)
+    assert [(job.method, job.seed) for job in jobs] == [("latent_p", 0), ("latent_p", 1),
+                                                        ("latent_pi", 0), ("latent_pi", 1)]
+    assert len({sweep.job_key(job) for job in jobs}) == 4
+
+
+def test_job_function_through_the_sweep_runner_and_the_written_files(tmp_path, monkeypatch):
+    settings = exl.fig2_settings(**TINY)
+    records = exl.run_fig2_jobs(settings, results_dir=tmp_path / "results", progress=False)
+    assert records.n_computed == 4
+    again = exl.run_fig2_jobs(settings, results_dir=tmp_path / "results", progress=False)
+    assert again.n_computed == 0 and again.n_cached == 4
+    assert [r["result"] for r in again] == [r["result"] for r in records]
+
+    results = exl.collect_fig2(list(records))
+    length_a = int(letters.load_character_trajectories().select("a").lengths.max())
+    curve = results.curves[("latent", "a", "plant", "latent_pi")]
+    assert curve.shape == (2, 3, length_a)
+    assert np.all(np.isfinite(curve))
+    assert results.examples[("o", "observation", "latent_p")].shape[:2] == (3, exl.N_EXAMPLE_ROLLOUTS)
+    # Level 0 is one run shared by both rows.
+    for space in exl.SPACES:
+        np.testing.assert_array_equal(results.curves[(space, "o", "observation", "latent_p")][:, 0],
+                                      results.curves[(space, "o", "plant", "latent_p")][:, 0])
+    # Same seed -> same numbers: rerun one job outside the cache.
+    job = exl.fig2_jobs(settings)[0]
+    rerun = sweep.run_jobs([job], exl.letter_job, results_dir=tmp_path / "fresh", progress=False)
+    assert rerun[0]["result"]["letters"] == records[0]["result"]["letters"]
+
+    written = exl.write_fig2_files(results, command="test")
+    names = sorted(path.name for path in written)
+    assert names == sorted(["fig2_frechet.png", "fig2_frechet.csv", "fig2_frechet_position.png",
+                            "fig2_frechet_position.csv", "fig2_frechet_summary.csv"])
+    for path in written:
+        assert path.is_file() and path.with_name(path.name + ".provenance.json").is_file()
+    with open([p for p in written if p.name == "fig2_frechet.csv"][0]) as handle:
+        rows = list(csv.DictReader(handle))
+    expected_rows = sum(2 * 2 * 3 * int(results.curves[("latent", letter, "plant", "latent_p")].shape[2])
+                        for letter in results.letters)
+    assert len(rows) == expected_rows
+    row = next(r for r in rows if r["letter"] == "a" and r["noise_kind"] == "plant"
+               and r["method"] == "latent_pi" and float(r["noise_level"]) == 0.4 and r["step"] == "10")
+    values = curve[:, 2, 10]
+    assert float(row["mean"]) == pytest.approx(values.mean(), rel=1e-5)
+    assert float(row["std"]) == pytest.approx(values.std(ddof=1), rel=1e-5)
+
+    # The reproduce stage reads the same cache (nothing recomputed) and writes the same files.
+    from latentpi_lite import reproduce
+
+    assert reproduce._stages()["fig2"] is exl.fig2
+    monkeypatch.setenv(config.RESULTS_ENV_VAR, str(tmp_path / "results"))
+    staged = exl.fig2(command="test", settings=settings, progress=False)
+    assert sorted(path.name for path in staged) == names
+
+
+def _synthetic_results(pi_scale: float, p_scale: float) -> exl.Fig2Results:
+    rng = np.random.default_rng(0)
+    levels = {"observation": np.array([0.0, 0.1]), "plant": np.array([0.0, 0.2])}
+    curves = {}
+    for space in exl.SPACES:
+        for kind in exl.NOISE_KINDS:
+            for method, scale in (("latent_pi", pi_scale), ("latent_p", p_scale)):
+                curves[(space, "a", kind, method)] = scale * (1 + 0.01 * rng.random((3, 2, 10)))
+    return exl.Fig2Results(letters=("a",), methods=("latent_pi", "latent_p"), levels=levels,
+                           seeds={"latent_pi": (0, 1, 2), "latent_p": (0, 1, 2)}, curves=curves,
+                           examples={})
+
+
+def test_compare_heads_reads_the_numbers_not_a_verdict():
+    closer = exl.compare_heads(_synthetic_results(pi_scale=1.0, p_scale=2.0), "latent", n_resamples=500)
+    assert len(closer) == 4
+    for row in closer:
+        assert row["verdict"] == "reproduced" and row["fraction_steps_pi_below"] == 1.0
+        assert row["p_minus_pi"] == pytest.approx(row["p_mean_over_time"] - row["pi_mean_over_time"])
+        assert row["ci_low"] <= row["p_minus_pi"] <= row["ci_high"]
+    farther = exl.compare_heads(_synthetic_results(pi_scale=2.0, p_scale=1.0), "position", n_resamples=500)
+    assert all(row["verdict"] == "not reproduced" and row["fraction_steps_pi_below"] == 0.0
+               for row in farther)
+    growth = exl.noise_growth(_synthetic_results(1.0, 2.0), "latent")
+    assert all(row["largest_over_zero"] == pytest.approx(1.0, abs=0.02) for row in growth)
+    with pytest.raises(ValueError, match="space"):
+        exl.compare_heads(_synthetic_results(1.0, 2.0), "velocity")
