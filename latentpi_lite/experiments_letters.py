@@ -5,7 +5,9 @@ over time between the distribution of generated trajectories and that of the tra
 trajectories, the top row sweeping observation noise and the bottom row plant (actuation) noise,
 latent PI (blue) against latent P (orange). Settings not published (noise levels, numbers of
 rollouts and models, the latent size for the letters, the integral window) are ours and listed in
-:func:`fig2_settings`.
+:func:`fig2_settings`. One is a deviation from the paper: the latent KL term is weighted by
+``kl_latent_weight = 0.1`` (the paper weights every ELBO term 1); with weight 1 the models did
+not learn to write the letters (the diagnosis is in :func:`fig2_settings`).
 
 The pipeline, one sweep job per (head, model seed) through :func:`latentpi_lite.sweep.run_jobs`:
 
@@ -54,11 +56,26 @@ class Fig2Settings:
     Noise levels are standard deviations in normalised units: a fraction of each channel's
     half-range (positions for observation noise, per-step displacements for plant noise; see
     :mod:`latentpi_lite.letters`). Level 0 is run once and is the first point of both rows.
+    In data units (the four letters' scales): a pen step is ~1.1 units long (path lengths
+    175-227 over 178-205 steps) and a letter spans ~40 units. Observation noise sigma_obs = 0.01
+    is (0.9, 0.58, 0.36) units on (x, y, force) -- about one pen step; plant noise sigma_plant =
+    0.1 adds (0.30, 0.32, 0.27) units per step, an uncorrected random walk of ~4 units over a
+    letter. Chosen on two trained models (one P, one PI; mean distance of 16 rollouts per letter
+    from the data's mean path, noise-free 11-32 units, the data's own spread 7-13): sigma_obs
+    0.003 / 0.01 / 0.03 / 0.1 added 0-1 / 0-2 / 1-8 / 5-17 units; sigma_plant 0.03 / 0.1 / 0.3 /
+    1 added 0-3 / 1-15 / 23-38 / 64-100 units, and a full run with sigma_plant = 0.2 sent some
+    rollouts 100+ units off. So the levels are 0.01, 0.03, 0.1 (observation) and 0.02, 0.05, 0.1
+    (plant): the largest perturbs the letters clearly without turning them into random walks,
+    which the previous levels (up to 0.3 and 1.0) did.
+
+    ``kl_latent_weight``, ``decoder_std_floor`` and the categorical letter code are the model
+    settings that make the letters trainable on this budget; see :func:`fig2_settings`. The
+    first is a deviation from the paper's ELBO (all weights 1).
     """
 
     letters: tuple[str, ...] = letters.PAPER_LETTERS
-    observation_levels: tuple[float, ...] = (0.03, 0.1, 0.3)   # sigma_obs > 0, x3 apart
-    plant_levels: tuple[float, ...] = (0.1, 0.3, 1.0)          # sigma_plant > 0, ~x3 apart
+    observation_levels: tuple[float, ...] = (0.01, 0.03, 0.1)    # sigma_obs > 0, ~x3 apart
+    plant_levels: tuple[float, ...] = (0.02, 0.05, 0.1)          # sigma_plant > 0, ~x2 apart
     n_rollouts: int = 64                      # N rollouts per letter and level (one batch per letter)
     seeds: tuple[int, ...] = (0, 1, 2)        # model seeds per head (also seed the rollout noise)
     latent_dim: int = 16                      # d; the predecessor's 128 exceeds the 57-83 samples per
@@ -72,6 +89,10 @@ class Fig2Settings:
     patience: int = 20                        # epochs without validation gain before stopping
     learning_rate: float = 3e-3               # Adam; see fig2_settings
     batch_size: int = 16                      # sequences per minibatch (predecessor: 32)
+    kl_latent_weight: float = 0.1             # beta on KL(q(z|o) || N(0, I)); 1 = the paper (deviation)
+    decoder_std_floor: float = 0.01           # floor on the decoder's position std (normalised units)
+    letter_as_categorical: bool = True        # decode the letter one-hot as a categorical (predecessor)
+    reset_window_on_switch: bool = False      # deployment: keep the training convention (Sec. III-C)
 
     def __post_init__(self) -> None:
         for name in ("observation_levels", "plant_levels"):
@@ -100,6 +121,15 @@ class Fig2Settings:
         object.__setattr__(self, "decoder_hidden", tuple(int(w) for w in self.decoder_hidden))
         if not (isinstance(self.learning_rate, (int, float)) and self.learning_rate > 0):
             raise ValueError(f"learning_rate must be > 0, got {self.learning_rate!r}")
+        if not (isinstance(self.kl_latent_weight, (int, float)) and math.isfinite(self.kl_latent_weight)
+                and self.kl_latent_weight >= 0):
+            raise ValueError(f"kl_latent_weight must be a finite float >= 0, got {self.kl_latent_weight!r}")
+        if not (isinstance(self.decoder_std_floor, (int, float)) and math.isfinite(self.decoder_std_floor)
+                and self.decoder_std_floor > 0):
+            raise ValueError(f"decoder_std_floor must be a positive float, got {self.decoder_std_floor!r}")
+        for name in ("letter_as_categorical", "reset_window_on_switch"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name} must be a bool, got {getattr(self, name)!r}")
 
     def levels(self, kind: str) -> tuple[float, ...]:
         """The levels of one noise kind, zero first: ``(0.0, *observation_levels)``."""
@@ -112,21 +142,36 @@ class Fig2Settings:
         return {name: getattr(self, name) for name in (
             "letters", "observation_levels", "plant_levels", "n_rollouts", "latent_dim",
             "integral_window", "encoder_hidden", "lstm_hidden", "decoder_hidden", "max_epochs",
-            "patience", "learning_rate", "batch_size")}
+            "patience", "learning_rate", "batch_size", "kl_latent_weight", "decoder_std_floor",
+            "letter_as_categorical", "reset_window_on_switch")}
 
 
 def fig2_settings(**overrides: Any) -> Fig2Settings:
     """The active profile's settings; ``overrides`` replace single fields (e.g. for tests).
 
     Full: 3 seeds per head, 64 rollouts per letter and level, 80 epochs of a 64-wide MLP + LSTM
-    encoder. Measured on this shared 2-core machine, 1 torch thread per job, 2 jobs at a time:
-    109-138 s per job (training ~95%), 6.2 min wall for the 6 jobs, 12 min summed. Sized by measurement on the PI head (teacher-forced action MSE,
-    normalised units; the actions' variance is 0.22): width 128, lr 1e-3, batch 32, 40 epochs:
-    0.127 in 49 s; width 64, lr 3e-3, batch 16: 0.097 after 40 epochs (32 s), 0.085 after 100
-    (146 s under load); lr 1e-2 was worse (0.171). The predecessor trained 1000 epochs of a
-    256-wide encoder; we cannot afford that here, so the models write rough letters (see
-    notebook 05). Quick: a few seconds per job (16-wide networks, 3 epochs, 2 seeds, fewer
-    rollouts); the noise levels and every code path are the same.
+    encoder (lr 3e-3, batch 16). Quick: 16-wide networks, 3 epochs, 2 seeds, 24 rollouts; the
+    noise levels, model settings and every code path are the same.
+
+    Why the model settings (diagnosed on this machine, PI head unless said, 1 torch thread;
+    teacher-forced action MSE summed over the 3 normalised channels, whose variance is 0.22;
+    repeating the previous displacement scores 0.0048). With the paper's ELBO as first coded
+    (KL weight 1, the one-hot letter reconstructed as Gaussians with std floor 1e-3, the
+    integrator window restarted at every skill switch in deployment) the models did not write:
+    MSE 0.117 after 30 epochs and noise-free letters at 29-75 % of the data's path length, while
+    a BC head on the same encoder reached 0.0065 -- so the encoder was able, the objective was
+    not. Measured levers, 30 epochs each: KL weight 0.1 -> 0.078; plus the letter decoded as a
+    categorical (its Gaussian dims were near-deterministic, worth up to -log(1e-3) = 6.9 nats
+    each) and a position std floor of 0.01 -> 0.049; KL weight 0.01 was unstable (0.096); the
+    one-hot removal with weight 1 -> 0.094. Giving the encoder the pen's velocity as an input
+    lowered the MSE (0.028) but the rollouts stalled (exposure bias), so it is not used. At 80
+    epochs with these settings (seed 1): P 0.0127; PI 0.0754 with the window restarted at skill
+    switches but 0.0129 with the training convention (the window over the last W latents
+    whatever the skill, as Sec. III-C says) -- the restart alone cost PI a factor 6, hence
+    ``reset_window_on_switch=False``. Those two models' noise-free rollouts wrote 48-125 % of the
+    data's path length. Timing: 80 epochs took 176-187 s per job with the machine's 2 cores
+    shared by ~7 processes; the previous settings took 109-138 s per job, 6.2 min for the 6
+    jobs with 2 at a time on a quieter machine.
     """
     sizes = config.pick(
         quick=dict(n_rollouts=24, seeds=(0, 1), encoder_hidden=(16, 16), lstm_hidden=16,
@@ -159,6 +204,19 @@ def _rounded(values: np.ndarray, digits: int = 6) -> list:
     return out.tolist()
 
 
+def positional_spread(positions: np.ndarray) -> float:
+    """How spread out a set of paths is: ``positions (N, T, 3)`` -> the per-step trace of the
+    positions' covariance over the ``N`` paths (ddof 1, data units^2), averaged over the ``T`` steps.
+
+    Zero for identical paths (e.g. noise-free rollouts); the data's value is the scale noise
+    has to reach before the Frechet distance's covariance term stops shrinking.
+    """
+    positions = np.asarray(positions, dtype=np.float64)
+    if positions.ndim != 3 or positions.shape[2] != 3 or positions.shape[0] < 2:
+        raise ValueError(f"positions must have shape (N >= 2, T, 3), got {positions.shape}")
+    return float(positions.var(axis=0, ddof=1).sum(axis=-1).mean())
+
+
 def letter_job(job: sweep.Job) -> dict[str, Any]:
     """Train one model and measure Fig. 2's curves for all its letters and noise levels.
 
@@ -174,7 +232,9 @@ def letter_job(job: sweep.Job) -> dict[str, Any]:
 
     Returns (JSON-able) ``letters``: per letter ``n_steps``, ``levels`` per noise kind,
     ``curves[space][kind]`` as ``(n_levels, T)`` lists and ``examples[kind]`` (positions
-    ``(n_levels, N_EXAMPLE_ROLLOUTS, T, 3)``); ``training`` (losses, epochs, the teacher-forced
+    ``(n_levels, N_EXAMPLE_ROLLOUTS, T, 3)``), ``spread[kind]`` (:func:`positional_spread` of
+    the ``n_rollouts`` rollouts per level) and ``data_spread`` (the same for the letter's data);
+    ``training`` (losses, epochs, the teacher-forced
     action MSE summed over the 3 normalised channels beside the actions' variance); ``timings``.
     """
     import torch
@@ -196,7 +256,9 @@ def letter_job(job: sweep.Job) -> dict[str, Any]:
             obs_dim=sequences.obs_dim, act_dim=3, head=METHOD_HEADS[job.method],
             latent_dim=settings.latent_dim, n_skills=settings.n_skills,
             integral_window=settings.integral_window, encoder_hidden=settings.encoder_hidden,
-            decoder_hidden=settings.decoder_hidden, use_lstm=True, lstm_hidden=settings.lstm_hidden)
+            decoder_hidden=settings.decoder_hidden, use_lstm=True, lstm_hidden=settings.lstm_hidden,
+            decoder_std_floor=settings.decoder_std_floor, kl_latent_weight=settings.kl_latent_weight,
+            categorical_obs_dims=len(sequences.letter_key) if settings.letter_as_categorical else 0)
         train_config = TrainConfig(learning_rate=settings.learning_rate, batch_size=settings.batch_size,
                                    max_epochs=settings.max_epochs, patience=settings.patience,
                                    seed=job.seed, device="cpu")
@@ -206,10 +268,11 @@ def letter_job(job: sweep.Job) -> dict[str, Any]:
 
         latents_of_data = letters.data_latents(trainer.model, sequences)
         # How well the model fits the demonstrated actions when fed the data (teacher forcing).
-        predicted = trainer.model.predict(sequences.observations, sequences.mask)["action"].cpu().numpy()
+        predicted = trainer.model.predict(sequences.observations, sequences.mask,
+                                          settings.reset_window_on_switch)["action"].cpu().numpy()
         squared_error = ((predicted - sequences.actions) ** 2).sum(-1)[sequences.action_mask]
         action_variance = sequences.actions[sequences.action_mask].var(axis=0).sum()
-        policy = trainer.policy()
+        policy = trainer.policy(reset_window_on_switch=settings.reset_window_on_switch)
         # One batch per letter: level 0, then each kind's positive levels, N rollouts each.
         groups = [("zero", 0.0, 0.0)]
         groups += [("observation", level, 0.0) for level in settings.observation_levels]
@@ -224,24 +287,28 @@ def letter_job(job: sweep.Job) -> dict[str, Any]:
             rollouts = letters.rollout_letter(policy, sequences, letter, n_steps,
                                               obs_noise_std=obs_std, plant_noise_std=plant_std,
                                               seed=(job.seed, letter_index))
-            curves_by_group, examples_by_group = [], []
+            curves_by_group, examples_by_group, spread_by_group = [], [], []
             for group in range(len(groups)):
                 subset = rollouts.where(group_of_rollout == group)
                 curves_by_group.append(letters.frechet_curves(subset, sequences, latents_of_data))
                 examples_by_group.append(subset.positions[:N_EXAMPLE_ROLLOUTS])
+                spread_by_group.append(positional_spread(subset.positions))
             curves = {space: {} for space in SPACES}
-            examples = {}
+            examples, spread = {}, {}
             for kind in NOISE_KINDS:
                 members = [0] + [g for g, (name, _, _) in enumerate(groups) if name == kind]
                 for space in SPACES:
                     curves[space][kind] = _rounded(np.stack([curves_by_group[g][space] for g in members]))
                 examples[kind] = _rounded(np.stack([examples_by_group[g] for g in members]), 5)
+                spread[kind] = [float(spread_by_group[g]) for g in members]
             per_letter[letter] = {
                 "n_steps": n_steps,
                 "n_data_sequences": int(rows.sum()),
                 "levels": {kind: list(settings.levels(kind)) for kind in NOISE_KINDS},
                 "curves": curves,
                 "examples": examples,
+                "spread": spread,
+                "data_spread": float(positional_spread(sequences.positions[rows, :n_steps])),
                 "skills_used_zero_noise": sorted(set(rollouts.skills[group_of_rollout == 0][0].tolist())),
             }
         finished = time.perf_counter()
@@ -291,6 +358,9 @@ class Fig2Results:
     examples          ``{(letter, kind, method):``                  rollout positions of the first
                       ``(n_levels, N_EXAMPLE_ROLLOUTS, T, 3)}``     seed, data units
     noise_free_paths  ``{(letter, method): (n_seeds, T, 3)}``       each seed's noise-free rollout
+    spreads           ``{(letter, kind, method):``                  :func:`positional_spread` of
+                      ``(n_seeds, n_levels)}``                      each level's rollouts
+    data_spreads      ``{letter: float}``                           the same for the data
     seeds             ``{method: tuple}``                           the seeds stacked, in order
     ================= ============================================= ==================================
     """
@@ -302,6 +372,8 @@ class Fig2Results:
     curves: dict[tuple[str, str, str, str], np.ndarray]
     examples: dict[tuple[str, str, str], np.ndarray]
     noise_free_paths: dict[tuple[str, str], np.ndarray] = field(default_factory=dict)
+    spreads: dict[tuple[str, str, str], np.ndarray] = field(default_factory=dict)
+    data_spreads: dict[str, float] = field(default_factory=dict)
     wall_time_s: float = 0.0                                  # summed job times
     records: list[dict] = field(default_factory=list, repr=False)
 
@@ -328,7 +400,7 @@ def collect_fig2(records: list[dict]) -> Fig2Results:
     methods = tuple(method for method in METHOD_HEADS if method in by_method)
     levels = {kind: _as_array(records[0]["result"]["letters"][letter_names[0]]["levels"][kind])
               for kind in NOISE_KINDS}
-    curves, examples, seeds, noise_free_paths = {}, {}, {}, {}
+    curves, examples, seeds, noise_free_paths, spreads = {}, {}, {}, {}, {}
     for method in methods:
         method_records = sorted(by_method[method], key=lambda record: record["job"]["seed"])
         seeds[method] = tuple(record["job"]["seed"] for record in method_records)
@@ -342,11 +414,17 @@ def collect_fig2(records: list[dict]) -> Fig2Results:
                          for record in method_records])
                 examples[(letter, kind, method)] = _as_array(
                     method_records[0]["result"]["letters"][letter]["examples"][kind])
+                spreads[(letter, kind, method)] = np.stack(
+                    [_as_array(record["result"]["letters"][letter]["spread"][kind])
+                     for record in method_records])
             noise_free_paths[(letter, method)] = np.stack([      # level 0, first kept rollout
                 _as_array(record["result"]["letters"][letter]["examples"][NOISE_KINDS[0]])[0, 0]
                 for record in method_records])
     return Fig2Results(letters=letter_names, methods=methods, levels=levels, seeds=seeds,
                        curves=curves, examples=examples, noise_free_paths=noise_free_paths,
+                       spreads=spreads,
+                       data_spreads={letter: float(records[0]["result"]["letters"][letter]["data_spread"])
+                                     for letter in letter_names},
                        wall_time_s=float(sum(record.get("wall_time_s", 0.0) for record in records)),
                        records=list(records))
 
@@ -360,11 +438,23 @@ def path_length(positions: np.ndarray) -> np.ndarray:
 
 
 def writing_extent(results: Fig2Results, sequences: letters.LetterSequences) -> list[dict[str, Any]]:
-    """How much of each letter the noise-free rollouts write, against the data.
+    """How well the noise-free rollouts write each letter, against the data (data units, 3-D).
 
-    Per letter and head: the path length of each seed's noise-free rollout (mean and range over
-    seeds) beside the data's mean path length, and the distance of the rollout's end point from
-    the data's mean end point, all in data units (3-D, pen force included).
+    Per letter and head, over the model seeds' noise-free rollouts ``paths (S, T, 3)``:
+
+    ====================== ==========================================================================
+    column                 meaning
+    ====================== ==========================================================================
+    rollout_path_length    path length (sum of step lengths), mean over seeds; ``_min``/``_max``
+    data_path_length       the data's mean path length
+    path_length_ratio      ``rollout_path_length / data_path_length`` (mean over seeds of each ratio)
+    position_error         mean over steps of ``|path_t - mean_data_t|``, mean over seeds (``_max``:
+                           the worst seed), where ``mean_data_t`` is the data's per-step mean path
+    data_spread            the same for the data's own samples: mean over samples and steps of
+                           ``|x_t - mean_data_t|``; a rollout with ``position_error`` near it is
+                           as close to the mean letter as a typical demonstration
+    end_point_error        distance of the last state from the data's mean end point, mean over seeds
+    ====================== ==========================================================================
     """
     rows = []
     for letter in results.letters:
@@ -372,16 +462,25 @@ def writing_extent(results: Fig2Results, sequences: letters.LetterSequences) -> 
         length = int(sequences.lengths[members].max())
         data_paths = sequences.positions[members, :length]
         data_length = float(path_length(data_paths).mean())
-        data_end = data_paths[:, -1].mean(axis=0)
+        mean_path = data_paths.mean(axis=0)                                  # (T, 3)
+        data_spread = float(np.linalg.norm(data_paths - mean_path, axis=-1).mean())
         for method in results.methods:
             paths = results.noise_free_paths[(letter, method)]               # (S, T, 3)
+            if paths.shape[1:] != mean_path.shape:
+                raise ValueError(f"'{letter}' {method}: noise-free paths {paths.shape} do not cover the "
+                                 f"data's {length} steps")
             lengths = path_length(paths)
+            errors = np.linalg.norm(paths - mean_path, axis=-1).mean(axis=1)  # (S,)
             rows.append({"letter": letter, "method": method,
                          "rollout_path_length": float(lengths.mean()),
                          "rollout_path_length_min": float(lengths.min()),
                          "rollout_path_length_max": float(lengths.max()),
                          "data_path_length": data_length,
-                         "end_point_error": float(np.linalg.norm(paths[:, -1] - data_end, axis=-1).mean())})
+                         "path_length_ratio": float((lengths / data_length).mean()),
+                         "position_error": float(errors.mean()),
+                         "position_error_max": float(errors.max()),
+                         "data_spread": data_spread,
+                         "end_point_error": float(np.linalg.norm(paths[:, -1] - mean_path[-1], axis=-1).mean())})
     return rows
 
 
@@ -465,6 +564,20 @@ def noise_growth(results: Fig2Results, space: str) -> list[dict[str, Any]]:
                 rows.append({"space": space, "letter": letter, "noise_kind": kind, "method": method,
                              "by_level": per_level.tolist(),
                              "largest_over_zero": float(per_level[-1] / per_level[0])})
+    return rows
+
+
+def spread_growth(results: Fig2Results) -> list[dict[str, Any]]:
+    """Per letter, kind and head: the rollouts' :func:`positional_spread` at each level (mean over
+    seeds), beside the data's. Noise must raise it; the Frechet distance need not rise with it
+    (its covariance term falls while the rollouts' spread is below the data's)."""
+    rows = []
+    for letter in results.letters:
+        for kind in NOISE_KINDS:
+            for method in results.methods:
+                rows.append({"letter": letter, "noise_kind": kind, "method": method,
+                             "by_level": results.spreads[(letter, kind, method)].mean(axis=0).tolist(),
+                             "data_spread": results.data_spreads[letter]})
     return rows
 
 
@@ -621,7 +734,8 @@ def plot_letter_examples(results: Fig2Results, sequences: letters.LetterSequence
 
 def write_fig2_files(results: Fig2Results, command: str | None = None,
                      wall_time_s: float | None = None) -> list[Path]:
-    """Both figures, the CSV behind each, and a summary CSV (PI vs P), all with provenance."""
+    """Both figures, the CSV behind each, a summary CSV (PI vs P) and ``fig2_writing_extent.csv``
+    (:func:`writing_extent`: how well the noise-free rollouts write), all with provenance."""
     import matplotlib.pyplot as plt
 
     written = []
@@ -644,6 +758,12 @@ def write_fig2_files(results: Fig2Results, command: str | None = None,
         provenance.atomic_write_text(summary_path, rows_to_csv(summary))
         provenance.write_provenance(summary_path, command=command, wall_time_s=wall_time_s, **extra)
         written.append(summary_path)
+    # Judged against the data the models were trained on (the same file, letters and scales).
+    sequences = letters.to_padded_sequences(letters.load_character_trajectories(), results.letters)
+    extent_path = config.figures_dir() / "fig2_writing_extent.csv"
+    provenance.atomic_write_text(extent_path, rows_to_csv(writing_extent(results, sequences)))
+    provenance.write_provenance(extent_path, command=command, wall_time_s=wall_time_s, **extra)
+    written.append(extent_path)
     return written
 
 

@@ -83,6 +83,10 @@ class ModelConfig:
     action_std_floor: float = 0.01                # floor on each action std: 1% of the [-1, 1] action range
     latent_std_floor: float = 1e-4                # floor on the encoder std (the predecessor's +1e-4)
     n_latent_samples: int = 1                     # S, reparameterised samples of z per step in the ELBO
+    decoder_std_floor: float = 1e-3               # floor on the decoder's std s (normalised obs units)
+    categorical_obs_dims: int = 0                 # k: the last k obs dims are a one-hot, decoded as a
+                                                  # categorical (the predecessor's "predicts the letter")
+    kl_latent_weight: float = 1.0                 # beta on KL(q(z|o) || p(z)); 1 = the paper's ELBO
 
     def __post_init__(self) -> None:
         for name in ("obs_dim", "act_dim", "latent_dim", "n_skills", "integral_window",
@@ -97,10 +101,18 @@ class ModelConfig:
             if any(isinstance(w, bool) or not isinstance(w, (int, np.integer)) or w < 1 for w in widths):
                 raise ValueError(f"{name} must be positive ints, got {widths!r}")
             object.__setattr__(self, name, tuple(int(w) for w in widths))
-        for name in ("action_std_floor", "latent_std_floor"):
+        for name in ("action_std_floor", "latent_std_floor", "decoder_std_floor"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive float, got {value!r}")
+        k = self.categorical_obs_dims
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 0 <= k <= self.obs_dim:
+            raise ValueError(f"categorical_obs_dims must be an int in 0..obs_dim={self.obs_dim}, got {k!r}")
+        if k == 1:
+            raise ValueError("categorical_obs_dims=1 is a one-class categorical; use 0 or >= 2")
+        weight = self.kl_latent_weight
+        if not (isinstance(weight, (int, float)) and math.isfinite(weight) and weight >= 0):
+            raise ValueError(f"kl_latent_weight must be a finite float >= 0, got {weight!r}")
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -290,7 +302,12 @@ class GaussianEncoder(nn.Module):
 
 
 class GaussianDecoder(nn.Module):
-    """``p(o_t | z_t) = N(mlp(z_t), diag s^2)`` in normalised observation units, ``s`` learned."""
+    """``p(o_t | z_t) = N(mlp(z_t), diag s^2)`` in normalised observation units, ``s`` learned.
+
+    ``s = softplus(raw_std) + cfg.decoder_std_floor``. With ``cfg.categorical_obs_dims = k > 0``
+    the last ``k`` outputs are the logits of a categorical over a one-hot block of the
+    observation (their ``std`` entries are unused).
+    """
 
     def __init__(self, cfg: ModelConfig) -> None:
         super().__init__()
@@ -298,10 +315,11 @@ class GaussianDecoder(nn.Module):
         self.mlp = _mlp(sizes)
         self.out = nn.Linear(sizes[-1], cfg.obs_dim)
         self.raw_std = nn.Parameter(torch.zeros(cfg.obs_dim))
+        self.std_floor = cfg.decoder_std_floor
 
     def forward(self, latent: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``latent (..., d)`` -> ``mean (..., obs_dim)``, ``std (obs_dim,)``."""
-        return self.out(self.mlp(latent)), F.softplus(self.raw_std) + 1e-3
+        return self.out(self.mlp(latent)), F.softplus(self.raw_std) + self.std_floor
 
 
 class LatentPIHead(nn.Module):
@@ -454,7 +472,10 @@ class SwitchingSkillModel(nn.Module):
         ``action`` ``E_q sum_delta q(delta) log N(u_t; ...)``, ``kl_latent`` ``KL(q(z_t|o_t) || N(0,I))``,
         ``kl_skill`` ``E_q KL(q(delta_t|.) || p(delta_t|z_t))``, ``action_mixture``
         ``E_q log sum_delta p(delta|z) N(u; ...)`` (the identity's right side) and
-        ``elbo = reconstruction + action - kl_latent - kl_skill`` (Eq. 5).
+        ``elbo = reconstruction + action - kl_latent_weight * kl_latent - kl_skill`` (Eq. 5 when
+        ``cfg.kl_latent_weight = 1``, the default; a smaller weight is a beta-VAE-style deviation,
+        see :class:`ModelConfig`). With ``cfg.categorical_obs_dims = k`` the last ``k`` observation
+        dims enter ``reconstruction`` as ``log softmax(decoder logits)[observed class]``.
         ``mdn``: ``action_mixture`` at the encoder mean and ``elbo = action_mixture`` (its log-lik).
         ``bc``: ``squared_error`` summed over action dims and ``elbo = -squared_error``.
         Expectations over ``z`` average the ``S`` samples.
@@ -484,8 +505,16 @@ class SwitchingSkillModel(nn.Module):
         decoded_mean, decoded_std = self.decoder(latent)
         obs_normalised = self.normalizer(obs)
         # log density of the raw observation: the normalisation's Jacobian is -sum log(std).
-        reconstruction = (-0.5 * ((obs_normalised - decoded_mean) / decoded_std) ** 2 - decoded_std.log()
-                          - 0.5 * math.log(2 * math.pi) - self.normalizer.std.log()).sum(-1).mean(0)
+        n_gaussian = cfg.obs_dim - cfg.categorical_obs_dims
+        gaussian = slice(0, n_gaussian)
+        reconstruction = (-0.5 * ((obs_normalised[..., gaussian] - decoded_mean[..., gaussian])
+                                  / decoded_std[gaussian]) ** 2 - decoded_std[gaussian].log()
+                          - 0.5 * math.log(2 * math.pi)
+                          - self.normalizer.std[gaussian].log()).sum(-1).mean(0)
+        if cfg.categorical_obs_dims:
+            # log p(class | z) of the observed one-hot (raw 0/1 values): a probability, <= 0.
+            log_class = F.log_softmax(decoded_mean[..., n_gaussian:], dim=-1)
+            reconstruction = reconstruction + (obs[..., n_gaussian:] * log_class).sum(-1).mean(0)
 
         means, stds = self.action_distribution(latent, mask)              # (S, B, T, C, m)
         log_prior = self.skill_log_prior(latent)                           # (S, B, T, C)
@@ -506,7 +535,8 @@ class SwitchingSkillModel(nn.Module):
             "action_mixture": log_mixture[..., 0].mean(0),
         }
         terms = {name: value * valid for name, value in terms.items()}
-        terms["elbo"] = terms["reconstruction"] + terms["action"] - terms["kl_latent"] - terms["kl_skill"]
+        terms["elbo"] = (terms["reconstruction"] + terms["action"]
+                         - cfg.kl_latent_weight * terms["kl_latent"] - terms["kl_skill"])
         return terms
 
     def loss(self, obs: torch.Tensor, actions: torch.Tensor, mask: torch.Tensor,
@@ -560,11 +590,18 @@ class SwitchingSkillModel(nn.Module):
 
     @torch.no_grad()
     def decode_goals(self) -> torch.Tensor:
-        """The latent goals ``G`` decoded to raw observation units: ``(C, obs_dim)`` (``pi``/``p``)."""
+        """The latent goals ``G`` decoded to raw observation units: ``(C, obs_dim)`` (``pi``/``p``).
+
+        Categorical dims (``cfg.categorical_obs_dims``) come out as class probabilities.
+        """
         if self.cfg.head not in _LATENT_HEADS:
             raise ValueError(f"head {self.cfg.head!r} has no latent goals or decoder (use 'pi' or 'p')")
         decoded_mean, _ = self.decoder(self.skills.goals)
-        return self.normalizer.inverse(decoded_mean)
+        decoded = self.normalizer.inverse(decoded_mean)
+        k = self.cfg.categorical_obs_dims
+        if k:
+            decoded = torch.cat([decoded[..., :-k], decoded_mean[..., -k:].softmax(dim=-1)], dim=-1)
+        return decoded
 
     def _require_mixture(self) -> None:
         if self.cfg.head not in _MIXTURE_HEADS:

@@ -238,6 +238,14 @@ def test_settings_validate_and_levels_start_at_zero():
         exl.Fig2Settings(n_rollouts=1)
     with pytest.raises(ValueError, match="noise kind"):
         settings.levels("sensor")
+    with pytest.raises(ValueError, match="kl_latent_weight.*-1"):
+        exl.Fig2Settings(kl_latent_weight=-1.0)
+    with pytest.raises(ValueError, match="decoder_std_floor"):
+        exl.Fig2Settings(decoder_std_floor=0.0)
+    with pytest.raises(ValueError, match="reset_window_on_switch"):
+        exl.Fig2Settings(reset_window_on_switch=1)
+    changed = exl.fig2_settings(**{**TINY, "kl_latent_weight": 0.5})
+    assert sweep.job_key(exl.fig2_jobs(changed)[0]) != sweep.job_key(exl.fig2_jobs(settings)[0])
     jobs = exl.fig2_jobs(settings)
     assert [(job.method, job.seed) for job in jobs] == [("latent_p", 0), ("latent_p", 1),
                                                         ("latent_pi", 0), ("latent_pi", 1)]
@@ -248,6 +256,10 @@ def test_job_function_through_the_sweep_runner_and_the_written_files(tmp_path, m
     settings = exl.fig2_settings(**TINY)
     records = exl.run_fig2_jobs(settings, results_dir=tmp_path / "results", progress=False)
     assert records.n_computed == 4
+    # The letter settings reach the model: categorical letter code, KL weight, decoder floor.
+    trained = records[0]["result"]["training"]["model_config"]
+    assert (trained["categorical_obs_dims"], trained["kl_latent_weight"], trained["decoder_std_floor"]) == (
+        2, settings.kl_latent_weight, settings.decoder_std_floor)
     again = exl.run_fig2_jobs(settings, results_dir=tmp_path / "results", progress=False)
     assert again.n_computed == 0 and again.n_cached == 4
     assert [r["result"] for r in again] == [r["result"] for r in records]
@@ -258,6 +270,13 @@ def test_job_function_through_the_sweep_runner_and_the_written_files(tmp_path, m
     assert curve.shape == (2, 3, length_a)
     assert np.all(np.isfinite(curve))
     assert results.examples[("o", "observation", "latent_p")].shape[:2] == (3, exl.N_EXAMPLE_ROLLOUTS)
+    # Noise-free rollouts are identical (spread 0); noisy ones are not; the data's spread is theirs.
+    spread = results.spreads[("a", "plant", "latent_pi")]
+    assert spread.shape == (2, 3) and np.all(spread[:, 0] < 1e-12) and np.all(spread[:, 1:] > 0)
+    rows_a = np.flatnonzero(results_sequences_labels() == 0)
+    assert results.data_spreads["a"] == pytest.approx(exl.positional_spread(
+        letters.to_padded_sequences(letters.load_character_trajectories(), ("a", "o")).positions[
+            rows_a, :length_a]))
     # Level 0 is one run shared by both rows.
     for space in exl.SPACES:
         np.testing.assert_array_equal(results.curves[(space, "o", "observation", "latent_p")][:, 0],
@@ -270,7 +289,8 @@ def test_job_function_through_the_sweep_runner_and_the_written_files(tmp_path, m
     written = exl.write_fig2_files(results, command="test")
     names = sorted(path.name for path in written)
     assert names == sorted(["fig2_frechet.png", "fig2_frechet.csv", "fig2_frechet_position.png",
-                            "fig2_frechet_position.csv", "fig2_frechet_summary.csv"])
+                            "fig2_frechet_position.csv", "fig2_frechet_summary.csv",
+                            "fig2_writing_extent.csv"])
     for path in written:
         assert path.is_file() and path.with_name(path.name + ".provenance.json").is_file()
     with open([p for p in written if p.name == "fig2_frechet.csv"][0]) as handle:
@@ -291,6 +311,20 @@ def test_job_function_through_the_sweep_runner_and_the_written_files(tmp_path, m
     monkeypatch.setenv(config.RESULTS_ENV_VAR, str(tmp_path / "results"))
     staged = exl.fig2(command="test", settings=settings, progress=False)
     assert sorted(path.name for path in staged) == names
+
+
+def results_sequences_labels():
+    return letters.to_padded_sequences(letters.load_character_trajectories(), ("a", "o")).labels
+
+
+def test_positional_spread_is_the_mean_trace_of_per_step_covariances():
+    rng = np.random.default_rng(0)
+    paths = rng.normal(size=(5, 4, 3)) * np.array([1.0, 2.0, 3.0])
+    by_hand = np.mean([np.trace(np.cov(paths[:, t].T)) for t in range(4)])
+    assert exl.positional_spread(paths) == pytest.approx(by_hand)
+    assert exl.positional_spread(np.repeat(paths[:1], 3, axis=0)) == 0.0
+    with pytest.raises(ValueError, match=r"\(1, 4, 3\)"):
+        exl.positional_spread(paths[:1])
 
 
 def _synthetic_results(pi_scale: float, p_scale: float) -> exl.Fig2Results:
@@ -320,3 +354,37 @@ def test_compare_heads_reads_the_numbers_not_a_verdict():
     assert all(row["largest_over_zero"] == pytest.approx(1.0, abs=0.02) for row in growth)
     with pytest.raises(ValueError, match="space"):
         exl.compare_heads(_synthetic_results(1.0, 2.0), "velocity")
+
+
+def test_writing_extent_against_hand_computed_paths(sequences):
+    """A shifted mean path is off by the shift at every step; a half-scale one writes half."""
+    rows = np.flatnonzero(sequences.labels == sequences.letter_key.index("a"))
+    length = int(sequences.lengths[rows].max())
+    mean_path = sequences.positions[rows, :length].mean(axis=0)
+    shifted = mean_path + np.array([3.0, 4.0, 0.0])                  # 5 units away at every step
+    halved = 0.5 * mean_path
+    results = exl.Fig2Results(
+        letters=("a",), methods=("latent_pi", "latent_p"), levels={}, seeds={}, curves={}, examples={},
+        noise_free_paths={("a", "latent_pi"): np.stack([shifted, shifted]),
+                          ("a", "latent_p"): np.stack([mean_path, halved])})
+    by_method = {row["method"]: row for row in exl.writing_extent(results, sequences)}
+    data_lengths = [np.linalg.norm(np.diff(sequences.positions[r, :length], axis=0), axis=1).sum()
+                    for r in rows]
+    spread = np.mean([np.linalg.norm(sequences.positions[r, t] - mean_path[t])
+                      for r in rows for t in range(length)])
+    pi, p = by_method["latent_pi"], by_method["latent_p"]
+    assert pi["data_path_length"] == pytest.approx(np.mean(data_lengths))
+    assert pi["data_spread"] == pytest.approx(spread) and p["data_spread"] == pytest.approx(spread)
+    assert pi["position_error"] == pytest.approx(5.0) and pi["position_error_max"] == pytest.approx(5.0)
+    assert pi["end_point_error"] == pytest.approx(5.0)
+    mean_length = np.linalg.norm(np.diff(mean_path, axis=0), axis=1).sum()
+    assert pi["path_length_ratio"] == pytest.approx(mean_length / np.mean(data_lengths))
+    assert p["path_length_ratio"] == pytest.approx(0.75 * mean_length / np.mean(data_lengths))
+    half_error = np.linalg.norm(0.5 * mean_path, axis=1).mean()
+    assert p["position_error"] == pytest.approx(half_error / 2)
+    assert p["position_error_max"] == pytest.approx(half_error)
+    assert p["rollout_path_length_min"] == pytest.approx(mean_length / 2)
+    short = dataclasses.replace(results, noise_free_paths={
+        ("a", "latent_pi"): shifted[None, :-1], ("a", "latent_p"): mean_path[None]})
+    with pytest.raises(ValueError, match="do not cover"):
+        exl.writing_extent(short, sequences)

@@ -415,3 +415,81 @@ def test_policy_rejects_bad_observations():
     bad[1, 4] = np.inf
     with pytest.raises(ValueError, match=r"inf at \[rollout 1, dim 4\]"):
         policy.act(bad)
+
+
+# ------------------------------------- decoder std floor, categorical obs dims, KL weight
+
+def _one_hot_batch(n_classes=2, seed=4):
+    obs, actions, mask = random_batch(seed=seed)
+    classes = torch.arange(obs.shape[0] * obs.shape[1]).reshape(obs.shape[:2]) % n_classes
+    obs[..., -n_classes:] = torch.nn.functional.one_hot(classes, n_classes).float()
+    return obs, actions, mask, classes
+
+
+def test_reconstruction_with_categorical_dims_and_std_floor_matches_a_direct_density():
+    model = make_model("pi", categorical_obs_dims=2, decoder_std_floor=0.05)
+    with torch.no_grad():
+        model.decoder.raw_std.copy_(torch.linspace(-60.0, 0.5, 5))   # first dim sits on the floor
+    obs, actions, mask, classes = _one_hot_batch()
+    noise = torch.randn(2, *obs.shape[:2], 3, generator=torch.Generator().manual_seed(9))
+    terms = model.elbo_terms(obs, actions, mask, noise=noise)
+    with torch.no_grad():
+        mean, std, _ = model.encode(obs)
+        decoded, decoded_std = model.decoder(mean + std * noise)
+    assert decoded_std[0].item() == pytest.approx(0.05, abs=1e-7)
+    expected = np.zeros(obs.shape[:2])
+    for b in range(obs.shape[0]):
+        for t in range(obs.shape[1]):
+            for s in range(noise.shape[0]):
+                # Gaussian dims: the density of the raw observation, N(inverse(mean), (s * std)^2).
+                for k in range(3):
+                    loc = decoded[s, b, t, k] * model.normalizer.std[k] + model.normalizer.mean[k]
+                    scale = decoded_std[k] * model.normalizer.std[k]
+                    expected[b, t] += torch.distributions.Normal(loc, scale).log_prob(obs[b, t, k]).item() / 2
+                logits = decoded[s, b, t, 3:]
+                expected[b, t] += (logits[classes[b, t]] - torch.logsumexp(logits, 0)).item() / 2
+    expected *= mask.numpy()
+    np.testing.assert_allclose(terms["reconstruction"].detach().numpy(), expected, rtol=1e-4, atol=1e-4)
+    # The categorical part is a log-probability: at most 0 per step, whatever the decoder says.
+    only_letter = make_model("pi", categorical_obs_dims=5)
+    assert float(only_letter.elbo_terms(obs[..., :5] * 0 + torch.nn.functional.one_hot(
+        classes, 5).float(), actions, mask)["reconstruction"].detach().max()) <= 0.0
+
+
+def test_kl_weight_scales_only_the_latent_kl_and_defaults_give_the_paper_elbo():
+    obs, actions, mask = random_batch()
+    noise = torch.randn(1, *obs.shape[:2], 3, generator=torch.Generator().manual_seed(2))
+    default = make_model("p")
+    assert (default.cfg.kl_latent_weight, default.cfg.decoder_std_floor,
+            default.cfg.categorical_obs_dims) == (1.0, 1e-3, 0)
+    terms = default.elbo_terms(obs, actions, mask, noise=noise)
+    torch.testing.assert_close(terms["elbo"], terms["reconstruction"] + terms["action"]
+                               - terms["kl_latent"] - terms["kl_skill"])
+    weighted = make_model("p", kl_latent_weight=0.25)        # same seed: same parameters
+    weighted_terms = weighted.elbo_terms(obs, actions, mask, noise=noise)
+    for name in ("reconstruction", "action", "kl_latent", "kl_skill"):
+        torch.testing.assert_close(weighted_terms[name], terms[name])
+    torch.testing.assert_close(weighted_terms["elbo"], terms["elbo"] + 0.75 * terms["kl_latent"])
+
+
+def test_decode_goals_gives_class_probabilities_for_categorical_dims():
+    model = make_model("pi", categorical_obs_dims=3)
+    decoded = model.decode_goals()
+    assert decoded.shape == (4, 5)
+    torch.testing.assert_close(decoded[:, 2:].sum(-1), torch.ones(4))
+    assert bool((decoded[:, 2:] > 0).all())
+    raw, _ = model.decoder(model.skills.goals)
+    torch.testing.assert_close(decoded[:, :2], model.normalizer.inverse(raw)[:, :2])
+
+
+@pytest.mark.parametrize("field, value, match", [
+    ("categorical_obs_dims", 1, "one-class"),
+    ("categorical_obs_dims", 6, r"0..obs_dim=5, got 6"),
+    ("categorical_obs_dims", -1, "got -1"),
+    ("kl_latent_weight", -0.1, "kl_latent_weight.*-0.1"),
+    ("kl_latent_weight", float("nan"), "kl_latent_weight"),
+    ("decoder_std_floor", 0.0, "decoder_std_floor.*0.0"),
+])
+def test_new_model_settings_reject_bad_values(field, value, match):
+    with pytest.raises(ValueError, match=match):
+        ModelConfig(obs_dim=5, act_dim=2, **{field: value})
