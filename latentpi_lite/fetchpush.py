@@ -78,16 +78,20 @@ OBS_FIELDS: dict[str, slice] = {
     "desired_goal": slice(25, 28),
 }
 
-#: Observation-noise grid (std of the Gaussian added to all 28 numbers the policy sees, in the raw
-#: observation units: metres for positions). Chosen by running the nominal scripted expert from
-#: noisy observations (``python -m latentpi_lite.fetchpush``: 100 episodes per level from
-#: TEST_SEEDS.start) and placing levels across its fall from ~100 % to near 0 %, with a tail in
-#: case a learnt policy is more tolerant. Measured expert success per level:
-#: 0 -> 100 %, 0.0025 -> 100 %, 0.005 -> 82 %, 0.0075 -> 27 %, 0.01 -> 8 %, 0.015 -> 4 %,
-#: 0.02 -> 3 %, 0.03 -> 5 % (robustness AUC 24.8 %; the zero policy's floor is ~2 %, blocks that
-#: start within 5 cm of the goal). The expert's phase switches have cm-scale thresholds, hence the
-#: mm-scale grid; re-check it against the trained BC once that exists.
-NOISE_LEVELS: tuple[float, ...] = (0.0, 0.0025, 0.005, 0.0075, 0.01, 0.015, 0.02, 0.03)
+#: Observation-noise grid of the robustness tables (std of the Gaussian added to all 28 numbers the
+#: policy sees, raw observation units: metres, metres per step, radians), the same for every method.
+#: Chosen on the trained BC of the full profile's settings (400 demos, 60 epochs; 100 test episodes
+#: from TEST_SEEDS.start): 0 -> 37 %, 0.5 mm -> 14 %, 1 mm -> 11 %, 2 mm -> 6 % (the zero policy's
+#: floor is 4-6 %: blocks that start within 5 cm of the goal), so the grid spans BC's fall from its
+#: clean success to near zero. Learnt policies are far more sensitive than the scripted expert
+#: (0.0025 -> 100 %, 0.005 -> 82 %, 0.01 -> 8 %; ``python -m latentpi_lite.fetchpush``) because
+#: they normalise every input by its training std, and a few inputs are nearly constant (goal
+#: height: std 0.15 mm, block height: 0.45 mm, finger velocities ~1 mm): 1 mm of noise is several
+#: of their stds. Flooring the normaliser's std at 1 cm was tried: it bought little robustness
+#: (BC 7 % instead of 6 % at 2 mm) and cost clean success (BC 27 % instead of 37 %, MDN 20 % instead
+#: of 50 %), so the models keep the plain normaliser. Four levels, because each costs ~6.5 s of
+#: evaluation per trained model and the full sweep has 125 of them.
+NOISE_LEVELS: tuple[float, ...] = (0.0, 0.0005, 0.001, 0.002)
 
 _NOISE_STREAM = 0x0B5E           # second word of the per-episode noise seed: (env seed, stream)
 _EXPERT_STREAM = 0xE4E7          # ... and of the per-episode expert-settings seed

@@ -1,0 +1,735 @@
+"""FetchPush experiments: the paper's Tables Ia, Ib, IIa, IIb and the success-vs-noise curves.
+
+One function per table/figure (:func:`table_1a`, :func:`table_1b`, :func:`table_2a`,
+:func:`table_2b`, :func:`noise_curves_figure`); ``python -m latentpi_lite reproduce --only table_1a``
+calls them, notebook 04 calls them cell by cell. Each one
+
+1. makes sure the demonstration files exist (:func:`ensure_demonstrations`: collected once per
+   profile under ``config.results_dir() / "fetchpush_demos"``, written atomically);
+2. lists its cells as :class:`latentpi_lite.sweep.Job` s (:func:`table_jobs`) and runs them through
+   :func:`latentpi_lite.sweep.run_jobs` with :func:`run_fetchpush_job` (cached, resumable, parallel);
+3. writes ``figures/<table>.md`` and ``.csv`` (ours ``mean ± std`` over seeds beside the paper's, the
+   per-seed values in the CSV) with provenance beside each.
+
+All four tables share one experiment folder (:data:`EXPERIMENT`), so a cell that appears in
+several tables (latent PI with C = 20 on 100 % of the data is in all four; BC on 100 % in Ib, IIa
+and IIb) is one job, trained and evaluated once.
+
+What a job does (:func:`run_fetchpush_job`): train one model (method, C, data fraction, seed) on
+the first ``round(fraction x n_train_demos)`` episodes of the cached training demonstrations
+(nested subsets; the trainer holds out 10 % of them, seeded, for early stopping), measure its
+action error on the separate validation demonstrations (:data:`fetchpush.VALIDATION_SEEDS`, never
+used for selection), and roll it out on the fixed test episodes (``fetchpush.DEFAULT_TEST_SEED``,
+the same for every method) at every level of the noise grid. Table I reads the clean success rate,
+Table II the robustness AUC (:func:`latentpi_lite.metrics.robustness_auc` over the grid).
+
+Settings (:class:`FetchPushSettings`, picked per profile by :func:`sweep_settings`) and why:
+see the comments there and the measurements in :data:`latentpi_lite.fetchpush.NOISE_LEVELS`.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterable
+
+import numpy as np
+
+from latentpi_lite import config, fetchpush, metrics, provenance, sweep
+
+EXPERIMENT = "fetchpush"      # results sub-folder shared by all four tables (shared cells = one job)
+TASK = "fetchpush"
+DEMOS_FOLDER = "fetchpush_demos"
+
+#: Our method names (job.method) -> the model head that implements them.
+METHOD_HEADS = {"bc": "bc", "mdn": "mdn", "latent_p": "p", "latent_pi": "pi"}
+
+SKILL_COUNTS = (5, 10, 20, 100)            # Table Ia / IIa columns
+DATA_FRACTIONS = (0.25, 0.50, 0.75, 1.00)  # Table Ib / IIb columns
+#: Table Ib / IIb rows: each method at the C the paper reports (BC has no skills).
+DATA_FRACTION_SKILLS = {"bc": None, "mdn": 10, "latent_p": 20, "latent_pi": 20}
+
+TABLES = ("table_1a", "table_1b", "table_2a", "table_2b")
+FULL_PROFILE_SEEDS = 3         # trained models per cell in the full profile (the paper: 5)
+
+#: The paper's values (shared/paper/paper_tables.json, transcribed from the paper): mean, std in %.
+#: Keys: table -> (paper row label, our method) -> column -> (mean, std).
+PAPER_VALUES: dict[str, dict[tuple[str, str], dict[float, tuple[float, float]]]] = {
+    "table_1a": {
+        ("MDN", "mdn"): dict(zip(SKILL_COUNTS, [(79.08, 2.70), (84.09, 1.84), (77.25, 3.54), (69.00, 3.30)])),
+        ("Latent P controllers", "latent_p"):
+            dict(zip(SKILL_COUNTS, [(74.40, 3.19), (82.00, 2.61), (84.40, 2.86), (82.80, 1.96)])),
+        ("Latent PI controllers", "latent_pi"):
+            dict(zip(SKILL_COUNTS, [(77.00, 3.17), (78.67, 2.04), (87.20, 1.02), (87.67, 2.39)])),
+    },
+    "table_1b": {
+        ("BC", "bc"): dict(zip(DATA_FRACTIONS, [(59.09, 2.55), (74.45, 4.61), (79.25, 3.10), (83.25, 1.89)])),
+        ("MDN (10)", "mdn"): dict(zip(DATA_FRACTIONS, [(62.40, 4.45), (74.80, 2.42), (76.80, 2.73), (84.09, 1.84)])),
+        ("Latent P controllers (20)", "latent_p"):
+            dict(zip(DATA_FRACTIONS, [(74.40, 4.79), (74.40, 2.93), (82.40, 2.14), (84.40, 2.86)])),
+        ("Latent PI controllers (20)", "latent_pi"):
+            dict(zip(DATA_FRACTIONS, [(71.60, 3.19), (78.00, 2.61), (88.40, 1.72), (87.20, 1.02)])),
+    },
+    "table_2a": {
+        ("BC", "bc"): dict(zip(SKILL_COUNTS, [(55.26, 3.61)] * 4)),
+        ("MDN", "mdn"): dict(zip(SKILL_COUNTS, [(57.47, 3.05), (57.83, 2.21), (56.46, 5.86), (53.49, 4.20)])),
+        ("Latent P controllers", "latent_p"):
+            dict(zip(SKILL_COUNTS, [(58.57, 4.30), (62.17, 5.64), (64.51, 3.74), (63.60, 4.72)])),
+        ("Latent PI controllers", "latent_pi"):
+            dict(zip(SKILL_COUNTS, [(58.19, 4.52), (56.67, 4.18), (65.24, 4.22), (66.52, 2.87)])),
+    },
+    "table_2b": {
+        ("BC", "bc"): dict(zip(DATA_FRACTIONS, [(40.46, 2.56), (49.77, 7.85), (54.34, 5.19), (55.26, 3.61)])),
+        ("MDN (10)", "mdn"): dict(zip(DATA_FRACTIONS, [(43.94, 5.01), (50.69, 2.63), (55.09, 4.47), (55.09, 5.77)])),
+        ("Latent P controllers (20)", "latent_p"):
+            dict(zip(DATA_FRACTIONS, [(53.66, 3.55), (54.51, 4.32), (60.34, 3.16), (64.51, 3.74)])),
+        ("Latent PI controllers (20)", "latent_pi"):
+            dict(zip(DATA_FRACTIONS, [(52.69, 5.39), (55.43, 3.33), (62.97, 2.96), (65.24, 4.22)])),
+    },
+}
+
+#: What each table reports and over which axis.
+TABLE_SPECS = {
+    "table_1a": {"metric": "success_percent", "axis": "n_skills",
+                 "title": "Table Ia: FetchPush success rate (%) vs number of skills C (100 % of the data)"},
+    "table_1b": {"metric": "success_percent", "axis": "data_fraction",
+                 "title": "Table Ib: FetchPush success rate (%) vs fraction of the training data"},
+    "table_2a": {"metric": "robustness_auc", "axis": "n_skills",
+                 "title": "Table IIa: robustness AUC (%) vs number of skills C (100 % of the data)"},
+    "table_2b": {"metric": "robustness_auc", "axis": "data_fraction",
+                 "title": "Table IIb: robustness AUC (%) vs fraction of the training data"},
+}
+
+
+# --------------------------------------------------------------------------------------------
+# Settings
+# --------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class FetchPushSettings:
+    """Everything besides (method, C, fraction, seed) that changes a job's result.
+
+    Stored in each job's ``params`` (so changing one re-runs exactly the jobs that carry it).
+    """
+
+    n_train_demos: int                     # successful expert episodes collected for training (100 %)
+    n_validation_demos: int                # episodes from VALIDATION_SEEDS, for the held-out action error
+    n_seeds: int                           # trained models per cell (seeds 0 .. n_seeds - 1)
+    max_epochs: int                        # training epochs (the best validation epoch is kept)
+    patience: int                          # early stopping: epochs without validation gain
+    learning_rate: float                   # Adam
+    batch_size: int                        # sequences (episodes) per minibatch
+    latent_dim: int                        # d
+    integral_window: int                   # W of Eq. 1 (latent PI only)
+    n_latent_samples: int                  # S, posterior samples per step in the ELBO
+    encoder_hidden: tuple[int, ...]        # encoder MLP widths (BC's backbone too)
+    decoder_hidden: tuple[int, ...]        # decoder MLP widths (latent P / PI)
+    action_std_floor: float                # floor on each skill's action std ([-1, 1] units)
+    n_test_episodes: int                   # test episodes per model and noise level
+    noise_levels: tuple[float, ...]        # observation-noise stds of the robustness curve
+
+    def __post_init__(self) -> None:
+        for name in ("n_train_demos", "n_validation_demos", "n_seeds", "max_epochs", "patience",
+                     "batch_size", "latent_dim", "integral_window", "n_latent_samples", "n_test_episodes"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise ValueError(f"FetchPushSettings.{name} must be an int >= 1, got {value!r}")
+        for name in ("learning_rate", "action_std_floor"):
+            if not float(getattr(self, name)) > 0:
+                raise ValueError(f"FetchPushSettings.{name} must be > 0, got {getattr(self, name)!r}")
+        object.__setattr__(self, "encoder_hidden", tuple(int(w) for w in self.encoder_hidden))
+        object.__setattr__(self, "decoder_hidden", tuple(int(w) for w in self.decoder_hidden))
+        levels = tuple(float(level) for level in self.noise_levels)
+        fetchpush._check_noise_levels(levels)                      # >= 2, increasing, from >= 0
+        if levels[0] != 0.0:
+            raise ValueError(f"noise_levels must start at 0 (the clean success of Table I), got {levels!r}")
+        object.__setattr__(self, "noise_levels", levels)
+
+    def as_params(self) -> dict[str, Any]:
+        """The job ``params`` (every field but ``n_seeds``, which only says how many jobs there are)."""
+        values = dataclasses.asdict(self)
+        values.pop("n_seeds")
+        return values
+
+    @classmethod
+    def from_job(cls, job: sweep.Job) -> "FetchPushSettings":
+        """The settings a job was made with (``n_seeds`` is not part of a job: 1)."""
+        values = dict(job.params)
+        names = {f.name for f in dataclasses.fields(cls)} - {"n_seeds"}
+        missing, unknown = names - set(values), set(values) - names
+        if missing or unknown:
+            raise ValueError(f"job params do not describe FetchPushSettings: missing {sorted(missing)}, "
+                             f"unknown {sorted(unknown)} in {job!r}")
+        return cls(n_seeds=1, **values)
+
+
+def sweep_settings() -> FetchPushSettings:
+    """The active profile's settings.
+
+    ``quick`` is tiny (CI: about half a second per job) but runs every code path: every cell, two
+    seeds (so the std is defined), two noise levels (so the AUC is defined).
+
+    ``full`` is sized for the project's 2-core machine with ``--jobs 2``. Measured there, one job
+    per core and nothing else running: MDN (C = 5) trains in 16-20 s and evaluates in 30-35 s
+    (4 noise levels x 100 episodes; ~6.5 s per 100 episodes and level, the simulator's cost); latent
+    P / PI train about twice as long. With the paper's 5 seeds the 125 jobs of the four tables come
+    to ~55 minutes, over the 45-minute budget, hence :data:`FULL_PROFILE_SEEDS` = 3 (75 jobs, ~35
+    minutes). With the machine shared by three other sweeps a job took 2-3 times longer.
+    Measured on trials (400 demos, held-out test episodes, CPU, one thread per job):
+
+    * ``action_std_floor``: the expert holds still (action exactly 0) on 52 % of the steps. With
+      the model default floor of 0.01, MDN (C = 20, 100 epochs) explains them with a needle-sharp
+      "hold" skill that its switcher then picks on 63 % of the *moving* steps: 4 % success; floor
+      0.05: 2 %; floor 0.2: 50 % (BC: 48 %). 0.2 is used for every mixture method.
+    * BC's clean success grows with training (400 demos: 25 % after 40 epochs, 37 % after 60,
+      48 % after 100); 60 epochs is what the time budget allows.
+    * Latent P / PI trained on the paper's ELBO stayed at 2-10 % (the zero policy: 4-6 %) for every
+      setting tried (action std floor 0.01-0.2, lr 1e-3 / 3e-3, latent dim 16 / 32, 60-100 epochs):
+      the KL term keeps the posterior std of z at 0.2-1 prior units per dim (signal-to-noise 1-6),
+      too coarse for the expert's cm-scale phase switches, and the switcher disagrees with the exact
+      skill posterior on 10-17 % of the steps. Not tuned further: the objective is the paper's.
+    """
+    return FetchPushSettings(
+        n_train_demos=config.pick(quick=8, full=400),
+        n_validation_demos=config.pick(quick=2, full=50),
+        # The paper trains 5 models per cell; 3 fit the time budget on the shared machine. The seed is
+        # not in a job's params, so FULL_PROFILE_SEEDS = 5 later reuses seeds 0-2 from the cache.
+        n_seeds=config.pick(quick=2, full=FULL_PROFILE_SEEDS),
+        max_epochs=config.pick(quick=1, full=60),
+        patience=config.pick(quick=1, full=60),          # the best validation epoch is kept
+        learning_rate=1e-3,
+        batch_size=32,                                    # predecessor: 32
+        latent_dim=16,                                    # predecessor: 16
+        integral_window=5,                                # not published; a tenth of an episode
+        n_latent_samples=1,
+        encoder_hidden=(256, 256),                        # predecessor: 256-wide
+        decoder_hidden=(256,),
+        action_std_floor=0.2,                             # see above
+        n_test_episodes=config.pick(quick=2, full=100),   # the paper's granularity: 100
+        noise_levels=config.pick(quick=(0.0, 0.002), full=fetchpush.NOISE_LEVELS),
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# Demonstrations (collected once per profile, cached as .npz)
+# --------------------------------------------------------------------------------------------
+
+def demonstrations_path(split: str, n_episodes: int) -> Path:
+    """``<results_dir>/fetchpush_demos/<split>_<n>eps_v<format>.npz``; ``split`` is train or validation."""
+    if split not in ("train", "validation"):
+        raise ValueError(f"split must be 'train' or 'validation', got {split!r}")
+    return config.results_dir() / DEMOS_FOLDER / f"{split}_{int(n_episodes)}eps_v{fetchpush.FORMAT_VERSION}.npz"
+
+
+def _split_range(split: str) -> fetchpush.SeedRange:
+    return fetchpush.TRAIN_SEEDS if split == "train" else fetchpush.VALIDATION_SEEDS
+
+
+def ensure_demonstrations(settings: FetchPushSettings | None = None) -> dict[str, Path]:
+    """Collect (first call) or check (later calls) the train and validation demonstration files.
+
+    Train episodes come from env seeds ``TRAIN_SEEDS.start, ...``, validation ones from
+    ``VALIDATION_SEEDS.start, ...`` (disjoint from each other and from the test seeds); collection is
+    deterministic, so a deleted file comes back identical. A file that exists but cannot be read
+    raises ValueError naming it (delete it to collect again). Returns ``{split: path}``.
+    """
+    settings = sweep_settings() if settings is None else settings
+    paths = {}
+    for split, n_episodes in (("train", settings.n_train_demos), ("validation", settings.n_validation_demos)):
+        path = demonstrations_path(split, n_episodes)
+        if path.exists():
+            demos = fetchpush.load_demonstrations(path)         # ValueError if corrupt
+            if demos.n_episodes != n_episodes:
+                raise ValueError(f"{path}: holds {demos.n_episodes} episodes, expected {n_episodes}")
+        else:
+            seed_range = _split_range(split)
+            demos = fetchpush.collect_demonstrations(n_episodes, seed=seed_range.start, seed_range=seed_range)
+            fetchpush.save_demonstrations(demos, path)
+        paths[split] = path
+    return paths
+
+
+def load_job_demonstrations(split: str, settings: FetchPushSettings) -> fetchpush.Demonstrations:
+    """The cached demonstrations a job trains (``train``) or is checked (``validation``) on.
+
+    Raises ValueError naming the file if it is missing (run :func:`ensure_demonstrations`) or
+    unreadable, or if it holds another number of episodes than the settings say.
+    """
+    n_episodes = settings.n_train_demos if split == "train" else settings.n_validation_demos
+    path = demonstrations_path(split, n_episodes)
+    if not path.exists():
+        raise ValueError(f"{path}: no such demonstration file; ensure_demonstrations() collects it")
+    demos = fetchpush.load_demonstrations(path)
+    if demos.n_episodes != n_episodes:
+        raise ValueError(f"{path}: holds {demos.n_episodes} episodes, expected {n_episodes}")
+    return demos
+
+
+def n_episodes_for_fraction(data_fraction: float, n_train_demos: int) -> int:
+    """``round(fraction x n)`` episodes, at least 1 (the first ones: fractions are nested)."""
+    if not 0.0 < float(data_fraction) <= 1.0:
+        raise ValueError(f"data_fraction must be in (0, 1], got {data_fraction!r}")
+    return max(1, int(round(float(data_fraction) * n_train_demos)))
+
+
+# --------------------------------------------------------------------------------------------
+# One job: train, check, evaluate
+# --------------------------------------------------------------------------------------------
+
+def make_job(method: str, n_skills: int | None, data_fraction: float, seed: int,
+             settings: FetchPushSettings | None = None) -> sweep.Job:
+    """The :class:`sweep.Job` of one trained model (``n_skills`` is None for BC)."""
+    if method not in METHOD_HEADS:
+        raise ValueError(f"method must be one of {sorted(METHOD_HEADS)}, got {method!r}")
+    if (method == "bc") != (n_skills is None):
+        raise ValueError(f"method {method!r} with n_skills={n_skills!r}: BC has no skills (None), "
+                         "the others need an int")
+    settings = sweep_settings() if settings is None else settings
+    return sweep.Job(experiment=EXPERIMENT, task=TASK, method=method, n_skills=n_skills,
+                     data_fraction=float(data_fraction), seed=seed, params=settings.as_params())
+
+
+def model_config(method: str, n_skills: int | None, settings: FetchPushSettings):
+    """The :class:`latentpi_lite.model.ModelConfig` of a method (BC: ``n_skills`` is unused)."""
+    from latentpi_lite.model import ModelConfig
+
+    return ModelConfig(
+        obs_dim=fetchpush.OBS_DIM, act_dim=fetchpush.ACTION_DIM, head=METHOD_HEADS[method],
+        latent_dim=settings.latent_dim, n_skills=n_skills if n_skills is not None else 1,
+        integral_window=settings.integral_window, encoder_hidden=settings.encoder_hidden,
+        decoder_hidden=settings.decoder_hidden, action_std_floor=settings.action_std_floor,
+        n_latent_samples=settings.n_latent_samples,
+    )
+
+
+def train_config(seed: int, settings: FetchPushSettings):
+    """The :class:`latentpi_lite.train.TrainConfig` of a job (CPU: jobs parallelise as processes)."""
+    from latentpi_lite.train import TrainConfig
+
+    return TrainConfig(learning_rate=settings.learning_rate, batch_size=settings.batch_size,
+                       max_epochs=settings.max_epochs, patience=settings.patience, seed=seed, device="cpu")
+
+
+def train_model(method: str, n_skills: int | None, data_fraction: float, seed: int,
+                settings: FetchPushSettings):
+    """Train one model on the cached demonstrations; returns the fitted :class:`Trainer`."""
+    from latentpi_lite.train import Trainer
+
+    train = load_job_demonstrations("train", settings)
+    demos = train.subset(np.arange(n_episodes_for_fraction(data_fraction, settings.n_train_demos)))
+    obs, actions = demos.padded()                                  # (E, 50, 28), (E, 50, 3)
+    mask = np.ones(obs.shape[:2], dtype=bool)
+    config.set_seed(seed)
+    trainer = Trainer(model_config(method, n_skills, settings), train_config(seed, settings))
+    trainer.fit(obs, actions, mask)
+    return trainer
+
+
+def validation_action_error(trainer, validation: fetchpush.Demonstrations) -> float:
+    """Mean squared action error per step (summed over dx, dy, dz) of the deployed policy's
+    deterministic prediction (``model.predict``) on held-out expert episodes, actions clipped to
+    [-1, 1] as the env clips them."""
+    obs, actions = validation.padded()
+    predicted = trainer.model.predict(obs)["action"].numpy()
+    return float(np.mean(np.sum((np.clip(predicted, -1.0, 1.0) - actions) ** 2, axis=-1)))
+
+
+def run_fetchpush_job(job: sweep.Job) -> dict:
+    """Train, check and evaluate one model; the sweep runner caches what this returns.
+
+    Returns (JSON-able): ``success_percent`` (clean, Table I), ``robustness_auc`` (Table II),
+    ``noise_levels`` and ``success_percent_per_level``, ``clean_success`` (per-episode bools of the
+    clean run) and ``clean_final_distance_m``, ``validation_action_mse``, ``best_epoch``,
+    ``n_epochs``, ``best_val_loss``, ``n_train_episodes``, ``train_wall_time_s``,
+    ``eval_wall_time_s``, ``device`` and ``torch_threads``.
+    """
+    import torch
+
+    if job.method not in METHOD_HEADS:
+        raise ValueError(f"job.method must be one of {sorted(METHOD_HEADS)}, got {job.method!r}")
+    settings = FetchPushSettings.from_job(job)
+    torch.set_num_threads(1)        # jobs run one per core (--jobs N); threads would oversubscribe
+    started = time.perf_counter()
+    trainer = train_model(job.method, job.n_skills, job.data_fraction, job.seed, settings)
+    train_wall_time_s = time.perf_counter() - started
+    validation_mse = validation_action_error(trainer, load_job_demonstrations("validation", settings))
+
+    started = time.perf_counter()
+    curve = fetchpush.evaluate_noise_curve(trainer.policy(), settings.noise_levels,
+                                           settings.n_test_episodes, fetchpush.DEFAULT_TEST_SEED)
+    eval_wall_time_s = time.perf_counter() - started
+    per_level = [result.success_percent for result in curve]
+    history = trainer.history
+    return {
+        "success_percent": per_level[0],
+        "robustness_auc": metrics.robustness_auc(settings.noise_levels, per_level),
+        "noise_levels": list(settings.noise_levels),
+        "success_percent_per_level": per_level,
+        "clean_success": curve[0].success.tolist(),
+        "clean_final_distance_m": np.round(curve[0].final_distance, 5).tolist(),
+        "test_seed": fetchpush.DEFAULT_TEST_SEED,
+        "validation_action_mse": validation_mse,
+        "best_epoch": history.best_epoch,
+        "n_epochs": len(history.train_loss),
+        "best_val_loss": history.best_val_loss,
+        "n_train_episodes": history.n_train + history.n_val,
+        "train_wall_time_s": train_wall_time_s,
+        "eval_wall_time_s": eval_wall_time_s,
+        "device": str(trainer.device),
+        "torch_threads": torch.get_num_threads(),
+    }
+
+
+# --------------------------------------------------------------------------------------------
+# Tables: which jobs, how they aggregate, how they are written
+# --------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Cell:
+    """One cell of a table: a paper row, a column value, and the model settings behind it."""
+
+    table: str
+    row: str                   # the paper's row label
+    method: str
+    column: float              # C (Ia/IIa) or data fraction (Ib/IIb)
+    n_skills: int | None
+    data_fraction: float
+
+
+def table_cells(table: str) -> list[Cell]:
+    """The cells of a table, row by row, in the paper's order."""
+    if table not in TABLE_SPECS:
+        raise ValueError(f"table must be one of {TABLES}, got {table!r}")
+    cells = []
+    for (row, method), columns in PAPER_VALUES[table].items():
+        for column in columns:
+            if TABLE_SPECS[table]["axis"] == "n_skills":
+                n_skills, fraction = (None if method == "bc" else int(column)), 1.0
+            else:
+                n_skills, fraction = DATA_FRACTION_SKILLS[method], float(column)
+            cells.append(Cell(table, row, method, column, n_skills, fraction))
+    return cells
+
+
+def table_jobs(tables: Iterable[str] = TABLES, settings: FetchPushSettings | None = None) -> list[sweep.Job]:
+    """The distinct jobs behind ``tables`` (a cell shared by several tables is listed once)."""
+    settings = sweep_settings() if settings is None else settings
+    if isinstance(tables, str):
+        tables = [tables]
+    jobs: dict[str, sweep.Job] = {}
+    for table in tables:
+        for cell in table_cells(table):
+            for seed in range(settings.n_seeds):
+                job = make_job(cell.method, cell.n_skills, cell.data_fraction, seed, settings)
+                jobs.setdefault(sweep.job_key(job), job)
+    return list(jobs.values())
+
+
+def run_tables(tables: Iterable[str] = TABLES, n_jobs: int = 1, settings: FetchPushSettings | None = None,
+               progress: bool = True) -> sweep.SweepResults:
+    """Collect the demonstrations if needed, then run (or read from the cache) every job of ``tables``."""
+    settings = sweep_settings() if settings is None else settings
+    ensure_demonstrations(settings)             # once, here: workers only read the files
+    return sweep.run_jobs(table_jobs(tables, settings), run_fetchpush_job, n_jobs=n_jobs, progress=progress)
+
+
+@dataclass
+class TableData:
+    """A table ready to render: per cell, our per-seed values and the paper's (mean, std)."""
+
+    name: str
+    title: str
+    metric: str
+    columns: list[float]
+    rows: list[str]
+    values: dict[tuple[str, float], dict[int, float]]       # (row, column) -> {seed: value}
+    paper: dict[tuple[str, float], tuple[float, float]]     # (row, column) -> (mean, std)
+
+
+def build_table(table: str, records: Iterable[dict], settings: FetchPushSettings | None = None) -> TableData:
+    """Aggregate sweep records into one table; ValueError names any cell with no or missing seeds."""
+    settings = sweep_settings() if settings is None else settings
+    spec = TABLE_SPECS[table] if table in TABLE_SPECS else None
+    if spec is None:
+        raise ValueError(f"table must be one of {TABLES}, got {table!r}")
+    by_key = {record["key"]: record for record in records}
+    values: dict[tuple[str, float], dict[int, float]] = {}
+    paper = {}
+    for cell in table_cells(table):
+        per_seed = {}
+        for seed in range(settings.n_seeds):
+            key = sweep.job_key(make_job(cell.method, cell.n_skills, cell.data_fraction, seed, settings))
+            if key not in by_key:
+                raise ValueError(f"{table}: no result for {cell.row} at {cell.column} (seed {seed}); "
+                                 "run the sweep (run_tables) first")
+            per_seed[seed] = float(by_key[key]["result"][spec["metric"]])
+        values[(cell.row, cell.column)] = per_seed
+        paper[(cell.row, cell.column)] = PAPER_VALUES[table][(cell.row, cell.method)][cell.column]
+    rows = list(dict.fromkeys(cell.row for cell in table_cells(table)))
+    columns = list(dict.fromkeys(cell.column for cell in table_cells(table)))
+    return TableData(table, spec["title"], spec["metric"], columns, rows, values, paper)
+
+
+def _column_label(table: TableData, column: float) -> str:
+    return f"C = {int(column)}" if TABLE_SPECS[table.name]["axis"] == "n_skills" else f"{100 * column:.0f} %"
+
+
+def render_markdown(table: TableData, settings: FetchPushSettings | None = None) -> str:
+    """A Markdown table, each cell ``ours mean ± std (paper mean ± std)``, and a note on the setup."""
+    settings = sweep_settings() if settings is None else settings
+    header = ["method", *(_column_label(table, column) for column in table.columns)]
+    lines = [f"# {table.title}", "",
+             "Each cell: **ours** mean ± std over seeds (paper mean ± std). Std: sample std (ddof = 1).", "",
+             "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for row in table.rows:
+        cells = []
+        for column in table.columns:
+            ours = metrics.format_mean_std(list(table.values[(row, column)].values()))
+            paper_mean, paper_std = table.paper[(row, column)]
+            cells.append(f"**{ours}** ({paper_mean:.2f} ± {paper_std:.2f})")
+        lines.append(f"| {row} | " + " | ".join(cells) + " |")
+    n_seeds = len(next(iter(table.values.values())))
+    lines += ["", f"Ours: {n_seeds} seeds per cell, {settings.n_test_episodes} test episodes per model "
+              f"(env seeds from {fetchpush.DEFAULT_TEST_SEED}), {settings.n_train_demos} expert "
+              f"demonstrations = 100 %, {settings.max_epochs} epochs max."]
+    if table.metric == "robustness_auc":
+        lines.append(f"Robustness: normalised area under success vs observation-noise std over "
+                     f"{list(settings.noise_levels)} (raw units, added to all 28 observed numbers).")
+    return "\n".join(lines) + "\n"
+
+
+def render_csv(table: TableData) -> str:
+    """One line per cell: row, column, our mean and std, the paper's, and every seed's value."""
+    seeds = sorted({seed for per_seed in table.values.values() for seed in per_seed})
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(["table", "metric", "row", "column", "our_mean", "our_std", "n_seeds",
+                     "paper_mean", "paper_std", *(f"seed_{seed}" for seed in seeds)])
+    for row in table.rows:
+        for column in table.columns:
+            per_seed = table.values[(row, column)]
+            mean, std = metrics.mean_std(list(per_seed.values()))
+            paper_mean, paper_std = table.paper[(row, column)]
+            writer.writerow([table.name, table.metric, row, column, f"{mean:.4f}",
+                             "" if np.isnan(std) else f"{std:.4f}", len(per_seed), paper_mean, paper_std,
+                             *(f"{per_seed[seed]:.4f}" if seed in per_seed else "" for seed in seeds)])
+    return buffer.getvalue()
+
+
+def write_table(table: str, records: Iterable[dict], command: str | None = None,
+                wall_time_s: float | None = None, settings: FetchPushSettings | None = None) -> list[Path]:
+    """Write ``<table>.md`` and ``<table>.csv`` into ``figures_dir()`` with provenance; return the paths."""
+    settings = sweep_settings() if settings is None else settings
+    data = build_table(table, records, settings)
+    written = []
+    for suffix, text in ((".md", render_markdown(data, settings)), (".csv", render_csv(data))):
+        path = provenance.atomic_write_text(config.figures_dir() / f"{table}{suffix}", text)
+        provenance.write_provenance(path, command=command, wall_time_s=wall_time_s,
+                                    settings=settings.as_params() | {"n_seeds": settings.n_seeds})
+        written.append(path)
+    return written
+
+
+def _table_stage(table: str, command: str | None, n_jobs: int) -> list[Path]:
+    started = time.perf_counter()
+    settings = sweep_settings()
+    records = run_tables([table], n_jobs=n_jobs, settings=settings)
+    return write_table(table, records, command=command, wall_time_s=time.perf_counter() - started,
+                       settings=settings)
+
+
+def table_1a(command: str | None = None, n_jobs: int = 1) -> list[Path]:
+    """Table Ia: clean success vs C for MDN, latent P, latent PI (100 % of the data)."""
+    return _table_stage("table_1a", command, n_jobs)
+
+
+def table_1b(command: str | None = None, n_jobs: int = 1) -> list[Path]:
+    """Table Ib: clean success vs data fraction for BC, MDN (10), latent P (20), latent PI (20)."""
+    return _table_stage("table_1b", command, n_jobs)
+
+
+def table_2a(command: str | None = None, n_jobs: int = 1) -> list[Path]:
+    """Table IIa: robustness AUC vs C (BC as the constant row)."""
+    return _table_stage("table_2a", command, n_jobs)
+
+
+def table_2b(command: str | None = None, n_jobs: int = 1) -> list[Path]:
+    """Table IIb: robustness AUC vs data fraction; also writes ``fetchpush_noise_curves.png``
+    (whose right panel needs Table Ia's latent PI models: computed here if not cached yet)."""
+    written = _table_stage("table_2b", command, n_jobs)
+    return written + [noise_curves_figure(command=command, n_jobs=n_jobs)]
+
+
+# --------------------------------------------------------------------------------------------
+# Success-vs-noise curves
+# --------------------------------------------------------------------------------------------
+
+CURVE_LABELS = {"bc": "BC", "mdn": "MDN", "latent_p": "latent P", "latent_pi": "latent PI"}
+
+
+def noise_curves(records: Iterable[dict], settings: FetchPushSettings | None = None
+                 ) -> dict[str, dict[str, np.ndarray]]:
+    """Per-seed success-vs-noise curves of the Table Ib models at 100 % data and of latent PI at
+    every C: ``{label: {"levels": (L,), "success": (n_seeds, L)}}``."""
+    settings = sweep_settings() if settings is None else settings
+    by_key = {record["key"]: record for record in records}
+    wanted = [(f"{CURVE_LABELS[m]}" + (f" (C={c})" if c else ""), m, c)
+              for m, c in DATA_FRACTION_SKILLS.items()]
+    wanted += [(f"latent PI (C={c})", "latent_pi", c) for c in SKILL_COUNTS if c != DATA_FRACTION_SKILLS["latent_pi"]]
+    curves = {}
+    for label, method, n_skills in wanted:
+        rows = []
+        for seed in range(settings.n_seeds):
+            key = sweep.job_key(make_job(method, n_skills, 1.0, seed, settings))
+            if key not in by_key:
+                raise ValueError(f"noise curves: no result for {label} seed {seed}; run the sweep first")
+            rows.append(by_key[key]["result"]["success_percent_per_level"])
+        curves[label] = {"levels": np.array(settings.noise_levels), "success": np.array(rows)}
+    return curves
+
+
+def plot_noise_curves(curves: dict[str, dict[str, np.ndarray]]):
+    """Two panels: the four methods (Table Ib's C, 100 % data), and latent PI at every C; mean over
+    seeds with a band of one std. Returns the matplotlib figure."""
+    import matplotlib.pyplot as plt
+
+    figure, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
+    pi_label = f"latent PI (C={DATA_FRACTION_SKILLS['latent_pi']})"
+    panels = [[label for label in curves if "PI" not in label or label == pi_label],
+              sorted((label for label in curves if label.startswith("latent PI")),
+                     key=lambda label: int(label.split("C=")[1].rstrip(")")))]
+    titles = ["methods at 100 % of the data (Table Ib's C)", "latent PI: number of skills C"]
+    for axis, labels, title in zip(axes, panels, titles):
+        for label in labels:
+            levels, success = curves[label]["levels"], curves[label]["success"]
+            mean = success.mean(axis=0)
+            std = success.std(axis=0, ddof=1) if len(success) > 1 else np.zeros_like(mean)
+            axis.plot(1000 * levels, mean, marker="o", label=label)
+            axis.fill_between(1000 * levels, mean - std, mean + std, alpha=0.15)
+        axis.set_title(title)
+        axis.set_xlabel("observation noise std (mm, raw units on all 28 numbers)")
+        axis.grid(alpha=0.3)
+        axis.legend()
+    axes[0].set_ylabel("success rate (%)")
+    axes[0].set_ylim(-2, 102)
+    figure.suptitle("FetchPush: success vs observation noise (mean ± std over seeds)")
+    figure.tight_layout()
+    return figure
+
+
+def noise_curves_figure(command: str | None = None, n_jobs: int = 1) -> Path:
+    """Run (or read) the jobs behind the curves and write ``fetchpush_noise_curves.png``."""
+    import matplotlib.pyplot as plt
+
+    started = time.perf_counter()
+    settings = sweep_settings()
+    records = run_tables(("table_1a", "table_1b"), n_jobs=n_jobs, settings=settings, progress=False)
+    figure = plot_noise_curves(noise_curves(records, settings))
+    path = provenance.save_figure(figure, "fetchpush_noise_curves.png", command=command,
+                                  wall_time_s=time.perf_counter() - started,
+                                  settings=settings.as_params() | {"n_seeds": settings.n_seeds})
+    plt.close(figure)
+    return path
+
+
+# --------------------------------------------------------------------------------------------
+# Notebooks 03 and 04: dataset statistics, trajectory plots, a random baseline
+# --------------------------------------------------------------------------------------------
+
+class RandomPolicy:
+    """Uniform random displacements in ``[-1, 1]^3`` from a seeded generator: the floor a trained
+    policy must beat (it still succeeds on episodes whose block starts near the goal or is knocked
+    there). Same seed and same calls -> same actions."""
+
+    def __init__(self, seed: int = 0):
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise ValueError(f"seed must be a non-negative int, got {seed!r}")
+        self.rng = np.random.default_rng(int(seed))
+
+    def reset(self, batch_size: int) -> None:
+        pass
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        return self.rng.uniform(-1.0, 1.0, size=(len(obs), fetchpush.ACTION_DIM))
+
+
+def demonstration_statistics(demos: fetchpush.Demonstrations) -> dict[str, Any]:
+    """What the demonstrations hold, for notebook 03 and for choosing the model settings.
+
+    ``obs_std (28,)``: per-dim std (raw units) -- a few dims are nearly constant (the goal's and the
+    block's height, the blocked fingers), which is why models floor the normaliser's std;
+    ``hold_share``: fraction of steps whose action is exactly 0 (the expert holds once the block
+    is within 1.5 cm of the goal) -- why the skills' action std needs a floor (else a mixture
+    explains those steps with a needle-sharp "hold" skill and picks it everywhere);
+    ``saturated_share``: fraction of steps with some ``|action| = 1`` (the env's clip).
+    """
+    obs, actions = demos.padded()
+    hold = np.all(actions == 0.0, axis=-1)                                       # (E, 50)
+    first_hold = np.where(hold.any(axis=1), hold.argmax(axis=1), fetchpush.EPISODE_STEPS)
+    final = obs[:, -1]
+    return {
+        "n_episodes": demos.n_episodes,
+        "n_steps": int(obs.shape[0] * obs.shape[1]),
+        "n_rejected": int(len(demos.rejected_seeds)),
+        "obs_std": demos.observations.std(axis=0),
+        "action_mean": demos.actions.mean(axis=0),
+        "action_std": demos.actions.std(axis=0),
+        "hold_share": float(hold.mean()),
+        "saturated_share": float(np.mean(np.any(np.abs(actions) >= 1.0 - 1e-6, axis=-1))),
+        "first_hold_step_median": float(np.median(first_hold)),
+        "initial_goal_distance_m": np.linalg.norm(obs[:, 0, 3:5] - obs[:, 0, 25:27], axis=-1),
+        "final_goal_distance_m": np.linalg.norm(final[:, 3:6] - final[:, 25:28], axis=-1),
+    }
+
+
+def plot_demonstration_paths(demos: fetchpush.Demonstrations, n_episodes: int = 8):
+    """Top view (x, y) and height (z vs step) of the gripper and block paths of the first
+    ``n_episodes`` demonstrations, with each goal and the 5 cm success circle."""
+    import matplotlib.pyplot as plt
+
+    obs, _ = demos.padded()
+    n_episodes = min(int(n_episodes), demos.n_episodes)
+    figure, (top, side) = plt.subplots(1, 2, figsize=(12, 5), gridspec_kw={"width_ratios": [1.2, 1]})
+    colours = plt.cm.tab10(np.arange(n_episodes) % 10)
+    for e in range(n_episodes):
+        grip, block, goal = obs[e, :, 0:3], obs[e, :, 3:6], obs[e, 0, 25:28]
+        top.plot(grip[:, 0], grip[:, 1], "--", color=colours[e], lw=1)
+        top.plot(block[:, 0], block[:, 1], "-", color=colours[e], lw=2.5)
+        top.plot(*block[0, :2], "s", color=colours[e])
+        top.plot(*goal[:2], "*", color=colours[e], ms=14, mec="k")
+        top.add_patch(plt.Circle(goal[:2], fetchpush.SUCCESS_DISTANCE_M, fill=False, color=colours[e], ls=":"))
+        side.plot(grip[:, 2] - block[:, 2], color=colours[e], lw=1)
+    top.set_aspect("equal")
+    top.set_xlabel("x (m)")
+    top.set_ylabel("y (m)")
+    top.set_title("top view: gripper (dashed), block (solid, square = start), goal (star, 5 cm circle)")
+    side.axhline(0.0, color="k", lw=0.5)
+    side.set_xlabel("step")
+    side.set_ylabel("gripper height above the block centre (m)")
+    side.set_title("lift, travel, descend, push")
+    figure.tight_layout()
+    return figure
+
+
+def plot_demonstration_actions(demos: fetchpush.Demonstrations, n_episodes: int = 8):
+    """The actions of the first ``n_episodes`` demonstrations over time, and their histogram."""
+    import matplotlib.pyplot as plt
+
+    _, actions = demos.padded()
+    n_episodes = min(int(n_episodes), demos.n_episodes)
+    figure, axes = plt.subplots(1, 4, figsize=(15, 3.5))
+    for k, name in enumerate(("dx", "dy", "dz")):
+        for e in range(n_episodes):
+            axes[k].plot(actions[e, :, k], lw=1)
+        axes[k].set_title(f"action {name} ([-1, 1] = +-5 cm per step)")
+        axes[k].set_xlabel("step")
+    axes[3].hist(demos.actions, bins=41, range=(-1.0, 1.0), label=["dx", "dy", "dz"], histtype="step")
+    axes[3].set_yscale("log")
+    axes[3].set_title("all steps (the spike at 0: holding)")
+    axes[3].legend()
+    figure.tight_layout()
+    return figure

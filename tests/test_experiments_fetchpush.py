@@ -1,0 +1,322 @@
+"""FetchPush experiments: the job function at tiny sizes, resume after a killed job, the noise grid
+and AUC against hand-computed values, table rendering beside the paper, shared cells, data errors.
+
+Every test builds its own tiny settings and results folder, so nothing depends on the profile's sizes.
+"""
+
+import csv
+import io
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from latentpi_lite import config, fetchpush, metrics, sweep
+from latentpi_lite import experiments_fetchpush as ef
+
+TINY = ef.FetchPushSettings(
+    n_train_demos=3, n_validation_demos=1, n_seeds=2, max_epochs=1, patience=1, learning_rate=1e-3,
+    batch_size=32, latent_dim=4, integral_window=2, n_latent_samples=1, encoder_hidden=(16,),
+    decoder_hidden=(16,), action_std_floor=0.2, n_test_episodes=2,
+    noise_levels=(0.0, 0.01),
+)
+
+
+@pytest.fixture(scope="module")
+def tiny_results(tmp_path_factory):
+    """A results folder holding the tiny demonstration files (collected once for this module)."""
+    results = tmp_path_factory.mktemp("fetchpush_results")
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv(config.RESULTS_ENV_VAR, str(results))
+        paths = ef.ensure_demonstrations(TINY)
+    return results, paths
+
+
+@pytest.fixture
+def in_results(tiny_results, monkeypatch):
+    results, paths = tiny_results
+    monkeypatch.setenv(config.RESULTS_ENV_VAR, str(results))
+    return results, paths
+
+
+# ----------------------------------------------------------------------------- noise grid, AUC
+
+def test_noise_grid_starts_clean_and_increases():
+    levels = np.asarray(fetchpush.NOISE_LEVELS)
+    assert levels[0] == 0.0 and np.all(np.diff(levels) > 0) and len(levels) >= 4
+    assert ef.sweep_settings().noise_levels[0] == 0.0
+    with pytest.raises(ValueError, match="start at 0"):
+        ef.FetchPushSettings(**{**TINY.as_params(), "n_seeds": 1, "noise_levels": (0.001, 0.01)})
+    with pytest.raises(ValueError, match="increasing"):
+        ef.FetchPushSettings(**{**TINY.as_params(), "n_seeds": 1, "noise_levels": (0.0, 0.02, 0.01)})
+
+
+def test_auc_matches_a_hand_computed_example():
+    # trapezoids: (80 + 40) / 2 * 0.001 + (40 + 0) / 2 * 0.002 = 0.1; / span 0.003 -> 33.33 %
+    assert metrics.robustness_auc([0.0, 0.001, 0.003], [80.0, 40.0, 0.0]) == pytest.approx(100 / 3)
+    # a flat curve's AUC is its success rate; uneven spacing weighs the wider interval more
+    assert metrics.robustness_auc([0.0, 0.01, 0.03], [50.0, 50.0, 50.0]) == pytest.approx(50.0)
+    assert metrics.robustness_auc([0.0, 0.01, 0.03], [100.0, 100.0, 0.0]) == pytest.approx(100 * (0.01 + 0.01) / 0.03)
+
+
+# ----------------------------------------------------------------------------- the job function
+
+def test_job_trains_evaluates_and_is_deterministic(in_results):
+    job = ef.make_job("latent_pi", 3, 1.0, seed=0, settings=TINY)
+    result = ef.run_fetchpush_job(job)
+    again = ef.run_fetchpush_job(job)
+    assert result == {**again, "train_wall_time_s": result["train_wall_time_s"],
+                      "eval_wall_time_s": result["eval_wall_time_s"]}        # same seed -> same numbers
+    assert result["noise_levels"] == list(TINY.noise_levels)
+    assert len(result["success_percent_per_level"]) == len(TINY.noise_levels)
+    assert len(result["clean_success"]) == TINY.n_test_episodes
+    assert result["success_percent"] == pytest.approx(100 * np.mean(result["clean_success"]))
+    assert result["success_percent"] == result["success_percent_per_level"][0]
+    # the AUC is the trapezoid rule over the grid, divided by the span (brute force here)
+    levels, rates = TINY.noise_levels, result["success_percent_per_level"]
+    area = sum((rates[i] + rates[i + 1]) / 2 * (levels[i + 1] - levels[i]) for i in range(len(levels) - 1))
+    assert result["robustness_auc"] == pytest.approx(area / (levels[-1] - levels[0]))
+    assert result["n_train_episodes"] == 3 and result["n_epochs"] == 1 and result["device"] == "cpu"
+    assert result["validation_action_mse"] > 0
+
+
+def test_data_fraction_takes_the_first_episodes():
+    assert [ef.n_episodes_for_fraction(f, 400) for f in ef.DATA_FRACTIONS] == [100, 200, 300, 400]
+    assert ef.n_episodes_for_fraction(0.25, 3) == 1
+    with pytest.raises(ValueError, match="data_fraction"):
+        ef.n_episodes_for_fraction(0.0, 10)
+
+
+def test_bad_jobs_and_settings_are_refused():
+    with pytest.raises(ValueError, match="method must be one of"):
+        ef.make_job("lstm", 3, 1.0, 0, TINY)
+    with pytest.raises(ValueError, match="BC has no skills"):
+        ef.make_job("bc", 5, 1.0, 0, TINY)
+    with pytest.raises(ValueError, match="BC has no skills"):
+        ef.make_job("latent_p", None, 1.0, 0, TINY)
+    with pytest.raises(ValueError, match="max_epochs"):
+        ef.FetchPushSettings(**{**TINY.as_params(), "n_seeds": 1, "max_epochs": 0})
+    job = sweep.Job(experiment=ef.EXPERIMENT, task=ef.TASK, method="bc", n_skills=None, data_fraction=1.0,
+                    seed=0, params={"n_train_demos": 3})
+    with pytest.raises(ValueError, match="missing"):
+        ef.FetchPushSettings.from_job(job)
+
+
+# ----------------------------------------------------------------------------- dataset files
+
+def test_missing_or_corrupt_dataset_files_raise_with_the_path(tmp_path, monkeypatch):
+    monkeypatch.setenv(config.RESULTS_ENV_VAR, str(tmp_path))
+    train_path = ef.demonstrations_path("train", TINY.n_train_demos)
+    with pytest.raises(ValueError, match=f"{train_path}.*no such demonstration file"):
+        ef.load_job_demonstrations("train", TINY)
+    job = ef.make_job("bc", None, 1.0, 0, TINY)
+    with pytest.raises(ValueError, match="no such demonstration file"):
+        ef.run_fetchpush_job(job)
+    train_path.parent.mkdir(parents=True)
+    train_path.write_bytes(b"not an npz at all")
+    with pytest.raises(ValueError, match=f"{train_path}.*not a readable"):
+        ef.load_job_demonstrations("train", TINY)
+    with pytest.raises(ValueError, match=f"{train_path}.*not a readable"):
+        ef.ensure_demonstrations(TINY)                     # a corrupt file is reported, not overwritten
+    with pytest.raises(ValueError, match="split must be"):
+        ef.demonstrations_path("test", 3)
+
+
+def test_a_file_with_the_wrong_episode_count_is_refused(in_results, tmp_path, monkeypatch):
+    _, paths = in_results
+    monkeypatch.setenv(config.RESULTS_ENV_VAR, str(tmp_path))
+    wrong = ef.demonstrations_path("validation", TINY.n_validation_demos)
+    demos = fetchpush.load_demonstrations(paths["train"])          # 3 episodes where 1 is expected
+    fetchpush.save_demonstrations(demos, wrong)
+    with pytest.raises(ValueError, match="holds 3 episodes, expected 1"):
+        ef.load_job_demonstrations("validation", TINY)
+
+
+def test_demonstrations_are_collected_once_from_disjoint_seed_ranges(in_results):
+    _, paths = in_results
+    train = fetchpush.load_demonstrations(paths["train"])
+    validation = fetchpush.load_demonstrations(paths["validation"])
+    assert train.n_episodes == 3 and validation.n_episodes == 1
+    assert all(seed in fetchpush.TRAIN_SEEDS for seed in train.seeds)
+    assert all(seed in fetchpush.VALIDATION_SEEDS for seed in validation.seeds)
+    before = paths["train"].stat().st_mtime_ns
+    ef.ensure_demonstrations(TINY)                                    # exists: checked, not rewritten
+    assert paths["train"].stat().st_mtime_ns == before
+
+
+# ----------------------------------------------------------------------------- resume after a kill
+
+KILLED_SWEEP = textwrap.dedent("""
+    import os, signal, sys
+    from latentpi_lite import experiments_fetchpush as ef, fetchpush, sweep
+    settings = ef.FetchPushSettings(**{**ef.FetchPushSettings.from_job(
+        sweep.Job.from_fields(__import__("json").loads(sys.argv[1]))).as_params(), "n_seeds": 2})
+    real_curve = fetchpush.evaluate_noise_curve
+    def dies_in_evaluation(policy, levels, n_episodes, seed):
+        if os.environ.get("KILL_DURING") == str(len(os.listdir(sys.argv[2]))):
+            os.kill(os.getpid(), signal.SIGKILL)         # mid-job: trained, not yet evaluated
+        return real_curve(policy, levels, n_episodes, seed)
+    fetchpush.evaluate_noise_curve = dies_in_evaluation
+    jobs = [ef.make_job("latent_p", 2, 1.0, seed, settings) for seed in (0, 1)]
+    sweep.run_jobs(jobs, ef.run_fetchpush_job, n_jobs=1, progress=False)
+""")
+
+
+def test_resume_after_a_job_is_killed_mid_way(in_results, tmp_path):
+    results, _ = in_results
+    experiment_dir = results / ef.EXPERIMENT
+    experiment_dir.mkdir(exist_ok=True)
+    for stale in experiment_dir.glob("*.json"):
+        stale.unlink()
+    jobs = [ef.make_job("latent_p", 2, 1.0, seed, TINY) for seed in (0, 1)]
+    env = {**os.environ, config.RESULTS_ENV_VAR: str(results), "KILL_DURING": "1", "OMP_NUM_THREADS": "1"}
+    job_json = json.dumps(sweep.job_fields(jobs[0]))
+    killed = subprocess.run([sys.executable, "-c", KILLED_SWEEP, job_json, str(experiment_dir)], env=env,
+                            capture_output=True, text=True, timeout=300)
+    assert killed.returncode == -9, killed.stderr[-2000:]             # SIGKILL: nothing could clean up
+    written = sorted(experiment_dir.iterdir())
+    assert [path.name for path in written] == [f"{sweep.job_key(jobs[0])}.json"]   # no partial file
+    first_record = written[0].read_text()
+
+    rerun = sweep.run_jobs(jobs, ef.run_fetchpush_job, n_jobs=1, progress=False)
+    assert (rerun.n_computed, rerun.n_cached) == (1, 1)              # only the killed job runs again
+    assert written[0].read_text() == first_record                   # the finished one is untouched
+    assert [record["job"]["seed"] for record in rerun] == [0, 1]
+    again = sweep.run_jobs(jobs, ef.run_fetchpush_job, n_jobs=1, progress=False)
+    assert (again.n_computed, again.n_cached) == (0, 2)
+
+
+# ----------------------------------------------------------------------------- tables
+
+def test_shared_cells_are_one_job():
+    settings = ef.sweep_settings()
+    all_jobs = ef.table_jobs(ef.TABLES, settings)
+    keys = [sweep.job_key(job) for job in all_jobs]
+    assert len(keys) == len(set(keys))
+    # Ia: 3 methods x 4 C; Ib: 4 methods x 4 fractions; shared: MDN(10), P(20), PI(20) at 100 %;
+    # IIa, IIb: the same models as Ia, Ib (IIa's BC row is Ib's BC at 100 %)
+    assert len(all_jobs) == (12 + 16 - 3) * settings.n_seeds
+    assert set(ef.table_jobs(["table_2a", "table_2b"], settings)) == set(all_jobs)
+    per_table = {table: {sweep.job_key(job) for job in ef.table_jobs(table, settings)} for table in ef.TABLES}
+    pi_20 = {sweep.job_key(ef.make_job("latent_pi", 20, 1.0, seed, settings)) for seed in range(settings.n_seeds)}
+    bc_100 = {sweep.job_key(ef.make_job("bc", None, 1.0, seed, settings)) for seed in range(settings.n_seeds)}
+    assert all(pi_20 <= keys for keys in per_table.values())
+    assert bc_100 <= per_table["table_1b"] and bc_100 <= per_table["table_2a"] and bc_100 <= per_table["table_2b"]
+    assert per_table["table_2a"] == per_table["table_1a"] | bc_100
+    assert len(per_table["table_1a"] & per_table["table_1b"]) == 3 * settings.n_seeds
+
+
+def hand_made_records(table, settings, value):
+    """Records as the sweep would return them, with ``value(cell, seed)`` as every metric."""
+    records = []
+    for cell in ef.table_cells(table):
+        for seed in range(settings.n_seeds):
+            job = ef.make_job(cell.method, cell.n_skills, cell.data_fraction, seed, settings)
+            v = value(cell, seed)
+            records.append({"key": sweep.job_key(job), "job": sweep.job_fields(job),
+                            "result": {"success_percent": v, "robustness_auc": v / 2,
+                                       "success_percent_per_level": [v, v / 2]}})
+    return records
+
+
+def test_tables_put_our_mean_and_std_beside_the_paper(tmp_path, monkeypatch):
+    monkeypatch.setenv(config.FIGURES_ENV_VAR, str(tmp_path))
+    settings = TINY                                                  # 2 seeds
+    records = hand_made_records("table_1a", settings, lambda cell, seed: 50.0 + 10 * seed + cell.column / 10)
+    data = ef.build_table("table_1a", records, settings)
+    assert data.rows == ["MDN", "Latent P controllers", "Latent PI controllers"]
+    assert data.values[("Latent PI controllers", 20)] == {0: 52.0, 1: 62.0}
+    markdown = ef.render_markdown(data, settings)
+    # mean of 52 and 62 = 57, sample std = 10 / sqrt(2) = 7.07; the paper's PI at C = 20: 87.20 ± 1.02
+    pi_line = next(line for line in markdown.splitlines() if line.startswith("| Latent PI controllers"))
+    cells = [cell.strip() for cell in pi_line.strip("|").split("|")]
+    assert cells[3] == "**57.00 ± 7.07** (87.20 ± 1.02)"
+    assert cells[4] == "**65.00 ± 7.07** (87.67 ± 2.39)"
+    assert "| method | C = 5 | C = 10 | C = 20 | C = 100 |" in markdown
+
+    rows = list(csv.DictReader(io.StringIO(ef.render_csv(data))))
+    assert len(rows) == 12
+    row = next(r for r in rows if r["row"] == "MDN" and float(r["column"]) == 100)
+    assert (float(row["seed_0"]), float(row["seed_1"])) == (60.0, 70.0)
+    assert float(row["our_mean"]) == 65.0 and float(row["our_std"]) == pytest.approx(np.std([60, 70], ddof=1), abs=1e-4)
+    assert (float(row["paper_mean"]), float(row["paper_std"])) == (69.00, 3.30)
+
+    paths = ef.write_table("table_1a", records, command="test", settings=settings)
+    assert [p.name for p in paths] == ["table_1a.md", "table_1a.csv"]
+    for path in paths:
+        record = json.loads((tmp_path / f"{path.name}.provenance.json").read_text())
+        assert record["command"] == "test" and record["settings"]["n_seeds"] == 2
+
+
+def test_table_2a_repeats_bc_and_reads_the_auc():
+    settings = TINY
+    records = hand_made_records("table_2a", settings, lambda cell, seed: 40.0 + seed)
+    data = ef.build_table("table_2a", records, settings)
+    assert data.rows[0] == "BC"
+    assert {column: data.values[("BC", column)][0] for column in ef.SKILL_COUNTS} == {c: 20.0 for c in ef.SKILL_COUNTS}
+    assert data.paper[("BC", 100)] == (55.26, 3.61)
+    # a missing seed is an error that names the cell, not a silently smaller mean
+    with pytest.raises(ValueError, match="no result for BC at 5 .seed 1"):
+        ef.build_table("table_2a", [r for r in records if not (r["job"]["method"] == "bc" and r["job"]["seed"] == 1)],
+                       settings)
+    with pytest.raises(ValueError, match="table must be one of"):
+        ef.table_cells("table_3")
+
+
+def test_paper_values_match_the_shared_transcription():
+    shared = config.REPO_ROOT.parent / "shared" / "paper" / "paper_tables.json"
+    if not shared.exists():
+        pytest.skip(f"{shared} is not part of this checkout")
+    paper = json.loads(shared.read_text())
+    names = {"table_1a": "table_1a_success_vs_skills", "table_1b": "table_1b_success_vs_data_fraction",
+             "table_2a": "table_2a_robustness_auc_vs_skills", "table_2b": "table_2b_robustness_auc_vs_data_fraction"}
+    for table, name in names.items():
+        theirs = paper[name]
+        ours = ef.PAPER_VALUES[table]
+        assert [row for row, _ in ours] == list(theirs["rows"])
+        for (row, _), columns in ours.items():
+            assert list(columns) == theirs["columns"]
+            assert [list(v) for v in columns.values()] == theirs["rows"][row]
+
+
+def test_noise_curves_collect_every_seed():
+    settings = TINY
+    records = hand_made_records("table_1a", settings, lambda cell, seed: 10.0 * (seed + 1))
+    records += hand_made_records("table_1b", settings, lambda cell, seed: 10.0 * (seed + 1))
+    curves = ef.noise_curves(records, settings)
+    assert set(curves) == {"BC", "MDN (C=10)", "latent P (C=20)", "latent PI (C=20)",
+                           "latent PI (C=5)", "latent PI (C=10)", "latent PI (C=100)"}
+    np.testing.assert_array_equal(curves["latent PI (C=20)"]["success"], [[10.0, 5.0], [20.0, 10.0]])
+    figure = ef.plot_noise_curves(curves)
+    assert len(figure.axes) == 2 and len(figure.axes[0].lines) == 4 and len(figure.axes[1].lines) == 4
+
+
+def test_random_policy_is_seeded():
+    a, b = ef.RandomPolicy(3), ef.RandomPolicy(3)
+    obs = np.zeros((4, fetchpush.OBS_DIM), dtype=np.float32)
+    first = a.act(obs)
+    np.testing.assert_array_equal(first, b.act(obs))
+    assert first.shape == (4, 3) and np.all(np.abs(first) <= 1) and not np.array_equal(first, a.act(obs))
+    with pytest.raises(ValueError, match="seed"):
+        ef.RandomPolicy(-1)
+
+
+def test_reproduce_knows_the_table_stages_and_passes_jobs(monkeypatch):
+    from latentpi_lite import reproduce
+
+    stages = reproduce._stages()
+    assert [name for name in stages if name.startswith("table_")] == list(ef.TABLES)
+    assert reproduce.parse_only("table_2b,table_1a", list(stages)) == ["table_1a", "table_2b"]
+    args = reproduce.build_parser().parse_args(["reproduce", "--only", "table_1a", "--jobs", "2"])
+    assert (args.only, args.jobs) == ("table_1a", 2)
+    assert reproduce.build_parser().parse_args(["reproduce"]).jobs == 1
+    seen = {}
+    monkeypatch.setattr(ef, "table_1a", lambda command=None, n_jobs=1: seen.update(n_jobs=n_jobs) or [])
+    assert reproduce.main(["reproduce", "--profile", "quick", "--only", "table_1a", "--jobs", "2"]) == 0
+    assert seen == {"n_jobs": 2}
+    with pytest.raises(SystemExit):
+        reproduce.main(["reproduce", "--only", "table_1a", "--jobs", "0"])
