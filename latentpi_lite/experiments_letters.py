@@ -33,11 +33,15 @@ import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from latentpi_lite import config, letters, metrics, provenance, sweep
+
+if TYPE_CHECKING:  # imported where used: torch stays out of a plain import of this module
+    from latentpi_lite.model import ModelConfig
+    from latentpi_lite.train import TrainConfig
 
 EXPERIMENT = "fig2_letters"
 METHOD_HEADS = {"latent_pi": "pi", "latent_p": "p"}          # sweep method name -> model head
@@ -217,6 +221,28 @@ def positional_spread(positions: np.ndarray) -> float:
     return float(positions.var(axis=0, ddof=1).sum(axis=-1).mean())
 
 
+def letter_model_configs(settings: "Fig2Settings", sequences: letters.LetterSequences, head: str,
+                         seed: int) -> tuple["ModelConfig", "TrainConfig"]:
+    """The letter model (MLP + LSTM encoder) and optimiser of Fig. 2 for ``head`` and ``seed``.
+
+    The one place these are built: Fig. 2's jobs and the UR5 pages train the same models.
+    """
+    from latentpi_lite.model import ModelConfig
+    from latentpi_lite.train import TrainConfig
+
+    model_config = ModelConfig(
+        obs_dim=sequences.obs_dim, act_dim=3, head=head,
+        latent_dim=settings.latent_dim, n_skills=settings.n_skills,
+        integral_window=settings.integral_window, encoder_hidden=settings.encoder_hidden,
+        decoder_hidden=settings.decoder_hidden, use_lstm=True, lstm_hidden=settings.lstm_hidden,
+        decoder_std_floor=settings.decoder_std_floor, kl_latent_weight=settings.kl_latent_weight,
+        categorical_obs_dims=len(sequences.letter_key) if settings.letter_as_categorical else 0)
+    train_config = TrainConfig(learning_rate=settings.learning_rate, batch_size=settings.batch_size,
+                               max_epochs=settings.max_epochs, patience=settings.patience,
+                               seed=seed, device="cpu")
+    return model_config, train_config
+
+
 def letter_job(job: sweep.Job) -> dict[str, Any]:
     """Train one model and measure Fig. 2's curves for all its letters and noise levels.
 
@@ -239,8 +265,7 @@ def letter_job(job: sweep.Job) -> dict[str, Any]:
     """
     import torch
 
-    from latentpi_lite.model import ModelConfig
-    from latentpi_lite.train import TrainConfig, Trainer
+    from latentpi_lite.train import Trainer
 
     if job.method not in METHOD_HEADS:
         raise ValueError(f"job.method must be one of {sorted(METHOD_HEADS)}, got {job.method!r}")
@@ -252,16 +277,7 @@ def letter_job(job: sweep.Job) -> dict[str, Any]:
         started = time.perf_counter()
         dataset = letters.load_character_trajectories()
         sequences = letters.to_padded_sequences(dataset, settings.letters)
-        model_config = ModelConfig(
-            obs_dim=sequences.obs_dim, act_dim=3, head=METHOD_HEADS[job.method],
-            latent_dim=settings.latent_dim, n_skills=settings.n_skills,
-            integral_window=settings.integral_window, encoder_hidden=settings.encoder_hidden,
-            decoder_hidden=settings.decoder_hidden, use_lstm=True, lstm_hidden=settings.lstm_hidden,
-            decoder_std_floor=settings.decoder_std_floor, kl_latent_weight=settings.kl_latent_weight,
-            categorical_obs_dims=len(sequences.letter_key) if settings.letter_as_categorical else 0)
-        train_config = TrainConfig(learning_rate=settings.learning_rate, batch_size=settings.batch_size,
-                                   max_epochs=settings.max_epochs, patience=settings.patience,
-                                   seed=job.seed, device="cpu")
+        model_config, train_config = letter_model_configs(settings, sequences, METHOD_HEADS[job.method], job.seed)
         trainer = Trainer(model_config, train_config)
         history = trainer.fit(sequences.observations, sequences.actions, sequences.action_mask)
         trained = time.perf_counter()

@@ -9,6 +9,7 @@ run with nothing changed only re-renders. Stages not yet built by the project ar
 from __future__ import annotations
 
 import argparse
+import inspect
 import os
 import sys
 import time
@@ -20,10 +21,19 @@ from latentpi_lite import config, provenance
 
 def _stages() -> dict[str, Callable[..., list[Path]]]:
     """Stage name -> function(command=...) returning written paths, in run order."""
-    from latentpi_lite import experiments
+    from latentpi_lite import experiments, experiments_fetchpush, experiments_letters, experiments_ur5
 
     return {
         "notebook01": experiments.notebook01_figures,
+        # FetchPush: the four tables share one results cache (a shared cell is one job);
+        # table_2b also writes fetchpush_noise_curves.png
+        "table_1a": experiments_fetchpush.table_1a,
+        "table_1b": experiments_fetchpush.table_1b,
+        "table_2a": experiments_fetchpush.table_2a,
+        "table_2b": experiments_fetchpush.table_2b,
+        "fig2": experiments_letters.fig2,
+        # UR5e writes a, m, o, q (PI and P arms, one page each): figures/06_ur5_<letter>.html/.png
+        "ur5": experiments_ur5.ur5_pages,
     }
 
 
@@ -47,6 +57,8 @@ def build_parser() -> argparse.ArgumentParser:
                           "results (writes figures/). Default: $LATENTPI_QUICK, else quick.")
     rep.add_argument("--only", default=None, metavar="NAMES",
                      help=f"comma-separated stages to run; valid: {', '.join(_stages())}")
+    rep.add_argument("--jobs", type=int, default=1, metavar="N",
+                     help="parallel worker processes for sweeps (joblib n_jobs; -1 = one per core)")
     return parser
 
 
@@ -57,6 +69,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         config.set_profile(args.profile)
     elif config.QUICK_ENV_VAR not in os.environ:
         config.set_profile("quick")  # a fresh clone's main job finishes in minutes
+    if args.jobs == 0:
+        parser.error("--jobs must be a non-zero int (-1 = one per core), got 0")
     stages = _stages()
     try:
         selected = parse_only(args.only, list(stages))
@@ -70,7 +84,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     run_start = time.perf_counter()
     for name in selected:
         start = time.perf_counter()
-        paths = stages[name](command=command)
+        stage = stages[name]
+        accepts_jobs = "n_jobs" in inspect.signature(stage).parameters
+        paths = stage(command=command, n_jobs=args.jobs) if accepts_jobs else stage(command=command)
         timings[name] = time.perf_counter() - start
         written += paths
         print(f"  {name}: {len(paths)} files in {timings[name]:.1f} s")

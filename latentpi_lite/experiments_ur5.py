@@ -1,0 +1,209 @@
+"""Notebook 06 and the ``reproduce`` stage ``ur5``: a UR5e writes a, m, o, q with the letter models.
+
+The paper deploys its letter model on a UR5, computing "the immediate waypoint with the current
+pose from the sensor and the predicted displacement from the model". Here (simulation, see
+:mod:`latentpi_lite.ur5`):
+
+1. :func:`trained_letter_models` trains the latent PI and latent P letter models (one model per
+   head for all four letters, conditioned on the letter's one-hot) with the architecture and
+   optimiser settings of Fig. 2 (:func:`latentpi_lite.experiments_letters.fig2_settings`), and
+   caches each in ``results_dir()/ur5_models/`` (a second call loads it).
+2. :func:`write_runs` lets the arm write one letter with each model through
+   :func:`latentpi_lite.ur5.write_letter`, both under the same joint noise draws (common random
+   numbers), starting where the data starts.
+3. :func:`ur5_pages` writes one page per letter, ``figures/06_ur5_<letter>.html``: **two arms side
+   by side in one page**, latent PI on the left (blue trail) and latent P on the right (orange
+   trail), each beside the training letter (grey: the sample closest to that letter's mean,
+   :func:`latentpi_lite.ur5.reference_letter`), animated;
+   plus ``06_ur5_<letter>.png``, a still of the last frame rendered in headless Chromium. Each file
+   has its provenance, with the settings and each head's mean distance from the training letter.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from latentpi_lite import config, letters, ur5
+
+HEADS = ("pi", "p")                                       # latent PI, latent P
+HEAD_LABELS = {"pi": "latent PI", "p": "latent P"}
+TRAIL_RGBA = {"pi": (0.12, 0.35, 0.85, 1.0), "p": (0.95, 0.5, 0.1, 1.0)}   # the paper: PI blue, P orange
+MODEL_FORMAT = "latentpi_lite.ur5_letter_model/1"
+
+
+@dataclass(frozen=True)
+class Ur5Settings:
+    """Settings of the UR5 pages. Sizes differ by profile (:func:`ur5_settings`)."""
+
+    letters: tuple[str, ...] = letters.PAPER_LETTERS  # one page per letter
+    joint_noise_std: float = 5e-4      # rad per step on every joint command: ~0.25 mm of pen per
+                                       # step at the UR5e's reach; a 200-step replay drifts ~1 cm
+    noise_seed: int = 0                # seeds the joint noise (the same draws for PI and P)
+    model_seed: int = 0                # seeds each model's training
+    n_steps: int | None = None         # states per letter; None = the letter's length in the data
+    arm_spacing_m: float = 0.5         # the P arm stands this far along -x from the PI arm
+
+    def __post_init__(self) -> None:
+        if not self.letters or any(not isinstance(l, str) or len(l) != 1 for l in self.letters):
+            raise ValueError(f"letters must be single letters, got {self.letters!r}")
+        object.__setattr__(self, "letters", tuple(self.letters))
+        if not (math.isfinite(self.joint_noise_std) and self.joint_noise_std >= 0):
+            raise ValueError(f"joint_noise_std must be finite and >= 0 radians, got {self.joint_noise_std!r}")
+        for name in ("noise_seed", "model_seed"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+                raise ValueError(f"{name} must be an int >= 0, got {value!r}")
+        if self.n_steps is not None and (isinstance(self.n_steps, bool) or not isinstance(
+                self.n_steps, (int, np.integer)) or self.n_steps < 2):
+            raise ValueError(f"n_steps must be None or an int >= 2, got {self.n_steps!r}")
+        if not (math.isfinite(self.arm_spacing_m) and self.arm_spacing_m > 0.3):
+            raise ValueError(f"arm_spacing_m must exceed 0.3 m (the arms would overlap), got {self.arm_spacing_m!r}")
+
+
+def ur5_settings(**overrides: Any) -> Ur5Settings:
+    """The active profile's settings. Quick: one letter (a), its first 40 steps; full: all four
+    letters, whole. ``overrides`` replace single fields."""
+    sizes = config.pick(quick=dict(letters=("a",), n_steps=40), full=dict(letters=letters.PAPER_LETTERS))
+    sizes.update(overrides)
+    return Ur5Settings(**sizes)
+
+
+# ------------------------------------------------------------------------------------ the models
+
+def letter_sequences() -> letters.LetterSequences:
+    """The four letters of Fig. 2 as the models see them (one-hot over a, m, o, q)."""
+    return letters.to_padded_sequences(letters.load_character_trajectories(), letters.PAPER_LETTERS)
+
+
+def _fig2_settings():
+    from latentpi_lite import experiments_letters
+
+    return experiments_letters.fig2_settings()
+
+
+def _model_configs(head: str, sequences: letters.LetterSequences, seed: int):
+    """Fig. 2's architecture and optimiser for ``head`` (the active profile's sizes), built as
+    :func:`latentpi_lite.experiments_letters.letter_job` builds them."""
+    from latentpi_lite.experiments_letters import letter_model_configs
+
+    return letter_model_configs(_fig2_settings(), sequences, head, seed)
+
+
+def model_cache_path(head: str, sequences: letters.LetterSequences, seed: int,
+                     results_dir: str | Path | None = None) -> Path:
+    """Where the trained ``head`` model is cached: named by a hash of its configs and the data."""
+    model_config, train_config = _model_configs(head, sequences, seed)
+    identity = json.dumps({"format": MODEL_FORMAT, "model": model_config.to_dict(),
+                           "train": train_config.to_dict(), "data_sha256": sequences.sha256,
+                           "letters": sequences.letter_key}, sort_keys=True, default=str)
+    digest = hashlib.sha256(identity.encode()).hexdigest()[:16]
+    base = config.results_dir() if results_dir is None else Path(results_dir)
+    return base / "ur5_models" / f"letters_{head}_seed{seed}_{digest}.pt"
+
+
+def trained_letter_models(sequences: letters.LetterSequences | None = None, seed: int = 0,
+                          heads: tuple[str, ...] = HEADS, results_dir: str | Path | None = None,
+                          progress: bool = False) -> dict[str, Any]:
+    """``{head: Trainer}``, trained on all sequences (``action_mask``, as Fig. 2's jobs do) or
+    loaded from :func:`model_cache_path`. One torch thread (the machine is shared)."""
+    import torch
+
+    from latentpi_lite.train import Trainer
+
+    sequences = letter_sequences() if sequences is None else sequences
+    unknown = [head for head in heads if head not in HEADS]
+    if unknown:
+        raise ValueError(f"heads must be among {HEADS}, got {unknown}")
+    trainers = {}
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        for head in heads:
+            path = model_cache_path(head, sequences, seed, results_dir)
+            if path.is_file():
+                trainers[head] = Trainer.load(path, device="cpu")
+                continue
+            model_config, train_config = _model_configs(head, sequences, seed)
+            trainer = Trainer(model_config, train_config)
+            trainer.fit(sequences.observations, sequences.actions, sequences.action_mask, progress=progress)
+            trainer.save(path)
+            trainers[head] = trainer
+    finally:
+        torch.set_num_threads(threads)
+    return trainers
+
+
+# ----------------------------------------------------------------------------------- the writing
+
+def deployed_policy(trainer):
+    """The trainer's :class:`~latentpi_lite.model.SkillPolicy` as Fig. 2 deploys it (its
+    ``reset_window_on_switch`` setting)."""
+    return trainer.policy(reset_window_on_switch=_fig2_settings().reset_window_on_switch)
+
+
+def write_runs(letter: str, trainers: dict[str, Any], sequences: letters.LetterSequences,
+               settings: Ur5Settings | None = None, arm: ur5.Ur5Arm | None = None
+               ) -> dict[str, ur5.WritingRun]:
+    """``{head: WritingRun}``: the arm writes ``letter`` with each trained model, the same joint
+    noise draws for every head; the reference is :func:`latentpi_lite.ur5.reference_letter`'s medoid."""
+    settings = ur5_settings() if settings is None else settings
+    arm = ur5.load_ur5() if arm is None else arm
+    reference = ur5.reference_letter(sequences, letter)
+    n_steps = len(reference) if settings.n_steps is None else min(settings.n_steps, len(reference))
+    workspace = ur5.LetterWorkspace.centred_on(sequences)
+    return {head: ur5.write_letter(arm, deployed_policy(trainer), sequences, letter, n_steps,
+                                   workspace=workspace, joint_noise_std=settings.joint_noise_std,
+                                   seed=settings.noise_seed, reference=reference[:n_steps])
+            for head, trainer in trainers.items()}
+
+
+def run_summary(runs: dict[str, ur5.WritingRun]) -> dict[str, dict[str, float]]:
+    """Per head: mean and final distance (mm) of the pen from the training letter at the same step,
+    and the largest IK residual (mm)."""
+    return {head: {"mean_distance_to_training_letter_mm": round(float(run.trail_error_m().mean() * 1e3), 3),
+                   "final_distance_to_training_letter_mm": round(float(run.trail_error_m()[-1] * 1e3), 3),
+                   "max_ik_residual_mm": float(run.ik_error_m.max() * 1e3),
+                   "n_steps": int(len(run.qpos))}
+            for head, run in runs.items()}
+
+
+def arm_drawings(settings: Ur5Settings, heads: tuple[str, ...] = HEADS) -> list[ur5.ArmDrawing]:
+    """PI at the origin, P ``arm_spacing_m`` along -x: seen from the front (the camera looks
+    along -y, so +x is on the viewer's left), PI is on the left."""
+    return [ur5.ArmDrawing(head, (-index * settings.arm_spacing_m, 0.0, 0.0), TRAIL_RGBA[head],
+                           HEAD_LABELS[head]) for index, head in enumerate(heads)]
+
+
+def ur5_pages(command: str | None = None, settings: Ur5Settings | None = None,
+              progress: bool = False) -> list[Path]:
+    """Write ``06_ur5_<letter>.html`` (PI and P arms in one animated page) and its ``.png`` still
+    for every letter of ``settings``, with provenance; returns the written paths."""
+    started = time.perf_counter()
+    settings = ur5_settings() if settings is None else settings
+    sequences = letter_sequences()
+    trainers = trained_letter_models(sequences, seed=settings.model_seed, progress=progress)
+    arm = ur5.load_ur5()
+    written: list[Path] = []
+    for letter in settings.letters:
+        letter_started = time.perf_counter()
+        runs = write_runs(letter, trainers, sequences, settings, arm)
+        written += ur5.write_page(
+            runs, arm_drawings(settings, tuple(runs)), f"06_ur5_{letter}.html", arm=arm,
+            command=command, letter=letter, settings=dataclasses.asdict(settings),
+            summary=run_summary(runs),
+            models={head: {"model_config": trainer.model_config.to_dict(),
+                           "best_epoch": trainer.history.best_epoch,
+                           "best_val_loss": trainer.history.best_val_loss}
+                    for head, trainer in trainers.items()},
+            letter_wall_time_s=round(time.perf_counter() - letter_started, 3),
+            total_wall_time_s=round(time.perf_counter() - started, 3))
+    return written

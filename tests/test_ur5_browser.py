@@ -1,0 +1,90 @@
+"""An exported UR5 page renders the robot in a real browser (headless Chromium).
+
+Chromium must be installed (Debian's ``chromium``; ``.ci/run`` installs it): without it these tests
+fail, saying so, rather than skip, because the pages are the deliverable.
+"""
+
+import json
+
+import numpy as np
+import pytest
+
+from latentpi_lite import letters, ur5
+
+CAMERA = dict(position_m=[-0.13, 0.75, 0.55], target_m=[-0.13, 0.35, 0.2])
+
+
+@pytest.fixture(scope="module")
+def chromium():
+    try:
+        return ur5.find_chromium()
+    except FileNotFoundError as error:
+        pytest.fail(f"headless Chromium is required for the UR5 page checks: {error}")
+
+
+@pytest.fixture(scope="module")
+def short_runs():
+    sequences = letters.to_padded_sequences(letters.load_character_trajectories(), letters.PAPER_LETTERS)
+    row = int(np.flatnonzero(sequences.labels == sequences.letter_key.index("o"))[0])
+    arm = ur5.load_ur5()
+    run = ur5.write_letter(arm, ur5.ReplayPolicy(sequences.actions[row]), sequences, "o", 40)
+    return arm, run
+
+
+def _screenshot_of_scene(tmp_path, name, arm, run, with_arm=True):
+    """Export the scene of ``run`` (the arm at its last pose, table, letters) and screenshot it;
+    ``with_arm=False`` removes the arm's bodies, leaving the same scene without the robot."""
+    with ur5.meshcat_visualizer() as vis:
+        scene = ur5.WritingScene(vis, arm, [ur5.ArmDrawing("pi")])
+        scene.draw_robots(run.qpos[-1])
+        scene.draw_letters("pi", run, trail_visible=True)
+        if not with_arm:
+            for body in (*arm.moving_bodies, "base"):
+                scene.root["pi"][body].delete()
+        scene.set_camera(CAMERA["position_m"], CAMERA["target_m"])
+        page = ur5.export_page(vis, f"{name}.html", directory=tmp_path, command="pytest")
+    png = ur5.render_page_png(page, tmp_path / f"{name}.png")
+    return ur5.read_png(png)
+
+
+def _neutral_fraction(image):
+    """Share of grey pixels (channels within 0.06): the arm's black, grey and white parts; the
+    background gradient is blue and the table brown."""
+    return float(((image.max(axis=-1) - image.min(axis=-1)) < 0.06).mean())
+
+
+def test_exported_page_shows_the_robot_not_a_blank_page(chromium, short_runs, tmp_path):
+    arm, run = short_runs
+    robot = _screenshot_of_scene(tmp_path, "robot", arm, run)
+    without = _screenshot_of_scene(tmp_path, "without_arm", arm, run, with_arm=False)
+    assert robot.shape == without.shape == (600, 800, 3)
+    below_menu = slice(30, None)                        # Meshcat's "Open Controls" bar is grey
+    # where the arm stands (the middle columns, above the pen) the two pages differ widely
+    arm_region = (slice(30, 420), slice(220, 450))
+    changed = np.abs(robot[arm_region] - without[arm_region]).max(axis=-1) > 0.1
+    assert changed.mean() > 0.3, changed.mean()
+    assert _neutral_fraction(robot[below_menu]) > 0.05
+    assert _neutral_fraction(without[below_menu]) < 0.005
+    # outside the arm's columns the scene is the same (same camera, same table)
+    np.testing.assert_allclose(robot[450:, :100], without[450:, :100], atol=0.02)
+
+
+def test_ur5_pages_write_each_letter_page_and_its_still(chromium, tmp_path, monkeypatch):
+    from latentpi_lite import experiments_ur5
+
+    monkeypatch.setenv("LATENTPI_FIGURES_DIR", str(tmp_path))
+    settings = experiments_ur5.ur5_settings(n_steps=20)                # quick: the letter a
+    paths = experiments_ur5.ur5_pages(command="pytest", settings=settings)
+    assert [p.name for p in paths] == ["06_ur5_a.html", "06_ur5_a.png"]
+    for path in paths:
+        record = json.loads(path.with_name(path.name + ".provenance.json").read_text())
+        assert record["command"] == "pytest" and record["letter"] == "a"
+        assert set(record["summary"]) == {"pi", "p"}
+    assert paths[0].stat().st_size < 5e6
+    still = ur5.read_png(paths[1])
+    assert still.shape == (600, 800, 3)
+    assert _neutral_fraction(still[30:]) > 0.05                    # two grey arms in the still
+    # the committed page itself (animated) renders the arms too, mid-animation
+    animated = ur5.read_png(ur5.render_page_png(paths[0], tmp_path / "animated.png",
+                                                virtual_time_budget_ms=None, wait_ms=8000))
+    assert _neutral_fraction(animated[30:]) > 0.05
