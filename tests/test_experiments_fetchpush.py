@@ -7,6 +7,7 @@ Every test builds its own tiny settings and results folder, so nothing depends o
 import csv
 import io
 import json
+from pathlib import Path
 import os
 import subprocess
 import sys
@@ -268,9 +269,13 @@ def test_table_2a_repeats_bc_and_reads_the_auc():
 
 
 def test_paper_values_match_the_shared_transcription():
-    shared = config.REPO_ROOT.parent / "shared" / "paper" / "paper_tables.json"
-    if not shared.exists():
-        pytest.skip(f"{shared} is not part of this checkout")
+    # The shared folder sits beside the checkout here and on the device machine; a CI clone
+    # elsewhere still finds this machine's copy.
+    candidates = [config.REPO_ROOT.parent / "shared", config.REPO_ROOT / "shared", Path("/work/shared")]
+    found = [c / "paper" / "paper_tables.json" for c in candidates if (c / "paper" / "paper_tables.json").exists()]
+    if not found:
+        pytest.skip(f"paper_tables.json is in none of {[str(c) for c in candidates]}")
+    shared = found[0]
     paper = json.loads(shared.read_text())
     names = {"table_1a": "table_1a_success_vs_skills", "table_1b": "table_1b_success_vs_data_fraction",
              "table_2a": "table_2a_robustness_auc_vs_skills", "table_2b": "table_2b_robustness_auc_vs_data_fraction"}
