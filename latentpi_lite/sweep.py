@@ -175,18 +175,11 @@ def job_fields(job: Any) -> dict[str, Any]:
     """The job's fields as JSON-ready values (tuples -> lists), in declaration order."""
     _check_job(job)
 
-    def jsonable(value: Any, where: str) -> Any:
-        if isinstance(value, (list, tuple)):
-            return [jsonable(item, where) for item in value]
-        if isinstance(value, np.generic):
-            value = value.item()
-        if isinstance(value, float) and not math.isfinite(value):
-            raise ValueError(f"job field {where} must be finite, got {value!r}")
-        if not isinstance(value, _SCALARS):
-            raise ValueError(f"job field {where} = {value!r} is not a JSON scalar or a tuple of them")
-        return value
+    def jsonable(value: Any) -> Any:
+        return [jsonable(item) for item in value] if isinstance(value, tuple) else value
 
-    return {field.name: jsonable(getattr(job, field.name), field.name) for field in dataclasses.fields(job)}
+    return {field.name: jsonable(_check_param_value(getattr(job, field.name), f"job field {field.name}"))
+            for field in dataclasses.fields(job)}
 
 
 def _canonical_job_json(job: Any) -> str:
