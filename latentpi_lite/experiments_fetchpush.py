@@ -54,7 +54,7 @@ DATA_FRACTIONS = (0.25, 0.50, 0.75, 1.00)  # Table Ib / IIb columns
 DATA_FRACTION_SKILLS = {"bc": None, "mdn": 10, "latent_p": 20, "latent_pi": 20}
 
 TABLES = ("table_1a", "table_1b", "table_2a", "table_2b")
-FULL_PROFILE_SEEDS = 3         # trained models per cell in the full profile (the paper: 5)
+FULL_PROFILE_SEEDS = 5         # trained models per cell in the full profile (as the paper)
 
 #: The paper's values (shared/paper/paper_tables.json, transcribed from the paper): mean, std in %.
 #: Keys: table -> (paper row label, our method) -> column -> (mean, std).
@@ -131,6 +131,9 @@ class FetchPushSettings:
     action_std_floor: float                # floor on each skill's action std ([-1, 1] units)
     n_test_episodes: int                   # test episodes per model and noise level
     noise_levels: tuple[float, ...]        # observation-noise stds of the robustness curve
+    kl_latent_weight: float = 1.0          # beta on KL(q(z|o) || p(z)) (latent P / PI); 1 = the paper
+    window_reset_in_training: bool = True  # latent PI: the ELBO restarts windows as deployment does
+    select_by: str = "action"              # kept epoch: best validation action term (the predecessor)
 
     def __post_init__(self) -> None:
         for name in ("n_train_demos", "n_validation_demos", "n_seeds", "max_epochs", "patience",
@@ -148,23 +151,54 @@ class FetchPushSettings:
         if levels[0] != 0.0:
             raise ValueError(f"noise_levels must start at 0 (the clean success of Table I), got {levels!r}")
         object.__setattr__(self, "noise_levels", levels)
+        if not isinstance(self.window_reset_in_training, bool):
+            raise ValueError(f"FetchPushSettings.window_reset_in_training must be a bool, "
+                             f"got {self.window_reset_in_training!r}")
+        if self.select_by not in ("loss", "action"):
+            raise ValueError(f"FetchPushSettings.select_by must be 'loss' or 'action', got {self.select_by!r}")
+        if not float(self.kl_latent_weight) >= 0:
+            raise ValueError(f"FetchPushSettings.kl_latent_weight must be >= 0, got {self.kl_latent_weight!r}")
 
     def as_params(self) -> dict[str, Any]:
-        """The job ``params`` (every field but ``n_seeds``, which only says how many jobs there are)."""
+        """Every field but ``n_seeds`` (which only says how many jobs there are), for provenance."""
         values = dataclasses.asdict(self)
         values.pop("n_seeds")
         return values
 
+    def job_params(self, method: str) -> dict[str, Any]:
+        """The ``params`` of a ``method``'s jobs: :meth:`as_params` without the fields the method
+        does not use (:data:`METHOD_UNUSED_FIELDS`), so changing e.g. the integral window re-runs
+        the latent PI jobs only, and BC's cached results stay valid."""
+        if method not in METHOD_HEADS:
+            raise ValueError(f"method must be one of {sorted(METHOD_HEADS)}, got {method!r}")
+        values = self.as_params()
+        for name in METHOD_UNUSED_FIELDS[method]:
+            values.pop(name)
+        return values
+
     @classmethod
     def from_job(cls, job: sweep.Job) -> "FetchPushSettings":
-        """The settings a job was made with (``n_seeds`` is not part of a job: 1)."""
+        """The settings a job was made with (``n_seeds`` is not part of a job: 1). Fields the job's
+        method does not use are not in its params; they are filled from :func:`sweep_settings`."""
         values = dict(job.params)
         names = {f.name for f in dataclasses.fields(cls)} - {"n_seeds"}
-        missing, unknown = names - set(values), set(values) - names
+        unused = set(METHOD_UNUSED_FIELDS.get(job.method, ()))
+        missing, unknown = names - set(values) - unused, set(values) - names
         if missing or unknown:
             raise ValueError(f"job params do not describe FetchPushSettings: missing {sorted(missing)}, "
                              f"unknown {sorted(unknown)} in {job!r}")
-        return cls(n_seeds=1, **values)
+        defaults = sweep_settings().as_params()
+        return cls(n_seeds=1, **{name: defaults[name] for name in unused - set(values)}, **values)
+
+
+_LATENT_ONLY = ("decoder_hidden", "n_latent_samples", "kl_latent_weight")
+#: Settings each method ignores (they are left out of its jobs' params and cache keys).
+METHOD_UNUSED_FIELDS: dict[str, tuple[str, ...]] = {
+    "bc": ("integral_window", "action_std_floor", "window_reset_in_training", "select_by", *_LATENT_ONLY),
+    "mdn": ("integral_window", "window_reset_in_training", "select_by", *_LATENT_ONLY),
+    "latent_p": ("integral_window", "window_reset_in_training"),
+    "latent_pi": (),
+}
 
 
 def sweep_settings() -> FetchPushSettings:
@@ -173,36 +207,40 @@ def sweep_settings() -> FetchPushSettings:
     ``quick`` is tiny (CI: about half a second per job) but runs every code path: every cell, two
     seeds (so the std is defined), two noise levels (so the AUC is defined).
 
-    ``full`` is sized for the project's 2-core machine with ``--jobs 2``. Measured there, one job
-    per core and nothing else running: MDN (C = 5) trains in 16-20 s and evaluates in 30-35 s
-    (4 noise levels x 100 episodes; ~6.5 s per 100 episodes and level, the simulator's cost); latent
-    P / PI train about twice as long. With the paper's 5 seeds the 125 jobs of the four tables come
-    to ~55 minutes, over the 45-minute budget, hence :data:`FULL_PROFILE_SEEDS` = 3 (75 jobs, ~35
-    minutes). With the machine shared by three other sweeps a job took 2-3 times longer.
-    Measured on trials (400 demos, held-out test episodes, CPU, one thread per job):
+    ``full`` is sized for the project's 2-core machine with ``--jobs 2``: the paper's 5 seeds, 125
+    jobs. Evaluation is the fixed cost: 4 noise levels x 100 episodes take 30-35 s per model (the
+    simulator's cost), ~34 minutes of the run on 2 cores, so the training budget is what is left;
+    40 epochs in minibatches of 16 (~900 Adam steps; 60 epochs of 32 gave ~750).
+    Measured on single trials (400 demos, latent PI C = 20 unless said, held-out test episodes,
+    CPU, one thread per job; 100 test episodes, so +-5 points is noise):
 
     * ``action_std_floor``: the expert holds still (action exactly 0) on 52 % of the steps. With
       the model default floor of 0.01, MDN (C = 20, 100 epochs) explains them with a needle-sharp
       "hold" skill that its switcher then picks on 63 % of the *moving* steps: 4 % success; floor
       0.05: 2 %; floor 0.2: 50 % (BC: 48 %). 0.2 is used for every mixture method.
     * BC's clean success grows with training (400 demos: 25 % after 40 epochs, 37 % after 60,
-      48 % after 100); 60 epochs is what the time budget allows.
-    * Latent P / PI trained on the paper's ELBO stayed at 2-10 % (the zero policy: 4-6 %) for every
-      setting tried (action std floor 0.01-0.2, lr 1e-3 / 3e-3, latent dim 16 / 32, 60-100 epochs):
-      the KL term keeps the posterior std of z at 0.2-1 prior units per dim (signal-to-noise 1-6),
-      too coarse for the expert's cm-scale phase switches, and the switcher disagrees with the exact
-      skill posterior on 10-17 % of the steps. Not tuned further: the objective is the paper's.
+      48 % after 100 at batch 32).
+    * Latent PI at the paper's ELBO, 40 epochs: batch 32 -> 6 % success (validation action MSE
+      0.155); batch 8 -> 5 % (0.136); the same model deployed without the window restart at skill
+      switches -> 12 % (0.093): training never restarted the window, deployment did. Restarting it
+      in the ELBO too (``window_reset_in_training``, the deployed convention) -> 14 % (0.093), and
+      keeps the restart the paper specifies at deployment. Latent dim 32 / 64: 25 % / 6 % (0.095 /
+      0.100, seed noise). KL weight 0.1 / 0.01 / 0 made the action error worse (0.18 / 0.20 /
+      0.21), so the paper's weight 1 stays. BC at batch 32 / 40 epochs: 31 % (0.055).
+    * Why latent P / PI lag BC: the deployed policy picks ``argmax p(delta | z)``; with the exact
+      skill posterior instead its action error would be 0.062 (BC: 0.055), with the best skill
+      per step 0.024. The switcher disagrees with the posterior on 7-17 % of the steps, and the
+      learned action stds stay at 0.7-1.1 (actions are in [-1, 1]) because the ELBO's 28-D
+      reconstruction (~100 nats per step) outweighs the action term (1-2 nats).
     """
     return FetchPushSettings(
         n_train_demos=config.pick(quick=8, full=400),
         n_validation_demos=config.pick(quick=2, full=50),
-        # The paper trains 5 models per cell; 3 fit the time budget on the shared machine. The seed is
-        # not in a job's params, so FULL_PROFILE_SEEDS = 5 later reuses seeds 0-2 from the cache.
         n_seeds=config.pick(quick=2, full=FULL_PROFILE_SEEDS),
-        max_epochs=config.pick(quick=1, full=60),
-        patience=config.pick(quick=1, full=60),          # the best validation epoch is kept
+        max_epochs=config.pick(quick=1, full=40),
+        patience=config.pick(quick=1, full=40),          # the best validation epoch is kept
         learning_rate=1e-3,
-        batch_size=32,                                    # predecessor: 32
+        batch_size=16,                                    # predecessor: 32; see above
         latent_dim=16,                                    # predecessor: 16
         integral_window=5,                                # not published; a tenth of an episode
         n_latent_samples=1,
@@ -290,7 +328,7 @@ def make_job(method: str, n_skills: int | None, data_fraction: float, seed: int,
                          "the others need an int")
     settings = sweep_settings() if settings is None else settings
     return sweep.Job(experiment=EXPERIMENT, task=TASK, method=method, n_skills=n_skills,
-                     data_fraction=float(data_fraction), seed=seed, params=settings.as_params())
+                     data_fraction=float(data_fraction), seed=seed, params=settings.job_params(method))
 
 
 def model_config(method: str, n_skills: int | None, settings: FetchPushSettings):
@@ -302,7 +340,8 @@ def model_config(method: str, n_skills: int | None, settings: FetchPushSettings)
         latent_dim=settings.latent_dim, n_skills=n_skills if n_skills is not None else 1,
         integral_window=settings.integral_window, encoder_hidden=settings.encoder_hidden,
         decoder_hidden=settings.decoder_hidden, action_std_floor=settings.action_std_floor,
-        n_latent_samples=settings.n_latent_samples,
+        n_latent_samples=settings.n_latent_samples, kl_latent_weight=settings.kl_latent_weight,
+        window_reset_in_training=settings.window_reset_in_training and method == "latent_pi",
     )
 
 
@@ -311,7 +350,8 @@ def train_config(seed: int, settings: FetchPushSettings):
     from latentpi_lite.train import TrainConfig
 
     return TrainConfig(learning_rate=settings.learning_rate, batch_size=settings.batch_size,
-                       max_epochs=settings.max_epochs, patience=settings.patience, seed=seed, device="cpu")
+                       max_epochs=settings.max_epochs, patience=settings.patience, seed=seed, device="cpu",
+                       select_by=settings.select_by)
 
 
 def train_model(method: str, n_skills: int | None, data_fraction: float, seed: int,

@@ -26,7 +26,9 @@ Read this file beside Section III of the paper. Per time step ``t`` of a demonst
   In training the skill of each step is latent, so every skill's window covers the last ``W``
   latents of the sequence, as Sec. III-C says (the current goal against past latents, no reset).
   At deployment the skill is picked, and :class:`SkillPolicy` restarts the window when it changes
-  (``reset_window_on_switch=True``; ``False`` gives the training convention).
+  (``reset_window_on_switch=True``; ``False`` gives the training convention). With
+  ``ModelConfig.window_reset_in_training`` the ELBO restarts each window where the switcher's
+  argmax skill changes, the deployed policy's convention (a deviation from Sec. III-C).
 
 The exact skill posterior ``q(delta_t | z_t, u_t, i_t)`` is ``p(delta|z) N(u; mean_delta, Sigma_delta)``
 normalised over ``delta``; with it the decomposed ELBO of Eq. 5 (reconstruction + expected action
@@ -87,6 +89,8 @@ class ModelConfig:
     categorical_obs_dims: int = 0                 # k: the last k obs dims are a one-hot, decoded as a
                                                   # categorical (the predecessor's "predicts the letter")
     kl_latent_weight: float = 1.0                 # beta on KL(q(z|o) || p(z)); 1 = the paper's ELBO
+    window_reset_in_training: bool = False        # restart the window at the switcher's skill changes
+                                                  # in the ELBO too (False: Sec. III-C, no reset)
 
     def __post_init__(self) -> None:
         for name in ("obs_dim", "act_dim", "latent_dim", "n_skills", "integral_window",
@@ -110,6 +114,8 @@ class ModelConfig:
             raise ValueError(f"categorical_obs_dims must be an int in 0..obs_dim={self.obs_dim}, got {k!r}")
         if k == 1:
             raise ValueError("categorical_obs_dims=1 is a one-class categorical; use 0 or >= 2")
+        if not isinstance(self.window_reset_in_training, bool):
+            raise ValueError(f"window_reset_in_training must be a bool, got {self.window_reset_in_training!r}")
         weight = self.kl_latent_weight
         if not (isinstance(weight, (int, float)) and math.isfinite(weight) and weight >= 0):
             raise ValueError(f"kl_latent_weight must be a finite float >= 0, got {weight!r}")
@@ -516,8 +522,15 @@ class SwitchingSkillModel(nn.Module):
             log_class = F.log_softmax(decoded_mean[..., n_gaussian:], dim=-1)
             reconstruction = reconstruction + (obs[..., n_gaussian:] * log_class).sum(-1).mean(0)
 
-        means, stds = self.action_distribution(latent, mask)              # (S, B, T, C, m)
         log_prior = self.skill_log_prior(latent)                           # (S, B, T, C)
+        starts = None
+        if cfg.window_reset_in_training:
+            # The deployed policy's restarts: where argmax p(delta | z) changes (no gradient flows
+            # through the choice; it only decides which latents each window sums).
+            skill = log_prior.detach().argmax(dim=-1)                      # (S, B, T)
+            starts = torch.zeros_like(skill, dtype=torch.bool)
+            starts[..., 1:] = skill[..., 1:] != skill[..., :-1]
+        means, stds = self.action_distribution(latent, mask, starts)      # (S, B, T, C, m)
         joint = self.skill_joint_log_prob(log_prior, actions, means, stds)
         log_mixture = joint.logsumexp(dim=-1, keepdim=True)
         log_posterior = joint - log_mixture                                # exact q(delta | z, u, i)

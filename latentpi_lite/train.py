@@ -32,6 +32,7 @@ from latentpi_lite import config, provenance
 from latentpi_lite.model import ModelConfig, SkillPolicy, SwitchingSkillModel, check_sequences
 
 _FORMAT = "latentpi_lite.trainer/1"
+SELECT_BY = ("loss", "action")
 
 
 @dataclass(frozen=True)
@@ -49,6 +50,9 @@ class TrainConfig:
     weight_decay: float = 0.0                           # Adam L2 penalty; 0 = plain Adam
     seed: int = 0                                       # seeds init, split, shuffles and latent samples
     device: str = "auto"                                # "auto" = CUDA when available, else CPU
+    # Which validation number picks the kept epoch: "loss" (-ELBO) or "action" (-log p(u | z), the
+    # action term alone: the predecessor chose by validation action loss). Same for bc / mdn.
+    select_by: str = "loss"
 
     def __post_init__(self) -> None:
         checks = {
@@ -60,6 +64,7 @@ class TrainConfig:
             "grad_clip_norm": self.grad_clip_norm > 0,
             "weight_decay": self.weight_decay >= 0,
             "seed": isinstance(self.seed, (int, np.integer)) and self.seed >= 0,
+            "select_by": self.select_by in SELECT_BY,
         }
         for name, ok in checks.items():
             if not ok or isinstance(getattr(self, name), bool):
@@ -177,8 +182,9 @@ class Trainer:
             history.val_loss.append(-val_terms["elbo"])
             if progress:
                 iterator.set_postfix(train=history.train_loss[-1], val=history.val_loss[-1])
-            if history.val_loss[-1] < history.best_val_loss:
-                history.best_val_loss, history.best_epoch = history.val_loss[-1], epoch
+            score = _selection_score(val_terms, tc.select_by)
+            if score < history.best_val_loss:
+                history.best_val_loss, history.best_epoch = score, epoch
                 best_state = copy.deepcopy(self.model.state_dict())
                 epochs_without_gain = 0
             else:
@@ -251,6 +257,13 @@ class Trainer:
         trainer.model.eval()
         trainer.history = TrainHistory(**metadata["history"])
         return trainer
+
+
+def _selection_score(terms: dict[str, float], select_by: str) -> float:
+    """The validation number an epoch is kept by (lower is better); see ``TrainConfig.select_by``."""
+    if select_by == "action" and "action_mixture" in terms:
+        return -terms["action_mixture"]
+    return -terms["elbo"]              # "loss"; and bc / mdn, whose whole loss is the action term
 
 
 def _crop(obs: torch.Tensor, actions: torch.Tensor, mask: torch.Tensor
