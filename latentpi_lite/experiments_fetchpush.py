@@ -469,7 +469,7 @@ def table_jobs(tables: Iterable[str] = TABLES, settings: FetchPushSettings | Non
     return list(jobs.values())
 
 
-def run_tables(tables: Iterable[str] = TABLES, n_jobs: int = 1, settings: FetchPushSettings | None = None,
+def run_tables(tables: Iterable[str] = TABLES, n_jobs: int | None = None, settings: FetchPushSettings | None = None,
                progress: bool = True) -> sweep.SweepResults:
     """Collect the demonstrations if needed, then run (or read from the cache) every job of ``tables``."""
     settings = sweep_settings() if settings is None else settings
@@ -574,7 +574,7 @@ def write_table(table: str, records: Iterable[dict], command: str | None = None,
     return written
 
 
-def _table_stage(table: str, command: str | None, n_jobs: int) -> list[Path]:
+def _table_stage(table: str, command: str | None, n_jobs: int | None) -> list[Path]:
     started = time.perf_counter()
     settings = sweep_settings()
     records = run_tables([table], n_jobs=n_jobs, settings=settings)
@@ -582,22 +582,22 @@ def _table_stage(table: str, command: str | None, n_jobs: int) -> list[Path]:
                        settings=settings)
 
 
-def table_1a(command: str | None = None, n_jobs: int = 1) -> list[Path]:
+def table_1a(command: str | None = None, n_jobs: int | None = None) -> list[Path]:
     """Table Ia: clean success vs C for MDN, latent P, latent PI (100 % of the data)."""
     return _table_stage("table_1a", command, n_jobs)
 
 
-def table_1b(command: str | None = None, n_jobs: int = 1) -> list[Path]:
+def table_1b(command: str | None = None, n_jobs: int | None = None) -> list[Path]:
     """Table Ib: clean success vs data fraction for BC, MDN (10), latent P (20), latent PI (20)."""
     return _table_stage("table_1b", command, n_jobs)
 
 
-def table_2a(command: str | None = None, n_jobs: int = 1) -> list[Path]:
+def table_2a(command: str | None = None, n_jobs: int | None = None) -> list[Path]:
     """Table IIa: robustness AUC vs C (BC as the constant row)."""
     return _table_stage("table_2a", command, n_jobs)
 
 
-def table_2b(command: str | None = None, n_jobs: int = 1) -> list[Path]:
+def table_2b(command: str | None = None, n_jobs: int | None = None) -> list[Path]:
     """Table IIb: robustness AUC vs data fraction; also writes ``fetchpush_noise_curves.png``
     (whose right panel needs Table Ia's latent PI models: computed here if not cached yet)."""
     written = _table_stage("table_2b", command, n_jobs)
@@ -661,7 +661,7 @@ def plot_noise_curves(curves: dict[str, dict[str, np.ndarray]]):
     return figure
 
 
-def noise_curves_figure(command: str | None = None, n_jobs: int = 1) -> Path:
+def noise_curves_figure(command: str | None = None, n_jobs: int | None = None) -> Path:
     """Run (or read) the jobs behind the curves and write ``fetchpush_noise_curves.png``."""
     import matplotlib.pyplot as plt
 

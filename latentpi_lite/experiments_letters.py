@@ -351,7 +351,7 @@ def letter_job(job: sweep.Job) -> dict[str, Any]:
     }
 
 
-def run_fig2_jobs(settings: Fig2Settings | None = None, n_jobs: int = 1, progress: bool = True,
+def run_fig2_jobs(settings: Fig2Settings | None = None, n_jobs: int | None = None, progress: bool = True,
                   results_dir: str | Path | None = None) -> sweep.SweepResults:
     """Run (or read from the cache) every job of :func:`fig2_jobs`."""
     return sweep.run_jobs(fig2_jobs(settings), letter_job, results_dir=results_dir, n_jobs=n_jobs,
@@ -783,7 +783,7 @@ def write_fig2_files(results: Fig2Results, command: str | None = None,
     return written
 
 
-def fig2(command: str | None = None, n_jobs: int = 1, settings: Fig2Settings | None = None,
+def fig2(command: str | None = None, n_jobs: int | None = None, settings: Fig2Settings | None = None,
          progress: bool = True) -> list[Path]:
     """The ``reproduce`` stage: run (or read) the jobs, write Fig. 2's files, return their paths."""
     started = time.perf_counter()

@@ -1,27 +1,42 @@
 """``python -m latentpi_lite reproduce``: regenerate the paper's tables and figures into figures/.
 
-Each stage is one function of :mod:`latentpi_lite.experiments` that writes its files (with
-provenance) and returns their paths. Stages reuse the sweep runner's results cache, so a second
-run with nothing changed only re-renders. Stages not yet built by the project are not listed:
-``--help`` shows exactly the names this version can regenerate.
+Each stage is one function of the ``experiments*`` modules that writes its files (with
+provenance) and returns their paths; the last one, ``report``, judges the paper's claims from what
+the others cached (:mod:`latentpi_lite.report`). Stages reuse the sweep runner's results cache,
+so a second run with nothing changed only re-renders, an interrupted run resumes, and a changed
+setting re-runs only the jobs that carry it.
+
+Sweeps run where ``--backend`` says (joblib: ``loky`` processes on this machine, ``dask`` on a
+``dask.distributed`` cluster or a LocalCluster, ``ray`` through ``ray.util.joblib``); the stage
+functions do not know: :func:`latentpi_lite.sweep.sweep_options` hands the choice to every
+``run_jobs`` call inside a stage and logs what each one computed and read from the cache.
+
+Every run updates ``figures/reproduce_run.provenance.json``: its own command, profile, commit,
+machine and versions, and per stage the last run of that stage (wall time, jobs computed and
+cached, files, when and at which commit), so a run with ``--only`` keeps the other stages' records.
 """
 
 from __future__ import annotations
 
 import argparse
 import inspect
+import json
 import os
 import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 from latentpi_lite import config, provenance
+
+BACKENDS = ("loky", "dask", "ray")
+RUN_PROVENANCE = "reproduce_run.provenance.json"
 
 
 def _stages() -> dict[str, Callable[..., list[Path]]]:
     """Stage name -> function(command=...) returning written paths, in run order."""
-    from latentpi_lite import experiments, experiments_fetchpush, experiments_letters, experiments_ur5
+    from latentpi_lite import experiments, experiments_fetchpush, experiments_letters, experiments_ur5, report
 
     return {
         "notebook01": experiments.notebook01_figures,
@@ -34,6 +49,8 @@ def _stages() -> dict[str, Callable[..., list[Path]]]:
         "fig2": experiments_letters.fig2,
         # UR5e writes a, m, o, q (PI and P arms, one page each): figures/06_ur5_<letter>.html/.png
         "ur5": experiments_ur5.ur5_pages,
+        # figures/report.md: every cell beside the paper's, the five claims judged, time per stage
+        "report": report.write_report,
     }
 
 
@@ -51,18 +68,79 @@ def parse_only(value: str | None, valid: Sequence[str]) -> list[str]:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m latentpi_lite", description=__doc__.splitlines()[0])
     commands = parser.add_subparsers(dest="command", required=True)
-    rep = commands.add_parser("reproduce", help="regenerate tables and figures into figures/")
+    rep = commands.add_parser(
+        "reproduce", help="regenerate tables and figures into figures/",
+        description="Regenerate the paper's tables and figures (and figures/report.md) into figures/.",
+        epilog="Examples: `python -m latentpi_lite reproduce` (quick, minutes); "
+               "`python -m latentpi_lite reproduce --profile full --jobs 2` (the committed results); "
+               "`python -m latentpi_lite reproduce --profile full --backend dask "
+               "--scheduler-address tcp://head:8786 --jobs -1` (a Dask cluster).")
     rep.add_argument("--profile", choices=("quick", "full"), default=None,
                      help="quick: minutes, small sizes (writes figures/quick/); full: the committed "
                           "results (writes figures/). Default: $LATENTPI_QUICK, else quick.")
     rep.add_argument("--only", default=None, metavar="NAMES",
                      help=f"comma-separated stages to run; valid: {', '.join(_stages())}")
     rep.add_argument("--jobs", type=int, default=1, metavar="N",
-                     help="parallel worker processes for sweeps (joblib n_jobs; -1 = one per core)")
+                     help="parallel sweep jobs (joblib n_jobs; -1 = one per core or cluster worker)")
+    rep.add_argument("--backend", choices=BACKENDS, default="loky",
+                     help="where sweep jobs run: loky = processes on this machine (default); dask = "
+                          "a dask.distributed cluster (--scheduler-address) or else a LocalCluster of "
+                          "--jobs workers; ray = a Ray cluster (ray.init(address)). dask and ray are "
+                          "extras: pip install -e '.[dask]' / '.[ray]'")
+    rep.add_argument("--scheduler-address", default=None, metavar="ADDRESS",
+                     help="dask: the scheduler, e.g. tcp://head:8786; ray: the cluster address "
+                          "(e.g. auto). Default: a local cluster")
+    rep.add_argument("--results", default=None, metavar="DIR", type=Path,
+                     help=f"the results cache (one JSON per job); default results/<profile>/ "
+                          f"(${config.RESULTS_ENV_VAR}). On a cluster: a folder every worker can write")
     return parser
 
 
+def _stage_runner(stage: Callable[..., list[Path]]) -> Callable[[str], list[Path]]:
+    """Call a stage with the command (and ``n_jobs=None``: the active sweep options decide)."""
+    accepts_jobs = "n_jobs" in inspect.signature(stage).parameters
+    return lambda command: stage(command=command, n_jobs=None) if accepts_jobs else stage(command=command)
+
+
+def in_stage_order(stages: dict[str, Any]) -> dict[str, Any]:
+    """``stages`` (name -> anything) in run order (JSON files sort their keys)."""
+    order = list(_stages())
+    return dict(sorted(stages.items(), key=lambda item: order.index(item[0]) if item[0] in order else len(order)))
+
+
+def read_run_provenance(figures_dir: Path | None = None) -> dict[str, Any]:
+    """The last ``reproduce_run.provenance.json`` ({} if none or unreadable: it is rewritten)."""
+    path = (config.figures_dir() if figures_dir is None else figures_dir) / RUN_PROVENANCE
+    try:
+        record = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return {}
+    return record if isinstance(record, dict) else {}
+
+
+def _write_run_provenance(command: str, run_wall_time_s: float, this_run: dict[str, dict]) -> Path:
+    previous = read_run_provenance()
+    stages = dict(previous.get("stages", {})) if isinstance(previous.get("stages"), dict) else {}
+    stages.update(this_run)
+    record = provenance.provenance_record(command=command, wall_time_s=run_wall_time_s,
+                                          stages_run=list(this_run), stages=stages)
+    return provenance.atomic_write_json(config.figures_dir() / RUN_PROVENANCE, record)
+
+
+def _summary_table(this_run: dict[str, dict]) -> str:
+    lines = [f"{'stage':<11} {'files':>5} {'computed':>8} {'cached':>6} {'wall s':>8}"]
+    for name, entry in this_run.items():
+        computed = "-" if entry["jobs_computed"] is None else entry["jobs_computed"]
+        cached = "-" if entry["jobs_cached"] is None else entry["jobs_cached"]
+        lines.append(f"{name:<11} {len(entry['files']):>5} {computed:>8} {cached:>6} {entry['wall_time_s']:>8.1f}")
+    return "\n".join(lines)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    from tqdm.auto import tqdm
+
+    from latentpi_lite import sweep
+
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.profile is not None:
@@ -71,6 +149,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         config.set_profile("quick")  # a fresh clone's main job finishes in minutes
     if args.jobs == 0:
         parser.error("--jobs must be a non-zero int (-1 = one per core), got 0")
+    if args.scheduler_address and args.backend == "loky":
+        parser.error("--scheduler-address needs --backend dask or ray")
+    if args.results is not None:
+        if args.results.exists() and not args.results.is_dir():
+            parser.error(f"--results {args.results}: exists and is not a folder")
+        os.environ[config.RESULTS_ENV_VAR] = str(args.results.resolve())   # workers inherit it
     stages = _stages()
     try:
         selected = parse_only(args.only, list(stages))
@@ -78,22 +162,38 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(str(error))
     command = "python -m latentpi_lite " + " ".join(argv if argv is not None else sys.argv[1:])
     print(f"latentpi reproduce: profile={config.profile_name()}, stages={selected}, "
-          f"output={config.figures_dir()}")
-    timings: dict[str, float] = {}
-    written: list[Path] = []
+          f"backend={args.backend}, jobs={args.jobs}, output={config.figures_dir()}, "
+          f"results={config.results_dir()}")
+    this_run: dict[str, dict] = {}
     run_start = time.perf_counter()
-    for name in selected:
+    bar = tqdm(selected, desc="reproduce", unit="stage")
+    for name in bar:
+        bar.set_postfix_str(name)
+        if name == "report":           # the report reads the stage records: write them first
+            _write_run_provenance(command, time.perf_counter() - run_start, this_run)
         start = time.perf_counter()
-        stage = stages[name]
-        accepts_jobs = "n_jobs" in inspect.signature(stage).parameters
-        paths = stage(command=command, n_jobs=args.jobs) if accepts_jobs else stage(command=command)
-        timings[name] = time.perf_counter() - start
-        written += paths
-        print(f"  {name}: {len(paths)} files in {timings[name]:.1f} s")
+        with sweep.sweep_options(n_jobs=args.jobs, backend=args.backend,
+                                 scheduler_address=args.scheduler_address) as log:
+            paths = _stage_runner(stages[name])(command)
+        wall_time_s = time.perf_counter() - start
+        this_run[name] = {
+            "wall_time_s": round(wall_time_s, 3),
+            "jobs_computed": sum(results.n_computed for results in log) if log else None,
+            "jobs_cached": sum(results.n_cached for results in log) if log else None,
+            "files": sorted(Path(path).name for path in paths),
+            "finished_utc": sweep._utc_now(),
+            "git_commit": provenance.git_commit().get("commit"),
+            "profile": config.profile_name(),
+            "backend": args.backend,
+            "n_jobs": args.jobs,
+        }
+        tqdm.write(f"  {name}: {len(paths)} files in {wall_time_s:.1f} s"
+                   + ("" if not log else f" ({this_run[name]['jobs_computed']} jobs computed, "
+                                         f"{this_run[name]['jobs_cached']} cached)"))
+    bar.close()
     total = time.perf_counter() - run_start
-    record = provenance.provenance_record(command=command, wall_time_s=total,
-                                          stage_wall_time_s={k: round(v, 3) for k, v in timings.items()},
-                                          files=sorted(p.name for p in written))
-    provenance.atomic_write_json(config.figures_dir() / "reproduce_run.provenance.json", record)
-    print(f"done in {total:.1f} s; {len(written)} files in {config.figures_dir()}")
+    _write_run_provenance(command, total, this_run)
+    print(_summary_table(this_run))
+    n_files = sum(len(entry["files"]) for entry in this_run.values())
+    print(f"done in {total:.1f} s; {n_files} files in {config.figures_dir()}")
     return 0

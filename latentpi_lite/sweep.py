@@ -30,6 +30,7 @@ import os
 import pickle
 import re
 import time
+import contextvars
 import traceback
 from collections.abc import Mapping
 from contextlib import contextmanager
@@ -392,8 +393,52 @@ def cluster_backend(backend: str, n_jobs: int, scheduler_address: str | None = N
         yield
 
 
+@dataclasses.dataclass(frozen=True)
+class SweepOptions:
+    """How :func:`run_jobs` runs jobs when its caller does not say (see :func:`sweep_options`)."""
+
+    n_jobs: int = 1
+    backend: str = "loky"
+    scheduler_address: str | None = None
+
+
+_ACTIVE_OPTIONS: contextvars.ContextVar[SweepOptions] = contextvars.ContextVar("sweep_options",
+                                                                               default=SweepOptions())
+_ACTIVE_LOGS: contextvars.ContextVar[tuple[list, ...]] = contextvars.ContextVar("sweep_logs", default=())
+
+
+@contextmanager
+def sweep_options(n_jobs: int | None = None, backend: str | None = None,
+                  scheduler_address: str | None = None) -> Iterator[list[SweepResults]]:
+    """Set the defaults of every :func:`run_jobs` call inside the block, and log what they did.
+
+    Arguments left None keep the enclosing defaults (outermost: 1 job, ``"loky"``, no address).
+    Yields a list that receives the :class:`SweepResults` of each ``run_jobs`` call made inside
+    the block (nested blocks log to every enclosing list), so a caller such as ``reproduce`` can
+    say what each stage computed and what it read from the cache::
+
+        with sweep_options(n_jobs=2, backend="dask") as log:
+            experiments_fetchpush.table_1a()
+        print(sum(results.n_computed for results in log))
+    """
+    current = _ACTIVE_OPTIONS.get()
+    options = SweepOptions(
+        n_jobs=current.n_jobs if n_jobs is None else n_jobs,
+        backend=current.backend if backend is None else backend,
+        scheduler_address=current.scheduler_address if scheduler_address is None else scheduler_address,
+    )
+    log: list[SweepResults] = []
+    options_token = _ACTIVE_OPTIONS.set(options)
+    logs_token = _ACTIVE_LOGS.set((*_ACTIVE_LOGS.get(), log))
+    try:
+        yield log
+    finally:
+        _ACTIVE_LOGS.reset(logs_token)
+        _ACTIVE_OPTIONS.reset(options_token)
+
+
 def run_jobs(jobs: Iterable[Any], job_fn: Callable[[Any], dict], results_dir: str | os.PathLike | None = None,
-             n_jobs: int = 1, backend: str = "loky", progress: bool = True,
+             n_jobs: int | None = None, backend: str | None = None, progress: bool = True,
              scheduler_address: str | None = None) -> SweepResults:
     """Run ``job_fn`` on every job not cached yet; return every job's record in input order.
 
@@ -405,11 +450,14 @@ def run_jobs(jobs: Iterable[Any], job_fn: Callable[[Any], dict], results_dir: st
     job_fn       module-level (picklable) ``job_fn(job) -> dict`` of JSON-able values (numpy
                  scalars/arrays are converted): metrics, per-episode outcomes, timings, device
     results_dir  cache root; default :func:`config.results_dir`
-    n_jobs       joblib's ``n_jobs`` (``1``: in this process, ``-1``: one per core)
+    n_jobs       joblib's ``n_jobs`` (``1``: in this process, ``-1``: one per core); None: the
+                 active :func:`sweep_options` (default 1)
     backend      joblib backend name: ``"loky"``, ``"threading"``, ``"multiprocessing"``, or a
-                 cluster backend, ``"dask"`` or ``"ray"`` (see :func:`cluster_backend`)
+                 cluster backend, ``"dask"`` or ``"ray"`` (see :func:`cluster_backend`); None:
+                 the active :func:`sweep_options` (default ``"loky"``)
     progress     show a tqdm bar over finished jobs
-    scheduler_address  ``"dask"``/``"ray"`` only: the cluster to use (default: a local one)
+    scheduler_address  ``"dask"``/``"ray"`` only: the cluster to use (default: the active
+                 :func:`sweep_options`, else a local one)
     returns      :class:`SweepResults`, a list of records (see the module docstring)
     ============ ================================================================================
 
@@ -424,6 +472,10 @@ def run_jobs(jobs: Iterable[Any], job_fn: Callable[[Any], dict], results_dir: st
     from tqdm.auto import tqdm
 
     jobs = list(jobs)
+    options = _ACTIVE_OPTIONS.get()
+    n_jobs = options.n_jobs if n_jobs is None else n_jobs
+    backend = options.backend if backend is None else backend
+    scheduler_address = options.scheduler_address if scheduler_address is None else scheduler_address
     if not callable(job_fn):
         raise ValueError(f"job_fn must be callable, got {job_fn!r}")
     if isinstance(n_jobs, bool) or not isinstance(n_jobs, int) or n_jobs == 0:
@@ -495,6 +547,8 @@ def run_jobs(jobs: Iterable[Any], job_fn: Callable[[Any], dict], results_dir: st
     results = SweepResults([records[key] for key in keys], n_computed=len(pending), n_cached=n_cached,
                            wall_time_s=wall_time_s)
     logger.info("sweep %s", results.summary())
+    for log in _ACTIVE_LOGS.get():
+        log.append(results)
     return results
 
 

@@ -5,6 +5,7 @@ Every test builds its own tiny settings and results folder, so nothing depends o
 """
 
 import csv
+import dataclasses
 import io
 import json
 from pathlib import Path
@@ -320,8 +321,34 @@ def test_reproduce_knows_the_table_stages_and_passes_jobs(monkeypatch):
     assert (args.only, args.jobs) == ("table_1a", 2)
     assert reproduce.build_parser().parse_args(["reproduce"]).jobs == 1
     seen = {}
-    monkeypatch.setattr(ef, "table_1a", lambda command=None, n_jobs=1: seen.update(n_jobs=n_jobs) or [])
-    assert reproduce.main(["reproduce", "--profile", "quick", "--only", "table_1a", "--jobs", "2"]) == 0
-    assert seen == {"n_jobs": 2}
+
+    def fake_stage(command=None, n_jobs=None):      # the stage leaves n_jobs to the sweep options
+        seen.update(n_jobs=n_jobs, options=sweep._ACTIVE_OPTIONS.get())
+        return []
+
+    monkeypatch.setattr(ef, "table_1a", fake_stage)
+    assert reproduce.main(["reproduce", "--profile", "quick", "--only", "table_1a", "--jobs", "2",
+                           "--backend", "dask"]) == 0
+    assert seen == {"n_jobs": None, "options": sweep.SweepOptions(n_jobs=2, backend="dask")}
     with pytest.raises(SystemExit):
         reproduce.main(["reproduce", "--only", "table_1a", "--jobs", "0"])
+
+
+def test_job_params_leave_out_what_a_method_does_not_use():
+    """Changing the integral window re-runs only latent PI; changing the KL weight not BC or MDN."""
+    other_window = dataclasses.replace(TINY, integral_window=TINY.integral_window + 1)
+    other_kl = dataclasses.replace(TINY, kl_latent_weight=0.5)
+    for method, n_skills in (("bc", None), ("mdn", 2), ("latent_p", 2), ("latent_pi", 2)):
+        key = sweep.job_key(ef.make_job(method, n_skills, 1.0, 0, TINY))
+        window_key = sweep.job_key(ef.make_job(method, n_skills, 1.0, 0, other_window))
+        kl_key = sweep.job_key(ef.make_job(method, n_skills, 1.0, 0, other_kl))
+        assert (key != window_key) == (method == "latent_pi"), method
+        assert (key != kl_key) == (method in ("latent_p", "latent_pi")), method
+        job = ef.make_job(method, n_skills, 1.0, 0, TINY)
+        params = dict(job.params)
+        assert set(params) == set(TINY.as_params()) - set(ef.METHOD_UNUSED_FIELDS[method])
+        settings = ef.FetchPushSettings.from_job(job)        # the unused fields are filled back in
+        for name in params:
+            assert getattr(settings, name) == getattr(TINY, name)
+    with pytest.raises(ValueError, match="select_by"):
+        dataclasses.replace(TINY, select_by="accuracy")

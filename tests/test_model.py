@@ -493,3 +493,32 @@ def test_decode_goals_gives_class_probabilities_for_categorical_dims():
 def test_new_model_settings_reject_bad_values(field, value, match):
     with pytest.raises(ValueError, match=match):
         ModelConfig(obs_dim=5, act_dim=2, **{field: value})
+
+
+def test_window_reset_in_training_restarts_where_the_switchers_argmax_changes():
+    obs, actions, mask = random_batch(batch=4, steps=9, pad=True)
+    model = make_model("pi", window=3, window_reset_in_training=True)
+    with torch.no_grad():                       # a switcher that changes skill along the sequence
+        model.switcher.weight.mul_(20.0)
+    noise = torch.randn((1, 4, 9, 3), generator=torch.Generator().manual_seed(5))
+    terms = model.elbo_terms(obs, actions, mask, noise=noise)
+
+    # The same terms by hand: restart the windows where argmax p(delta | z) of the sample changes.
+    latent_mean, latent_std, _ = model.encode(obs)
+    latent = latent_mean + latent_std * noise
+    skill = model.skill_log_prior(latent).argmax(-1)
+    starts = torch.zeros_like(skill, dtype=torch.bool)
+    starts[..., 1:] = skill[..., 1:] != skill[..., :-1]
+    assert bool(starts[mask[None]].any()), "the test sequence must switch skills"
+    means, stds = model.action_distribution(latent, mask, starts)
+    joint = model.skill_joint_log_prob(model.skill_log_prior(latent), actions, means, stds)
+    expected = joint.logsumexp(-1)[0] * mask
+    torch.testing.assert_close(terms["action_mixture"], expected)
+
+    # Without the setting (Sec. III-C) the windows never restart, and the terms differ.
+    model_no_reset = make_model("pi", window=3, window_reset_in_training=False)
+    model_no_reset.load_state_dict(model.state_dict())
+    plain = model_no_reset.elbo_terms(obs, actions, mask, noise=noise)
+    assert (plain["action_mixture"] - terms["action_mixture"]).abs().max() > 1e-4
+    with pytest.raises(ValueError, match="window_reset_in_training must be a bool"):
+        make_model("pi", window_reset_in_training=1)

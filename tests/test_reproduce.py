@@ -30,4 +30,62 @@ def test_reproduce_notebook01_writes_figures_with_provenance(tmp_path, monkeypat
         assert record["command"].startswith("python -m latentpi_lite reproduce")
         assert record["profile"] == "quick"
     run = json.loads((tmp_path / "reproduce_run.provenance.json").read_text())
-    assert set(run["stage_wall_time_s"]) == {"notebook01"}
+    assert set(run["stages"]) == {"notebook01"} and run["stages_run"] == ["notebook01"]
+    assert run["stages"]["notebook01"]["jobs_computed"] is None     # no sweep in this stage
+
+
+def test_help_documents_every_option(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        reproduce.main(["reproduce", "--help"])
+    assert exit_info.value.code == 0
+    text = capsys.readouterr().out
+    for option in ("--profile", "--only", "--jobs", "--backend", "--scheduler-address", "--results"):
+        assert option in text
+    for name in ("notebook01", "table_1a", "table_2b", "fig2", "ur5", "report", "loky", "dask", "ray"):
+        assert name in text
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--scheduler-address", "tcp://head:8786"], "needs --backend dask or ray"),
+    (["--backend", "spark"], "invalid choice"),
+    (["--jobs", "0"], "non-zero"),
+])
+def test_bad_options_are_usage_errors(argv, message, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        reproduce.main(["reproduce", "--only", "notebook01", *argv])
+    assert exit_info.value.code == 2
+    assert message in capsys.readouterr().err
+
+
+def test_results_option_must_be_a_folder(tmp_path, capsys):
+    not_a_folder = tmp_path / "file"
+    not_a_folder.write_text("x")
+    with pytest.raises(SystemExit):
+        reproduce.main(["reproduce", "--only", "notebook01", "--results", str(not_a_folder)])
+    assert f"--results {not_a_folder}: exists and is not a folder" in capsys.readouterr().err
+
+
+def test_a_second_run_reads_everything_from_the_cache_and_keeps_other_stage_records(tmp_path, monkeypatch,
+                                                                                   capsys):
+    """--results points the cache elsewhere; the summary says computed vs cached per stage."""
+    from latentpi_lite import config
+
+    monkeypatch.setenv("LATENTPI_FIGURES_DIR", str(tmp_path / "figures"))
+    monkeypatch.delenv(config.RESULTS_ENV_VAR, raising=False)
+    results = tmp_path / "cache"
+    argv = ["reproduce", "--profile", "quick", "--only", "fig2", "--results", str(results)]
+    assert reproduce.main(argv) == 0
+    first = json.loads((tmp_path / "figures" / "reproduce_run.provenance.json").read_text())
+    assert first["stages"]["fig2"]["jobs_computed"] > 0 and first["stages"]["fig2"]["jobs_cached"] == 0
+    assert any(results.glob("fig2_letters/*.json")), "the jobs were cached under --results"
+    capsys.readouterr()
+    assert reproduce.main(argv) == 0
+    out = capsys.readouterr().out
+    second = json.loads((tmp_path / "figures" / "reproduce_run.provenance.json").read_text())
+    assert second["stages"]["fig2"]["jobs_computed"] == 0
+    assert second["stages"]["fig2"]["jobs_cached"] == first["stages"]["fig2"]["jobs_computed"]
+    assert "fig2" in out and "computed" in out and "cached" in out
+    assert reproduce.main(["reproduce", "--profile", "quick", "--only", "notebook01"]) == 0
+    third = json.loads((tmp_path / "figures" / "reproduce_run.provenance.json").read_text())
+    assert set(third["stages"]) == {"notebook01", "fig2"}            # fig2's record is kept
+    assert third["stages"]["fig2"] == second["stages"]["fig2"] and third["stages_run"] == ["notebook01"]

@@ -323,3 +323,29 @@ def test_cluster_backend_rejects_an_address_for_local_backends():
     with pytest.raises(ValueError, match="scheduler_address"):
         with sweep.cluster_backend("loky", 2, scheduler_address="tcp://nowhere:8786"):
             pass
+
+
+def test_sweep_options_set_defaults_for_run_jobs_and_log_each_call(dirs, monkeypatch):
+    calls_dir, results_dir = dirs
+    seen = []
+    real_backend = sweep.cluster_backend
+
+    def spy(backend, n_jobs, scheduler_address=None):
+        seen.append((backend, n_jobs, scheduler_address))
+        return real_backend(backend, n_jobs, scheduler_address)
+
+    monkeypatch.setattr(sweep, "cluster_backend", spy)
+    jobs = make_jobs(calls_dir, seeds=(0, 1))
+    with sweep.sweep_options(n_jobs=2, backend="threading") as outer:
+        sweep.run_jobs(jobs, counting_job, results_dir=results_dir, progress=False)
+        with sweep.sweep_options(n_jobs=1) as inner:          # backend inherited from the outer block
+            sweep.run_jobs(make_jobs(calls_dir, seeds=(0, 1, 2)), counting_job, results_dir=results_dir,
+                           progress=False)
+        sweep.run_jobs(jobs, counting_job, results_dir=results_dir, progress=False, n_jobs=1,
+                       backend="loky")                        # explicit arguments win
+    assert seen == [("threading", 2, None), ("threading", 1, None)]   # the last call ran nothing
+    assert [(r.n_computed, r.n_cached) for r in outer] == [(2, 0), (1, 2), (0, 2)]
+    assert [(r.n_computed, r.n_cached) for r in inner] == [(1, 2)]
+    sweep.run_jobs(jobs, counting_job, results_dir=results_dir, progress=False)
+    assert len(outer) == 3, "a call after the block is not logged"
+    assert sweep._ACTIVE_OPTIONS.get() == sweep.SweepOptions()

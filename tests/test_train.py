@@ -184,3 +184,24 @@ def test_match_skills_equals_best_permutation_by_brute_force():
     # More predicted skills than true ones: unmatched predictions count as wrong.
     accuracy_4, mapping_4 = synthetic.match_skills(np.where(true == 0, 3, true), true, 4, 3)
     assert accuracy_4 == 1.0 and mapping_4[0] == 3
+
+
+def test_select_by_action_keeps_the_epoch_with_the_best_validation_action_term():
+    obs, actions, mask = padded_data(n=24)
+    by_loss = tiny_trainer("pi", epochs=12)
+    history_loss = by_loss.fit(obs, actions, mask)
+    cfg = ModelConfig(obs_dim=4, act_dim=2, head="pi", **TINY)
+    by_action = Trainer(cfg, TrainConfig(max_epochs=12, patience=12, batch_size=4, seed=0,
+                                         learning_rate=3e-3, select_by="action"))
+    history = by_action.fit(obs, actions, mask)
+    # Same seed, same run: only the kept epoch can differ.
+    assert history.val_loss == history_loss.val_loss
+    action_losses = [-terms["action_mixture"] for terms in history.val_terms]
+    assert history.best_epoch == int(np.argmin(action_losses))
+    assert history.best_val_loss == pytest.approx(min(action_losses))
+    assert history_loss.best_epoch == int(np.argmin(history_loss.val_loss))
+    held_out = history.val_indices
+    again = by_action.evaluate(obs[held_out], actions[held_out], mask[held_out])
+    assert -again["action_mixture"] == pytest.approx(history.best_val_loss, rel=1e-6)
+    with pytest.raises(ValueError, match="select_by"):
+        TrainConfig(select_by="accuracy")
