@@ -346,11 +346,12 @@ def model_config(method: str, n_skills: int | None, settings: FetchPushSettings)
 
 
 def train_config(seed: int, settings: FetchPushSettings):
-    """The :class:`latentpi_lite.train.TrainConfig` of a job (CPU: jobs parallelise as processes)."""
+    """The :class:`latentpi_lite.train.TrainConfig` of a job: CUDA when available, else the CPU (one
+    thread per job: jobs parallelise as processes)."""
     from latentpi_lite.train import TrainConfig
 
     return TrainConfig(learning_rate=settings.learning_rate, batch_size=settings.batch_size,
-                       max_epochs=settings.max_epochs, patience=settings.patience, seed=seed, device="cpu",
+                       max_epochs=settings.max_epochs, patience=settings.patience, seed=seed, device="auto",
                        select_by=settings.select_by)
 
 
@@ -396,6 +397,7 @@ def run_fetchpush_job(job: sweep.Job) -> dict:
     started = time.perf_counter()
     trainer = train_model(job.method, job.n_skills, job.data_fraction, job.seed, settings)
     train_wall_time_s = time.perf_counter() - started
+    trainer.model.cpu()        # the simulator steps on the CPU; B = 25 observations per call
     validation_mse = validation_action_error(trainer, load_job_demonstrations("validation", settings))
 
     started = time.perf_counter()

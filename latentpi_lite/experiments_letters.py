@@ -72,6 +72,11 @@ class Fig2Settings:
     (plant): the largest perturbs the letters clearly without turning them into random walks,
     which the previous levels (up to 0.3 and 1.0) did.
 
+    Each job also runs one *stress* level per kind (``observation_stress_level``,
+    ``plant_stress_level``: 1.0, ten times the grid's largest), where the noise must dominate
+    any model's own bias. It is not drawn in Fig. 2; it checks that the distances grow with
+    noise even where the grid's moderate levels first lower them (see :func:`stress_growth`).
+
     ``kl_latent_weight``, ``decoder_std_floor`` and the categorical letter code are the model
     settings that make the letters trainable on this budget; see :func:`fig2_settings`. The
     first is a deviation from the paper's ELBO (all weights 1).
@@ -97,6 +102,8 @@ class Fig2Settings:
     decoder_std_floor: float = 0.01           # floor on the decoder's position std (normalised units)
     letter_as_categorical: bool = True        # decode the letter one-hot as a categorical (predecessor)
     reset_window_on_switch: bool = False      # deployment: keep the training convention (Sec. III-C)
+    observation_stress_level: float = 1.0     # one more level per kind, off the figure: 10x the grid's
+    plant_stress_level: float = 1.0           # largest (see the class docstring)
 
     def __post_init__(self) -> None:
         for name in ("observation_levels", "plant_levels"):
@@ -134,6 +141,12 @@ class Fig2Settings:
         for name in ("letter_as_categorical", "reset_window_on_switch"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be a bool, got {getattr(self, name)!r}")
+        for kind in NOISE_KINDS:
+            stress = getattr(self, f"{kind}_stress_level")
+            largest = self.levels(kind)[-1]
+            if not (isinstance(stress, (int, float)) and math.isfinite(stress) and stress > largest):
+                raise ValueError(f"{kind}_stress_level must be a finite float above the grid's largest "
+                                 f"level {largest}, got {stress!r}")
 
     def levels(self, kind: str) -> tuple[float, ...]:
         """The levels of one noise kind, zero first: ``(0.0, *observation_levels)``."""
@@ -147,13 +160,20 @@ class Fig2Settings:
             "letters", "observation_levels", "plant_levels", "n_rollouts", "latent_dim",
             "integral_window", "encoder_hidden", "lstm_hidden", "decoder_hidden", "max_epochs",
             "patience", "learning_rate", "batch_size", "kl_latent_weight", "decoder_std_floor",
-            "letter_as_categorical", "reset_window_on_switch")}
+            "letter_as_categorical", "reset_window_on_switch", "observation_stress_level",
+            "plant_stress_level")}
+
+    def stress_level(self, kind: str) -> float:
+        """The off-figure stress level of one noise kind."""
+        if kind not in NOISE_KINDS:
+            raise ValueError(f"noise kind must be one of {NOISE_KINDS}, got {kind!r}")
+        return float(getattr(self, f"{kind}_stress_level"))
 
 
 def fig2_settings(**overrides: Any) -> Fig2Settings:
     """The active profile's settings; ``overrides`` replace single fields (e.g. for tests).
 
-    Full: 3 seeds per head, 64 rollouts per letter and level, 80 epochs of a 64-wide MLP + LSTM
+    Full: 5 seeds per head (as the FetchPush tables; the report's bootstrap needs them), 64 rollouts per letter and level, 80 epochs of a 64-wide MLP + LSTM
     encoder (lr 3e-3, batch 16). Quick: 16-wide networks, 3 epochs, 2 seeds, 24 rollouts; the
     noise levels, model settings and every code path are the same.
 
@@ -180,7 +200,7 @@ def fig2_settings(**overrides: Any) -> Fig2Settings:
     sizes = config.pick(
         quick=dict(n_rollouts=24, seeds=(0, 1), encoder_hidden=(16, 16), lstm_hidden=16,
                    decoder_hidden=(16,), max_epochs=3, patience=3),
-        full=dict(n_rollouts=64, seeds=(0, 1, 2), encoder_hidden=(64, 64), lstm_hidden=64,
+        full=dict(n_rollouts=64, seeds=(0, 1, 2, 3, 4), encoder_hidden=(64, 64), lstm_hidden=64,
                   decoder_hidden=(64,), max_epochs=80, patience=20),
     )
     sizes.update(overrides)
@@ -239,7 +259,7 @@ def letter_model_configs(settings: "Fig2Settings", sequences: letters.LetterSequ
         categorical_obs_dims=len(sequences.letter_key) if settings.letter_as_categorical else 0)
     train_config = TrainConfig(learning_rate=settings.learning_rate, batch_size=settings.batch_size,
                                max_epochs=settings.max_epochs, patience=settings.patience,
-                               seed=seed, device="cpu")
+                               seed=seed, device="auto")      # CUDA when available
     return model_config, train_config
 
 
@@ -281,6 +301,7 @@ def letter_job(job: sweep.Job) -> dict[str, Any]:
         trainer = Trainer(model_config, train_config)
         history = trainer.fit(sequences.observations, sequences.actions, sequences.action_mask)
         trained = time.perf_counter()
+        trainer.model.cpu()        # rollouts step one batch at a time: the CPU is the faster place
 
         latents_of_data = letters.data_latents(trainer.model, sequences)
         # How well the model fits the demonstrated actions when fed the data (teacher forcing).
@@ -293,6 +314,8 @@ def letter_job(job: sweep.Job) -> dict[str, Any]:
         groups = [("zero", 0.0, 0.0)]
         groups += [("observation", level, 0.0) for level in settings.observation_levels]
         groups += [("plant", 0.0, level) for level in settings.plant_levels]
+        groups += [("observation_stress", settings.observation_stress_level, 0.0),
+                   ("plant_stress", 0.0, settings.plant_stress_level)]
         group_of_rollout = np.repeat(np.arange(len(groups)), settings.n_rollouts)
         obs_std = np.array([groups[g][1] for g in group_of_rollout])
         plant_std = np.array([groups[g][2] for g in group_of_rollout])
@@ -311,6 +334,10 @@ def letter_job(job: sweep.Job) -> dict[str, Any]:
                 spread_by_group.append(positional_spread(subset.positions))
             curves = {space: {} for space in SPACES}
             examples, spread = {}, {}
+            stress = {space: {kind: float(np.nanmean(curves_by_group[groups.index(
+                (f"{kind}_stress", *((settings.stress_level(kind), 0.0) if kind == "observation"
+                                     else (0.0, settings.stress_level(kind)))))][space]))
+                              for kind in NOISE_KINDS} for space in SPACES}
             for kind in NOISE_KINDS:
                 members = [0] + [g for g, (name, _, _) in enumerate(groups) if name == kind]
                 for space in SPACES:
@@ -324,6 +351,8 @@ def letter_job(job: sweep.Job) -> dict[str, Any]:
                 "curves": curves,
                 "examples": examples,
                 "spread": spread,
+                "stress": stress,                      # mean-over-time distance at the stress level
+                "stress_levels": {kind: settings.stress_level(kind) for kind in NOISE_KINDS},
                 "data_spread": float(positional_spread(sequences.positions[rows, :n_steps])),
                 "skills_used_zero_noise": sorted(set(rollouts.skills[group_of_rollout == 0][0].tolist())),
             }
@@ -347,7 +376,7 @@ def letter_job(job: sweep.Job) -> dict[str, Any]:
         "data": {"source": sequences.source, "sha256": sequences.sha256, "n_sequences": len(sequences)},
         "timings": {"train_s": trained - started, "rollouts_and_metrics_s": finished - trained,
                     "total_s": finished - started},
-        "device": "cpu",
+        "device": str(trainer.device),          # where it trained (rollouts: CPU)
     }
 
 
@@ -376,6 +405,9 @@ class Fig2Results:
     noise_free_paths  ``{(letter, method): (n_seeds, T, 3)}``       each seed's noise-free rollout
     spreads           ``{(letter, kind, method):``                  :func:`positional_spread` of
                       ``(n_seeds, n_levels)}``                      each level's rollouts
+    stress            ``{(space, letter, kind, method):``           mean-over-time distance at the
+                      ``(n_seeds,)}``                               kind's stress level
+    stress_levels     ``{kind: float}``                             the stress levels
     data_spreads      ``{letter: float}``                           the same for the data
     seeds             ``{method: tuple}``                           the seeds stacked, in order
     ================= ============================================= ==================================
@@ -390,6 +422,8 @@ class Fig2Results:
     noise_free_paths: dict[tuple[str, str], np.ndarray] = field(default_factory=dict)
     spreads: dict[tuple[str, str, str], np.ndarray] = field(default_factory=dict)
     data_spreads: dict[str, float] = field(default_factory=dict)
+    stress: dict[tuple[str, str, str, str], np.ndarray] = field(default_factory=dict)
+    stress_levels: dict[str, float] = field(default_factory=dict)
     wall_time_s: float = 0.0                                  # summed job times
     records: list[dict] = field(default_factory=list, repr=False)
 
@@ -416,7 +450,7 @@ def collect_fig2(records: list[dict]) -> Fig2Results:
     methods = tuple(method for method in METHOD_HEADS if method in by_method)
     levels = {kind: _as_array(records[0]["result"]["letters"][letter_names[0]]["levels"][kind])
               for kind in NOISE_KINDS}
-    curves, examples, seeds, noise_free_paths, spreads = {}, {}, {}, {}, {}
+    curves, examples, seeds, noise_free_paths, spreads, stress = {}, {}, {}, {}, {}, {}
     for method in methods:
         method_records = sorted(by_method[method], key=lambda record: record["job"]["seed"])
         seeds[method] = tuple(record["job"]["seed"] for record in method_records)
@@ -433,12 +467,17 @@ def collect_fig2(records: list[dict]) -> Fig2Results:
                 spreads[(letter, kind, method)] = np.stack(
                     [_as_array(record["result"]["letters"][letter]["spread"][kind])
                      for record in method_records])
+                for space in SPACES:
+                    stress[(space, letter, kind, method)] = _as_array(
+                        [record["result"]["letters"][letter]["stress"][space][kind] for record in method_records])
             noise_free_paths[(letter, method)] = np.stack([      # level 0, first kept rollout
                 _as_array(record["result"]["letters"][letter]["examples"][NOISE_KINDS[0]])[0, 0]
                 for record in method_records])
     return Fig2Results(letters=letter_names, methods=methods, levels=levels, seeds=seeds,
                        curves=curves, examples=examples, noise_free_paths=noise_free_paths,
-                       spreads=spreads,
+                       spreads=spreads, stress=stress,
+                       stress_levels={kind: float(level) for kind, level in records[0]["result"]["letters"][
+                           letter_names[0]]["stress_levels"].items()},
                        data_spreads={letter: float(records[0]["result"]["letters"][letter]["data_spread"])
                                      for letter in letter_names},
                        wall_time_s=float(sum(record.get("wall_time_s", 0.0) for record in records)),
@@ -580,6 +619,24 @@ def noise_growth(results: Fig2Results, space: str) -> list[dict[str, Any]]:
                 rows.append({"space": space, "letter": letter, "noise_kind": kind, "method": method,
                              "by_level": per_level.tolist(),
                              "largest_over_zero": float(per_level[-1] / per_level[0])})
+    return rows
+
+
+def stress_growth(results: Fig2Results, space: str) -> list[dict[str, Any]]:
+    """Per letter, kind and head: the mean-over-time distance (mean over seeds) without noise, at
+    the grid's largest level and at the stress level, and ``stress_over_zero``, their ratio."""
+    if space not in SPACES:
+        raise ValueError(f"space must be one of {SPACES}, got {space!r}")
+    rows = []
+    for letter in results.letters:
+        for kind in NOISE_KINDS:
+            for method in results.methods:
+                per_level = mean_over_time(results, space, letter, kind, method).mean(axis=0)
+                stress = float(results.stress[(space, letter, kind, method)].mean())
+                rows.append({"space": space, "letter": letter, "noise_kind": kind, "method": method,
+                             "zero": float(per_level[0]), "largest_level": float(per_level[-1]),
+                             "stress_level": results.stress_levels[kind], "stress": stress,
+                             "stress_over_zero": stress / float(per_level[0])})
     return rows
 
 

@@ -244,6 +244,9 @@ def test_settings_validate_and_levels_start_at_zero():
         exl.Fig2Settings(decoder_std_floor=0.0)
     with pytest.raises(ValueError, match="reset_window_on_switch"):
         exl.Fig2Settings(reset_window_on_switch=1)
+    with pytest.raises(ValueError, match="plant_stress_level must be a finite float above the grid's largest"):
+        exl.Fig2Settings(plant_levels=(0.1, 0.5), plant_stress_level=0.5)
+    assert settings.stress_level("observation") == 1.0 and settings.stress_level("plant") == 1.0
     changed = exl.fig2_settings(**{**TINY, "kl_latent_weight": 0.5})
     assert sweep.job_key(exl.fig2_jobs(changed)[0]) != sweep.job_key(exl.fig2_jobs(settings)[0])
     jobs = exl.fig2_jobs(settings)
@@ -277,6 +280,17 @@ def test_job_function_through_the_sweep_runner_and_the_written_files(tmp_path, m
     assert results.data_spreads["a"] == pytest.approx(exl.positional_spread(
         letters.to_padded_sequences(letters.load_character_trajectories(), ("a", "o")).positions[
             rows_a, :length_a]))
+    # One stress level per kind, off the figure: a mean-over-time distance per seed, in both spaces.
+    assert results.stress_levels == {"observation": 1.0, "plant": 1.0}
+    for space in exl.SPACES:
+        stress = results.stress[(space, "a", "plant", "latent_pi")]
+        assert stress.shape == (2,) and np.all(np.isfinite(stress)) and np.all(stress > 0)
+        rows = exl.stress_growth(results, space)
+        assert len(rows) == 2 * 2 * 2                               # letters x kinds x heads
+        row = next(r for r in rows if (r["letter"], r["noise_kind"], r["method"]) == ("a", "plant", "latent_pi"))
+        assert row["stress"] == pytest.approx(stress.mean())
+        assert row["zero"] == pytest.approx(np.nanmean(results.curves[(space, "a", "plant", "latent_pi")][:, 0], 1).mean())
+        assert row["stress_over_zero"] == pytest.approx(row["stress"] / row["zero"])
     # Level 0 is one run shared by both rows.
     for space in exl.SPACES:
         np.testing.assert_array_equal(results.curves[(space, "o", "observation", "latent_p")][:, 0],
