@@ -247,6 +247,32 @@ def _cells_section(values: TableValues) -> list[str]:
     return lines
 
 
+def _setup_section() -> list[str]:
+    """What the numbers come from: the settings that differ from, or are missing in, the paper."""
+    from latentpi_lite import experiments_fetchpush as ef
+    from latentpi_lite import experiments_letters as exl
+
+    fp, letters = ef.sweep_settings(), exl.fig2_settings()
+    return ["## What our numbers come from", "",
+            f"* FetchPush: {fp.n_train_demos} scripted-expert demonstrations = 100 % (the paper's were never "
+            f"published), {fp.n_seeds} model seeds per cell, {fp.max_epochs} epochs in minibatches of "
+            f"{fp.batch_size}, latent dim {fp.latent_dim}, integral window W = {fp.integral_window}, "
+            f"{fp.n_test_episodes} test episodes per model and noise level, observation-noise grid "
+            f"{list(fp.noise_levels)} (raw units, on all 28 observed numbers). Latent P / PI: the paper's "
+            f"ELBO (KL weight {fp.kl_latent_weight:g}); PI restarts its integrator window at skill switches "
+            f"in training as at deployment ({fp.window_reset_in_training}); kept epoch by validation "
+            f"{'action term' if fp.select_by == 'action' else '-ELBO'}.",
+            f"* Letters: one model for {', '.join(letters.letters)} conditioned on the letter, "
+            f"{len(letters.seeds)} seeds per head, {letters.max_epochs} epochs, C = {letters.n_skills}, "
+            f"W = {letters.integral_window}, latent dim {letters.latent_dim}; latent-KL weight "
+            f"{letters.kl_latent_weight:g} and the letter decoded as a categorical (a deviation from the "
+            f"paper's ELBO); observation-noise levels {list(letters.observation_levels)}, plant-noise "
+            f"levels {list(letters.plant_levels)} (normalised units), {letters.n_rollouts} rollouts per "
+            "letter and level.",
+            "* Settings, and the measurements behind them, are documented in "
+            "`experiments_fetchpush.sweep_settings` and `experiments_letters.fig2_settings`.", ""]
+
+
 def _time_section(stage_runs: dict[str, dict], fetchpush_records: Sequence[dict]) -> list[str]:
     lines = ["## Where the time goes", ""]
     if stage_runs:
@@ -313,6 +339,7 @@ def render_report(claims: Sequence[ClaimResult], values: TableValues, stage_runs
                       f"({sum(c.verdict == 'reproduced' for c in claim.checks)} of {len(claim.checks)} "
                       "comparisons reproduced).", ""]
             lines += _comparison_table(claim.checks, digits) + [""]
+    lines += _setup_section()
     lines += _cells_section(values)
     lines += _time_section(stage_runs, fetchpush_records)
     return "\n".join(lines) + "\n"
