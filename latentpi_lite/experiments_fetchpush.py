@@ -232,6 +232,9 @@ def sweep_settings() -> FetchPushSettings:
       per step 0.024. The switcher disagrees with the posterior on 7-17 % of the steps, and the
       learned action stds stay at 0.7-1.1 (actions are in [-1, 1]) because the ELBO's 28-D
       reconstruction (~100 nats per step) outweighs the action term (1-2 nats).
+    * Tried and not kept: flooring the observation normaliser's std at 1 cm (five of the 28
+      numbers vary by less than 1.3 mm, e.g. the block's height, and are blown up to unit
+      variance) -> 9 % vs 3 % on one seed, action error 0.132 vs 0.109: no gain.
     """
     return FetchPushSettings(
         n_train_demos=config.pick(quick=8, full=400),
