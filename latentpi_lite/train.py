@@ -100,7 +100,7 @@ class TrainHistory:
     train_terms: list[dict[str, float]] = field(default_factory=list)  # each ELBO term, epoch means
     val_terms: list[dict[str, float]] = field(default_factory=list)
     best_epoch: int = -1                                         # 0-based epoch whose parameters are kept
-    best_val_loss: float = float("inf")
+    best_val_loss: float = float("inf")                          # the kept epoch's selection score (select_by)
     stopped_early: bool = False
     n_train: int = 0
     n_val: int = 0
