@@ -115,7 +115,16 @@ def read_run_provenance(figures_dir: Path | None = None) -> dict[str, Any]:
         record = json.loads(path.read_text())
     except (OSError, ValueError):
         return {}
-    return record if isinstance(record, dict) else {}
+    if not isinstance(record, dict):
+        return {}
+    if "stages" not in record and isinstance(record.get("stage_wall_time_s"), dict):
+        # A record of the first format (one run, wall time per stage only): keep its stages.
+        record["stages"] = {name: {"wall_time_s": seconds, "jobs_computed": None, "jobs_cached": None,
+                                   "files": [], "finished_utc": record.get("date_utc"),
+                                   "git_commit": (record.get("git") or {}).get("commit"),
+                                   "profile": record.get("profile")}
+                            for name, seconds in record["stage_wall_time_s"].items()}
+    return record
 
 
 def _write_run_provenance(command: str, run_wall_time_s: float, this_run: dict[str, dict]) -> Path:

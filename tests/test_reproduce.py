@@ -89,3 +89,15 @@ def test_a_second_run_reads_everything_from_the_cache_and_keeps_other_stage_reco
     third = json.loads((tmp_path / "figures" / "reproduce_run.provenance.json").read_text())
     assert set(third["stages"]) == {"notebook01", "fig2"}            # fig2's record is kept
     assert third["stages"]["fig2"] == second["stages"]["fig2"] and third["stages_run"] == ["notebook01"]
+
+
+def test_a_first_format_run_record_keeps_its_stage_times(tmp_path):
+    old = {"command": "python -m latentpi_lite reproduce --profile full", "date_utc": "2026-12-13T17:02:54+00:00",
+           "git": {"commit": "eb76381", "dirty": False}, "profile": "full",
+           "stage_wall_time_s": {"table_1a": 1659.5, "table_1b": 1156.5}}
+    (tmp_path / "reproduce_run.provenance.json").write_text(json.dumps(old))
+    stages = reproduce.read_run_provenance(tmp_path)["stages"]
+    assert stages["table_1a"]["wall_time_s"] == 1659.5 and stages["table_1b"]["git_commit"] == "eb76381"
+    assert stages["table_1a"]["jobs_computed"] is None and stages["table_1a"]["profile"] == "full"
+    (tmp_path / "reproduce_run.provenance.json").write_text("{not json")
+    assert reproduce.read_run_provenance(tmp_path) == {}
