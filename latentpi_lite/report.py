@@ -299,7 +299,7 @@ def _time_section(stage_runs: dict[str, dict], fetchpush_records: Sequence[dict]
     if totals:
         train = sum(t[0] for t in totals.values())
         evaluate = sum(t[1] for t in totals.values())
-        lines += ["FetchPush job time (CPU time of one worker, summed over the distinct jobs):", "",
+        lines += ["FetchPush job time (wall time inside each job's worker, summed over the distinct jobs):", "",
                   "| method | jobs | training | evaluation |", "|---|---|---|---|"]
         for method, (train_s, eval_s, n) in totals.items():
             lines.append(f"| {METHOD_LABELS[method]} | {n} | {train_s / 60:.1f} min | {eval_s / 60:.1f} min |")
