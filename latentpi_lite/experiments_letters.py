@@ -195,7 +195,8 @@ def fig2_settings(**overrides: Any) -> Fig2Settings:
     ``reset_window_on_switch=False``. Those two models' noise-free rollouts wrote 48-125 % of the
     data's path length. Timing: 80 epochs took 176-187 s per job with the machine's 2 cores
     shared by ~7 processes; the previous settings took 109-138 s per job, 6.2 min for the 6
-    jobs with 2 at a time on a quieter machine.
+    jobs with 2 at a time on a quieter machine. With 5 seeds and the stress levels, alone on the
+    machine: 35-48 s per job, 3.7 min for the 10 jobs, 2 at a time.
     """
     sizes = config.pick(
         quick=dict(n_rollouts=24, seeds=(0, 1), encoder_hidden=(16, 16), lstm_hidden=16,
