@@ -232,6 +232,12 @@ def sweep_settings() -> FetchPushSettings:
       per step 0.024. The switcher disagrees with the posterior on 7-17 % of the steps, and the
       learned action stds stay at 0.7-1.1 (actions are in [-1, 1]) because the ELBO's 28-D
       reconstruction (~100 nats per step) outweighs the action term (1-2 nats).
+    * Training longer is what helps most: at 200 epochs (batch 16, seed 0, the settings above
+      otherwise) latent P reaches 22 % and latent PI 23 % (action error 0.076 / 0.072, still
+      falling at epoch 199), BC 51 % (0.040) and MDN (C = 10) 78 % (0.054; the paper: 84 %).
+      The whole grid at 200 epochs would take ~95 minutes on this machine's 2 cores (training
+      ~6500 s of worker time, evaluation ~4400 s), over the budget: a run for more workers
+      (``--backend dask``), or the next thing to try.
     * Tried and not kept: flooring the observation normaliser's std at 1 cm (five of the 28
       numbers vary by less than 1.3 mm, e.g. the block's height, and are blown up to unit
       variance) -> 9 % vs 3 % on one seed, action error 0.132 vs 0.109: no gain.
