@@ -229,15 +229,16 @@ def sweep_settings() -> FetchPushSettings:
       0.21), so the paper's weight 1 stays. BC at batch 32 / 40 epochs: 31 % (0.055).
     * Why latent P / PI lag BC: the deployed policy picks ``argmax p(delta | z)``; with the exact
       skill posterior instead its action error would be 0.062 (BC: 0.055), with the best skill
-      per step 0.024. The switcher disagrees with the posterior on 7-17 % of the steps, and the
-      learned action stds stay at 0.7-1.1 (actions are in [-1, 1]) because the ELBO's 28-D
-      reconstruction (~100 nats per step) outweighs the action term (1-2 nats).
+      per step 0.024. The switcher disagrees with the posterior on 7-17 % of the steps. The
+      learned action stds, averaged over all skills, are 0.7-1.1 (actions are in [-1, 1]), and
+      the ELBO's 28-D reconstruction (~100 nats per step) far outweighs the action term (1-2
+      nats); whether the second causes the first was not tested.
     * Training longer is what helps most: at 200 epochs (batch 16, seed 0, the settings above
       otherwise) latent P reaches 22 % and latent PI 23 % (action error 0.076 / 0.072, still
       falling at epoch 199), BC 51 % (0.040) and MDN (C = 10) 78 % (0.054; the paper: 84 %).
-      The whole grid at 200 epochs would take ~95 minutes on this machine's 2 cores (training
-      ~6500 s of worker time, evaluation ~4400 s), over the budget: a run for more workers
-      (``--backend dask``), or the next thing to try.
+      Estimated from those jobs' times (not run), the whole grid at 200 epochs would take ~95
+      minutes on this machine's 2 cores (training ~6500 s of worker time, evaluation ~4400 s),
+      over the budget: the next thing to try, on more workers (``--backend dask``) if possible.
     * Tried and not kept: flooring the observation normaliser's std at 1 cm (five of the 28
       numbers vary by less than 1.3 mm, e.g. the block's height, and are blown up to unit
       variance) -> 9 % vs 3 % on one seed, action error 0.132 vs 0.109: no gain.
@@ -525,14 +526,15 @@ def build_table(table: str, records: Iterable[dict], settings: FetchPushSettings
     return TableData(table, spec["title"], spec["metric"], columns, rows, values, paper)
 
 
-def _column_label(table: TableData, column: float) -> str:
-    return f"C = {int(column)}" if TABLE_SPECS[table.name]["axis"] == "n_skills" else f"{100 * column:.0f} %"
+def column_label(table: str, column: float) -> str:
+    """A table's column heading: ``"C = 20"`` (Ia, IIa) or ``"50 %"`` (Ib, IIb)."""
+    return f"C = {int(column)}" if TABLE_SPECS[table]["axis"] == "n_skills" else f"{100 * column:.0f} %"
 
 
 def render_markdown(table: TableData, settings: FetchPushSettings | None = None) -> str:
     """A Markdown table, each cell ``ours mean ± std (paper mean ± std)``, and a note on the setup."""
     settings = sweep_settings() if settings is None else settings
-    header = ["method", *(_column_label(table, column) for column in table.columns)]
+    header = ["method", *(column_label(table.name, column) for column in table.columns)]
     lines = [f"# {table.title}", "",
              "Each cell: **ours** mean ± std over seeds (paper mean ± std). Std: sample std (ddof = 1).", "",
              "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]

@@ -317,6 +317,7 @@ def letter_job(job: sweep.Job) -> dict[str, Any]:
         groups += [("plant", 0.0, level) for level in settings.plant_levels]
         groups += [("observation_stress", settings.observation_stress_level, 0.0),
                    ("plant_stress", 0.0, settings.plant_stress_level)]
+        group_index = {name: g for g, (name, _, _) in enumerate(groups)}
         group_of_rollout = np.repeat(np.arange(len(groups)), settings.n_rollouts)
         obs_std = np.array([groups[g][1] for g in group_of_rollout])
         plant_std = np.array([groups[g][2] for g in group_of_rollout])
@@ -335,9 +336,7 @@ def letter_job(job: sweep.Job) -> dict[str, Any]:
                 spread_by_group.append(positional_spread(subset.positions))
             curves = {space: {} for space in SPACES}
             examples, spread = {}, {}
-            stress = {space: {kind: float(np.nanmean(curves_by_group[groups.index(
-                (f"{kind}_stress", *((settings.stress_level(kind), 0.0) if kind == "observation"
-                                     else (0.0, settings.stress_level(kind)))))][space]))
+            stress = {space: {kind: float(np.nanmean(curves_by_group[group_index[f"{kind}_stress"]][space]))
                               for kind in NOISE_KINDS} for space in SPACES}
             for kind in NOISE_KINDS:
                 members = [0] + [g for g, (name, _, _) in enumerate(groups) if name == kind]
@@ -540,10 +539,14 @@ def writing_extent(results: Fig2Results, sequences: letters.LetterSequences) -> 
     return rows
 
 
-def curve_table(results: Fig2Results, space: str) -> list[dict[str, Any]]:
-    """Long-form rows behind one figure: mean, std (ddof=1) and count over seeds, per step."""
+def _check_space(space: str) -> None:
     if space not in SPACES:
         raise ValueError(f"space must be one of {SPACES}, got {space!r}")
+
+
+def curve_table(results: Fig2Results, space: str) -> list[dict[str, Any]]:
+    """Long-form rows behind one figure: mean, std (ddof=1) and count over seeds, per step."""
+    _check_space(space)
     rows = []
     for letter in results.letters:
         for kind in NOISE_KINDS:
@@ -577,8 +580,7 @@ def compare_heads(results: Fig2Results, space: str, n_resamples: int = 10_000,
     curve is below P's) and ``verdict`` of the claim "P - PI > 0"
     (:func:`latentpi_lite.metrics.claim_verdict`). Needs >= 2 seeds per head.
     """
-    if space not in SPACES:
-        raise ValueError(f"space must be one of {SPACES}, got {space!r}")
+    _check_space(space)
     missing = [method for method in ("latent_pi", "latent_p") if method not in results.methods]
     if missing:
         raise ValueError(f"compare_heads needs both heads; missing {missing}")
@@ -626,8 +628,7 @@ def noise_growth(results: Fig2Results, space: str) -> list[dict[str, Any]]:
 def stress_growth(results: Fig2Results, space: str) -> list[dict[str, Any]]:
     """Per letter, kind and head: the mean-over-time distance (mean over seeds) without noise, at
     the grid's largest level and at the stress level, and ``stress_over_zero``, their ratio."""
-    if space not in SPACES:
-        raise ValueError(f"space must be one of {SPACES}, got {space!r}")
+    _check_space(space)
     rows = []
     for letter in results.letters:
         for kind in NOISE_KINDS:
@@ -688,8 +689,7 @@ def plot_fig2(results: Fig2Results, space: str = "latent"):
     import matplotlib.pyplot as plt
     from matplotlib.lines import Line2D
 
-    if space not in SPACES:
-        raise ValueError(f"space must be one of {SPACES}, got {space!r}")
+    _check_space(space)
     figure, axes = plt.subplots(len(NOISE_KINDS), len(results.letters),
                                 figsize=(3.4 * len(results.letters), 5.6), squeeze=False,
                                 sharex="col", sharey="row")

@@ -38,12 +38,14 @@ from typing import Any
 import numpy as np
 
 from latentpi_lite import config, metrics, provenance
+from latentpi_lite import experiments_fetchpush as ef
+
+METHOD_LABELS = ef.CURVE_LABELS          # "latent_pi" -> "latent PI", ...
 
 ON_PAR_MARGIN_POINTS = 2.0
 """Percentage points within which two methods count as on par (the paper's stds are 1-6 points)."""
 
 VERDICTS = ("reproduced", "not reproduced", "inconclusive")
-METHOD_LABELS = {"bc": "BC", "mdn": "MDN", "latent_p": "latent P", "latent_pi": "latent PI"}
 TABLE_LABELS = {"table_1a": "Table Ia", "table_1b": "Table Ib", "table_2a": "Table IIa", "table_2b": "Table IIb"}
 
 #: The paper's five claims, as worded in shared/paper/paper_tables.json (a test checks the copy).
@@ -128,8 +130,6 @@ TableValues = dict[str, dict[tuple[str, float], np.ndarray]]
 
 def fetchpush_table_values(records: Sequence[dict], settings=None) -> TableValues:
     """Per-seed values of every cell of the four tables from the FetchPush sweep's records."""
-    from latentpi_lite import experiments_fetchpush as ef
-
     settings = ef.sweep_settings() if settings is None else settings
     values: TableValues = {}
     for table in ef.TABLES:
@@ -142,7 +142,7 @@ def fetchpush_table_values(records: Sequence[dict], settings=None) -> TableValue
 
 def _compare(values: TableValues, table: str, column: float, a: str, b: str, direction: str,
              margin: float = 0.0) -> Comparison:
-    label = f"C = {int(column)}" if table in ("table_1a", "table_2a") else f"{100 * column:.0f} % data"
+    label = ef.column_label(table, column) + ("" if ef.TABLE_SPECS[table]["axis"] == "n_skills" else " data")
     return Comparison(f"{TABLE_LABELS[table]}, {label}", METHOD_LABELS[a], METHOD_LABELS[b], direction,
                       margin, values[table][(a, column)].tolist(), values[table][(b, column)].tolist()).judge()
 
@@ -223,8 +223,6 @@ def _comparison_table(comparisons: Sequence[Comparison], digits: int = 2) -> lis
 
 
 def _cells_section(values: TableValues) -> list[str]:
-    from latentpi_lite import experiments_fetchpush as ef
-
     lines = ["## Every cell: the paper's value and ours", "",
              "Ours: mean ± sample std over model seeds, and the 95 % bootstrap interval of our mean. "
              "\"in CI\": the paper's mean lies inside that interval.", ""]
@@ -234,7 +232,7 @@ def _cells_section(values: TableValues) -> list[str]:
         for cell in ef.table_cells(table):
             ours = values[table][(cell.method, cell.column)]
             paper_mean, paper_std = ef.PAPER_VALUES[table][(cell.row, cell.method)][cell.column]
-            label = f"C = {int(cell.column)}" if ef.TABLE_SPECS[table]["axis"] == "n_skills" else f"{100 * cell.column:.0f} %"
+            label = ef.column_label(table, cell.column)
             if len(ours) >= 2:
                 ci = metrics.bootstrap_ci(ours)
                 interval = f"[{ci['ci_low']:.2f}, {ci['ci_high']:.2f}]"
@@ -249,7 +247,6 @@ def _cells_section(values: TableValues) -> list[str]:
 
 def _setup_section() -> list[str]:
     """What the numbers come from: the settings that differ from, or are missing in, the paper."""
-    from latentpi_lite import experiments_fetchpush as ef
     from latentpi_lite import experiments_letters as exl
 
     fp, letters = ef.sweep_settings(), exl.fig2_settings()
@@ -360,7 +357,6 @@ def claims_to_json(claims: Sequence[ClaimResult]) -> list[dict[str, Any]]:
 
 def judge_all(n_jobs: int | None = None) -> tuple[list[ClaimResult], TableValues, list[dict]]:
     """Run (normally: read from the cache) both sweeps and judge the five claims."""
-    from latentpi_lite import experiments_fetchpush as ef
     from latentpi_lite import experiments_letters as exl
 
     settings = ef.sweep_settings()
