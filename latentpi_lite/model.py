@@ -91,6 +91,8 @@ class ModelConfig:
     kl_latent_weight: float = 1.0                 # beta on KL(q(z|o) || p(z)); 1 = the paper's ELBO
     window_reset_in_training: bool = False        # restart the window at the switcher's skill changes
                                                   # in the ELBO too (False: Sec. III-C, no reset)
+    action_weight: float = 1.0                    # lambda on the action likelihood (action - kl_skill);
+                                                  # 1 = the paper's ELBO
 
     def __post_init__(self) -> None:
         for name in ("obs_dim", "act_dim", "latent_dim", "n_skills", "integral_window",
@@ -119,6 +121,9 @@ class ModelConfig:
         weight = self.kl_latent_weight
         if not (isinstance(weight, (int, float)) and math.isfinite(weight) and weight >= 0):
             raise ValueError(f"kl_latent_weight must be a finite float >= 0, got {weight!r}")
+        weight = self.action_weight
+        if not (isinstance(weight, (int, float)) and math.isfinite(weight) and weight > 0):
+            raise ValueError(f"action_weight must be a finite float > 0, got {weight!r}")
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -548,8 +553,8 @@ class SwitchingSkillModel(nn.Module):
             "action_mixture": log_mixture[..., 0].mean(0),
         }
         terms = {name: value * valid for name, value in terms.items()}
-        terms["elbo"] = (terms["reconstruction"] + terms["action"]
-                         - cfg.kl_latent_weight * terms["kl_latent"] - terms["kl_skill"])
+        terms["elbo"] = (terms["reconstruction"] + cfg.action_weight * (terms["action"] - terms["kl_skill"])
+                         - cfg.kl_latent_weight * terms["kl_latent"])
         return terms
 
     def loss(self, obs: torch.Tensor, actions: torch.Tensor, mask: torch.Tensor,

@@ -338,12 +338,18 @@ def test_job_params_leave_out_what_a_method_does_not_use():
     """Changing the integral window re-runs only latent PI; changing the KL weight not BC or MDN."""
     other_window = dataclasses.replace(TINY, integral_window=TINY.integral_window + 1)
     other_kl = dataclasses.replace(TINY, kl_latent_weight=0.5)
+    other_action_weight = dataclasses.replace(TINY, action_weight=3.0)
     for method, n_skills in (("bc", None), ("mdn", 2), ("latent_p", 2), ("latent_pi", 2)):
         key = sweep.job_key(ef.make_job(method, n_skills, 1.0, 0, TINY))
         window_key = sweep.job_key(ef.make_job(method, n_skills, 1.0, 0, other_window))
         kl_key = sweep.job_key(ef.make_job(method, n_skills, 1.0, 0, other_kl))
         assert (key != window_key) == (method == "latent_pi"), method
         assert (key != kl_key) == (method in ("latent_p", "latent_pi")), method
+        action_weight_key = sweep.job_key(ef.make_job(method, n_skills, 1.0, 0, other_action_weight))
+        assert (key != action_weight_key) == (method in ("latent_p", "latent_pi")), method
+        # Only the ELBO-trained heads get the weight; BC's and MDN's objectives have no action term.
+        model_cfg = ef.model_config(method, n_skills or 1, other_action_weight)
+        assert model_cfg.action_weight == (3.0 if method in ("latent_p", "latent_pi") else 1.0), method
         job = ef.make_job(method, n_skills, 1.0, 0, TINY)
         params = dict(job.params)
         assert set(params) == set(TINY.as_params()) - set(ef.METHOD_UNUSED_FIELDS[method])
@@ -352,3 +358,5 @@ def test_job_params_leave_out_what_a_method_does_not_use():
             assert getattr(settings, name) == getattr(TINY, name)
     with pytest.raises(ValueError, match="select_by"):
         dataclasses.replace(TINY, select_by="accuracy")
+    with pytest.raises(ValueError, match="action_weight.*0.0"):
+        dataclasses.replace(TINY, action_weight=0.0)

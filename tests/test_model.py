@@ -472,6 +472,25 @@ def test_kl_weight_scales_only_the_latent_kl_and_defaults_give_the_paper_elbo():
     torch.testing.assert_close(weighted_terms["elbo"], terms["elbo"] + 0.75 * terms["kl_latent"])
 
 
+def test_action_weight_scales_the_action_likelihood_and_defaults_to_the_paper_elbo():
+    obs, actions, mask = random_batch()
+    noise = torch.randn(1, *obs.shape[:2], 3, generator=torch.Generator().manual_seed(2))
+    default = make_model("pi")
+    assert default.cfg.action_weight == 1.0
+    terms = default.elbo_terms(obs, actions, mask, noise=noise)
+    weighted = make_model("pi", action_weight=10.0)          # same seed: same parameters
+    weighted_terms = weighted.elbo_terms(obs, actions, mask, noise=noise)
+    for name in ("reconstruction", "action", "kl_latent", "kl_skill", "action_mixture"):
+        torch.testing.assert_close(weighted_terms[name], terms[name])
+    # lambda multiplies action - kl_skill, i.e. log sum_delta p(delta|z) N(u; ...) (the identity).
+    torch.testing.assert_close(weighted_terms["elbo"], terms["elbo"] + 9.0 * terms["action_mixture"],
+                               rtol=1e-4, atol=1e-4)
+    # The non-ELBO heads have no such term: their objective is unchanged.
+    for head in ("mdn", "bc"):
+        torch.testing.assert_close(make_model(head, action_weight=10.0).elbo_terms(obs, actions, mask)["elbo"],
+                                   make_model(head).elbo_terms(obs, actions, mask)["elbo"])
+
+
 def test_decode_goals_gives_class_probabilities_for_categorical_dims():
     model = make_model("pi", categorical_obs_dims=3)
     decoded = model.decode_goals()
@@ -489,6 +508,8 @@ def test_decode_goals_gives_class_probabilities_for_categorical_dims():
     ("kl_latent_weight", -0.1, "kl_latent_weight.*-0.1"),
     ("kl_latent_weight", float("nan"), "kl_latent_weight"),
     ("decoder_std_floor", 0.0, "decoder_std_floor.*0.0"),
+    ("action_weight", 0.0, "action_weight.*0.0"),
+    ("action_weight", float("inf"), "action_weight"),
 ])
 def test_new_model_settings_reject_bad_values(field, value, match):
     with pytest.raises(ValueError, match=match):
