@@ -483,9 +483,10 @@ class SwitchingSkillModel(nn.Module):
         ``action`` ``E_q sum_delta q(delta) log N(u_t; ...)``, ``kl_latent`` ``KL(q(z_t|o_t) || N(0,I))``,
         ``kl_skill`` ``E_q KL(q(delta_t|.) || p(delta_t|z_t))``, ``action_mixture``
         ``E_q log sum_delta p(delta|z) N(u; ...)`` (the identity's right side) and
-        ``elbo = reconstruction + action - kl_latent_weight * kl_latent - kl_skill`` (Eq. 5 when
-        ``cfg.kl_latent_weight = 1``, the default; a smaller weight is a beta-VAE-style deviation,
-        see :class:`ModelConfig`). With ``cfg.categorical_obs_dims = k`` the last ``k`` observation
+        ``elbo = reconstruction + lambda (action - kl_skill) - kl_latent_weight * kl_latent`` with
+        ``lambda = cfg.action_weight`` (Eq. 5 when both weights are 1, the defaults; a smaller KL
+        weight is a beta-VAE-style deviation, a larger action weight makes the action likelihood
+        count against the reconstruction, see :class:`ModelConfig`). With ``cfg.categorical_obs_dims = k`` the last ``k`` observation
         dims enter ``reconstruction`` as ``log softmax(decoder logits)[observed class]``.
         ``mdn``: ``action_mixture`` at the encoder mean and ``elbo = action_mixture`` (its log-lik).
         ``bc``: ``squared_error`` summed over action dims and ``elbo = -squared_error``.
@@ -553,8 +554,12 @@ class SwitchingSkillModel(nn.Module):
             "action_mixture": log_mixture[..., 0].mean(0),
         }
         terms = {name: value * valid for name, value in terms.items()}
-        terms["elbo"] = (terms["reconstruction"] + cfg.action_weight * (terms["action"] - terms["kl_skill"])
-                         - cfg.kl_latent_weight * terms["kl_latent"])
+        terms["elbo"] = (terms["reconstruction"] + terms["action"]
+                         - cfg.kl_latent_weight * terms["kl_latent"] - terms["kl_skill"])
+        if cfg.action_weight != 1:
+            # Written apart so the paper's ELBO (weight 1) keeps its exact floating-point graph.
+            terms["elbo"] = (terms["reconstruction"] + cfg.action_weight * (terms["action"] - terms["kl_skill"])
+                             - cfg.kl_latent_weight * terms["kl_latent"])
         return terms
 
     def loss(self, obs: torch.Tensor, actions: torch.Tensor, mask: torch.Tensor,

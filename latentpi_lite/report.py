@@ -255,8 +255,11 @@ def _setup_section() -> list[str]:
             f"published), {fp.n_seeds} model seeds per cell, {fp.max_epochs} epochs in minibatches of "
             f"{fp.batch_size}, latent dim {fp.latent_dim}, integral window W = {fp.integral_window}, "
             f"{fp.n_test_episodes} test episodes per model and noise level, observation-noise grid "
-            f"{list(fp.noise_levels)} (raw units, on all 28 observed numbers). Latent P / PI: the paper's "
-            f"ELBO (KL weight {fp.kl_latent_weight:g}); PI restarts its integrator window at skill switches "
+            f"{list(fp.noise_levels)} (raw units, on all 28 observed numbers), Adam learning rate "
+            f"{fp.learning_rate:g} for every method. Latent P / PI: the paper's ELBO with its action "
+            f"likelihood weighted {fp.action_weight:g}"
+            f"{' (a deviation: the paper weights every term 1)' if fp.action_weight != 1 else ''}, latent-KL "
+            f"weight {fp.kl_latent_weight:g}; PI restarts its integrator window at skill switches "
             f"in training as at deployment ({fp.window_reset_in_training}); kept epoch by validation "
             f"{'action term' if fp.select_by == 'action' else '-ELBO'}.",
             f"* Letters: one model for {', '.join(letters.letters)} conditioned on the letter, "
