@@ -55,6 +55,9 @@ DATA_FRACTION_SKILLS = {"bc": None, "mdn": 10, "latent_p": 20, "latent_pi": 20}
 
 TABLES = ("table_1a", "table_1b", "table_2a", "table_2b")
 FULL_PROFILE_SEEDS = 5         # trained models per cell in the full profile (as the paper)
+#: The full profile's data and training sizes (one job's model); notebook 04 trains its two models
+#: with them in both profiles.
+FULL_PROFILE_TRAINING = {"n_train_demos": 400, "n_validation_demos": 50, "max_epochs": 40, "patience": 40}
 
 #: The paper's values (shared/paper/paper_tables.json, transcribed from the paper): mean, std in %.
 #: Keys: table -> (paper row label, our method) -> column -> (mean, std).
@@ -282,11 +285,11 @@ def sweep_settings() -> FetchPushSettings:
       variance) -> 9 % vs 3 % on one seed, action error 0.132 vs 0.109: no gain.
     """
     return FetchPushSettings(
-        n_train_demos=config.pick(quick=8, full=400),
-        n_validation_demos=config.pick(quick=2, full=50),
+        n_train_demos=config.pick(quick=8, full=FULL_PROFILE_TRAINING["n_train_demos"]),
+        n_validation_demos=config.pick(quick=2, full=FULL_PROFILE_TRAINING["n_validation_demos"]),
         n_seeds=config.pick(quick=2, full=FULL_PROFILE_SEEDS),
-        max_epochs=config.pick(quick=1, full=40),
-        patience=config.pick(quick=1, full=40),          # the best validation epoch is kept
+        max_epochs=config.pick(quick=1, full=FULL_PROFILE_TRAINING["max_epochs"]),
+        patience=config.pick(quick=1, full=FULL_PROFILE_TRAINING["patience"]),  # best validation epoch kept
         learning_rate=3e-3,                               # predecessor: 1e-4; see above
         batch_size=16,                                    # predecessor: 32; see above
         latent_dim=16,                                    # predecessor: 16

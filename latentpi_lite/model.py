@@ -486,8 +486,9 @@ class SwitchingSkillModel(nn.Module):
         ``elbo = reconstruction + lambda (action - kl_skill) - kl_latent_weight * kl_latent`` with
         ``lambda = cfg.action_weight`` (Eq. 5 when both weights are 1, the defaults; a smaller KL
         weight is a beta-VAE-style deviation, a larger action weight makes the action likelihood
-        count against the reconstruction, see :class:`ModelConfig`). With ``cfg.categorical_obs_dims = k`` the last ``k`` observation
-        dims enter ``reconstruction`` as ``log softmax(decoder logits)[observed class]``.
+        count against the reconstruction, see :class:`ModelConfig`). With
+        ``cfg.categorical_obs_dims = k`` the last ``k`` observation dims enter ``reconstruction`` as
+        ``log softmax(decoder logits)[observed class]``.
         ``mdn``: ``action_mixture`` at the encoder mean and ``elbo = action_mixture`` (its log-lik).
         ``bc``: ``squared_error`` summed over action dims and ``elbo = -squared_error``.
         Expectations over ``z`` average the ``S`` samples.
