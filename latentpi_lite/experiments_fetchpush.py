@@ -214,9 +214,10 @@ def sweep_settings() -> FetchPushSettings:
     seeds (so the std is defined), two noise levels (so the AUC is defined).
 
     ``full`` is sized for the project's 2-core machine with ``--jobs 2``: the paper's 5 seeds, 125
-    jobs. Evaluation is the fixed cost: 4 noise levels x 100 episodes take 30-35 s per model (the
-    simulator's cost), ~34 minutes of the run on 2 cores, so the training budget is what is left;
-    40 epochs in minibatches of 16 (~900 Adam steps; 60 epochs of 32 gave ~750).
+    jobs. Evaluation is the fixed cost (4 noise levels x 100 episodes per model, the simulator's
+    cost), so the training budget is what is left: 40 epochs in minibatches of 16 (~900 Adam steps;
+    60 epochs of 32 gave ~750). The committed run: the four tables in 35.7 minutes, of 49.4
+    worker-minutes of evaluation (~24 s per model) and 20.9 of training.
     Measured on single trials (400 demos, latent PI C = 20 unless said, held-out test episodes,
     CPU, one thread per job; 100 test episodes, so +-5 points is noise):
 
@@ -393,7 +394,7 @@ def model_config(method: str, n_skills: int | None, settings: FetchPushSettings)
         integral_window=settings.integral_window, encoder_hidden=settings.encoder_hidden,
         decoder_hidden=settings.decoder_hidden, action_std_floor=settings.action_std_floor,
         n_latent_samples=settings.n_latent_samples, kl_latent_weight=settings.kl_latent_weight,
-        action_weight=settings.action_weight if method in ("latent_p", "latent_pi") else 1.0,
+        action_weight=1.0 if "action_weight" in METHOD_UNUSED_FIELDS[method] else settings.action_weight,
         window_reset_in_training=settings.window_reset_in_training and method == "latent_pi",
     )
 

@@ -33,7 +33,9 @@ Read this file beside Section III of the paper. Per time step ``t`` of a demonst
 The exact skill posterior ``q(delta_t | z_t, u_t, i_t)`` is ``p(delta|z) N(u; mean_delta, Sigma_delta)``
 normalised over ``delta``; with it the decomposed ELBO of Eq. 5 (reconstruction + expected action
 log-likelihood - KL(q(z|o) || p(z)) - E KL(q(delta|.) || p(delta|z))) equals reconstruction +
-``log sum_delta p(delta|z) N(u; mean_delta, Sigma_delta)`` - KL(q(z|o) || p(z)) (tested).
+``log sum_delta p(delta|z) N(u; mean_delta, Sigma_delta)`` - KL(q(z|o) || p(z)) (tested). Two stated
+deviations are settings (defaults 1: the paper's ELBO): ``ModelConfig.kl_latent_weight`` scales the
+latent KL, ``ModelConfig.action_weight`` that action log-likelihood.
 
 Heads (``ModelConfig.head``), all on the same encoder and switcher, as the paper's baselines are:
 
@@ -555,10 +557,11 @@ class SwitchingSkillModel(nn.Module):
             "action_mixture": log_mixture[..., 0].mean(0),
         }
         terms = {name: value * valid for name, value in terms.items()}
-        terms["elbo"] = (terms["reconstruction"] + terms["action"]
-                         - cfg.kl_latent_weight * terms["kl_latent"] - terms["kl_skill"])
-        if cfg.action_weight != 1:
-            # Written apart so the paper's ELBO (weight 1) keeps its exact floating-point graph.
+        if cfg.action_weight == 1:
+            # Kept apart so the paper's ELBO keeps its exact floating-point graph (cached results).
+            terms["elbo"] = (terms["reconstruction"] + terms["action"]
+                             - cfg.kl_latent_weight * terms["kl_latent"] - terms["kl_skill"])
+        else:
             terms["elbo"] = (terms["reconstruction"] + cfg.action_weight * (terms["action"] - terms["kl_skill"])
                              - cfg.kl_latent_weight * terms["kl_latent"])
         return terms
