@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import random
+import tempfile
 from pathlib import Path
 from typing import TypeVar
 
@@ -66,22 +67,58 @@ def set_seed(seed: int) -> None:
     torch.manual_seed(int(seed))
 
 
-def figures_dir() -> Path:
-    """Where figures and tables go.
+COMMITTED_FIGURES_DIR = REPO_ROOT / "figures"
+"""The committed full-profile results: only ``reproduce --profile full`` writes here (it sets
+``$LATENTPI_FIGURES_DIR`` to this folder for itself and its workers)."""
 
-    ``$LATENTPI_FIGURES_DIR`` if set; otherwise ``figures/`` for the full profile and
-    ``figures/quick/`` (git-ignored) for the quick one, so a quick run never overwrites the
-    committed full-profile results.
-    """
-    override = os.environ.get(FIGURES_ENV_VAR)
-    path = Path(override) if override else REPO_ROOT / "figures" / ("quick" if is_quick() else "")
-    path.mkdir(parents=True, exist_ok=True)
+
+def _dir_from_env(name: str, default: Path) -> Path:
+    """``$name`` as a folder (created), else ``default``; a set but empty or non-folder value is an error."""
+    override = os.environ.get(name)
+    if override is not None and not override.strip():
+        raise ValueError(f"${name} is set but empty: unset it or give a folder")
+    path = Path(override).expanduser() if override is not None else default
+    return ensure_dir(path, f"${name}" if override is not None else "the default folder")
+
+
+def ensure_dir(path: str | os.PathLike, what: str) -> Path:
+    """``path`` as an existing folder (created with its parents); a ``ValueError`` naming ``what``
+    and the path if it is empty, a file, or cannot be created."""
+    if not str(path).strip():
+        raise ValueError(f"{what}: an empty path is not a folder")
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise ValueError(f"{what} {str(path)!r} exists and is not a folder")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise ValueError(f"{what} {str(path)!r} cannot be created: {error.strerror or error}") from error
     return path
+
+
+def check_writable(path: str | os.PathLike, what: str) -> Path:
+    """:func:`ensure_dir`, then create and delete a probe file in it: a ``ValueError`` naming
+    ``what`` and the path if it cannot be written (read-only, no permission). Run before any work."""
+    path = ensure_dir(path, what)
+    try:
+        with tempfile.NamedTemporaryFile(dir=path, prefix=".latentpi_write_probe_"):
+            pass
+    except OSError as error:
+        raise ValueError(f"{what} {str(path)!r} is not writable: {error.strerror or error}") from error
+    return path
+
+
+def figures_dir() -> Path:
+    """Where figures and tables go (created).
+
+    ``$LATENTPI_FIGURES_DIR`` if set; otherwise ``figures/quick/`` for the quick profile and
+    ``figures/full/`` for the full one (both git-ignored), so that notebooks and library calls
+    never overwrite the committed results in ``figures/``, which only ``reproduce --profile full``
+    writes (:data:`COMMITTED_FIGURES_DIR`).
+    """
+    return _dir_from_env(FIGURES_ENV_VAR, REPO_ROOT / "figures" / profile_name())
 
 
 def results_dir() -> Path:
-    """The results cache (one JSON per job): ``$LATENTPI_RESULTS_DIR`` or ``results/<profile>/``."""
-    override = os.environ.get(RESULTS_ENV_VAR)
-    path = Path(override) if override else REPO_ROOT / "results" / profile_name()
-    path.mkdir(parents=True, exist_ok=True)
-    return path
+    """The results cache (one JSON per job, created): ``$LATENTPI_RESULTS_DIR`` or ``results/<profile>/``."""
+    return _dir_from_env(RESULTS_ENV_VAR, REPO_ROOT / "results" / profile_name())

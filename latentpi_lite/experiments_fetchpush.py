@@ -40,6 +40,7 @@ from typing import Any, Iterable
 import numpy as np
 
 from latentpi_lite import config, fetchpush, metrics, provenance, sweep
+from latentpi_lite.paper import table_values as paper_table_values
 
 EXPERIMENT = "fetchpush"      # results sub-folder shared by all four tables (shared cells = one job)
 TASK = "fetchpush"
@@ -59,41 +60,11 @@ FULL_PROFILE_SEEDS = 5         # trained models per cell in the full profile (as
 #: with them in both profiles.
 FULL_PROFILE_TRAINING = {"n_train_demos": 400, "n_validation_demos": 50, "max_epochs": 40, "patience": 40}
 
-#: The paper's values (shared/paper/paper_tables.json, transcribed from the paper): mean, std in %.
+#: The paper's values (package data, :mod:`latentpi_lite.paper`): mean, std in %.
 #: Keys: table -> (paper row label, our method) -> column -> (mean, std).
 PAPER_VALUES: dict[str, dict[tuple[str, str], dict[float, tuple[float, float]]]] = {
-    "table_1a": {
-        ("MDN", "mdn"): dict(zip(SKILL_COUNTS, [(79.08, 2.70), (84.09, 1.84), (77.25, 3.54), (69.00, 3.30)])),
-        ("Latent P controllers", "latent_p"):
-            dict(zip(SKILL_COUNTS, [(74.40, 3.19), (82.00, 2.61), (84.40, 2.86), (82.80, 1.96)])),
-        ("Latent PI controllers", "latent_pi"):
-            dict(zip(SKILL_COUNTS, [(77.00, 3.17), (78.67, 2.04), (87.20, 1.02), (87.67, 2.39)])),
-    },
-    "table_1b": {
-        ("BC", "bc"): dict(zip(DATA_FRACTIONS, [(59.09, 2.55), (74.45, 4.61), (79.25, 3.10), (83.25, 1.89)])),
-        ("MDN (10)", "mdn"): dict(zip(DATA_FRACTIONS, [(62.40, 4.45), (74.80, 2.42), (76.80, 2.73), (84.09, 1.84)])),
-        ("Latent P controllers (20)", "latent_p"):
-            dict(zip(DATA_FRACTIONS, [(74.40, 4.79), (74.40, 2.93), (82.40, 2.14), (84.40, 2.86)])),
-        ("Latent PI controllers (20)", "latent_pi"):
-            dict(zip(DATA_FRACTIONS, [(71.60, 3.19), (78.00, 2.61), (88.40, 1.72), (87.20, 1.02)])),
-    },
-    "table_2a": {
-        ("BC", "bc"): dict(zip(SKILL_COUNTS, [(55.26, 3.61)] * 4)),
-        ("MDN", "mdn"): dict(zip(SKILL_COUNTS, [(57.47, 3.05), (57.83, 2.21), (56.46, 5.86), (53.49, 4.20)])),
-        ("Latent P controllers", "latent_p"):
-            dict(zip(SKILL_COUNTS, [(58.57, 4.30), (62.17, 5.64), (64.51, 3.74), (63.60, 4.72)])),
-        ("Latent PI controllers", "latent_pi"):
-            dict(zip(SKILL_COUNTS, [(58.19, 4.52), (56.67, 4.18), (65.24, 4.22), (66.52, 2.87)])),
-    },
-    "table_2b": {
-        ("BC", "bc"): dict(zip(DATA_FRACTIONS, [(40.46, 2.56), (49.77, 7.85), (54.34, 5.19), (55.26, 3.61)])),
-        ("MDN (10)", "mdn"): dict(zip(DATA_FRACTIONS, [(43.94, 5.01), (50.69, 2.63), (55.09, 4.47), (55.09, 5.77)])),
-        ("Latent P controllers (20)", "latent_p"):
-            dict(zip(DATA_FRACTIONS, [(53.66, 3.55), (54.51, 4.32), (60.34, 3.16), (64.51, 3.74)])),
-        ("Latent PI controllers (20)", "latent_pi"):
-            dict(zip(DATA_FRACTIONS, [(52.69, 5.39), (55.43, 3.33), (62.97, 2.96), (65.24, 4.22)])),
-    },
-}
+    table: paper_table_values(table) for table in TABLES}
+
 
 #: What each table reports and over which axis.
 TABLE_SPECS = {

@@ -26,6 +26,7 @@ import hashlib
 import json
 import math
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -186,19 +187,26 @@ def arm_drawings(settings: Ur5Settings, heads: tuple[str, ...] = HEADS) -> list[
 def ur5_pages(command: str | None = None, settings: Ur5Settings | None = None,
               progress: bool = False) -> list[Path]:
     """Write ``06_ur5_<letter>.html`` (PI and P arms in one animated page) and its ``.png`` still
-    for every letter of ``settings``, with provenance; returns the written paths."""
+    for every letter of ``settings``, with provenance; returns the written paths. Without a browser
+    the pages are still written and the stills skipped with one :class:`~latentpi_lite.ur5.MissingBrowserWarning`."""
     started = time.perf_counter()
     settings = ur5_settings() if settings is None else settings
     sequences = letter_sequences()
     trainers = trained_letter_models(sequences, seed=settings.model_seed, progress=progress)
     arm = ur5.load_ur5()
+    still_png = ur5.chromium_available()
+    if not still_png:
+        warnings.warn(ur5.MissingBrowserWarning(
+            f"no Chromium: wrote the UR5 pages without their PNG stills (06_ur5_<letter>.png; any "
+            f"already there are from an earlier run); to get them, {ur5.CHROMIUM_INSTALL_HINT}, then "
+            f"run `python -m latentpi_lite reproduce --only ur5`"), stacklevel=2)
     written: list[Path] = []
     for letter in settings.letters:
         letter_started = time.perf_counter()
         runs = write_runs(letter, trainers, sequences, settings, arm)
         written += ur5.write_page(
             runs, arm_drawings(settings, tuple(runs)), f"06_ur5_{letter}.html", arm=arm,
-            command=command, letter=letter, settings=dataclasses.asdict(settings),
+            command=command, still_png=still_png, letter=letter, settings=dataclasses.asdict(settings),
             summary=run_summary(runs),
             models={head: {"model_config": trainer.model_config.to_dict(),
                            "best_epoch": trainer.history.best_epoch,

@@ -17,7 +17,8 @@ Two files are understood (:func:`read_letters_mat` tells them apart by their var
   labels 1..20 and ``key`` the 20 letters). Fetched only by an explicit call of
   :func:`download_character_trajectories` (never implicitly, never in tests);
 * the labelled half ``trajectories_train.mat`` (1429 samples; ``xtrain``, ``ytrain``, ``key``)
-  kept in ``shared/data/character_trajectories/`` for offline use and CI.
+  shipped as package data in ``latentpi_lite/data/character_trajectories/`` (with its README:
+  source, licence, hash) for offline use and CI.
 
 Where the file is found: :func:`find_letters_file`. Loading: :func:`load_character_trajectories`
 -> :class:`LetterDataset` (raw per-sample velocities, labels, letter key, source, sha256).
@@ -29,7 +30,7 @@ Preprocessing choices (all in :func:`to_padded_sequences`):
 * **State = cumulative sum of all three channels**, ``position_t = sum_{s<=t} v_s``, in the
   file's normalised units. This is the paper's literal "each trajectory state is represented in
   3D Cartesian space": x, y and the (normalised) pen-tip force, which the cumulative sum also
-  recovers because the force was differentiated like the coordinates. Every sample in the shared
+  recovers because the force was differentiated like the coordinates. Every sample in the labelled
   half starts with at least 3 all-zero velocity samples, so ``position_0 = 0``: all letters
   start at the origin.
 * **Action at t = displacement to the next state**, ``a_t = position_{t+1} - position_t``
@@ -43,7 +44,7 @@ Preprocessing choices (all in :func:`to_padded_sequences`):
   :class:`LetterSequences` (``action_scale``, ``position_scale``, ``to_dict``/``from_dict`` for
   checkpoints), so rollouts map policy outputs back to data units. ``positions`` itself always
   stays in data units. Pass a fitted scale to apply a training set's scale to other data.
-  Normalising the positions too departs from the predecessor (actions only): in the shared half
+  Normalising the positions too departs from the predecessor (actions only): in the labelled half
   they reach about +-138 (x), +-91 (y), +-53 (force), which would saturate tanh layers. Min-max
   is not centred on 0, so "no motion" is not 0 in normalised action units (the heads' biases
   absorb this; always map back with ``action_scale.denormalise``).
@@ -98,14 +99,15 @@ UCI_MAT_FILENAME = "mixoutALL_shifted.mat"
 UCI_ARCHIVE_SHA256: str | None = None
 UCI_MAT_SHA256: str | None = None
 
-SHARED_HALF_FILENAME = "trajectories_train.mat"
-#: From shared/data/character_trajectories/README.md; checked on every load of that file.
-SHARED_HALF_SHA256 = "97fd57710818c740f411985681c1cde11fdc5ce2e05ab988121a9f82854218fb"
-SHARED_HALF_RELATIVE = Path("shared") / "data" / "character_trajectories" / SHARED_HALF_FILENAME
+LABELLED_HALF_FILENAME = "trajectories_train.mat"
+#: From data/character_trajectories/README.md; checked on every load of that file.
+LABELLED_HALF_SHA256 = "97fd57710818c740f411985681c1cde11fdc5ce2e05ab988121a9f82854218fb"
+#: The labelled half shipped with the package (found relative to it, wherever it is installed).
+PACKAGED_HALF_PATH = Path(__file__).resolve().parent / "data" / "character_trajectories" / LABELLED_HALF_FILENAME
 
 #: Expected hashes by file name; a file with one of these names must match (when pinned).
 KNOWN_SHA256: dict[str, str | None] = {
-    SHARED_HALF_FILENAME: SHARED_HALF_SHA256,
+    LABELLED_HALF_FILENAME: LABELLED_HALF_SHA256,
     UCI_MAT_FILENAME: UCI_MAT_SHA256,
 }
 
@@ -150,29 +152,17 @@ def known_locations() -> list[Path]:
 
     1. the official ``mixoutALL_shifted.mat`` in :func:`default_cache_dir` (present only after an
        explicit download; preferred because it is the whole data set);
-    2. the shared labelled half beside the repository (``<repo>/../shared/...``, this workspace's
-       layout), inside it (``<repo>/shared/...``), and at ``/work/shared/...``.
+    2. the labelled half shipped with the package (:data:`PACKAGED_HALF_PATH`).
     """
-    candidates = [
-        default_cache_dir() / UCI_MAT_FILENAME,
-        config.REPO_ROOT.parent / SHARED_HALF_RELATIVE,
-        config.REPO_ROOT / SHARED_HALF_RELATIVE,
-        Path("/work") / SHARED_HALF_RELATIVE,
-    ]
-    unique: list[Path] = []
-    for candidate in candidates:
-        resolved = Path(os.path.abspath(candidate))
-        if resolved not in unique:
-            unique.append(resolved)
-    return unique
+    return [Path(os.path.abspath(default_cache_dir() / UCI_MAT_FILENAME)), PACKAGED_HALF_PATH]
 
 
 def _how_to_get_the_file() -> str:
     return (
         "To get the data: call latentpi_lite.letters.download_character_trajectories() (needs "
         f"network access to {UCI_ARCHIVE_URL}), or download that zip by hand and put its "
-        f"{UCI_MAT_FILENAME} in {default_cache_dir()}, or copy {SHARED_HALF_FILENAME} "
-        "(shared/data/character_trajectories/) into one of the places above; or point "
+        f"{UCI_MAT_FILENAME} in {default_cache_dir()}; or restore the packaged {LABELLED_HALF_FILENAME} "
+        f"({PACKAGED_HALF_PATH}, e.g. `git checkout -- latentpi_lite/data`); or point "
         f"${LETTERS_PATH_ENV_VAR} (or the path argument) at the .mat file."
     )
 
@@ -183,7 +173,7 @@ def _resolve_given(path: Path, origin: str) -> Path:
     if path.is_file():
         return path
     if path.is_dir():
-        inside = [path / UCI_MAT_FILENAME, path / SHARED_HALF_FILENAME]
+        inside = [path / UCI_MAT_FILENAME, path / LABELLED_HALF_FILENAME]
         for candidate in inside:
             if candidate.is_file():
                 return candidate

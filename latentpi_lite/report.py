@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 
 from latentpi_lite import config, metrics, provenance
+from latentpi_lite.paper import claims as paper_claims
 from latentpi_lite import experiments_fetchpush as ef
 
 METHOD_LABELS = ef.CURVE_LABELS          # "latent_pi" -> "latent PI", ...
@@ -48,16 +49,8 @@ ON_PAR_MARGIN_POINTS = 2.0
 VERDICTS = ("reproduced", "not reproduced", "inconclusive")
 TABLE_LABELS = {"table_1a": "Table Ia", "table_1b": "Table Ib", "table_2a": "Table IIa", "table_2b": "Table IIb"}
 
-#: The paper's five claims, as worded in shared/paper/paper_tables.json (a test checks the copy).
-CLAIM_TEXTS = (
-    "Latent PI attains the best success rate at C=20 and C=100 (Table Ia).",
-    "At small C (5, 10) latent PI is on par with or slightly below latent P and MDN (Table Ia).",
-    "With each method's best C, latent PI is best from 50% data on; at 25% data latent P is higher "
-    "(Tables Ib, IIb).",
-    "Robustness AUC: latent PI tops at C=20 and C=100; at C=5,10 latent P is equal or better (Table IIa).",
-    "On letters a, m, o, q, latent PI has lower Frechet distance to the training distribution than "
-    "latent P under both observation and plant noise (Fig. 2).",
-)
+#: The paper's five claims, in its order (package data, :mod:`latentpi_lite.paper`).
+CLAIM_TEXTS = paper_claims()
 
 _DIRECTION_WORDS = {"greater": ">", "less": "<", "equal_or_greater": ">= (on par or better)",
                     "equal_or_less": "<= (on par or below)", "equal": "on par with"}

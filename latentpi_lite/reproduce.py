@@ -24,9 +24,13 @@ import json
 import os
 import sys
 import time
+import traceback
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
+
+from tqdm.auto import tqdm
 
 from latentpi_lite import config, provenance
 
@@ -90,7 +94,7 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--scheduler-address", default=None, metavar="ADDRESS",
                      help="dask: the scheduler, e.g. tcp://head:8786; ray: the cluster address "
                           "(e.g. auto). Default: a local cluster")
-    rep.add_argument("--results", default=None, metavar="DIR", type=Path,
+    rep.add_argument("--results", default=None, metavar="DIR",
                      help=f"the results cache (one JSON per job); default results/<profile>/ "
                           f"(${config.RESULTS_ENV_VAR}). On a cluster: a folder every worker can write")
     return parser
@@ -137,17 +141,64 @@ def _write_run_provenance(command: str, run_wall_time_s: float, this_run: dict[s
 
 
 def _summary_table(this_run: dict[str, dict]) -> str:
-    lines = [f"{'stage':<11} {'files':>5} {'computed':>8} {'cached':>6} {'wall s':>8}"]
+    lines = [f"{'stage':<11} {'status':<8} {'files':>5} {'computed':>8} {'cached':>6} {'wall s':>8}"]
     for name, entry in this_run.items():
         computed = "-" if entry["jobs_computed"] is None else entry["jobs_computed"]
         cached = "-" if entry["jobs_cached"] is None else entry["jobs_cached"]
-        lines.append(f"{name:<11} {len(entry['files']):>5} {computed:>8} {cached:>6} {entry['wall_time_s']:>8.1f}")
+        lines.append(f"{name:<11} {entry['status']:<8} {len(entry['files']):>5} {computed:>8} {cached:>6} "
+                     f"{entry['wall_time_s']:>8.1f}")
+    for name, entry in this_run.items():
+        for text in entry["warnings"]:
+            lines.append(f"warning ({name}): {text}")
+        if entry["error"]:
+            lines.append(f"FAILED ({name}): {entry['error']}")
     return "\n".join(lines)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    from tqdm.auto import tqdm
+def _run_stage(stage: Callable[[str], list[Path]], command: str) -> tuple[list[Path], list[str], str | None]:
+    """Run one stage: ``(paths, warnings, error)``. The package's own warnings (e.g. no browser for
+    the UR5 stills) are collected, each said once; an exception becomes ``error`` (its traceback is
+    printed) so that the stages after it still run."""
+    caught: list[str] = []
 
+    def show(message, category, filename, lineno, file=None, line=None):
+        if category.__module__.startswith("latentpi_lite"):
+            if str(message) not in caught:
+                caught.append(str(message))
+                tqdm.write(f"  warning: {message}")
+        else:
+            original_show(message, category, filename, lineno, file, line)
+
+    original_show = warnings.showwarning
+    try:
+        with warnings.catch_warnings():
+            warnings.showwarning = show
+            paths = stage(command)
+    except Exception as error:      # noqa: BLE001 -- reported in the summary; the exit code says it
+        traceback.print_exc()
+        return [], caught, f"{type(error).__name__}: {error}"
+    return list(paths), caught, None
+
+
+def _prepare_outputs(args: argparse.Namespace, parser: argparse.ArgumentParser) -> None:
+    """Resolve and probe every output folder before any work: one clear error, then exit 2."""
+    try:
+        if args.results is not None:
+            if not str(args.results).strip():
+                raise ValueError("--results: an empty path is not a folder (omit it for results/<profile>/)")
+            results = config.check_writable(Path(args.results).expanduser(), "--results")
+            os.environ[config.RESULTS_ENV_VAR] = str(results.resolve())   # workers inherit it
+        if config.profile_name() == "full" and config.FIGURES_ENV_VAR not in os.environ:
+            os.environ[config.FIGURES_ENV_VAR] = str(config.COMMITTED_FIGURES_DIR)
+        config.check_writable(config.figures_dir(), f"the figures folder (${config.FIGURES_ENV_VAR})")
+        config.check_writable(config.results_dir(), f"the results cache (${config.RESULTS_ENV_VAR})")
+    except ValueError as error:
+        parser.error(str(error))
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the selected stages in order; 0 if every stage succeeded, 1 if any failed (each failure
+    is in the final summary, and the stages after a failed one still run)."""
     from latentpi_lite import sweep
 
     parser = build_parser()
@@ -160,15 +211,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error("--jobs must be a non-zero int (-1 = one per core), got 0")
     if args.scheduler_address and args.backend == "loky":
         parser.error("--scheduler-address needs --backend dask or ray")
-    if args.results is not None:
-        if args.results.exists() and not args.results.is_dir():
-            parser.error(f"--results {args.results}: exists and is not a folder")
-        os.environ[config.RESULTS_ENV_VAR] = str(args.results.resolve())   # workers inherit it
     stages = _stages()
     try:
         selected = parse_only(args.only, list(stages))
     except ValueError as error:
         parser.error(str(error))
+    _prepare_outputs(args, parser)
     command = "python -m latentpi_lite " + " ".join(argv if argv is not None else sys.argv[1:])
     print(f"latentpi reproduce: profile={config.profile_name()}, stages={selected}, "
           f"backend={args.backend}, jobs={args.jobs}, output={config.figures_dir()}, "
@@ -183,9 +231,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         start = time.perf_counter()
         with sweep.sweep_options(n_jobs=args.jobs, backend=args.backend,
                                  scheduler_address=args.scheduler_address) as log:
-            paths = _stage_runner(stages[name])(command)
+            paths, stage_warnings, error = _run_stage(_stage_runner(stages[name]), command)
         wall_time_s = time.perf_counter() - start
         this_run[name] = {
+            "status": "failed" if error else ("warning" if stage_warnings else "ok"),
+            "error": error,
+            "warnings": stage_warnings,
             "wall_time_s": round(wall_time_s, 3),
             "jobs_computed": sum(results.n_computed for results in log) if log else None,
             "jobs_cached": sum(results.n_cached for results in log) if log else None,
@@ -196,7 +247,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             "backend": args.backend,
             "n_jobs": args.jobs,
         }
-        tqdm.write(f"  {name}: {len(paths)} files in {wall_time_s:.1f} s"
+        tqdm.write(f"  {name}: " + (f"FAILED after {wall_time_s:.1f} s ({error})" if error else
+                   f"{len(paths)} files in {wall_time_s:.1f} s")
                    + ("" if not log else f" ({this_run[name]['jobs_computed']} jobs computed, "
                                          f"{this_run[name]['jobs_cached']} cached)"))
     bar.close()
@@ -204,5 +256,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     _write_run_provenance(command, total, this_run)
     print(_summary_table(this_run))
     n_files = sum(len(entry["files"]) for entry in this_run.values())
-    print(f"done in {total:.1f} s; {n_files} files in {config.figures_dir()}")
-    return 0
+    failed = [name for name, entry in this_run.items() if entry["error"]]
+    print(f"done in {total:.1f} s; {n_files} files in {config.figures_dir()}"
+          + (f"; FAILED stages: {', '.join(failed)}" if failed else ""))
+    return 1 if failed else 0

@@ -995,6 +995,14 @@ def export_page(visualizer, name: str, *, command: str | None = None,
 # ------------------------------------------------------------------------------ headless Chromium
 
 CHROMIUM_CANDIDATES = ("chromium", "chromium-browser", "google-chrome", "google-chrome-stable")
+#: How to get a browser for the stills (``make test`` runs scripts/ensure_chromium.sh, which does this).
+CHROMIUM_INSTALL_HINT = ("install Debian's chromium (`sudo apt-get install -y --no-install-recommends "
+                         "chromium`; `make test` does this when it can) or set $LATENTPI_CHROMIUM to a "
+                         "Chromium or Chrome executable")
+
+
+class MissingBrowserWarning(UserWarning):
+    """No Chromium: the pages are written, their PNG stills are not."""
 
 
 def find_chromium() -> Path:
@@ -1010,8 +1018,24 @@ def find_chromium() -> Path:
         if found:
             return Path(found)
     raise FileNotFoundError(
-        f"no Chromium found on PATH (tried {', '.join(CHROMIUM_CANDIDATES)}): install Debian's "
-        "`chromium` (`apt-get install chromium`; .ci/run does this) or set $LATENTPI_CHROMIUM")
+        f"no Chromium found on PATH (tried {', '.join(CHROMIUM_CANDIDATES)}): {CHROMIUM_INSTALL_HINT}")
+
+
+def chromium_available() -> bool:
+    """Whether :func:`find_chromium` finds a browser."""
+    try:
+        find_chromium()
+    except FileNotFoundError:
+        return False
+    return True
+
+
+def chromium_version(chromium: str | os.PathLike | None = None) -> str:
+    """What the browser says of its version (e.g. ``"Chromium 156.0.8078.73"``), for provenance."""
+    chromium = find_chromium() if chromium is None else Path(chromium)
+    completed = subprocess.run([str(chromium), "--version"], capture_output=True, text=True, timeout=60)
+    version = completed.stdout.strip().splitlines()[0] if completed.stdout.strip() else ""
+    return version or f"{chromium.name} (version unknown: exit {completed.returncode})"
 
 
 def render_page_png(page: str | os.PathLike, png_path: str | os.PathLike, *,
@@ -1123,7 +1147,7 @@ def write_page(runs: dict[str, WritingRun], arms: Sequence[ArmDrawing], name: st
                 still_page = export_page(vis, "still.html", directory=Path(scratch), command=command)
                 png = render_page_png(still_page, page.with_suffix(".png"))
             provenance.write_provenance(png, command=command, wall_time_s=time.perf_counter() - start,
-                                        rendered_from=page.name, renderer=str(find_chromium()),
+                                        rendered_from=page.name, renderer=chromium_version(),
                                         **extra)
             paths.append(png)
     return paths

@@ -17,7 +17,7 @@ import textwrap
 import numpy as np
 import pytest
 
-from latentpi_lite import config, fetchpush, metrics, sweep
+from latentpi_lite import config, fetchpush, metrics, paper, sweep
 from latentpi_lite import experiments_fetchpush as ef
 
 TINY = ef.FetchPushSettings(
@@ -269,24 +269,33 @@ def test_table_2a_repeats_bc_and_reads_the_auc():
         ef.table_cells("table_3")
 
 
-def test_paper_values_match_the_shared_transcription():
-    # The shared folder sits beside the checkout here and on the device machine; a CI clone
-    # elsewhere still finds this machine's copy.
-    candidates = [config.REPO_ROOT.parent / "shared", config.REPO_ROOT / "shared", Path("/work/shared")]
-    found = [c / "paper" / "paper_tables.json" for c in candidates if (c / "paper" / "paper_tables.json").exists()]
-    if not found:
-        pytest.skip(f"paper_tables.json is in none of {[str(c) for c in candidates]}")
-    shared = found[0]
-    paper = json.loads(shared.read_text())
-    names = {"table_1a": "table_1a_success_vs_skills", "table_1b": "table_1b_success_vs_data_fraction",
-             "table_2a": "table_2a_robustness_auc_vs_skills", "table_2b": "table_2b_robustness_auc_vs_data_fraction"}
-    for table, name in names.items():
-        theirs = paper[name]
-        ours = ef.PAPER_VALUES[table]
-        assert [row for row, _ in ours] == list(theirs["rows"])
-        for (row, _), columns in ours.items():
-            assert list(columns) == theirs["columns"]
-            assert [list(v) for v in columns.values()] == theirs["rows"][row]
+def test_paper_values_are_the_papers_tables():
+    # Spot checks against the paper's printed Tables I and II, and the layout the tables rely on.
+    assert ef.PAPER_VALUES["table_1a"][("Latent PI controllers", "latent_pi")][20] == (87.20, 1.02)
+    assert ef.PAPER_VALUES["table_1b"][("BC", "bc")][0.25] == (59.09, 2.55)
+    assert ef.PAPER_VALUES["table_2a"][("MDN", "mdn")][100] == (53.49, 4.20)
+    assert ef.PAPER_VALUES["table_2b"][("Latent P controllers (20)", "latent_p")][1.0] == (64.51, 3.74)
+    for table in ef.TABLES:
+        columns = ef.SKILL_COUNTS if ef.TABLE_SPECS[table]["axis"] == "n_skills" else ef.DATA_FRACTIONS
+        for (row, method), cells in ef.PAPER_VALUES[table].items():
+            assert method in ef.METHOD_HEADS, (table, row)
+            assert tuple(cells) == columns, (table, row)
+
+
+def test_a_malformed_paper_file_names_the_path_and_entry(tmp_path):
+    data = json.loads(paper.PAPER_TABLES_PATH.read_text())
+    data["table_1a_success_vs_skills"]["rows"]["MDN"][0] = [79.08]
+    bad = tmp_path / "paper_tables.json"
+    bad.write_text(json.dumps(data))
+    with pytest.raises(ValueError, match=r"paper_tables\.json: table_1a_success_vs_skills row 'MDN'"):
+        paper.table_values("table_1a", bad)
+    data["table_1a_success_vs_skills"]["rows"]["MDN"][0] = [79.08, 2.70]
+    data["claims"] = data["claims"][:4]
+    bad.write_text(json.dumps(data))
+    with pytest.raises(ValueError, match="5 non-empty strings"):
+        paper.claims(bad)
+    with pytest.raises(ValueError, match="table must be one of"):
+        paper.table_values("table_3")
 
 
 def test_noise_curves_collect_every_seed():

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 import scipy.io
 
-from latentpi_lite import config, letters
+from latentpi_lite import letters
 
 
 # ------------------------------------------------------------------------------------ helpers
@@ -51,10 +51,9 @@ def write_half(path: Path, samples, labels_1based, key) -> Path:
 
 @pytest.fixture(scope="module")
 def shared_file() -> Path:
-    found = [p for p in letters.known_locations()
-             if p.name == letters.SHARED_HALF_FILENAME and p.is_file()]
-    assert found, f"the shared labelled half is missing from {letters.known_locations()}"
-    return found[0]
+    path = letters.PACKAGED_HALF_PATH
+    assert path.is_file(), f"the packaged labelled half is missing: {path}"
+    return path
 
 
 @pytest.fixture(scope="module")
@@ -71,7 +70,7 @@ def test_shared_file_loads_with_readme_counts_and_hash(shared_file, shared_datas
     assert {k: counts[k] for k in letters.PAPER_LETTERS} == {"a": 83, "m": 67, "o": 66, "q": 57}
     assert sum(counts.values()) == 1429
     digest = hashlib.sha256(shared_file.read_bytes()).hexdigest()
-    assert shared_dataset.sha256 == digest == letters.SHARED_HALF_SHA256
+    assert shared_dataset.sha256 == digest == letters.LABELLED_HALF_SHA256
     lengths = shared_dataset.lengths
     assert lengths.min() == 109 and lengths.max() == 205
     assert "labelled half" in shared_dataset.source
@@ -84,13 +83,19 @@ def test_shared_file_values_match_an_independent_read(shared_file, shared_datase
         assert shared_dataset.letters[index] == raw["key"][0, raw["ytrain"][0, index] - 1][0]
 
 
-def test_known_locations_look_beside_and_inside_the_repo_and_in_the_cache(tmp_path, monkeypatch):
-    monkeypatch.setattr(config, "REPO_ROOT", tmp_path / "checkout")
+def test_known_locations_are_the_user_cache_then_the_packaged_half(tmp_path, monkeypatch):
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
     places = letters.known_locations()
-    assert places[0] == tmp_path / "cache" / "latentpi" / "character_trajectories" / letters.UCI_MAT_FILENAME
-    assert tmp_path / letters.SHARED_HALF_RELATIVE in places                    # <repo>/../shared
-    assert tmp_path / "checkout" / letters.SHARED_HALF_RELATIVE in places       # <repo>/shared
+    assert places == [tmp_path / "cache" / "latentpi" / "character_trajectories" / letters.UCI_MAT_FILENAME,
+                      letters.PACKAGED_HALF_PATH]
+    package_dir = Path(letters.__file__).resolve().parent
+    assert letters.PACKAGED_HALF_PATH.is_relative_to(package_dir)     # found relative to the package
+
+
+def test_packaged_half_ships_with_its_attribution_and_hash():
+    readme = (letters.PACKAGED_HALF_PATH.parent / "README.md").read_text()
+    assert "CC BY 4.0" in readme and "Ben H. Williams" in readme
+    assert letters.LABELLED_HALF_SHA256 in readme
 
 
 def test_padded_sequences_of_the_paper_letters_obey_cumsum_and_displacement(shared_dataset):
@@ -222,9 +227,9 @@ def test_not_a_mat_file_is_a_value_error_naming_it(tmp_path):
 
 
 def test_shared_file_name_with_other_content_fails_the_hash_check(tmp_path):
-    path = write_half(tmp_path / letters.SHARED_HALF_FILENAME,
+    path = write_half(tmp_path / letters.LABELLED_HALF_FILENAME,
                       _tiny_samples(np.random.default_rng(4), lengths=(4,)), [1], "a")
-    with pytest.raises(letters.LettersChecksumError, match=letters.SHARED_HALF_SHA256):
+    with pytest.raises(letters.LettersChecksumError, match=letters.LABELLED_HALF_SHA256):
         letters.read_letters_mat(path)
     assert len(letters.read_letters_mat(path, check_hash=False)) == 1
 
@@ -271,7 +276,7 @@ def test_env_var_and_explicit_path_precedence(tmp_path, monkeypatch, shared_file
 
 
 def test_a_folder_resolves_to_the_known_file_inside(tmp_path):
-    inside = write_half(tmp_path / letters.SHARED_HALF_FILENAME,
+    inside = write_half(tmp_path / letters.LABELLED_HALF_FILENAME,
                         _tiny_samples(np.random.default_rng(7), lengths=(4,)), [1], "a")
     assert letters.find_letters_file(tmp_path) == inside
     empty = tmp_path / "empty_dir"

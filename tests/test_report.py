@@ -1,22 +1,19 @@
 """The report: verdict rules, each claim's comparisons on made-up per-seed values, rendering."""
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from latentpi_lite import config, report
+from latentpi_lite import report
 from latentpi_lite import experiments_fetchpush as ef
 from latentpi_lite import experiments_letters as exl
 
 
 def test_claim_texts_are_the_papers():
-    candidates = [config.REPO_ROOT.parent / "shared", config.REPO_ROOT / "shared", Path("/work/shared")]
-    found = [c / "paper" / "paper_tables.json" for c in candidates if (c / "paper" / "paper_tables.json").exists()]
-    if not found:
-        pytest.skip(f"paper_tables.json is in none of {[str(c) for c in candidates]}")
-    assert list(report.CLAIM_TEXTS) == json.loads(found[0].read_text())["claims"]
+    assert len(report.CLAIM_TEXTS) == 5
+    assert report.CLAIM_TEXTS[0] == "Latent PI attains the best success rate at C=20 and C=100 (Table Ia)."
+    assert "Fig. 2" in report.CLAIM_TEXTS[4] and "plant noise" in report.CLAIM_TEXTS[4]
 
 
 def test_combine_verdicts():

@@ -62,7 +62,91 @@ def test_results_option_must_be_a_folder(tmp_path, capsys):
     not_a_folder.write_text("x")
     with pytest.raises(SystemExit):
         reproduce.main(["reproduce", "--only", "notebook01", "--results", str(not_a_folder)])
-    assert f"--results {not_a_folder}: exists and is not a folder" in capsys.readouterr().err
+    assert f"--results '{not_a_folder}' exists and is not a folder" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("make_results, message", [
+    (lambda tmp: "", "empty path"),
+    (lambda tmp: (tmp / "file").write_text("x") and str(tmp / "file" / "cache"), "cannot be created"),
+    (lambda tmp: "/proc", "is not writable"),                  # read-only, even for root
+])
+def test_results_folder_is_probed_before_any_work(tmp_path, monkeypatch, capsys, make_results, message):
+    monkeypatch.setenv("LATENTPI_FIGURES_DIR", str(tmp_path / "figures"))
+    results = make_results(tmp_path)
+    with pytest.raises(SystemExit) as exit_info:
+        reproduce.main(["reproduce", "--only", "notebook01", "--results", results])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert "--results" in err and message in err
+    assert not (tmp_path / "figures" / "reproduce_run.provenance.json").exists()     # nothing ran
+
+
+@pytest.mark.parametrize("variable", ["LATENTPI_FIGURES_DIR", "LATENTPI_RESULTS_DIR"])
+def test_output_env_vars_must_name_folders(tmp_path, monkeypatch, capsys, variable):
+    (tmp_path / "file").write_text("x")
+    monkeypatch.setenv("LATENTPI_FIGURES_DIR", str(tmp_path / "figures"))
+    monkeypatch.setenv(variable, str(tmp_path / "file"))
+    with pytest.raises(SystemExit) as exit_info:
+        reproduce.main(["reproduce", "--only", "notebook01"])
+    assert exit_info.value.code == 2
+    assert f"${variable} '{tmp_path / 'file'}' exists and is not a folder" in capsys.readouterr().err
+    monkeypatch.setenv(variable, "")
+    with pytest.raises(SystemExit):
+        reproduce.main(["reproduce", "--only", "notebook01"])
+    assert f"${variable} is set but empty" in capsys.readouterr().err
+
+
+def test_only_a_full_profile_reproduce_writes_the_committed_figures(tmp_path, monkeypatch):
+    from latentpi_lite import config
+
+    monkeypatch.delenv(config.FIGURES_ENV_VAR, raising=False)
+    monkeypatch.setattr(config, "REPO_ROOT", tmp_path)
+    monkeypatch.setattr(config, "COMMITTED_FIGURES_DIR", tmp_path / "figures")
+    monkeypatch.setenv(config.QUICK_ENV_VAR, "1")
+    assert config.figures_dir() == tmp_path / "figures" / "quick"
+    monkeypatch.setenv(config.QUICK_ENV_VAR, "0")
+    assert config.figures_dir() == tmp_path / "figures" / "full"      # notebooks, library calls
+    args = reproduce.build_parser().parse_args(["reproduce"])
+    reproduce._prepare_outputs(args, reproduce.build_parser())
+    assert config.figures_dir() == tmp_path / "figures"               # reproduce --profile full
+
+
+def test_a_failed_stage_is_reported_and_the_later_stages_still_run(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("LATENTPI_FIGURES_DIR", str(tmp_path))
+    written = tmp_path / "after.txt"
+
+    def broken(command):
+        raise RuntimeError("the simulator fell over")
+
+    def after(command):
+        written.write_text("ran")
+        return [written]
+
+    monkeypatch.setattr(reproduce, "_stages", lambda: {"broken": broken, "after": after})
+    assert reproduce.main(["reproduce", "--profile", "quick"]) == 1
+    out = capsys.readouterr().out
+    assert written.read_text() == "ran"
+    assert "FAILED (broken): RuntimeError: the simulator fell over" in out
+    assert "FAILED stages: broken" in out
+    run = json.loads((tmp_path / "reproduce_run.provenance.json").read_text())
+    assert run["stages"]["broken"]["status"] == "failed" and run["stages"]["after"]["status"] == "ok"
+
+
+def test_without_a_browser_the_ur5_pages_are_written_and_the_stills_skipped_with_one_warning(
+        tmp_path, monkeypatch, capsys):
+    from latentpi_lite import ur5
+
+    monkeypatch.setenv("LATENTPI_FIGURES_DIR", str(tmp_path))
+    monkeypatch.delenv("LATENTPI_CHROMIUM", raising=False)
+    monkeypatch.setattr(ur5, "CHROMIUM_CANDIDATES", ("no-such-browser-for-latentpi",))
+    assert reproduce.main(["reproduce", "--profile", "quick", "--only", "ur5"]) == 0
+    out = capsys.readouterr().out
+    assert (tmp_path / "06_ur5_a.html").is_file() and not (tmp_path / "06_ur5_a.png").exists()
+    warnings = [line for line in out.splitlines() if line.strip().startswith("warning")]
+    assert len(warnings) == 1 + 1, warnings            # said once as it happens, once in the summary
+    assert "no Chromium" in warnings[0] and "apt-get install" in warnings[0]
+    run = json.loads((tmp_path / "reproduce_run.provenance.json").read_text())
+    assert run["stages"]["ur5"]["status"] == "warning" and run["stages"]["ur5"]["files"] == ["06_ur5_a.html"]
 
 
 def test_a_second_run_reads_everything_from_the_cache_and_keeps_other_stage_records(tmp_path, monkeypatch,

@@ -438,7 +438,7 @@ def test_chromium_lookup_and_render_arguments_fail_clearly(tmp_path, monkeypatch
         ur5.find_chromium()
     monkeypatch.delenv("LATENTPI_CHROMIUM")
     monkeypatch.setenv("PATH", str(tmp_path))
-    with pytest.raises(FileNotFoundError, match="apt-get install chromium"):
+    with pytest.raises(FileNotFoundError, match="apt-get install -y --no-install-recommends chromium"):
         ur5.find_chromium()
     with pytest.raises(ValueError, match="exactly one"):
         ur5.render_page_png(tmp_path / "page.html", tmp_path / "shot.png", virtual_time_budget_ms=None)
