@@ -27,15 +27,16 @@ T = TypeVar("T")
 
 
 def is_quick() -> bool:
-    """True when ``LATENTPI_QUICK`` is set to anything but ``""``, ``0``, ``false`` or ``no``.
+    """True unless ``LATENTPI_QUICK`` is ``0``, ``false`` or ``no``: unset (or ``""``) means quick,
+    so the full profile (tens of minutes) is always a deliberate choice.
 
     Read at call time (not import time) so ``reproduce --profile`` and notebooks can switch it.
     """
     value = os.environ.get(QUICK_ENV_VAR, "").strip().lower()
-    if value in ("", "0", "false", "no"):
-        return False
-    if value in ("1", "true", "yes"):
+    if value in ("", "1", "true", "yes"):
         return True
+    if value in ("0", "false", "no"):
+        return False
     raise ValueError(f"{QUICK_ENV_VAR}={value!r}: use 1 (quick profile) or 0 (full profile)")
 
 

@@ -81,7 +81,7 @@ def build_parser() -> argparse.ArgumentParser:
                "--scheduler-address tcp://head:8786 --jobs -1` (a Dask cluster).")
     rep.add_argument("--profile", choices=("quick", "full"), default=None,
                      help="quick: minutes, small sizes (writes figures/quick/); full: the committed "
-                          "results (writes figures/). Default: $LATENTPI_QUICK, else quick.")
+                          "results (writes figures/). Default: $LATENTPI_QUICK (1 quick, 0 full), else quick.")
     rep.add_argument("--only", default=None, metavar="NAMES",
                      help=f"comma-separated stages to run; valid: {', '.join(_stages())}")
     rep.add_argument("--jobs", type=int, default=1, metavar="N",
@@ -157,15 +157,14 @@ def _summary_table(this_run: dict[str, dict]) -> str:
 
 def _run_stage(stage: Callable[[str], list[Path]], command: str) -> tuple[list[Path], list[str], str | None]:
     """Run one stage: ``(paths, warnings, error)``. The package's own warnings (e.g. no browser for
-    the UR5 stills) are collected, each said once; an exception becomes ``error`` (its traceback is
-    printed) so that the stages after it still run."""
+    the UR5 stills) are collected for the final summary, each said once there; an exception becomes
+    ``error`` (its traceback is printed) so that the stages after it still run."""
     caught: list[str] = []
 
     def show(message, category, filename, lineno, file=None, line=None):
         if category.__module__.startswith("latentpi_lite"):
             if str(message) not in caught:
                 caught.append(str(message))
-                tqdm.write(f"  warning: {message}")
         else:
             original_show(message, category, filename, lineno, file, line)
 
@@ -203,10 +202,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     parser = build_parser()
     args = parser.parse_args(argv)
-    if args.profile is not None:
-        config.set_profile(args.profile)
-    elif config.QUICK_ENV_VAR not in os.environ:
-        config.set_profile("quick")  # a fresh clone's main job finishes in minutes
+    # --profile, else $LATENTPI_QUICK, else quick; set in the environment for the workers too
+    config.set_profile(args.profile if args.profile is not None else config.profile_name())
     if args.jobs == 0:
         parser.error("--jobs must be a non-zero int (-1 = one per core), got 0")
     if args.scheduler_address and args.backend == "loky":
@@ -250,7 +247,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         tqdm.write(f"  {name}: " + (f"FAILED after {wall_time_s:.1f} s ({error})" if error else
                    f"{len(paths)} files in {wall_time_s:.1f} s")
                    + ("" if not log else f" ({this_run[name]['jobs_computed']} jobs computed, "
-                                         f"{this_run[name]['jobs_cached']} cached)"))
+                                         f"{this_run[name]['jobs_cached']} cached)")
+                   + (f"; {len(stage_warnings)} warning(s), in the summary below" if stage_warnings else ""))
     bar.close()
     total = time.perf_counter() - run_start
     _write_run_provenance(command, total, this_run)

@@ -12,6 +12,8 @@ def test_is_quick_reads_the_variable(monkeypatch):
     assert not config.is_quick() and config.pick(quick=1, full=2) == 2
     monkeypatch.setenv("LATENTPI_QUICK", "1")
     assert config.is_quick() and config.pick(quick=1, full=2) == 1
+    monkeypatch.delenv("LATENTPI_QUICK")
+    assert config.is_quick() and config.profile_name() == "quick"      # unset: quick, full is chosen
     monkeypatch.setenv("LATENTPI_QUICK", "maybe")
     with pytest.raises(ValueError, match="maybe"):
         config.is_quick()
@@ -31,6 +33,23 @@ def test_set_seed_repeats_every_generator():
     assert torch.equal(first[1], second[1])
     with pytest.raises(ValueError, match="-1"):
         config.set_seed(-1)
+
+
+def test_output_folders_are_checked(tmp_path, monkeypatch):
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(ValueError, match="the cache '.*file' exists and is not a folder"):
+        config.ensure_dir(tmp_path / "file", "the cache")
+    with pytest.raises(ValueError, match="the cache: an empty path"):
+        config.ensure_dir("", "the cache")
+    with pytest.raises(ValueError, match="cannot be created"):
+        config.ensure_dir(tmp_path / "file" / "below", "the cache")
+    with pytest.raises(ValueError, match="'/proc' is not writable"):
+        config.check_writable("/proc", "the cache")
+    assert config.check_writable(tmp_path / "new" / "deep", "the cache").is_dir()
+    assert [p.name for p in (tmp_path / "new" / "deep").iterdir()] == []        # the probe is gone
+    monkeypatch.setenv(config.RESULTS_ENV_VAR, str(tmp_path / "file"))
+    with pytest.raises(ValueError, match=r"\$LATENTPI_RESULTS_DIR '.*file' exists and is not a folder"):
+        config.results_dir()
 
 
 def test_atomic_write_leaves_no_temporary_files(tmp_path):

@@ -142,9 +142,9 @@ def test_without_a_browser_the_ur5_pages_are_written_and_the_stills_skipped_with
     assert reproduce.main(["reproduce", "--profile", "quick", "--only", "ur5"]) == 0
     out = capsys.readouterr().out
     assert (tmp_path / "06_ur5_a.html").is_file() and not (tmp_path / "06_ur5_a.png").exists()
-    warnings = [line for line in out.splitlines() if line.strip().startswith("warning")]
-    assert len(warnings) == 1 + 1, warnings            # said once as it happens, once in the summary
-    assert "no Chromium" in warnings[0] and "apt-get install" in warnings[0]
+    warnings = [line for line in out.splitlines() if "no Chromium" in line]
+    assert len(warnings) == 1, warnings                               # one line, in the summary
+    assert warnings[0].startswith("warning (ur5): no Chromium") and "apt-get install" in warnings[0]
     run = json.loads((tmp_path / "reproduce_run.provenance.json").read_text())
     assert run["stages"]["ur5"]["status"] == "warning" and run["stages"]["ur5"]["files"] == ["06_ur5_a.html"]
 

@@ -1,6 +1,6 @@
 """An exported UR5 page renders the robot in a real browser (headless Chromium).
 
-Chromium must be installed (Debian's ``chromium``; ``.ci/run`` installs it): without it these tests
+Chromium must be installed (Debian's ``chromium``; ``make test`` installs it when it can): without it these tests
 fail, saying so, rather than skip, because the pages are the deliverable.
 """
 
