@@ -21,7 +21,10 @@ the first ``round(fraction x n_train_demos)`` episodes of the cached training de
 action error on the separate validation demonstrations (:data:`fetchpush.VALIDATION_SEEDS`, never
 used for selection), and roll it out on the fixed test episodes (``fetchpush.DEFAULT_TEST_SEED``,
 the same for every method) at every level of the noise grid. Table I reads the clean success rate,
-Table II the robustness AUC (:func:`latentpi_lite.metrics.robustness_auc` over the grid).
+Table II the robustness AUC (:func:`latentpi_lite.metrics.robustness_auc` over the grid). A job's
+cache key holds its settings, the content hashes of both demonstration files and of the robot
+model (:func:`job_inputs`) and :data:`CODE_VERSION`; a cached result is used only if it passes
+:func:`check_fetchpush_result`.
 
 Settings (:class:`FetchPushSettings`, picked per profile by :func:`sweep_settings`) and why:
 see the comments there and the measurements in :data:`latentpi_lite.fetchpush.NOISE_LEVELS`.
@@ -32,6 +35,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import io
+import logging
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,12 +43,21 @@ from typing import Any, Iterable
 
 import numpy as np
 
-from latentpi_lite import config, fetchpush, metrics, provenance, sweep
+from latentpi_lite import config, fetchpush, metrics, provenance, schema, sweep
 from latentpi_lite.paper import table_values as paper_table_values
 
 EXPERIMENT = "fetchpush"      # results sub-folder shared by all four tables (shared cells = one job)
 TASK = "fetchpush"
 DEMOS_FOLDER = "fetchpush_demos"
+
+logger = logging.getLogger(__name__)
+
+CODE_VERSION = 1
+"""Part of every job's key: bump it by hand when :func:`run_fetchpush_job` (or what it calls:
+training, the policy, the evaluation) changes what it computes, so cached results are recomputed."""
+
+#: The files a job reads, named in its ``inputs`` by content hash (:func:`job_inputs`).
+INPUT_NAMES = ("train_demonstrations", "validation_demonstrations", "robot_model")
 
 #: Our method names (job.method) -> the model head that implements them.
 METHOD_HEADS = {"bc": "bc", "mdn": "mdn", "latent_p": "p", "latent_pi": "pi"}
@@ -296,23 +309,63 @@ def ensure_demonstrations(settings: FetchPushSettings | None = None) -> dict[str
 
     Train episodes come from env seeds ``TRAIN_SEEDS.start, ...``, validation ones from
     ``VALIDATION_SEEDS.start, ...`` (disjoint from each other and from the test seeds); collection is
-    deterministic, so a deleted file comes back identical. A file that exists but cannot be read
-    raises ValueError naming it (delete it to collect again). Returns ``{split: path}``.
+    deterministic, so a deleted file comes back identical. A file that exists but cannot be read,
+    or holds another number of episodes, is named in a warning and collected again. Returns
+    ``{split: path}``.
     """
     settings = sweep_settings() if settings is None else settings
     paths = {}
     for split, n_episodes in (("train", settings.n_train_demos), ("validation", settings.n_validation_demos)):
         path = demonstrations_path(split, n_episodes)
         if path.exists():
-            demos = fetchpush.load_demonstrations(path)         # ValueError if corrupt
-            if demos.n_episodes != n_episodes:
-                raise ValueError(f"{path}: holds {demos.n_episodes} episodes, expected {n_episodes}")
-        else:
-            seed_range = _split_range(split)
-            demos = fetchpush.collect_demonstrations(n_episodes, seed=seed_range.start, seed_range=seed_range)
-            fetchpush.save_demonstrations(demos, path)
+            try:
+                problem = None
+                demos = fetchpush.load_demonstrations(path)
+                if demos.n_episodes != n_episodes:
+                    problem = f"{path}: holds {demos.n_episodes} episodes, expected {n_episodes}"
+            except ValueError as error:
+                problem = str(error)
+            if problem is None:
+                paths[split] = path
+                continue
+            logger.warning("collecting the %s demonstrations again: %s", split, problem)
+        seed_range = _split_range(split)
+        demos = fetchpush.collect_demonstrations(n_episodes, seed=seed_range.start, seed_range=seed_range)
+        fetchpush.save_demonstrations(demos, path)
         paths[split] = path
     return paths
+
+
+def demonstration_hash(path: Path) -> str:
+    """:func:`fetchpush.demonstrations_sha256` of the file at ``path`` (ValueError naming it if unreadable)."""
+    return fetchpush.demonstrations_sha256(fetchpush.load_demonstrations(path))
+
+
+def job_inputs(settings: FetchPushSettings) -> dict[str, str | None]:
+    """The content hashes of what the jobs of ``settings`` read (:data:`INPUT_NAMES`): the two
+    demonstration files (``None`` for one not collected yet: such a job refuses to run) and the
+    FetchPush robot model the evaluation simulates."""
+    return {
+        "train_demonstrations": sweep.input_hash(demonstrations_path("train", settings.n_train_demos),
+                                                 demonstration_hash),
+        "validation_demonstrations": sweep.input_hash(
+            demonstrations_path("validation", settings.n_validation_demos), demonstration_hash),
+        "robot_model": fetchpush.robot_model_sha256(),
+    }
+
+
+def check_job_inputs(job: sweep.Job, train: fetchpush.Demonstrations,
+                     validation: fetchpush.Demonstrations) -> None:
+    """ValueError unless the data a job is about to read is the data its key names."""
+    found = {"train_demonstrations": fetchpush.demonstrations_sha256(train),
+             "validation_demonstrations": fetchpush.demonstrations_sha256(validation),
+             "robot_model": fetchpush.robot_model_sha256()}
+    for name, digest in found.items():
+        listed = job.input_hash(name)
+        if listed != digest:
+            raise ValueError(f"job {job!r}: its {name} changed since the job was listed (sha256 {listed} in "
+                             f"its key, {digest} now); list the jobs again (table_jobs) after "
+                             "ensure_demonstrations()")
 
 
 def load_job_demonstrations(split: str, settings: FetchPushSettings) -> fetchpush.Demonstrations:
@@ -343,16 +396,23 @@ def n_episodes_for_fraction(data_fraction: float, n_train_demos: int) -> int:
 # --------------------------------------------------------------------------------------------
 
 def make_job(method: str, n_skills: int | None, data_fraction: float, seed: int,
-             settings: FetchPushSettings | None = None) -> sweep.Job:
-    """The :class:`sweep.Job` of one trained model (``n_skills`` is None for BC)."""
+             settings: FetchPushSettings | None = None, inputs: dict[str, str | None] | None = None
+             ) -> sweep.Job:
+    """The :class:`sweep.Job` of one trained model (``n_skills`` is None for BC).
+
+    ``inputs``: the content hashes of the files it reads, default :func:`job_inputs` (pass them
+    when listing many jobs, so they are looked up once).
+    """
     if method not in METHOD_HEADS:
         raise ValueError(f"method must be one of {sorted(METHOD_HEADS)}, got {method!r}")
     if (method == "bc") != (n_skills is None):
         raise ValueError(f"method {method!r} with n_skills={n_skills!r}: BC has no skills (None), "
                          "the others need an int")
     settings = sweep_settings() if settings is None else settings
+    inputs = job_inputs(settings) if inputs is None else inputs
     return sweep.Job(experiment=EXPERIMENT, task=TASK, method=method, n_skills=n_skills,
-                     data_fraction=float(data_fraction), seed=seed, params=settings.job_params(method))
+                     data_fraction=float(data_fraction), seed=seed, params=settings.job_params(method),
+                     inputs=inputs, code_version=CODE_VERSION)
 
 
 def model_config(method: str, n_skills: int | None, settings: FetchPushSettings):
@@ -381,11 +441,12 @@ def train_config(seed: int, settings: FetchPushSettings):
 
 
 def train_model(method: str, n_skills: int | None, data_fraction: float, seed: int,
-                settings: FetchPushSettings):
-    """Train one model on the cached demonstrations; returns the fitted :class:`Trainer`."""
+                settings: FetchPushSettings, train: fetchpush.Demonstrations | None = None):
+    """Train one model on the cached demonstrations (``train``: already loaded ones); returns the
+    fitted :class:`Trainer`."""
     from latentpi_lite.train import Trainer
 
-    train = load_job_demonstrations("train", settings)
+    train = load_job_demonstrations("train", settings) if train is None else train
     demos = train.subset(np.arange(n_episodes_for_fraction(data_fraction, settings.n_train_demos)))
     obs, actions = demos.padded()                                  # (E, 50, 28), (E, 50, 3)
     mask = np.ones(obs.shape[:2], dtype=bool)
@@ -419,11 +480,14 @@ def run_fetchpush_job(job: sweep.Job) -> dict:
         raise ValueError(f"job.method must be one of {sorted(METHOD_HEADS)}, got {job.method!r}")
     settings = FetchPushSettings.from_job(job)
     torch.set_num_threads(1)        # jobs run one per core (--jobs N); threads would oversubscribe
+    train = load_job_demonstrations("train", settings)
+    validation = load_job_demonstrations("validation", settings)
+    check_job_inputs(job, train, validation)
     started = time.perf_counter()
-    trainer = train_model(job.method, job.n_skills, job.data_fraction, job.seed, settings)
+    trainer = train_model(job.method, job.n_skills, job.data_fraction, job.seed, settings, train)
     train_wall_time_s = time.perf_counter() - started
     trainer.model.cpu()        # the simulator steps on the CPU; B = 25 observations per call
-    validation_mse = validation_action_error(trainer, load_job_demonstrations("validation", settings))
+    validation_mse = validation_action_error(trainer, validation)
 
     started = time.perf_counter()
     curve = fetchpush.evaluate_noise_curve(trainer.policy(), settings.noise_levels,
@@ -449,6 +513,52 @@ def run_fetchpush_job(job: sweep.Job) -> dict:
         "device": str(trainer.device),
         "torch_threads": torch.get_num_threads(),
     }
+
+
+_COUNT = schema.Number(0, integer=True)
+#: What :func:`run_fetchpush_job` returns (:mod:`latentpi_lite.schema`); checked on every read.
+RESULT_SCHEMA = {
+    "success_percent": schema.Number(0, 100),
+    "robustness_auc": schema.Number(0, 100),
+    "noise_levels": schema.Array(1, low=0),
+    "success_percent_per_level": schema.Array(1, 0, 100),
+    "clean_success": schema.ListOf(bool),
+    "clean_final_distance_m": schema.Array(1, low=0),
+    "test_seed": _COUNT,
+    "validation_action_mse": schema.Number(0),
+    "best_epoch": _COUNT,
+    "n_epochs": schema.Number(1, integer=True),
+    "best_val_loss": schema.Number(),
+    "n_train_episodes": schema.Number(1, integer=True),
+    "train_wall_time_s": schema.Number(0),
+    "eval_wall_time_s": schema.Number(0),
+    "device": str,
+    "torch_threads": schema.Number(1, integer=True),
+}
+
+
+def check_fetchpush_result(fields: dict, result: dict) -> list[str]:
+    """Problems of one job's result (a ``sweep.ResultCheck``): :data:`RESULT_SCHEMA`, then agreement
+    with the job (its noise grid and test-episode count) and within itself (the clean success is
+    the first level's and the per-episode outcomes' rate)."""
+    problems = schema.problems(result, RESULT_SCHEMA)
+    if problems:
+        return problems
+    params = dict((name, value) for name, value in fields["params"])
+    levels, per_level = result["noise_levels"], result["success_percent_per_level"]
+    if levels != list(params["noise_levels"]):
+        problems.append(f"result.noise_levels {levels} differ from the job's {list(params['noise_levels'])}")
+    if len(per_level) != len(levels):
+        problems.append(f"{len(per_level)} success rates for {len(levels)} noise levels")
+    n_episodes = len(result["clean_success"])
+    if n_episodes != params["n_test_episodes"] or len(result["clean_final_distance_m"]) != n_episodes:
+        problems.append(f"{n_episodes} clean episodes and {len(result['clean_final_distance_m'])} distances; "
+                        f"the job runs {params['n_test_episodes']}")
+    elif abs(result["success_percent"] - 100 * sum(result["clean_success"]) / n_episodes) > 1e-6 or (
+            per_level and per_level[0] != result["success_percent"]):
+        problems.append(f"result.success_percent {result['success_percent']} is not the clean episodes' "
+                        f"rate ({sum(result['clean_success'])} of {n_episodes}) or the first level's")
+    return problems
 
 
 # --------------------------------------------------------------------------------------------
@@ -487,11 +597,12 @@ def table_jobs(tables: Iterable[str] = TABLES, settings: FetchPushSettings | Non
     settings = sweep_settings() if settings is None else settings
     if isinstance(tables, str):
         tables = [tables]
+    inputs = job_inputs(settings)
     jobs: dict[str, sweep.Job] = {}
     for table in tables:
         for cell in table_cells(table):
             for seed in range(settings.n_seeds):
-                job = make_job(cell.method, cell.n_skills, cell.data_fraction, seed, settings)
+                job = make_job(cell.method, cell.n_skills, cell.data_fraction, seed, settings, inputs)
                 jobs.setdefault(sweep.job_key(job), job)
     return list(jobs.values())
 
@@ -501,7 +612,8 @@ def run_tables(tables: Iterable[str] = TABLES, n_jobs: int | None = None, settin
     """Collect the demonstrations if needed, then run (or read from the cache) every job of ``tables``."""
     settings = sweep_settings() if settings is None else settings
     ensure_demonstrations(settings)             # once, here: workers only read the files
-    return sweep.run_jobs(table_jobs(tables, settings), run_fetchpush_job, n_jobs=n_jobs, progress=progress)
+    return sweep.run_jobs(table_jobs(tables, settings), run_fetchpush_job, n_jobs=n_jobs, progress=progress,
+                          check_result=check_fetchpush_result)
 
 
 @dataclass
@@ -524,12 +636,13 @@ def build_table(table: str, records: Iterable[dict], settings: FetchPushSettings
     if spec is None:
         raise ValueError(f"table must be one of {TABLES}, got {table!r}")
     by_key = {record["key"]: record for record in records}
+    inputs = job_inputs(settings)
     values: dict[tuple[str, float], dict[int, float]] = {}
     paper = {}
     for cell in table_cells(table):
         per_seed = {}
         for seed in range(settings.n_seeds):
-            key = sweep.job_key(make_job(cell.method, cell.n_skills, cell.data_fraction, seed, settings))
+            key = sweep.job_key(make_job(cell.method, cell.n_skills, cell.data_fraction, seed, settings, inputs))
             if key not in by_key:
                 raise ValueError(f"{table}: no result for {cell.row} at {cell.column} (seed {seed}); "
                                  "run the sweep (run_tables) first")
@@ -648,11 +761,12 @@ def noise_curves(records: Iterable[dict], settings: FetchPushSettings | None = N
     wanted = [(f"{CURVE_LABELS[m]}" + (f" (C={c})" if c else ""), m, c)
               for m, c in DATA_FRACTION_SKILLS.items()]
     wanted += [(f"latent PI (C={c})", "latent_pi", c) for c in SKILL_COUNTS if c != DATA_FRACTION_SKILLS["latent_pi"]]
+    inputs = job_inputs(settings)
     curves = {}
     for label, method, n_skills in wanted:
         rows = []
         for seed in range(settings.n_seeds):
-            key = sweep.job_key(make_job(method, n_skills, 1.0, seed, settings))
+            key = sweep.job_key(make_job(method, n_skills, 1.0, seed, settings, inputs))
             if key not in by_key:
                 raise ValueError(f"noise curves: no result for {label} seed {seed}; run the sweep first")
             rows.append(by_key[key]["result"]["success_percent_per_level"])

@@ -37,7 +37,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from latentpi_lite import config, letters, metrics, provenance, sweep
+from latentpi_lite import config, letters, metrics, provenance, schema, sweep
 
 if TYPE_CHECKING:  # imported where used: torch stays out of a plain import of this module
     from latentpi_lite.model import ModelConfig
@@ -51,6 +51,11 @@ NOISE_KINDS = ("observation", "plant")
 SPACES = ("latent", "position")
 FIGURE_NAMES = {"latent": "fig2_frechet.png", "position": "fig2_frechet_position.png"}
 N_EXAMPLE_ROLLOUTS = 3                                        # rollouts kept per level for drawing
+
+CODE_VERSION = 1
+"""Part of every Fig. 2 job's key (and of the UR5 model cache's): bump it by hand when
+:func:`letter_job` (or what it calls: the letter preprocessing, training, rollouts, the Frechet
+distance) changes what it computes, so cached results are recomputed."""
 
 
 @dataclass(frozen=True)
@@ -208,12 +213,23 @@ def fig2_settings(**overrides: Any) -> Fig2Settings:
     return Fig2Settings(**sizes)
 
 
+def letters_data_sha256() -> str:
+    """sha256 of the letter data file the jobs read (:func:`latentpi_lite.letters.find_letters_file`)."""
+    path = letters.find_letters_file()
+    return sweep.input_hash(path, letters.sha256_of_file)
+
+
 def fig2_jobs(settings: Fig2Settings | None = None) -> list[sweep.Job]:
-    """One :class:`~latentpi_lite.sweep.Job` per (head, seed): P first, then PI, seeds in order."""
+    """One :class:`~latentpi_lite.sweep.Job` per (head, seed): P first, then PI, seeds in order.
+
+    Each job's key holds the settings, the letter data file's sha256 and :data:`CODE_VERSION`.
+    """
     settings = settings if settings is not None else fig2_settings()
+    inputs = {"letters_data": letters_data_sha256()}
     return [
         sweep.Job(experiment=EXPERIMENT, task="letters", method=method, n_skills=settings.n_skills,
-                  data_fraction=1.0, seed=seed, params=settings.job_params())
+                  data_fraction=1.0, seed=seed, params=settings.job_params(), inputs=inputs,
+                  code_version=CODE_VERSION)
         for method in ("latent_p", "latent_pi") for seed in settings.seeds
     ]
 
@@ -297,6 +313,9 @@ def letter_job(job: sweep.Job) -> dict[str, Any]:
     try:
         started = time.perf_counter()
         dataset = letters.load_character_trajectories()
+        if dataset.sha256 != job.input_hash("letters_data"):
+            raise ValueError(f"{dataset.path}: sha256 {dataset.sha256} is not the letter data this job was "
+                             f"listed with ({job.input_hash('letters_data')}); list the jobs again (fig2_jobs)")
         sequences = letters.to_padded_sequences(dataset, settings.letters)
         model_config, train_config = letter_model_configs(settings, sequences, METHOD_HEADS[job.method], job.seed)
         trainer = Trainer(model_config, train_config)
@@ -380,11 +399,87 @@ def letter_job(job: sweep.Job) -> dict[str, Any]:
     }
 
 
+_FINITE = schema.Number()
+_POSITIVE_INT = schema.Number(1, integer=True)
+
+
+def _per_kind(spec: Any) -> schema.MapOf:
+    return schema.MapOf(spec, keys=NOISE_KINDS)
+
+
+def _per_space(spec: Any) -> schema.MapOf:
+    return schema.MapOf(spec, keys=SPACES)
+
+
+#: What :func:`letter_job` returns for one letter (:mod:`latentpi_lite.schema`); NaN is stored as
+#: null where a distance can be undefined (a step no rollout reached).
+LETTER_RESULT_SCHEMA = {
+    "n_steps": _POSITIVE_INT,
+    "n_data_sequences": _POSITIVE_INT,
+    "levels": _per_kind(schema.Array(1, low=0)),
+    "curves": _per_space(_per_kind(schema.Array(2, none=True))),
+    "examples": _per_kind(schema.Array(4, none=True)),
+    "spread": _per_kind(schema.Array(1, low=0, none=True)),
+    "stress": _per_space(_per_kind(schema.Number(none=True))),
+    "stress_levels": _per_kind(schema.Number(0)),
+    "data_spread": schema.Number(0),
+    "skills_used_zero_noise": schema.Array(1, low=0),
+}
+#: What :func:`letter_job` returns; checked on every read of a cached record.
+RESULT_SCHEMA = {
+    "letters": schema.MapOf(LETTER_RESULT_SCHEMA),
+    "training": {"n_epochs": _POSITIVE_INT, "best_epoch": schema.Number(0, integer=True),
+                 "first_train_loss": _FINITE, "last_train_loss": _FINITE, "best_val_loss": _FINITE,
+                 "teacher_forced_action_mse": schema.Number(0), "action_variance": schema.Number(0),
+                 "n_train": _POSITIVE_INT, "n_val": schema.Number(0, integer=True), "model_config": {}},
+    "data": {"source": str, "sha256": str, "n_sequences": _POSITIVE_INT},
+    "timings": schema.MapOf(schema.Number(0)),
+    "device": str,
+}
+
+
+def check_letter_result(fields: dict, result: dict) -> list[str]:
+    """Problems of one Fig. 2 job's result (a ``sweep.ResultCheck``): :data:`RESULT_SCHEMA`, then
+    agreement with the job: its letters, noise levels and data hash, and each curve ``(n_levels,
+    n_steps)`` and example ``(n_levels, k, n_steps, 3)`` array sized for its letter."""
+    problems = schema.problems(result, RESULT_SCHEMA)
+    if problems:
+        return problems
+    params = dict((name, value) for name, value in fields["params"])
+    inputs = dict((name, value) for name, value in fields.get("inputs", []))
+    if sorted(result["letters"]) != sorted(params["letters"]):
+        problems.append(f"result.letters has {sorted(result['letters'])}, the job writes {sorted(params['letters'])}")
+    if result["data"]["sha256"] != inputs.get("letters_data"):
+        problems.append(f"result.data.sha256 {result['data']['sha256']} is not the job's letter data "
+                        f"{inputs.get('letters_data')}")
+    levels = {kind: [0.0, *params[f"{kind}_levels"]] for kind in NOISE_KINDS}
+    for letter, entry in result["letters"].items():
+        where = f"result.letters.{letter}"
+        if entry["levels"] != levels:
+            problems.append(f"{where}.levels {entry['levels']} differ from the job's {levels}")
+            continue
+        for kind in NOISE_KINDS:
+            n_levels, n_steps = len(levels[kind]), entry["n_steps"]
+            for space in SPACES:
+                shape = np.shape(entry["curves"][space][kind])
+                if shape != (n_levels, n_steps):
+                    problems.append(f"{where}.curves.{space}.{kind} has shape {shape}, expected "
+                                    f"({n_levels}, {n_steps})")
+            shape = np.shape(entry["examples"][kind])
+            if shape[:1] + shape[2:] != (n_levels, n_steps, 3) or not 1 <= shape[1] <= N_EXAMPLE_ROLLOUTS:
+                problems.append(f"{where}.examples.{kind} has shape {shape}, expected ({n_levels}, "
+                                f"1..{N_EXAMPLE_ROLLOUTS}, {n_steps}, 3)")
+            if len(entry["spread"][kind]) != n_levels:
+                problems.append(f"{where}.spread.{kind} has {len(entry['spread'][kind])} levels, expected {n_levels}")
+    return problems[:schema.MAX_PROBLEMS]
+
+
 def run_fig2_jobs(settings: Fig2Settings | None = None, n_jobs: int | None = None, progress: bool = True,
                   results_dir: str | Path | None = None) -> sweep.SweepResults:
-    """Run (or read from the cache) every job of :func:`fig2_jobs`."""
+    """Run (or read from the cache) every job of :func:`fig2_jobs`; cached results are checked
+    with :func:`check_letter_result`."""
     return sweep.run_jobs(fig2_jobs(settings), letter_job, results_dir=results_dir, n_jobs=n_jobs,
-                          progress=progress)
+                          progress=progress, check_result=check_letter_result)
 
 
 # --------------------------------------------------------------------------------- aggregation
@@ -834,6 +929,10 @@ def write_fig2_files(results: Fig2Results, command: str | None = None,
         written.append(summary_path)
     # Judged against the data the models were trained on (the same file, letters and scales).
     sequences = letters.to_padded_sequences(letters.load_character_trajectories(), results.letters)
+    trained_on = sorted({record["result"]["data"]["sha256"] for record in results.records})
+    if trained_on != [sequences.sha256]:
+        raise ValueError(f"the letter data ({sequences.source}, sha256 {sequences.sha256}) is not what the "
+                         f"models were trained on ({trained_on}); run the jobs again (run_fig2_jobs)")
     extent_path = config.figures_dir() / "fig2_writing_extent.csv"
     provenance.atomic_write_text(extent_path, rows_to_csv(writing_extent(results, sequences)))
     provenance.write_provenance(extent_path, command=command, wall_time_s=wall_time_s, **extra)

@@ -24,6 +24,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import logging
 import math
 import time
 import warnings
@@ -34,6 +35,8 @@ from typing import Any
 import numpy as np
 
 from latentpi_lite import config, letters, ur5
+
+logger = logging.getLogger(__name__)
 
 HEADS = ("pi", "p")                                       # latent PI, latent P
 HEAD_LABELS = {"pi": "latent PI", "p": "latent P"}
@@ -101,11 +104,15 @@ def _model_configs(head: str, sequences: letters.LetterSequences, seed: int):
 
 def model_cache_path(head: str, sequences: letters.LetterSequences, seed: int,
                      results_dir: str | Path | None = None) -> Path:
-    """Where the trained ``head`` model is cached: named by a hash of its configs and the data."""
+    """Where the trained ``head`` model is cached: named by a hash of its configs, the data's
+    sha256 and the letter code's version (:data:`latentpi_lite.experiments_letters.CODE_VERSION`)."""
+    from latentpi_lite.experiments_letters import CODE_VERSION
+
     model_config, train_config = _model_configs(head, sequences, seed)
     identity = json.dumps({"format": MODEL_FORMAT, "model": model_config.to_dict(),
                            "train": train_config.to_dict(), "data_sha256": sequences.sha256,
-                           "letters": sequences.letter_key}, sort_keys=True, default=str)
+                           "letters": sequences.letter_key, "code_version": CODE_VERSION},
+                          sort_keys=True, default=str)
     digest = hashlib.sha256(identity.encode()).hexdigest()[:16]
     base = config.results_dir() if results_dir is None else Path(results_dir)
     return base / "ur5_models" / f"letters_{head}_seed{seed}_{digest}.pt"
@@ -115,7 +122,8 @@ def trained_letter_models(sequences: letters.LetterSequences | None = None, seed
                           heads: tuple[str, ...] = HEADS, results_dir: str | Path | None = None,
                           progress: bool = False) -> dict[str, Any]:
     """``{head: Trainer}``, trained on all sequences (``action_mask``, as Fig. 2's jobs do) or
-    loaded from :func:`model_cache_path`. One torch thread (the machine is shared)."""
+    loaded from :func:`model_cache_path`; a cached file that cannot be loaded (truncated, foreign)
+    is named in a warning and trained again. One torch thread (the machine is shared)."""
     import torch
 
     from latentpi_lite.train import Trainer
@@ -131,8 +139,11 @@ def trained_letter_models(sequences: letters.LetterSequences | None = None, seed
         for head in heads:
             path = model_cache_path(head, sequences, seed, results_dir)
             if path.is_file():
-                trainers[head] = Trainer.load(path, device="cpu")
-                continue
+                try:
+                    trainers[head] = Trainer.load(path, device="cpu")
+                    continue
+                except ValueError as error:                  # Trainer.load names the path
+                    logger.warning("training the %s letter model again: %s", head, error)
             model_config, train_config = _model_configs(head, sequences, seed)
             trainer = Trainer(model_config, train_config)
             trainer.fit(sequences.observations, sequences.actions, sequences.action_mask, progress=progress)

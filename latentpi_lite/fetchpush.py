@@ -44,6 +44,9 @@ of raw), :func:`evaluate` 733-748 (0.84-0.86 of raw).
 
 from __future__ import annotations
 
+import functools
+import hashlib
+import importlib.util
 import io
 import json
 import os
@@ -897,6 +900,51 @@ def load_demonstrations(path: str | os.PathLike) -> Demonstrations:
         rejected_seeds=arrays["rejected_seeds"], collection_seed=int(arrays["collection_seed"]),
         env_id=env_id, versions=json.loads(str(arrays["versions"])), format_version=version,
     )
+
+
+def demonstrations_sha256(demos: Demonstrations) -> str:
+    """sha256 (hex) of what a model is trained and checked on: the observations, actions, episode
+    seeds, expert settings and their names, with dtypes and shapes.
+
+    A hash of the content, not of the ``.npz`` bytes (which hold zip timestamps and package
+    versions), so re-collecting the same episodes gives the same hash.
+    """
+    digest = hashlib.sha256(f"latentpi_lite.demonstrations/{demos.format_version}".encode())
+    for name in ("observations", "actions", "seeds", "expert_settings"):
+        array = np.ascontiguousarray(getattr(demos, name))
+        digest.update(f"|{name}:{array.dtype.str}:{array.shape}|".encode())
+        digest.update(array.tobytes())
+    digest.update(json.dumps(list(demos.settings_names)).encode())
+    return digest.hexdigest()
+
+
+#: The MuJoCo model of FetchPush-v4 in gymnasium-robotics' package: the scene, the robot, its
+#: meshes and textures (paths relative to ``gymnasium_robotics/envs/assets``).
+ROBOT_MODEL_FILES = ("fetch/push.xml", "fetch/shared.xml", "fetch/robot.xml", "stls/fetch", "textures")
+
+
+@functools.lru_cache(maxsize=1)
+def robot_model_sha256() -> str:
+    """sha256 (hex) over :data:`ROBOT_MODEL_FILES` (each file's relative path and bytes, sorted):
+    what the evaluation rollouts simulate. Read once per process (about 2 MB)."""
+    spec = importlib.util.find_spec("gymnasium_robotics")
+    if spec is None or not spec.submodule_search_locations:
+        raise ValueError("gymnasium-robotics is not installed: FetchPush needs it (see environment.txt)")
+    assets = Path(list(spec.submodule_search_locations)[0]) / "envs" / "assets"
+    files = []
+    for name in ROBOT_MODEL_FILES:
+        entry = assets / name
+        if entry.is_dir():
+            files += sorted(path for path in entry.rglob("*") if path.is_file())
+        elif entry.is_file():
+            files.append(entry)
+        else:
+            raise ValueError(f"the FetchPush robot model is incomplete: {entry} is missing")
+    digest = hashlib.sha256()
+    for path in sorted(files):
+        digest.update(f"|{path.relative_to(assets).as_posix()}|".encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()
 
 
 # --------------------------------------------------------------------------------------------

@@ -102,29 +102,37 @@ class ModelConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
                 raise ValueError(f"{name} must be an int >= 1, got {value!r}")
-        if self.head not in HEADS:
+        if not isinstance(self.head, str) or self.head not in HEADS:
             raise ValueError(f"head must be one of {HEADS}, got {self.head!r}")
         for name in ("encoder_hidden", "decoder_hidden"):
-            widths = tuple(getattr(self, name))
+            widths = getattr(self, name)
+            # A bare int (encoder_hidden=8) or a string would otherwise fail deep inside tuple().
+            if not isinstance(widths, (tuple, list)):
+                raise ValueError(f"{name} must be a tuple of layer widths such as (256, 256), got {widths!r}")
             if any(isinstance(w, bool) or not isinstance(w, (int, np.integer)) or w < 1 for w in widths):
-                raise ValueError(f"{name} must be positive ints, got {widths!r}")
+                raise ValueError(f"{name} must be positive ints, got {tuple(widths)!r}")
             object.__setattr__(self, name, tuple(int(w) for w in widths))
+        for name in ("use_lstm", "window_reset_in_training"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise ValueError(f"{name} must be a bool, got {getattr(self, name)!r}")
+            object.__setattr__(self, name, bool(getattr(self, name)))
         for name in ("action_std_floor", "latent_std_floor", "decoder_std_floor"):
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            if isinstance(value, bool) or not (isinstance(value, (int, float)) and math.isfinite(value)
+                                               and value > 0):
                 raise ValueError(f"{name} must be a positive float, got {value!r}")
         k = self.categorical_obs_dims
         if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 0 <= k <= self.obs_dim:
             raise ValueError(f"categorical_obs_dims must be an int in 0..obs_dim={self.obs_dim}, got {k!r}")
         if k == 1:
             raise ValueError("categorical_obs_dims=1 is a one-class categorical; use 0 or >= 2")
-        if not isinstance(self.window_reset_in_training, bool):
-            raise ValueError(f"window_reset_in_training must be a bool, got {self.window_reset_in_training!r}")
         weight = self.kl_latent_weight
-        if not (isinstance(weight, (int, float)) and math.isfinite(weight) and weight >= 0):
+        if isinstance(weight, bool) or not (isinstance(weight, (int, float)) and math.isfinite(weight)
+                                            and weight >= 0):
             raise ValueError(f"kl_latent_weight must be a finite float >= 0, got {weight!r}")
         weight = self.action_weight
-        if not (isinstance(weight, (int, float)) and math.isfinite(weight) and weight > 0):
+        if isinstance(weight, bool) or not (isinstance(weight, (int, float)) and math.isfinite(weight)
+                                            and weight > 0):
             raise ValueError(f"action_weight must be a finite float > 0, got {weight!r}")
 
     def to_dict(self) -> dict[str, Any]:
@@ -146,9 +154,21 @@ class ModelConfig:
 # --------------------------------------------------------------------------- input checks
 
 def _as_float_tensor(name: str, value: Any, device: torch.device | None = None) -> torch.Tensor:
+    """``value`` (numpy, tensor or nested lists of numbers) as float32 on ``device``.
+
+    Strings, objects, bools, complex numbers and ragged lists raise ``ValueError`` naming ``name``
+    (torch itself would raise a ``TypeError`` about numpy dtypes).
+    """
+    if not isinstance(value, torch.Tensor):
+        try:
+            value = np.asarray(value)
+        except ValueError as error:                                    # ragged nested lists
+            raise ValueError(f"{name} must be an array of numbers, got {type(value).__name__}: {error}") from error
+        if value.dtype.kind not in "iuf":
+            raise ValueError(f"{name} must hold numbers (ints or floats), got dtype {value.dtype}")
     tensor = torch.as_tensor(value)
-    if not (tensor.is_floating_point() or tensor.dtype in (torch.int32, torch.int64)):
-        raise ValueError(f"{name} must hold numbers, got dtype {tensor.dtype}")
+    if tensor.dtype == torch.bool or tensor.is_complex():
+        raise ValueError(f"{name} must hold numbers (ints or floats), got dtype {tensor.dtype}")
     return tensor.to(dtype=torch.float32, device=device)
 
 

@@ -1,9 +1,11 @@
 """Task-agnostic sweep runner: jobs -> one cached JSON result per job, run in parallel with joblib.
 
 A *job* is a frozen dataclass naming everything that changes its result (:class:`Job`, or a
-task's own frozen dataclass with an ``experiment`` field). Its cache key (:func:`job_key`) is the
-sha256 of canonical JSON of the job's type name, its fields and :data:`RESULT_SCHEMA_VERSION`,
-so changing one setting re-runs only the jobs that carry it.
+task's own frozen dataclass with an ``experiment`` field): its settings, the content hashes of
+the files it reads (``Job.inputs``) and the version of the code that computes it
+(``Job.code_version``). Its cache key (:func:`job_key`) is the sha256 of canonical JSON of the
+job's type name, its fields and :data:`RESULT_SCHEMA_VERSION`, so changing one setting, one input
+file or one experiment's code version re-runs only the jobs that carry it.
 
 :func:`run_jobs` calls ``job_fn(job) -> dict`` for every job whose result is not cached yet and
 writes ``<results_dir>/<experiment>/<key>.json`` atomically, inside the worker, as soon as the job
@@ -13,9 +15,22 @@ what is missing. A result file (a *record*) holds::
     key, schema_version, job_type, job (the fields), result (what job_fn returned),
     wall_time_s, started_utc, finished_utc, provenance (git commit, machine, versions, profile)
 
+A cached record is used only if it is complete, current and its ``result`` passes the caller's
+``check_result`` (keys, types, finite values, ranges; see :mod:`latentpi_lite.schema`); anything
+else is logged with its path and recomputed.
+
 Jobs run through ``joblib.Parallel`` under ``joblib.parallel_config(backend=...)``: ``"loky"``
 (processes, the default), ``"threading"``, or any registered backend (``"dask"``, ``"ray"``) by
-name. ``job_fn`` must be picklable: a module-level function.
+name. ``job_fn`` must be picklable: a module-level function. Before computing a job, the worker
+takes a *claim* on it, ``<key>.claim`` beside the record (created exclusively, holding the
+owner's pid and host, refreshed while the job runs), so that several runs, or the workers of a
+cluster, sharing one results folder split the jobs instead of each computing all of them; a run
+that finds a job claimed waits for its record. A claim whose owner died (its pid is gone on this
+host) or that was not refreshed for :data:`CLAIM_TIMEOUT_S` is stale and broken.
+
+SIGTERM in the main thread raises ``KeyboardInterrupt`` while a sweep (or a :func:`sweep_options`
+block) runs, and an interrupted sweep kills its loky workers before the exception goes on; loky
+workers also exit on their own when the process that started them dies (even by SIGKILL).
 """
 
 from __future__ import annotations
@@ -29,6 +44,9 @@ import math
 import os
 import pickle
 import re
+import signal
+import socket
+import threading
 import time
 import contextvars
 import traceback
@@ -39,14 +57,22 @@ from typing import Any, Callable, Iterable, Iterator
 
 import numpy as np
 
-from latentpi_lite import config, provenance
+from latentpi_lite import config, provenance, schema
 
 logger = logging.getLogger(__name__)
 
-RESULT_SCHEMA_VERSION = 1
+RESULT_SCHEMA_VERSION = 2
 """Bump when the layout of a record or the meaning of a result changes: every key changes with it."""
 
+CLAIM_TIMEOUT_S = 600.0
+"""A claim not refreshed for this long (seconds) is stale: its owner stopped without removing it."""
+
+ResultCheck = Callable[[dict, dict], list]
+"""``check_result(job_fields, result) -> problems``: strings, empty when the result is sound.
+``job_fields`` is the record's ``"job"`` entry (:func:`job_fields` of the job)."""
+
 _SAFE_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.\-]*$")
+_SHA256 = re.compile(r"^[0-9a-f]{64}$")
 _SCALARS = (str, int, float, bool, type(None))
 
 
@@ -91,6 +117,10 @@ class Job:
                                  :func:`run_jobs` runs ``job_fn`` under it
     params         tuple         every other setting that changes the result, as sorted
                                  ``(name, value)`` pairs; a dict is accepted and sorted
+    inputs         tuple         the content hashes of the files the job reads, as sorted
+                                 ``(name, sha256 hex or None)`` pairs (None: not there yet)
+    code_version   int >= 0      the experiment's ``CODE_VERSION``, bumped by hand when the code
+                                 that computes the result changes what it computes
     ============== ============= ==============================================================
     """
 
@@ -102,6 +132,8 @@ class Job:
     seed: int
     profile: str = dataclasses.field(default_factory=config.profile_name)
     params: tuple = ()
+    inputs: tuple = ()
+    code_version: int = 0
 
     def __post_init__(self) -> None:
         for name in ("experiment", "task", "method"):
@@ -120,30 +152,45 @@ class Job:
             raise ValueError(f"Job.seed must be an int >= 0, got {self.seed!r}")
         if self.profile not in ("quick", "full"):
             raise ValueError(f"Job.profile must be 'quick' or 'full', got {self.profile!r}")
+        if not (_is_int(self.code_version) and self.code_version >= 0):
+            raise ValueError(f"Job.code_version must be an int >= 0, got {self.code_version!r}")
         # Normalise so that equal settings give equal keys: 1 and 1.0 are the same data fraction,
         # numpy ints are ints, and params are sorted (name, value) pairs whatever order came in.
         object.__setattr__(self, "data_fraction", float(self.data_fraction))
         object.__setattr__(self, "seed", int(self.seed))
         if self.n_skills is not None:
             object.__setattr__(self, "n_skills", int(self.n_skills))
-        object.__setattr__(self, "params", self._normalise_params(self.params))
+        object.__setattr__(self, "code_version", int(self.code_version))
+        object.__setattr__(self, "params", self._normalise_pairs(self.params, "params"))
+        inputs = self._normalise_pairs(self.inputs, "inputs")
+        for name, digest in inputs:
+            if digest is not None and not (isinstance(digest, str) and _SHA256.match(digest)):
+                raise ValueError(f"Job.inputs[{name!r}] must be a sha256 hex digest or None, got {digest!r}")
+        object.__setattr__(self, "inputs", inputs)
 
     @staticmethod
-    def _normalise_params(params: Any) -> tuple:
-        items = params.items() if isinstance(params, Mapping) else params
+    def _normalise_pairs(pairs_in: Any, field_name: str) -> tuple:
+        items = pairs_in.items() if isinstance(pairs_in, Mapping) else pairs_in
         try:
             pairs = [tuple(item) for item in items]
         except TypeError as exc:
-            raise ValueError(f"Job.params must be a dict or (name, value) pairs, got {params!r}") from exc
+            raise ValueError(f"Job.{field_name} must be a dict or (name, value) pairs, got {pairs_in!r}") from exc
         normalised = {}
         for pair in pairs:
             if len(pair) != 2 or not isinstance(pair[0], str) or not pair[0]:
-                raise ValueError(f"Job.params entries must be (name, value) with a str name, got {pair!r}")
+                raise ValueError(f"Job.{field_name} entries must be (name, value) with a str name, got {pair!r}")
             name, value = pair
             if name in normalised:
-                raise ValueError(f"Job.params names {name!r} twice")
-            normalised[name] = _check_param_value(value, f"Job.params[{name!r}]")
+                raise ValueError(f"Job.{field_name} names {name!r} twice")
+            normalised[name] = _check_param_value(value, f"Job.{field_name}[{name!r}]")
         return tuple(sorted(normalised.items()))
+
+    def input_hash(self, name: str) -> str | None:
+        """The content hash the job was listed with for input ``name`` (KeyError naming it if absent)."""
+        for key, value in self.inputs:
+            if key == name:
+                return value
+        raise KeyError(f"job has no input {name!r}; it has {[key for key, _ in self.inputs]}")
 
     def param(self, name: str, default: Any = ...) -> Any:
         """The value of ``params[name]``; ``default`` if given and absent, else a KeyError naming it."""
@@ -198,6 +245,26 @@ def job_key(job: Any) -> str:
     return hashlib.sha256(_canonical_job_json(job).encode("ascii")).hexdigest()
 
 
+_INPUT_HASHES: dict[tuple, str] = {}
+
+
+def input_hash(path: str | os.PathLike, hash_file: Callable[[Path], str]) -> str | None:
+    """``hash_file(path)`` (a content hash for :attr:`Job.inputs`), or ``None`` if there is no file.
+
+    Computed once per file version in this process: remembered by (path, size, mtime, inode),
+    so listing a sweep's jobs does not re-read the same data file for every job.
+    """
+    path = Path(path)
+    try:
+        stat = path.stat()
+    except FileNotFoundError:
+        return None
+    version = (str(path.resolve()), stat.st_size, stat.st_mtime_ns, stat.st_ino, hash_file)
+    if version not in _INPUT_HASHES:
+        _INPUT_HASHES[version] = hash_file(path)
+    return _INPUT_HASHES[version]
+
+
 def result_path(job: Any, results_dir: str | os.PathLike | None = None) -> Path:
     """``<results_dir>/<experiment>/<key>.json`` (``results_dir`` defaults to :func:`config.results_dir`)."""
     root = Path(results_dir) if results_dir is not None else config.results_dir()
@@ -222,15 +289,32 @@ def _record_json(record: dict) -> str:
     return json.dumps(record, indent=2, sort_keys=True, default=_to_jsonable) + "\n"
 
 
-def _read_valid_record(path: Path, expected_key: str | None = None,
-                       expected_fields: dict | None = None) -> dict | None:
-    """The record at ``path`` if it is complete and current, else ``None`` (with the reason logged)."""
+def result_problems(fields: dict, result: Any, check_result: ResultCheck | None) -> list[str]:
+    """Why ``result`` cannot be used (empty: it can): not an object, or ``check_result``'s problems.
+
+    A check that raises counts as a problem (a result too broken to check is broken).
+    """
+    if not isinstance(result, dict):
+        return [f"result is {type(result).__name__}, not a JSON object"]
+    if check_result is None:
+        return []
+    try:
+        return [str(problem) for problem in check_result(fields, result)]
+    except Exception as error:  # noqa: BLE001 -- e.g. a KeyError on a result missing a section
+        return [f"result could not be checked: {type(error).__name__}: {error}"]
+
+
+def _read_valid_record(path: Path, expected_key: str | None = None, expected_fields: dict | None = None,
+                       check_result: ResultCheck | None = None, log: bool = True) -> dict | None:
+    """The record at ``path`` if it is complete, current and sound, else ``None`` (the reason
+    logged unless ``log`` is False: a re-read of a file already reported)."""
     try:
         record = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         return None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        logger.warning("ignoring unreadable result file %s: %s", path, exc)
+        if log:
+            logger.warning("ignoring unreadable result file %s (it will be recomputed): %s", path, exc)
         return None
     problems = []
     if not isinstance(record, dict):
@@ -248,12 +332,127 @@ def _read_valid_record(path: Path, expected_key: str | None = None,
                 problems.append(f"key {record['key']!r} != expected {expected_key!r}")
             if expected_fields is not None and record["job"] != expected_fields:
                 problems.append("job fields differ from the job")
-            if not isinstance(record["result"], dict):
-                problems.append("result is not a JSON object")
+            if not problems:
+                problems += result_problems(record["job"], record["result"], check_result)
     if problems:
-        logger.warning("ignoring result file %s: %s", path, "; ".join(problems))
+        if log:
+            logger.warning("ignoring result file %s (it will be recomputed): %s", path, "; ".join(problems))
         return None
     return record
+
+
+# --------------------------------------------------------------------------- claims
+
+
+def claim_path(record_path: Path) -> Path:
+    """``<key>.claim`` beside ``<key>.json``: who is computing that job now."""
+    return record_path.with_suffix(".claim")
+
+
+def _pid_alive(pid: int) -> bool:
+    """Whether process ``pid`` runs on this host (a zombie counts as dead)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:          # another user's live process
+        return True
+    try:
+        with open(f"/proc/{pid}/stat", encoding="ascii", errors="replace") as stat:
+            return stat.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except (OSError, IndexError):
+        return True
+
+
+def _read_claim(path: Path) -> dict | None:
+    """The claim's owner ``{"pid", "host", "started_utc"}``; ``{}`` if being written or unreadable,
+    ``None`` if there is no claim."""
+    try:
+        owner = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        return None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return {}
+    return owner if isinstance(owner, dict) else {}
+
+
+def claim_stale_reason(path: Path, owner: dict, timeout_s: float = CLAIM_TIMEOUT_S) -> str | None:
+    """Why the claim at ``path`` held by ``owner`` is stale, or ``None`` while it is live."""
+    try:
+        age_s = time.time() - path.stat().st_mtime
+    except FileNotFoundError:
+        return "it is gone"
+    if age_s > timeout_s:
+        return f"not refreshed for {age_s:.0f} s (timeout {timeout_s:.0f} s)"
+    pid, host = owner.get("pid"), owner.get("host")
+    if host == socket.gethostname() and _is_int(pid) and not _pid_alive(int(pid)):
+        return f"its owner, pid {pid} on {host}, is not running"
+    return None
+
+
+def _try_claim(path: Path, timeout_s: float) -> bool:
+    """Create the claim exclusively (True), or find a live one (False); a stale one is broken."""
+    for _ in range(3):
+        try:
+            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666)
+        except FileExistsError:
+            owner = _read_claim(path)
+            if owner is None:
+                continue                                   # released meanwhile: try again
+            reason = claim_stale_reason(path, owner, timeout_s)
+            if reason is None:
+                return False
+            if _read_claim(path) == owner:                 # not re-claimed since it was read
+                logger.warning("breaking the stale claim %s held by %s: %s", path, owner, reason)
+                path.unlink(missing_ok=True)
+            continue
+        with os.fdopen(fd, "w", encoding="utf-8") as handle:
+            json.dump({"pid": os.getpid(), "host": socket.gethostname(), "started_utc": _utc_now()}, handle)
+        return True
+    return False
+
+
+@contextmanager
+def _claim_heartbeat(path: Path, timeout_s: float) -> Iterator[None]:
+    """Refresh the claim's mtime every ``timeout_s / 5`` while the job runs, then remove the claim."""
+    stop = threading.Event()
+
+    def beat() -> None:
+        while not stop.wait(timeout_s / 5):
+            try:
+                os.utime(path)
+            except OSError:
+                return
+
+    thread = threading.Thread(target=beat, name=f"claim {path.name}", daemon=True)
+    thread.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        thread.join()
+        path.unlink(missing_ok=True)
+
+
+_PARENT_WATCH: dict[str, int] = {}
+
+
+def _exit_with_parent(parent_pid: int) -> None:
+    """In a worker started by the sweep's process: exit as soon as that process is gone.
+
+    A loky worker otherwise outlives a parent killed by SIGKILL for minutes (loky's idle timeout).
+    Started once per worker; does nothing in the parent itself or in workers it did not start.
+    """
+    if os.getpid() == parent_pid or os.getppid() != parent_pid or _PARENT_WATCH.get("pid") == parent_pid:
+        return
+    _PARENT_WATCH["pid"] = parent_pid
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(1.0)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="exit with the sweep's process", daemon=True).start()
 
 
 @contextmanager
@@ -297,36 +496,67 @@ def _picklable_exception(exc: BaseException) -> BaseException:
         return RuntimeError(f"{type(exc).__name__}: {exc}")
 
 
-def _run_and_store(job: Any, job_fn: Callable[[Any], dict], path: Path, key: str) -> dict:
-    """Worker side: run one job, write its record atomically, return ``{"record"}`` or ``{"error"}``.
+def _run_and_store(job: Any, job_fn: Callable[[Any], dict], path: Path, key: str,
+                   check_result: ResultCheck | None = None, claim_timeout_s: float = CLAIM_TIMEOUT_S,
+                   parent_pid: int | None = None) -> dict:
+    """Worker side: claim one job, run it, write its record atomically.
 
-    Failures are returned, not raised, so one bad job does not cancel the others of the sweep.
+    Returns ``{"key", "record"}`` (computed here, or ``"by_other": True`` when another run wrote
+    it first), ``{"key", "claimed": owner}`` (another live run is computing it) or
+    ``{"key", "error", "traceback"}``. Failures are returned, not raised, so one bad job does
+    not cancel the others of the sweep.
     """
+    if parent_pid is not None:
+        _exit_with_parent(parent_pid)
+    fields = job_fields(job)
+    claim = claim_path(path)
+
+    def written_by_other() -> dict | None:
+        return _read_valid_record(path, key, fields, check_result, log=False) if path.exists() else None
+
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        record = written_by_other()
+        if record is None:
+            if not _try_claim(claim, claim_timeout_s):
+                return {"key": key, "claimed": _read_claim(claim) or {}}
+            record = written_by_other()           # finished by another run just before our claim
+            if record is not None:
+                claim.unlink(missing_ok=True)
+        if record is not None:
+            return {"key": key, "record": record, "by_other": True}
+    except Exception as exc:  # noqa: BLE001 -- e.g. an unwritable results folder
+        return {"key": key, "error": _picklable_exception(exc), "traceback": traceback.format_exc()}
     started = _utc_now()
     start = time.perf_counter()
     try:
-        with _job_environment(job):
-            result = job_fn(job)
-            if not isinstance(result, dict):
-                raise TypeError(f"job_fn must return a dict, got {type(result).__name__}")
-            wall_time_s = time.perf_counter() - start
-            record = {
-                "key": key,
-                "schema_version": RESULT_SCHEMA_VERSION,
-                "job_type": type(job).__name__,
-                "job": job_fields(job),
-                "result": result,
-                "wall_time_s": round(wall_time_s, 6),
-                "started_utc": started,
-                "finished_utc": _utc_now(),
-                "provenance": provenance.provenance_record(
-                    command=f"sweep.run_jobs({_callable_name(job_fn)})"
-                ),
-            }
-            text = _record_json(record)
-        provenance.atomic_write_text(path, text)
-        # Hand back exactly what a later cached run will read: the JSON round trip.
-        return {"key": key, "record": json.loads(text)}
+        with _claim_heartbeat(claim, claim_timeout_s):
+            with _job_environment(job):
+                result = job_fn(job)
+                if not isinstance(result, dict):
+                    raise TypeError(f"job_fn must return a dict, got {type(result).__name__}")
+                wall_time_s = time.perf_counter() - start
+                record = {
+                    "key": key,
+                    "schema_version": RESULT_SCHEMA_VERSION,
+                    "job_type": type(job).__name__,
+                    "job": fields,
+                    "result": result,
+                    "wall_time_s": round(wall_time_s, 6),
+                    "started_utc": started,
+                    "finished_utc": _utc_now(),
+                    "provenance": provenance.provenance_record(
+                        command=f"sweep.run_jobs({_callable_name(job_fn)})"
+                    ),
+                }
+                text = _record_json(record)
+            # Check what a later run will read (the JSON round trip), before it can be cached.
+            stored = json.loads(text)
+            problems = result_problems(stored["job"], stored["result"], check_result)
+            if problems:
+                raise ValueError(f"job_fn returned a result that fails its check: {'; '.join(problems)}")
+            provenance.atomic_write_text(path, text)
+        return {"key": key, "record": stored}
     except Exception as exc:  # noqa: BLE001 -- reported to the parent with the job named
         return {"key": key, "error": _picklable_exception(exc), "traceback": traceback.format_exc()}
 
@@ -334,18 +564,66 @@ def _run_and_store(job: Any, job_fn: Callable[[Any], dict], path: Path, key: str
 class SweepResults(list):
     """The records of :func:`run_jobs`, in the order of its input jobs (a plain ``list`` of dicts),
     with the bookkeeping of the run as attributes: ``n_computed`` and ``n_cached`` (distinct jobs
-    run now / read from the cache) and ``wall_time_s``."""
+    run now / read from the cache, including ``n_by_other_runs`` that a concurrent run on the
+    same folder computed while this one waited) and ``wall_time_s``."""
 
-    def __init__(self, records: Iterable[dict], n_computed: int, n_cached: int, wall_time_s: float):
+    def __init__(self, records: Iterable[dict], n_computed: int, n_cached: int, wall_time_s: float,
+                 n_by_other_runs: int = 0):
         super().__init__(records)
         self.n_computed = n_computed
         self.n_cached = n_cached
         self.wall_time_s = wall_time_s
+        self.n_by_other_runs = n_by_other_runs      # of n_cached: computed meanwhile by another run
 
     def summary(self) -> str:
         distinct = self.n_computed + self.n_cached
+        others = f" ({self.n_by_other_runs} by another run meanwhile)" if self.n_by_other_runs else ""
         return (f"{len(self)} jobs ({distinct} distinct): {self.n_computed} computed, "
-                f"{self.n_cached} cached, {self.wall_time_s:.1f} s")
+                f"{self.n_cached} cached{others}, {self.wall_time_s:.1f} s")
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread so that the run stops its workers before it exits."""
+
+
+def _raise_terminated(signum: int, frame: Any) -> None:
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)     # a second SIGTERM ends the process at once
+    raise Terminated(f"stopped by signal {signum} (SIGTERM)")
+
+
+def stop_local_workers() -> None:
+    """Kill the workers of joblib's reusable loky executor now, if it has any (idempotent)."""
+    try:
+        from joblib.externals.loky import reusable_executor
+    except ImportError:
+        return
+    executor = getattr(reusable_executor, "_executor", None)
+    if executor is not None:
+        executor.shutdown(wait=False, kill_workers=True)
+
+
+@contextmanager
+def stop_workers_on_interrupt() -> Iterator[None]:
+    """While the block runs: SIGTERM raises :class:`Terminated` (a ``KeyboardInterrupt``) in the main
+    thread instead of killing the process outright, and a ``KeyboardInterrupt`` (Ctrl-C or
+    SIGTERM) kills the loky workers before it propagates, so nothing is left running.
+
+    Installs the handler only in the main thread and only over the default one; nested blocks
+    leave the outer one's in place.
+    """
+    installed = False
+    if threading.current_thread() is threading.main_thread() \
+            and signal.getsignal(signal.SIGTERM) == signal.SIG_DFL:
+        signal.signal(signal.SIGTERM, _raise_terminated)
+        installed = True
+    try:
+        yield
+    except KeyboardInterrupt:
+        stop_local_workers()
+        raise
+    finally:
+        if installed and signal.getsignal(signal.SIGTERM) is _raise_terminated:
+            signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 @contextmanager
@@ -415,7 +693,8 @@ def sweep_options(n_jobs: int | None = None, backend: str | None = None,
     Arguments left None keep the enclosing defaults (outermost: 1 job, ``"loky"``, no address).
     Yields a list that receives the :class:`SweepResults` of each ``run_jobs`` call made inside
     the block (nested blocks log to every enclosing list), so a caller such as ``reproduce`` can
-    say what each stage computed and what it read from the cache::
+    say what each stage computed and what it read from the cache. Inside the block SIGTERM and
+    Ctrl-C stop the local workers (:func:`stop_workers_on_interrupt`)::
 
         with sweep_options(n_jobs=2, backend="dask") as log:
             experiments_fetchpush.table_1a()
@@ -431,7 +710,8 @@ def sweep_options(n_jobs: int | None = None, backend: str | None = None,
     options_token = _ACTIVE_OPTIONS.set(options)
     logs_token = _ACTIVE_LOGS.set((*_ACTIVE_LOGS.get(), log))
     try:
-        yield log
+        with stop_workers_on_interrupt():
+            yield log
     finally:
         _ACTIVE_LOGS.reset(logs_token)
         _ACTIVE_OPTIONS.reset(options_token)
@@ -439,7 +719,8 @@ def sweep_options(n_jobs: int | None = None, backend: str | None = None,
 
 def run_jobs(jobs: Iterable[Any], job_fn: Callable[[Any], dict], results_dir: str | os.PathLike | None = None,
              n_jobs: int | None = None, backend: str | None = None, progress: bool = True,
-             scheduler_address: str | None = None) -> SweepResults:
+             scheduler_address: str | None = None, check_result: ResultCheck | None = None,
+             claim_timeout_s: float = CLAIM_TIMEOUT_S) -> SweepResults:
     """Run ``job_fn`` on every job not cached yet; return every job's record in input order.
 
     ============ ================================================================================
@@ -458,17 +739,22 @@ def run_jobs(jobs: Iterable[Any], job_fn: Callable[[Any], dict], results_dir: st
     progress     show a tqdm bar over finished jobs
     scheduler_address  ``"dask"``/``"ray"`` only: the cluster to use (default: the active
                  :func:`sweep_options`, else a local one)
+    check_result module-level ``check_result(job_fields, result) -> problems`` (see
+                 :data:`ResultCheck`): a cached result with problems is logged and recomputed,
+                 a computed one with problems fails its job (and is not cached)
+    claim_timeout_s  seconds after which an unrefreshed claim is stale (:data:`CLAIM_TIMEOUT_S`)
     returns      :class:`SweepResults`, a list of records (see the module docstring)
     ============ ================================================================================
 
-    A cached record is reused only if it parses, has the current schema version, and its key and
-    job fields match the job; anything else (corrupt, partial, stale) is recomputed. ``job_fn``
-    runs under ``job.profile`` with the global generators seeded from ``job.seed`` (with
+    A cached record is reused only if it parses, has the current schema version, its key and
+    job fields match the job and its result passes ``check_result``; anything else (corrupt,
+    partial, stale, out of range) is logged with its path and recomputed. A job another run has
+    claimed is waited for and its record read (computed here if that run dies). ``job_fn`` runs
+    under ``job.profile`` with the global generators seeded from ``job.seed`` (with
     ``backend="threading"`` the jobs share this process's profile and generators). If jobs
     raise, the other jobs still run and are cached, then :class:`JobFailedError` names the failed
     jobs (chained from the first job's exception, with its traceback in the message).
     """
-    import joblib
     from tqdm.auto import tqdm
 
     jobs = list(jobs)
@@ -478,10 +764,15 @@ def run_jobs(jobs: Iterable[Any], job_fn: Callable[[Any], dict], results_dir: st
     scheduler_address = options.scheduler_address if scheduler_address is None else scheduler_address
     if not callable(job_fn):
         raise ValueError(f"job_fn must be callable, got {job_fn!r}")
+    if check_result is not None and not callable(check_result):
+        raise ValueError(f"check_result must be callable or None, got {check_result!r}")
     if isinstance(n_jobs, bool) or not isinstance(n_jobs, int) or n_jobs == 0:
         raise ValueError(f"n_jobs must be a non-zero int (joblib convention, -1 = all cores), got {n_jobs!r}")
     if not isinstance(backend, str) or not backend:
         raise ValueError(f"backend must be a joblib backend name, got {backend!r}")
+    if isinstance(claim_timeout_s, bool) or not isinstance(claim_timeout_s, (int, float)) \
+            or not claim_timeout_s > 0:
+        raise ValueError(f"claim_timeout_s must be a positive number of seconds, got {claim_timeout_s!r}")
     root = Path(results_dir) if results_dir is not None else config.results_dir()
     if root.exists() and not root.is_dir():
         raise ValueError(f"results_dir {root} exists and is not a folder")
@@ -504,7 +795,8 @@ def run_jobs(jobs: Iterable[Any], job_fn: Callable[[Any], dict], results_dir: st
         if key in records or key in pending:
             continue
         path = root / job.experiment / f"{key}.json"
-        record = _read_valid_record(path, expected_key=key, expected_fields=job_fields(job))
+        record = _read_valid_record(path, expected_key=key, expected_fields=job_fields(job),
+                                    check_result=check_result)
         if record is not None:
             records[key] = record
         else:
@@ -512,24 +804,20 @@ def run_jobs(jobs: Iterable[Any], job_fn: Callable[[Any], dict], results_dir: st
     n_cached = len(records)
 
     failures: dict[str, dict] = {}                  # key -> {"error", "traceback"}
+    computed_here: set[str] = set()
+    by_other: set[str] = set()
     if pending:
-        tasks = (
-            joblib.delayed(_run_and_store)(job, job_fn, root / job.experiment / f"{key}.json", key)
-            for key, job in pending.items()
-        )
         experiments = sorted({job.experiment for job in pending.values()})
         bar = tqdm(total=len(pending), disable=not progress, unit="job",
                    desc=f"{','.join(experiments)} ({n_cached} cached)")
         try:
-            with cluster_backend(backend, n_jobs, scheduler_address), \
-                    joblib.parallel_config(backend=backend, n_jobs=n_jobs):
-                outputs = joblib.Parallel(return_as="generator_unordered")(tasks)
-                for output in outputs:
-                    if "record" in output:
-                        records[output["key"]] = output["record"]
-                    else:
-                        failures[output["key"]] = output
-                    bar.update(1)
+            with stop_workers_on_interrupt(), cluster_backend(backend, n_jobs, scheduler_address):
+                todo = dict(pending)
+                while todo:
+                    claimed = _run_pass(todo, job_fn, root, backend, n_jobs, check_result, claim_timeout_s,
+                                        records, failures, computed_here, by_other, bar)
+                    todo = _wait_for_claims(claimed, root, check_result, claim_timeout_s, records,
+                                            by_other, bar)
         finally:
             bar.close()
     failed_jobs = [job for key, job in pending.items() if key in failures]   # input order
@@ -544,20 +832,77 @@ def run_jobs(jobs: Iterable[Any], job_fn: Callable[[Any], dict], results_dir: st
         raise JobFailedError(message) from first_error["error"]
 
     wall_time_s = time.perf_counter() - start
-    results = SweepResults([records[key] for key in keys], n_computed=len(pending), n_cached=n_cached,
-                           wall_time_s=wall_time_s)
+    results = SweepResults([records[key] for key in keys], n_computed=len(computed_here),
+                           n_cached=n_cached + len(by_other), wall_time_s=wall_time_s,
+                           n_by_other_runs=len(by_other))
     logger.info("sweep %s", results.summary())
     for log in _ACTIVE_LOGS.get():
         log.append(results)
     return results
 
 
-def load_results(results_dir: str | os.PathLike | None, experiment: str, strict: bool = True) -> list[dict]:
+def _run_pass(todo: dict[str, Any], job_fn: Callable, root: Path, backend: str, n_jobs: int,
+              check_result: ResultCheck | None, claim_timeout_s: float, records: dict, failures: dict,
+              computed_here: set, by_other: set, bar) -> dict[str, Any]:
+    """Dispatch ``todo`` (key -> job) to the workers once; returns the jobs another run had claimed."""
+    import joblib
+
+    tasks = (
+        joblib.delayed(_run_and_store)(job, job_fn, root / job.experiment / f"{key}.json", key,
+                                       check_result, claim_timeout_s, os.getpid())
+        for key, job in todo.items()
+    )
+    claimed: dict[str, Any] = {}
+    with joblib.parallel_config(backend=backend, n_jobs=n_jobs):
+        for output in joblib.Parallel(return_as="generator_unordered")(tasks):
+            key = output["key"]
+            if "record" in output:
+                records[key] = output["record"]
+                (by_other if output.get("by_other") else computed_here).add(key)
+                bar.update(1)
+            elif "claimed" in output:
+                claimed[key] = todo[key]
+            else:
+                failures[key] = output
+                bar.update(1)
+    return claimed
+
+
+def _wait_for_claims(claimed: dict[str, Any], root: Path, check_result: ResultCheck | None,
+                     claim_timeout_s: float, records: dict, by_other: set, bar) -> dict[str, Any]:
+    """Wait until each job claimed by another run has a record (read it) or its claim is gone or
+    stale (return it, to be computed here). Polls every 0.2 s, slowing to every 2 s."""
+    waiting, free = dict(claimed), {}
+    if waiting:
+        logger.info("waiting for %d job(s) that another run is computing", len(waiting))
+    delay = 0.2
+    while waiting:
+        time.sleep(delay)
+        delay = min(2.0, delay * 1.5)
+        for key, job in list(waiting.items()):
+            path = root / job.experiment / f"{key}.json"
+            record = _read_valid_record(path, key, job_fields(job), check_result, log=False) \
+                if path.exists() else None
+            if record is not None:
+                records[key] = record
+                by_other.add(key)
+                bar.update(1)
+                del waiting[key]
+                continue
+            claim = claim_path(path)
+            owner = _read_claim(claim)
+            if owner is None or claim_stale_reason(claim, owner, claim_timeout_s) is not None:
+                free[key] = waiting.pop(key)
+    return free
+
+
+def load_results(results_dir: str | os.PathLike | None, experiment: str, strict: bool = True,
+                 check_result: ResultCheck | None = None) -> list[dict]:
     """Every current record of ``experiment`` under ``results_dir`` (``None``: the default cache).
 
     Records of an older :data:`RESULT_SCHEMA_VERSION` are skipped (stale, not wrong). A file
-    that cannot be read as a record raises ``ValueError`` naming it (``strict=False``: skipped
-    with a warning). Sorted by job type and fields, so the order does not depend on the file
+    that cannot be read as a record, or whose result fails ``check_result``, raises
+    ``ValueError`` naming it (``strict=False``: skipped with a warning). Sorted by job type and fields, so the order does not depend on the file
     system. Note: this returns *all* cached jobs of the experiment, including ones from earlier
     settings; to get exactly a given set of jobs, call :func:`run_jobs` on them (all cache hits).
     """
@@ -569,7 +914,7 @@ def load_results(results_dir: str | os.PathLike | None, experiment: str, strict:
         raise ValueError(f"no results for experiment {experiment!r}: {folder} is not a folder")
     records, bad = [], []
     for path in sorted(folder.glob("*.json")):
-        record = _read_valid_record(path)
+        record = _read_valid_record(path, check_result=check_result)
         if record is not None:
             records.append(record)
             continue

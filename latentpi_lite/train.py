@@ -20,7 +20,10 @@ import copy
 import dataclasses
 import io
 import json
+import math
+import pickle
 import time
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -55,25 +58,32 @@ class TrainConfig:
     select_by: str = "loss"
 
     def __post_init__(self) -> None:
+        def number(value: Any) -> bool:
+            return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool) \
+                and math.isfinite(value)
+
+        def count(value: Any) -> bool:
+            return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
+
         checks = {
-            "learning_rate": self.learning_rate > 0,
-            "batch_size": isinstance(self.batch_size, (int, np.integer)) and self.batch_size >= 1,
-            "max_epochs": isinstance(self.max_epochs, (int, np.integer)) and self.max_epochs >= 1,
-            "patience": isinstance(self.patience, (int, np.integer)) and self.patience >= 1,
-            "val_fraction": 0 <= self.val_fraction < 1,
-            "grad_clip_norm": self.grad_clip_norm > 0,
-            "weight_decay": self.weight_decay >= 0,
-            "seed": isinstance(self.seed, (int, np.integer)) and self.seed >= 0,
-            "select_by": self.select_by in SELECT_BY,
+            "learning_rate": number(self.learning_rate) and self.learning_rate > 0,
+            "batch_size": count(self.batch_size) and self.batch_size >= 1,
+            "max_epochs": count(self.max_epochs) and self.max_epochs >= 1,
+            "patience": count(self.patience) and self.patience >= 1,
+            "val_fraction": number(self.val_fraction) and 0 <= self.val_fraction < 1,
+            "grad_clip_norm": number(self.grad_clip_norm) and self.grad_clip_norm > 0,
+            "weight_decay": number(self.weight_decay) and self.weight_decay >= 0,
+            "seed": count(self.seed) and self.seed >= 0,
+            "select_by": isinstance(self.select_by, str) and self.select_by in SELECT_BY,
         }
         for name, ok in checks.items():
-            if not ok or isinstance(getattr(self, name), bool):
+            if not ok:
                 raise ValueError(f"TrainConfig.{name} is invalid: {getattr(self, name)!r}")
+        if not isinstance(self.device, str):
+            raise ValueError(f"TrainConfig.device must be a string such as 'auto', 'cpu' or 'cuda:0', "
+                             f"got {self.device!r}")
         if self.device != "auto":
-            try:
-                torch.device(self.device)
-            except (RuntimeError, TypeError) as error:
-                raise ValueError(f"TrainConfig.device {self.device!r} is not a torch device") from error
+            check_device(self.device)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -88,7 +98,39 @@ class TrainConfig:
     def resolved_device(self) -> torch.device:
         if self.device == "auto":
             return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-        return torch.device(self.device)
+        return check_device(self.device)
+
+
+def available_devices() -> list[str]:
+    """The torch devices this machine can train on: ``["cpu", "cuda:0", ...]``."""
+    devices = ["cpu"] + [f"cuda:{index}" for index in range(torch.cuda.device_count())]
+    if getattr(torch.backends, "mps", None) is not None and torch.backends.mps.is_available():
+        devices.append("mps")
+    return devices
+
+
+def check_device(name: str) -> torch.device:
+    """``torch.device(name)`` if this machine has it, else ``ValueError`` naming it and the available ones."""
+    try:
+        device = torch.device(name)
+    except (RuntimeError, TypeError) as error:
+        raise ValueError(f"TrainConfig.device {name!r} is not a torch device; available: "
+                         f"{', '.join(available_devices())} (or 'auto')") from error
+    if device.type == "cpu":
+        return device
+    if device.type == "cuda":
+        count = torch.cuda.device_count() if torch.cuda.is_available() else 0
+        if count and (device.index is None or device.index < count):
+            return device
+        what = "no CUDA device" if not count else f"{count} CUDA device(s), cuda:0..cuda:{count - 1}"
+    elif device.type == "mps":
+        if "mps" in available_devices():
+            return device
+        what = "no MPS device"
+    else:
+        what = f"no support for {device.type!r} in this package"
+    raise ValueError(f"TrainConfig.device {name!r} is not available: this machine has {what}; "
+                     f"available: {', '.join(available_devices())} (or 'auto': CUDA when present, else cpu)")
 
 
 @dataclass
@@ -239,23 +281,41 @@ class Trainer:
 
     @classmethod
     def load(cls, path: str | Path, device: str | None = None) -> "Trainer":
-        """The trainer saved at ``path``; parameters bit-identical. ``device`` overrides the saved one."""
+        """The trainer saved at ``path``; parameters bit-identical. ``device`` overrides the saved one.
+
+        A missing, truncated or foreign file raises ``ValueError`` naming ``path`` and what is wrong
+        with it (so a caller holding a cache can rebuild it).
+        """
         path = Path(path)
         if not path.is_file():
             raise ValueError(f"no saved model at {path}")
-        blob = torch.load(path, map_location="cpu", weights_only=True)
-        if not isinstance(blob, dict) or "metadata_json" not in blob:
+        try:
+            blob = torch.load(path, map_location="cpu", weights_only=True)
+        except (RuntimeError, EOFError, OSError, pickle.UnpicklingError, zipfile.BadZipFile,
+                ValueError, KeyError, AttributeError) as error:
+            raise ValueError(f"{path}: not a readable model file written by Trainer.save "
+                             f"({type(error).__name__}: {error})") from error
+        if not isinstance(blob, dict) or "metadata_json" not in blob or "state_dict" not in blob:
             raise ValueError(f"{path} is not a file written by Trainer.save")
-        metadata = json.loads(blob["metadata_json"])
-        if metadata.get("format") != _FORMAT:
-            raise ValueError(f"{path} has format {metadata.get('format')!r}, expected {_FORMAT!r}")
-        train_values = dict(metadata["train_config"])
-        if device is not None:
-            train_values["device"] = device
-        trainer = cls(ModelConfig.from_dict(metadata["model_config"]), TrainConfig.from_dict(train_values))
-        trainer.model.load_state_dict(blob["state_dict"])
+        try:
+            metadata = json.loads(blob["metadata_json"])
+        except (TypeError, ValueError) as error:
+            raise ValueError(f"{path}: its metadata is not JSON ({error})") from error
+        if not isinstance(metadata, dict) or metadata.get("format") != _FORMAT:
+            found = metadata.get("format") if isinstance(metadata, dict) else metadata
+            raise ValueError(f"{path} has format {found!r}, expected {_FORMAT!r}")
+        try:
+            train_values = dict(metadata["train_config"])
+            if device is not None:
+                train_values["device"] = device
+            trainer = cls(ModelConfig.from_dict(metadata["model_config"]), TrainConfig.from_dict(train_values))
+            trainer.model.load_state_dict(blob["state_dict"])
+            history = TrainHistory(**metadata["history"])
+        except (KeyError, TypeError, RuntimeError, ValueError) as error:
+            raise ValueError(f"{path}: does not describe a model this package can rebuild "
+                             f"({type(error).__name__}: {error})") from error
         trainer.model.eval()
-        trainer.history = TrainHistory(**metadata["history"])
+        trainer.history = history
         return trainer
 
 

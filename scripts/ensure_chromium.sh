@@ -29,8 +29,11 @@ else
 fi
 echo "ensure_chromium: no Chromium found; installing Debian's chromium (about a minute)"
 start=$(date +%s)
-if ! DEBIAN_FRONTEND=noninteractive $sudo sh -c "$install_cmd"; then
-  echo "ensure_chromium: installing chromium failed. Run by hand:  sudo sh -c '$install_cmd'" >&2
+log=$(mktemp "${TMPDIR:-/tmp}/ensure_chromium.XXXXXX.log")
+if ! DEBIAN_FRONTEND=noninteractive $sudo sh -c "$install_cmd" >"$log" 2>&1; then
+  tail -n 20 "$log" >&2
+  echo "ensure_chromium: installing chromium failed (full log: $log). Run by hand:  sudo sh -c '$install_cmd'" >&2
   exit 1
 fi
+rm -f "$log"
 echo "ensure_chromium: $(chromium --version 2>/dev/null || echo chromium) installed in $(( $(date +%s) - start )) s"

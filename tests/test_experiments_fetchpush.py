@@ -110,7 +110,7 @@ def test_bad_jobs_and_settings_are_refused():
 
 # ----------------------------------------------------------------------------- dataset files
 
-def test_missing_or_corrupt_dataset_files_raise_with_the_path(tmp_path, monkeypatch):
+def test_missing_or_corrupt_dataset_files_raise_with_the_path(tmp_path, monkeypatch, caplog):
     monkeypatch.setenv(config.RESULTS_ENV_VAR, str(tmp_path))
     train_path = ef.demonstrations_path("train", TINY.n_train_demos)
     with pytest.raises(ValueError, match=f"{train_path}.*no such demonstration file"):
@@ -122,8 +122,10 @@ def test_missing_or_corrupt_dataset_files_raise_with_the_path(tmp_path, monkeypa
     train_path.write_bytes(b"not an npz at all")
     with pytest.raises(ValueError, match=f"{train_path}.*not a readable"):
         ef.load_job_demonstrations("train", TINY)
-    with pytest.raises(ValueError, match=f"{train_path}.*not a readable"):
-        ef.ensure_demonstrations(TINY)                     # a corrupt file is reported, not overwritten
+    with caplog.at_level("WARNING", logger=ef.__name__):
+        ef.ensure_demonstrations(TINY)                     # a corrupt file is named and collected again
+    assert f"{train_path}: not a readable" in caplog.text
+    assert fetchpush.load_demonstrations(train_path).n_episodes == TINY.n_train_demos
     with pytest.raises(ValueError, match="split must be"):
         ef.demonstrations_path("test", 3)
 
@@ -159,7 +161,7 @@ KILLED_SWEEP = textwrap.dedent("""
         sweep.Job.from_fields(__import__("json").loads(sys.argv[1]))).as_params(), "n_seeds": 2})
     real_curve = fetchpush.evaluate_noise_curve
     def dies_in_evaluation(policy, levels, n_episodes, seed):
-        if os.environ.get("KILL_DURING") == str(len(os.listdir(sys.argv[2]))):
+        if os.environ.get("KILL_DURING") == str(len([n for n in os.listdir(sys.argv[2]) if n.endswith(".json")])):
             os.kill(os.getpid(), signal.SIGKILL)         # mid-job: trained, not yet evaluated
         return real_curve(policy, levels, n_episodes, seed)
     fetchpush.evaluate_noise_curve = dies_in_evaluation
@@ -180,12 +182,15 @@ def test_resume_after_a_job_is_killed_mid_way(in_results, tmp_path):
     killed = subprocess.run([sys.executable, "-c", KILLED_SWEEP, job_json, str(experiment_dir)], env=env,
                             capture_output=True, text=True, timeout=300)
     assert killed.returncode == -9, killed.stderr[-2000:]             # SIGKILL: nothing could clean up
-    written = sorted(experiment_dir.iterdir())
+    written = sorted(experiment_dir.glob("*.json"))
     assert [path.name for path in written] == [f"{sweep.job_key(jobs[0])}.json"]   # no partial file
+    # the killed job's claim is left behind (its owner is dead: a stale claim)
+    assert [path.name for path in experiment_dir.glob("*.claim")] == [f"{sweep.job_key(jobs[1])}.claim"]
     first_record = written[0].read_text()
 
     rerun = sweep.run_jobs(jobs, ef.run_fetchpush_job, n_jobs=1, progress=False)
     assert (rerun.n_computed, rerun.n_cached) == (1, 1)              # only the killed job runs again
+    assert not list(experiment_dir.glob("*.claim"))                 # the stale claim was broken
     assert written[0].read_text() == first_record                   # the finished one is untouched
     assert [record["job"]["seed"] for record in rerun] == [0, 1]
     again = sweep.run_jobs(jobs, ef.run_fetchpush_job, n_jobs=1, progress=False)

@@ -64,8 +64,10 @@ def test_the_pattern_catches_what_it_should(tmp_path):
 
 
 def test_no_tracked_file_points_outside_the_repository():
+    this_file = Path(__file__).resolve()                 # it spells the patterns out to test them
     offenders = {str(path.relative_to(config.REPO_ROOT)): lines
-                 for path in tracked_files() if path.is_file() and (lines := outside_references(path))}
+                 for path in tracked_files()
+                 if path.is_file() and path.resolve() != this_file and (lines := outside_references(path))}
     assert not offenders, f"tracked files that point outside the repository: {offenders}"
 
 

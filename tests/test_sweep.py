@@ -63,11 +63,13 @@ def dirs(tmp_path):
 
 
 def test_key_is_sha256_of_canonical_json():
-    job = Job("table_1a", "fetchpush", "latent_pi", 20, 0.5, 3, profile="full", params={"noise": (0.0, 0.1)})
+    job = Job("table_1a", "fetchpush", "latent_pi", 20, 0.5, 3, profile="full", params={"noise": (0.0, 0.1)},
+              inputs={"demos": "ab" * 32}, code_version=2)
     canonical = json.dumps(
         {"job_type": "Job", "schema_version": sweep.RESULT_SCHEMA_VERSION,
          "fields": {"experiment": "table_1a", "task": "fetchpush", "method": "latent_pi", "n_skills": 20,
-                    "data_fraction": 0.5, "seed": 3, "profile": "full", "params": [["noise", [0.0, 0.1]]]}},
+                    "data_fraction": 0.5, "seed": 3, "profile": "full", "params": [["noise", [0.0, 0.1]]],
+                    "inputs": [["demos", "ab" * 32]], "code_version": 2}},
         sort_keys=True, separators=(",", ":"))
     assert sweep.job_key(job) == hashlib.sha256(canonical.encode()).hexdigest()
 
@@ -79,7 +81,8 @@ def test_key_changes_with_every_field_and_nothing_else(monkeypatch):
                params=[("noise", [0.0, 0.1]), ("episodes", 100)])     # other spellings, same settings
     assert same == base and sweep.job_key(same) == sweep.job_key(base)
     changes = dict(experiment="table_1b", task="letters", method="latent_p", n_skills=None,
-                   data_fraction=0.25, seed=4, profile="full", params={"episodes": 101, "noise": (0.0, 0.1)})
+                   data_fraction=0.25, seed=4, profile="full", params={"episodes": 101, "noise": (0.0, 0.1)},
+                   inputs={"letters_data": "0" * 64}, code_version=1)
     keys = {sweep.job_key(base)}
     for name, value in changes.items():
         keys.add(sweep.job_key(dataclasses.replace(base, **{name: value})))
@@ -101,6 +104,8 @@ def test_key_changes_with_every_field_and_nothing_else(monkeypatch):
     (dict(seed=-1), "seed"), (dict(seed=1.0), "seed"), (dict(profile="fast"), "profile"),
     (dict(params={"x": [1, {"a": 2}]}), r"params\['x'\]"), (dict(params={"x": float("nan")}), "finite"),
     (dict(params=[("x", 1), ("x", 2)]), "twice"), (dict(params=[("x",)]), "name, value"),
+    (dict(inputs={"data": "not a hash"}), r"inputs\['data'\].*sha256"), (dict(inputs={"data": 3}), "sha256"),
+    (dict(code_version=-1), "code_version"), (dict(code_version="1"), "code_version"),
 ])
 def test_job_validates_fields(overrides, match):
     fields = dict(experiment="e", task="t", method="m", n_skills=5, data_fraction=0.5, seed=0)
@@ -118,6 +123,11 @@ def test_job_params_and_round_trip_through_a_record():
         job.param("zzz")
     fields = json.loads(json.dumps(sweep.job_fields(job)))
     assert Job.from_fields(fields) == job
+    with_inputs = Job("e", "t", "m", None, 0.75, 2, inputs={"b": None, "a": "f" * 64}, code_version=3)
+    assert with_inputs.inputs == (("a", "f" * 64), ("b", None)) and with_inputs.input_hash("a") == "f" * 64
+    assert Job.from_fields(json.loads(json.dumps(sweep.job_fields(with_inputs)))) == with_inputs
+    with pytest.raises(KeyError, match="zzz"):
+        with_inputs.input_hash("zzz")
 
 
 # --------------------------------------------------------------------------- running and caching
