@@ -5,7 +5,7 @@ Prints, measured in the same run on the same model:
 * raw MuJoCo: ``mj_step(model, data, nstep=n_substeps)`` calls per second, i.e. the env-step rate
   the physics alone allows (the ceiling);
 * ``env.step`` through gymnasium's wrappers (the obvious way to evaluate), env-steps/s;
-* :func:`latentpi_lite.fetchpush.evaluate` (lockstep batch, fast observation reader) with a zero
+* :func:`latentpi_lite.tasks.fetchpush.evaluate` (lockstep batch, fast observation reader) with a zero
   policy and with the scripted expert policy, env-steps/s;
 
 and each rate divided by the raw one: that ratio is the figure of merit (1.0 = no overhead).
@@ -26,7 +26,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from latentpi_lite import fetchpush  # noqa: E402
+from latentpi_lite.tasks import fetchpush  # noqa: E402
 
 
 def raw_mj_step_rate(env, n_calls: int) -> float:

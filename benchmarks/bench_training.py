@@ -17,8 +17,8 @@ import time
 
 import torch
 
-from latentpi_lite import config
-from latentpi_lite.model import ModelConfig, SwitchingSkillModel
+from latentpi_lite.pipeline import config
+from latentpi_lite.core.model import ModelConfig, SwitchingSkillModel
 
 
 def naive_loss(model: SwitchingSkillModel, obs: torch.Tensor, actions: torch.Tensor,

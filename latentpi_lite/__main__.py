@@ -2,7 +2,7 @@
 
 import sys
 
-from latentpi_lite.reproduce import main
+from latentpi_lite.pipeline.reproduce import main
 
 if __name__ == "__main__":
     sys.exit(main())

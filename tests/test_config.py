@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 
-from latentpi_lite import config, provenance
+from latentpi_lite.pipeline import config, provenance
 
 
 def test_is_quick_reads_the_variable(monkeypatch):

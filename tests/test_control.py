@@ -1,4 +1,4 @@
-"""latentpi_lite.control against brute-force loops and hand-derived closed forms."""
+"""latentpi_lite.core.control against brute-force loops and hand-derived closed forms."""
 
 import math
 
@@ -6,8 +6,8 @@ import control as ct
 import numpy as np
 import pytest
 
-from latentpi_lite import control
-from latentpi_lite.control import LatentController, LatentPlant
+from latentpi_lite.core import control
+from latentpi_lite.core.control import LatentController, LatentPlant
 
 RNG_SEED = 0
 
@@ -456,8 +456,8 @@ def test_model_builder_bad_inputs(make):
 
 
 def test_notebook01_figures_writes_every_figure_with_provenance():
-    from latentpi_lite import experiments
-    from latentpi_lite.provenance import provenance_path
+    from latentpi_lite.experiments import notebook01 as experiments
+    from latentpi_lite.pipeline.provenance import provenance_path
 
     paths = experiments.notebook01_figures(command="pytest")
     assert sorted(path.name for path in paths) == sorted([

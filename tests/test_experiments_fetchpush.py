@@ -17,8 +17,10 @@ import textwrap
 import numpy as np
 import pytest
 
-from latentpi_lite import config, fetchpush, metrics, paper, sweep
-from latentpi_lite import experiments_fetchpush as ef
+from latentpi_lite.pipeline import config, paper, sweep
+from latentpi_lite.tasks import fetchpush
+from latentpi_lite.core import metrics
+from latentpi_lite.experiments import fetchpush_tables as ef
 
 TINY = ef.FetchPushSettings(
     n_train_demos=3, n_validation_demos=1, n_seeds=2, max_epochs=1, patience=1, learning_rate=1e-3,
@@ -156,7 +158,9 @@ def test_demonstrations_are_collected_once_from_disjoint_seed_ranges(in_results)
 
 KILLED_SWEEP = textwrap.dedent("""
     import os, signal, sys
-    from latentpi_lite import experiments_fetchpush as ef, fetchpush, sweep
+    from latentpi_lite.experiments import fetchpush_tables as ef
+    from latentpi_lite.tasks import fetchpush
+    from latentpi_lite.pipeline import sweep
     settings = ef.FetchPushSettings(**{**ef.FetchPushSettings.from_job(
         sweep.Job.from_fields(__import__("json").loads(sys.argv[1]))).as_params(), "n_seeds": 2})
     real_curve = fetchpush.evaluate_noise_curve
@@ -326,7 +330,7 @@ def test_random_policy_is_seeded():
 
 
 def test_reproduce_knows_the_table_stages_and_passes_jobs(monkeypatch):
-    from latentpi_lite import reproduce
+    from latentpi_lite.pipeline import reproduce
 
     stages = reproduce._stages()
     assert [name for name in stages if name.startswith("table_")] == list(ef.TABLES)

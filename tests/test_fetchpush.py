@@ -7,7 +7,7 @@ Every env step costs ~1 ms, so the episodes here are few; each check compares ag
 import numpy as np
 import pytest
 
-from latentpi_lite import fetchpush as fp
+from latentpi_lite.tasks import fetchpush as fp
 
 
 @pytest.fixture(scope="module")

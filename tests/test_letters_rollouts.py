@@ -16,8 +16,11 @@ import numpy as np
 import pytest
 import torch
 
-from latentpi_lite import config, experiments_letters as exl, letters, metrics, sweep
-from latentpi_lite.model import ModelConfig, SkillPolicy, SwitchingSkillModel
+from latentpi_lite.pipeline import config, sweep
+from latentpi_lite.experiments import fig2_letters as exl
+from latentpi_lite.tasks import letters
+from latentpi_lite.core import metrics
+from latentpi_lite.core.model import ModelConfig, SkillPolicy, SwitchingSkillModel
 
 
 @pytest.fixture(scope="module")
@@ -319,7 +322,7 @@ def test_job_function_through_the_sweep_runner_and_the_written_files(tmp_path, m
     assert float(row["std"]) == pytest.approx(values.std(ddof=1), rel=1e-5)
 
     # The reproduce stage reads the same cache (nothing recomputed) and writes the same files.
-    from latentpi_lite import reproduce
+    from latentpi_lite.pipeline import reproduce
 
     assert reproduce._stages()["fig2"] is exl.fig2
     monkeypatch.setenv(config.RESULTS_ENV_VAR, str(tmp_path / "results"))

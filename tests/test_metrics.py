@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from latentpi_lite import metrics
+from latentpi_lite.core import metrics
 
 
 def random_spd(rng, d, rank=None):

@@ -1,4 +1,4 @@
-"""The skill model against brute-force loops and closed forms (latentpi_lite.model)."""
+"""The skill model against brute-force loops and closed forms (latentpi_lite.core.model)."""
 
 import math
 
@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import torch
 
-from latentpi_lite import control
-from latentpi_lite.model import (
+from latentpi_lite.core import control
+from latentpi_lite.core.model import (
     ModelConfig, SkillPolicy, SwitchingSkillModel, check_sequences, integral_feature, window_sums,
 )
 

@@ -28,12 +28,14 @@ import psutil
 import pytest
 import torch
 
-from latentpi_lite import config, fetchpush, letters, provenance, schema, sweep
-from latentpi_lite import experiments_fetchpush as ef
-from latentpi_lite import experiments_letters as exl
-from latentpi_lite import experiments_ur5
-from latentpi_lite.model import ModelConfig, SkillPolicy, SwitchingSkillModel
-from latentpi_lite.train import TrainConfig, Trainer
+from latentpi_lite.pipeline import config, provenance, sweep
+from latentpi_lite.tasks import fetchpush, letters
+from latentpi_lite.core import schema
+from latentpi_lite.experiments import fetchpush_tables as ef
+from latentpi_lite.experiments import fig2_letters as exl
+from latentpi_lite.experiments import ur5_pages as experiments_ur5
+from latentpi_lite.core.model import ModelConfig, SkillPolicy, SwitchingSkillModel
+from latentpi_lite.core.train import TrainConfig, Trainer
 
 TINY = ef.FetchPushSettings(
     n_train_demos=3, n_validation_demos=1, n_seeds=2, max_epochs=1, patience=1, learning_rate=1e-3,
@@ -335,7 +337,7 @@ def test_written_files_get_the_mode_the_umask_says(tmp_path, umask, mode):
 INTERRUPTED_SWEEP = textwrap.dedent("""
     import os, sys, time
     from pathlib import Path
-    from latentpi_lite import sweep
+    from latentpi_lite.pipeline import sweep
 
     def slow_job(job):
         (Path(sys.argv[1]) / f"started-{os.getpid()}").touch()
@@ -436,7 +438,7 @@ def test_an_unavailable_device_names_itself_and_the_available_ones():
 CONCURRENT_SWEEP = textwrap.dedent("""
     import json, os, sys, time
     from pathlib import Path
-    from latentpi_lite import sweep
+    from latentpi_lite.pipeline import sweep
 
     def counted_job(job):
         with open(Path(sys.argv[1]) / "calls.log", "a") as log:

@@ -5,9 +5,9 @@ import json
 import numpy as np
 import pytest
 
-from latentpi_lite import report
-from latentpi_lite import experiments_fetchpush as ef
-from latentpi_lite import experiments_letters as exl
+from latentpi_lite.pipeline import report
+from latentpi_lite.experiments import fetchpush_tables as ef
+from latentpi_lite.experiments import fig2_letters as exl
 
 
 def test_claim_texts_are_the_papers():

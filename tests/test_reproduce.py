@@ -2,7 +2,7 @@ import json
 
 import pytest
 
-from latentpi_lite import reproduce
+from latentpi_lite.pipeline import reproduce
 
 
 def test_parse_only_keeps_run_order_and_rejects_unknown_names():
@@ -97,7 +97,7 @@ def test_output_env_vars_must_name_folders(tmp_path, monkeypatch, capsys, variab
 
 
 def test_only_a_full_profile_reproduce_writes_the_committed_figures(tmp_path, monkeypatch):
-    from latentpi_lite import config
+    from latentpi_lite.pipeline import config
 
     monkeypatch.delenv(config.FIGURES_ENV_VAR, raising=False)
     monkeypatch.setattr(config, "REPO_ROOT", tmp_path)
@@ -134,7 +134,7 @@ def test_a_failed_stage_is_reported_and_the_later_stages_still_run(tmp_path, mon
 
 def test_without_a_browser_the_ur5_pages_are_written_and_the_stills_skipped_with_one_warning(
         tmp_path, monkeypatch, capsys):
-    from latentpi_lite import ur5
+    from latentpi_lite.tasks import ur5
 
     monkeypatch.setenv("LATENTPI_FIGURES_DIR", str(tmp_path))
     monkeypatch.delenv("LATENTPI_CHROMIUM", raising=False)
@@ -152,7 +152,7 @@ def test_without_a_browser_the_ur5_pages_are_written_and_the_stills_skipped_with
 def test_a_second_run_reads_everything_from_the_cache_and_keeps_other_stage_records(tmp_path, monkeypatch,
                                                                                    capsys):
     """--results points the cache elsewhere; the summary says computed vs cached per stage."""
-    from latentpi_lite import config
+    from latentpi_lite.pipeline import config
 
     monkeypatch.setenv("LATENTPI_FIGURES_DIR", str(tmp_path / "figures"))
     monkeypatch.delenv(config.RESULTS_ENV_VAR, raising=False)

@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from latentpi_lite import config, sweep
-from latentpi_lite.sweep import Job
+from latentpi_lite.pipeline import config, sweep
+from latentpi_lite.pipeline.sweep import Job
 
 
 def counting_job(job):

@@ -1,4 +1,4 @@
-"""The trainer (latentpi_lite.train) and the synthetic point-mass task (latentpi_lite.synthetic)."""
+"""The trainer (latentpi_lite.core.train) and the synthetic point-mass task (latentpi_lite.tasks.synthetic)."""
 
 import itertools
 import json
@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 import torch
 
-from latentpi_lite import synthetic
-from latentpi_lite.model import ModelConfig
-from latentpi_lite.train import Trainer, TrainConfig
+from latentpi_lite.tasks import synthetic
+from latentpi_lite.core.model import ModelConfig
+from latentpi_lite.core.train import Trainer, TrainConfig
 
 TINY = dict(latent_dim=3, n_skills=3, integral_window=3, encoder_hidden=(16,), decoder_hidden=(16,),
             lstm_hidden=8)

@@ -10,7 +10,7 @@ import re
 import numpy as np
 import pytest
 
-from latentpi_lite import letters, ur5
+from latentpi_lite.tasks import letters, ur5
 
 
 @pytest.fixture(scope="module")
@@ -393,7 +393,7 @@ def test_exported_page_replays_the_run(arm, sequences, workspace, tmp_path):
 # ---------------------------------------------------------------------- the experiment (models)
 
 def test_ur5_settings_reject_bad_values():
-    from latentpi_lite import experiments_ur5
+    from latentpi_lite.experiments import ur5_pages as experiments_ur5
 
     with pytest.raises(ValueError, match="joint_noise_std"):
         experiments_ur5.ur5_settings(joint_noise_std=-0.1)
@@ -407,7 +407,7 @@ def test_ur5_settings_reject_bad_values():
 def test_trained_models_are_cached_and_write_deterministic_runs(arm, sequences):
     import torch
 
-    from latentpi_lite import experiments_ur5
+    from latentpi_lite.experiments import ur5_pages as experiments_ur5
 
     trainers = experiments_ur5.trained_letter_models(sequences)
     assert set(trainers) == {"pi", "p"}
@@ -449,7 +449,7 @@ def test_chromium_lookup_and_render_arguments_fail_clearly(tmp_path, monkeypatch
 def test_robot_loop_matches_the_letter_rollout_of_the_same_model(arm, sequences):
     """Without noise the arm is the letters module's plant (the pen moves by the displacement),
     up to the IK residuals: both closed loops with the same trained model write the same letter."""
-    from latentpi_lite import experiments_ur5
+    from latentpi_lite.experiments import ur5_pages as experiments_ur5
 
     trainers = experiments_ur5.trained_letter_models(sequences)
     settings = experiments_ur5.ur5_settings(letters=("q",), n_steps=30, joint_noise_std=0.0)

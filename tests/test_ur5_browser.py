@@ -9,7 +9,7 @@ import json
 import numpy as np
 import pytest
 
-from latentpi_lite import letters, ur5
+from latentpi_lite.tasks import letters, ur5
 
 CAMERA = dict(position_m=[-0.13, 0.75, 0.55], target_m=[-0.13, 0.35, 0.2])
 
@@ -70,7 +70,7 @@ def test_exported_page_shows_the_robot_not_a_blank_page(chromium, short_runs, tm
 
 
 def test_ur5_pages_write_each_letter_page_and_its_still(chromium, tmp_path, monkeypatch):
-    from latentpi_lite import experiments_ur5
+    from latentpi_lite.experiments import ur5_pages as experiments_ur5
 
     monkeypatch.setenv("LATENTPI_FIGURES_DIR", str(tmp_path))
     settings = experiments_ur5.ur5_settings(n_steps=20)                # quick: the letter a

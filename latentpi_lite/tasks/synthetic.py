@@ -61,7 +61,7 @@ class PointMassTask:
 
 class PIExpert:
     """The known switching PI controller, batched, with the same ``reset``/``act`` interface as
-    :class:`latentpi_lite.model.SkillPolicy` (it reads true positions, not noisy observations)."""
+    :class:`latentpi_lite.core.model.SkillPolicy` (it reads true positions, not noisy observations)."""
 
     def __init__(self, task: PointMassTask) -> None:
         self.task = task

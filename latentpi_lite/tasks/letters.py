@@ -61,7 +61,7 @@ start state (the origin), under observation noise (added to what the model sees)
 there). :func:`data_latents` encodes the data with the model being judged, and
 :func:`frechet_curves` gives the per-step Frechet distance of rollouts to the data, in that
 model's latent space and in the shared 3-D position space (Fig. 2). The experiment around them
-(training, sweeps, the figure) is :mod:`latentpi_lite.experiments_letters`.
+(training, sweeps, the figure) is :mod:`latentpi_lite.experiments.fig2_letters`.
 """
 
 from __future__ import annotations
@@ -86,8 +86,8 @@ from typing import Any, ClassVar
 import numpy as np
 import scipy.io
 
-from latentpi_lite import config
-from latentpi_lite.provenance import atomic_write_bytes, atomic_write_json
+from latentpi_lite.pipeline import config
+from latentpi_lite.pipeline.provenance import atomic_write_bytes, atomic_write_json
 
 LETTERS_PATH_ENV_VAR = "LATENTPI_LETTERS_PATH"
 
@@ -103,7 +103,7 @@ LABELLED_HALF_FILENAME = "trajectories_train.mat"
 #: From data/character_trajectories/README.md; checked on every load of that file.
 LABELLED_HALF_SHA256 = "97fd57710818c740f411985681c1cde11fdc5ce2e05ab988121a9f82854218fb"
 #: The labelled half shipped with the package (found relative to it, wherever it is installed).
-PACKAGED_HALF_PATH = Path(__file__).resolve().parent / "data" / "character_trajectories" / LABELLED_HALF_FILENAME
+PACKAGED_HALF_PATH = Path(__file__).resolve().parents[1] / "data" / "character_trajectories" / LABELLED_HALF_FILENAME
 
 #: Expected hashes by file name; a file with one of these names must match (when pinned).
 KNOWN_SHA256: dict[str, str | None] = {
@@ -159,7 +159,7 @@ def known_locations() -> list[Path]:
 
 def _how_to_get_the_file() -> str:
     return (
-        "To get the data: call latentpi_lite.letters.download_character_trajectories() (needs "
+        "To get the data: call latentpi_lite.tasks.letters.download_character_trajectories() (needs "
         f"network access to {UCI_ARCHIVE_URL}), or download that zip by hand and put its "
         f"{UCI_MAT_FILENAME} in {default_cache_dir()}; or restore the packaged {LABELLED_HALF_FILENAME} "
         f"({PACKAGED_HALF_PATH}, e.g. `git checkout -- latentpi_lite/data`); or point "
@@ -287,7 +287,7 @@ def download_character_trajectories(cache_dir: str | os.PathLike | None = None, 
     if expected_sha256 is None:
         print(f"Downloaded {url}\n  zip sha256 {archive_sha256}\n  {UCI_MAT_FILENAME} sha256 "
               f"{mat_sha256}\nPin these as UCI_ARCHIVE_SHA256 / UCI_MAT_SHA256 in "
-              "latentpi_lite/letters.py.")
+              "latentpi_lite/tasks/letters.py.")
     read_letters_mat(target, check_hash=False)
     return target
 
@@ -761,10 +761,10 @@ def train_validation_split(n: int, validation_fraction: float, seed: int, *,
 
 # ==================================================================================================
 # Closed-loop rollouts under observation and plant noise, and the per-step Frechet curves (Fig. 2).
-# Depends on the data section above, numpy, torch (through the model) and latentpi_lite.metrics.
+# Depends on the data section above, numpy, torch (through the model) and latentpi_lite.core.metrics.
 # ==================================================================================================
 
-from latentpi_lite import metrics  # noqa: E402  (kept out of the self-contained data section)
+from latentpi_lite.core import metrics  # noqa: E402  (kept out of the self-contained data section)
 #
 # The plant is the pen tip: a 3-D point (x, y, pen force) in the data's units that moves by the
 # commanded displacement each step. Rollouts start where every sample of the data starts, at the
@@ -881,7 +881,7 @@ def rollout_letter(policy, sequences: LetterSequences, letter: str, n_steps: int
     rollouts' latents cover the same ``T`` steps as the data's. With both stds zero every
     rollout is the same (the policy is deterministic: argmax skill, mean action).
     """
-    from latentpi_lite.model import SkillPolicy    # torch stays out of the data section's imports
+    from latentpi_lite.core.model import SkillPolicy    # torch stays out of the data section's imports
 
     if not isinstance(policy, SkillPolicy):
         raise ValueError(f"policy must be a SkillPolicy, got {type(policy).__name__}")

@@ -21,7 +21,7 @@ QUICK_ENV_VAR = "LATENTPI_QUICK"
 FIGURES_ENV_VAR = "LATENTPI_FIGURES_DIR"
 RESULTS_ENV_VAR = "LATENTPI_RESULTS_DIR"
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
+REPO_ROOT = Path(__file__).resolve().parents[2]
 
 T = TypeVar("T")
 
@@ -63,7 +63,7 @@ def set_seed(seed: int) -> None:
         raise ValueError(f"seed must be a non-negative int, got {seed!r}")
     random.seed(int(seed))
     np.random.seed(int(seed) % 2**32)
-    import torch  # local: keep `import latentpi_lite.config` light for the control notebook
+    import torch  # local: keep `import latentpi_lite.pipeline.config` light for the control notebook
 
     torch.manual_seed(int(seed))
 

@@ -8,7 +8,7 @@ Read this file beside Section III of the paper. Per time step ``t`` of a demonst
 * switcher ``p(delta_t | z_t) = softmax(A z_t + a)`` over ``C`` skills;
 * skill library: goals ``G`` (C, d), gains ``K_P``, ``K_I`` (C, m, d), and per-skill diagonal action
   covariance ``Sigma_delta(z) = diag(softplus(.) + floor)^2``;
-* integrator feature (Eq. 1), the same convention as :func:`latentpi_lite.control.window_integral`::
+* integrator feature (Eq. 1), the same convention as :func:`latentpi_lite.core.control.window_integral`::
 
       i_t(delta) = (1/W) sum_{w=0}^{W-1} (g_delta - z_{t-w})
 

@@ -2,19 +2,19 @@
 
 The paper deploys its letter model on a UR5, computing "the immediate waypoint with the current
 pose from the sensor and the predicted displacement from the model". Here (simulation, see
-:mod:`latentpi_lite.ur5`):
+:mod:`latentpi_lite.tasks.ur5`):
 
 1. :func:`trained_letter_models` trains the latent PI and latent P letter models (one model per
    head for all four letters, conditioned on the letter's one-hot) with the architecture and
-   optimiser settings of Fig. 2 (:func:`latentpi_lite.experiments_letters.fig2_settings`), and
+   optimiser settings of Fig. 2 (:func:`latentpi_lite.experiments.fig2_letters.fig2_settings`), and
    caches each in ``results_dir()/ur5_models/`` (a second call loads it).
 2. :func:`write_runs` lets the arm write one letter with each model through
-   :func:`latentpi_lite.ur5.write_letter`, both under the same joint noise draws (common random
+   :func:`latentpi_lite.tasks.ur5.write_letter`, both under the same joint noise draws (common random
    numbers), starting where the data starts.
 3. :func:`ur5_pages` writes one page per letter, ``figures/06_ur5_<letter>.html``: **two arms side
    by side in one page**, latent PI on the left (blue trail) and latent P on the right (orange
    trail), each beside the training letter (grey: the sample closest to that letter's mean,
-   :func:`latentpi_lite.ur5.reference_letter`), animated;
+   :func:`latentpi_lite.tasks.ur5.reference_letter`), animated;
    plus ``06_ur5_<letter>.png``, a still of the last frame rendered in headless Chromium. Each file
    has its provenance, with the settings and each head's mean distance from the training letter.
 """
@@ -34,7 +34,8 @@ from typing import Any
 
 import numpy as np
 
-from latentpi_lite import config, letters, ur5
+from latentpi_lite.pipeline import config
+from latentpi_lite.tasks import letters, ur5
 
 logger = logging.getLogger(__name__)
 
@@ -89,15 +90,15 @@ def letter_sequences() -> letters.LetterSequences:
 
 
 def _fig2_settings():
-    from latentpi_lite import experiments_letters
+    from latentpi_lite.experiments import fig2_letters as experiments_letters
 
     return experiments_letters.fig2_settings()
 
 
 def _model_configs(head: str, sequences: letters.LetterSequences, seed: int):
     """Fig. 2's architecture and optimiser for ``head`` (the active profile's sizes), built as
-    :func:`latentpi_lite.experiments_letters.letter_job` builds them."""
-    from latentpi_lite.experiments_letters import letter_model_configs
+    :func:`latentpi_lite.experiments.fig2_letters.letter_job` builds them."""
+    from latentpi_lite.experiments.fig2_letters import letter_model_configs
 
     return letter_model_configs(_fig2_settings(), sequences, head, seed)
 
@@ -105,8 +106,8 @@ def _model_configs(head: str, sequences: letters.LetterSequences, seed: int):
 def model_cache_path(head: str, sequences: letters.LetterSequences, seed: int,
                      results_dir: str | Path | None = None) -> Path:
     """Where the trained ``head`` model is cached: named by a hash of its configs, the data's
-    sha256 and the letter code's version (:data:`latentpi_lite.experiments_letters.CODE_VERSION`)."""
-    from latentpi_lite.experiments_letters import CODE_VERSION
+    sha256 and the letter code's version (:data:`latentpi_lite.experiments.fig2_letters.CODE_VERSION`)."""
+    from latentpi_lite.experiments.fig2_letters import CODE_VERSION
 
     model_config, train_config = _model_configs(head, sequences, seed)
     identity = json.dumps({"format": MODEL_FORMAT, "model": model_config.to_dict(),
@@ -126,7 +127,7 @@ def trained_letter_models(sequences: letters.LetterSequences | None = None, seed
     is named in a warning and trained again. One torch thread (the machine is shared)."""
     import torch
 
-    from latentpi_lite.train import Trainer
+    from latentpi_lite.core.train import Trainer
 
     sequences = letter_sequences() if sequences is None else sequences
     unknown = [head for head in heads if head not in HEADS]
@@ -157,7 +158,7 @@ def trained_letter_models(sequences: letters.LetterSequences | None = None, seed
 # ----------------------------------------------------------------------------------- the writing
 
 def deployed_policy(trainer):
-    """The trainer's :class:`~latentpi_lite.model.SkillPolicy` as Fig. 2 deploys it (its
+    """The trainer's :class:`~latentpi_lite.core.model.SkillPolicy` as Fig. 2 deploys it (its
     ``reset_window_on_switch`` setting)."""
     return trainer.policy(reset_window_on_switch=_fig2_settings().reset_window_on_switch)
 
@@ -166,7 +167,7 @@ def write_runs(letter: str, trainers: dict[str, Any], sequences: letters.LetterS
                settings: Ur5Settings | None = None, arm: ur5.Ur5Arm | None = None
                ) -> dict[str, ur5.WritingRun]:
     """``{head: WritingRun}``: the arm writes ``letter`` with each trained model, the same joint
-    noise draws for every head; the reference is :func:`latentpi_lite.ur5.reference_letter`'s medoid."""
+    noise draws for every head; the reference is :func:`latentpi_lite.tasks.ur5.reference_letter`'s medoid."""
     settings = ur5_settings() if settings is None else settings
     arm = ur5.load_ur5() if arm is None else arm
     reference = ur5.reference_letter(sequences, letter)
@@ -199,7 +200,7 @@ def ur5_pages(command: str | None = None, settings: Ur5Settings | None = None,
               progress: bool = False) -> list[Path]:
     """Write ``06_ur5_<letter>.html`` (PI and P arms in one animated page) and its ``.png`` still
     for every letter of ``settings``, with provenance; returns the written paths. Without a browser
-    the pages are still written and the stills skipped with one :class:`~latentpi_lite.ur5.MissingBrowserWarning`."""
+    the pages are still written and the stills skipped with one :class:`~latentpi_lite.tasks.ur5.MissingBrowserWarning`."""
     started = time.perf_counter()
     settings = ur5_settings() if settings is None else settings
     sequences = letter_sequences()

@@ -1,4 +1,4 @@
-"""The generic, task-agnostic trainer for :class:`latentpi_lite.model.SwitchingSkillModel`.
+"""The generic, task-agnostic trainer for :class:`latentpi_lite.core.model.SwitchingSkillModel`.
 
 Input is a set of padded sequences with masks: ``obs (N, T, obs_dim)``, ``actions (N, T, act_dim)``,
 ``mask (N, T)`` bool (True on real steps, padding after them). FetchPush demos are 50-step
@@ -31,8 +31,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from latentpi_lite import config, provenance
-from latentpi_lite.model import ModelConfig, SkillPolicy, SwitchingSkillModel, check_sequences
+from latentpi_lite.pipeline import config, provenance
+from latentpi_lite.core.model import ModelConfig, SkillPolicy, SwitchingSkillModel, check_sequences
 
 _FORMAT = "latentpi_lite.trainer/1"
 SELECT_BY = ("loss", "action")
@@ -40,7 +40,7 @@ SELECT_BY = ("loss", "action")
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """Optimisation settings. Profile-dependent sizes come from :func:`latentpi_lite.config.pick`."""
+    """Optimisation settings. Profile-dependent sizes come from :func:`latentpi_lite.pipeline.config.pick`."""
 
     # Predecessor: 1e-4. On the point-mass task of notebook 02 (64 demos, 150 epochs) 1e-3 reached
     # a validation -ELBO/step of 3.8 (pi) / 4.3 (p) against 5.5 / 8.0 at 1e-4; not yet checked on FetchPush.

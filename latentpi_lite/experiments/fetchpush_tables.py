@@ -6,8 +6,8 @@ calls them, notebook 04 calls them cell by cell. Each one
 
 1. makes sure the demonstration files exist (:func:`ensure_demonstrations`: collected once per
    profile under ``config.results_dir() / "fetchpush_demos"``, written atomically);
-2. lists its cells as :class:`latentpi_lite.sweep.Job` s (:func:`table_jobs`) and runs them through
-   :func:`latentpi_lite.sweep.run_jobs` with :func:`run_fetchpush_job` (cached, resumable, parallel);
+2. lists its cells as :class:`latentpi_lite.pipeline.sweep.Job` s (:func:`table_jobs`) and runs them through
+   :func:`latentpi_lite.pipeline.sweep.run_jobs` with :func:`run_fetchpush_job` (cached, resumable, parallel);
 3. writes ``figures/<table>.md`` and ``.csv`` (ours ``mean ± std`` over seeds beside the paper's, the
    per-seed values in the CSV) with provenance beside each.
 
@@ -21,13 +21,13 @@ the first ``round(fraction x n_train_demos)`` episodes of the cached training de
 action error on the separate validation demonstrations (:data:`fetchpush.VALIDATION_SEEDS`, never
 used for selection), and roll it out on the fixed test episodes (``fetchpush.DEFAULT_TEST_SEED``,
 the same for every method) at every level of the noise grid. Table I reads the clean success rate,
-Table II the robustness AUC (:func:`latentpi_lite.metrics.robustness_auc` over the grid). A job's
+Table II the robustness AUC (:func:`latentpi_lite.core.metrics.robustness_auc` over the grid). A job's
 cache key holds its settings, the content hashes of both demonstration files and of the robot
 model (:func:`job_inputs`) and :data:`CODE_VERSION`; a cached result is used only if it passes
 :func:`check_fetchpush_result`.
 
 Settings (:class:`FetchPushSettings`, picked per profile by :func:`sweep_settings`) and why:
-see the comments there and the measurements in :data:`latentpi_lite.fetchpush.NOISE_LEVELS`.
+see the comments there and the measurements in :data:`latentpi_lite.tasks.fetchpush.NOISE_LEVELS`.
 """
 
 from __future__ import annotations
@@ -43,8 +43,10 @@ from typing import Any, Iterable
 
 import numpy as np
 
-from latentpi_lite import config, fetchpush, metrics, provenance, schema, sweep
-from latentpi_lite.paper import table_values as paper_table_values
+from latentpi_lite.pipeline import config, provenance, sweep
+from latentpi_lite.tasks import fetchpush
+from latentpi_lite.core import metrics, schema
+from latentpi_lite.pipeline.paper import table_values as paper_table_values
 
 EXPERIMENT = "fetchpush"      # results sub-folder shared by all four tables (shared cells = one job)
 TASK = "fetchpush"
@@ -73,7 +75,7 @@ FULL_PROFILE_SEEDS = 5         # trained models per cell in the full profile (as
 #: with them in both profiles.
 FULL_PROFILE_TRAINING = {"n_train_demos": 400, "n_validation_demos": 50, "max_epochs": 40, "patience": 40}
 
-#: The paper's values (package data, :mod:`latentpi_lite.paper`): mean, std in %.
+#: The paper's values (package data, :mod:`latentpi_lite.pipeline.paper`): mean, std in %.
 #: Keys: table -> (paper row label, our method) -> column -> (mean, std).
 PAPER_VALUES: dict[str, dict[tuple[str, str], dict[float, tuple[float, float]]]] = {
     table: paper_table_values(table) for table in TABLES}
@@ -416,8 +418,8 @@ def make_job(method: str, n_skills: int | None, data_fraction: float, seed: int,
 
 
 def model_config(method: str, n_skills: int | None, settings: FetchPushSettings):
-    """The :class:`latentpi_lite.model.ModelConfig` of a method (BC: ``n_skills`` is unused)."""
-    from latentpi_lite.model import ModelConfig
+    """The :class:`latentpi_lite.core.model.ModelConfig` of a method (BC: ``n_skills`` is unused)."""
+    from latentpi_lite.core.model import ModelConfig
 
     return ModelConfig(
         obs_dim=fetchpush.OBS_DIM, act_dim=fetchpush.ACTION_DIM, head=METHOD_HEADS[method],
@@ -431,9 +433,9 @@ def model_config(method: str, n_skills: int | None, settings: FetchPushSettings)
 
 
 def train_config(seed: int, settings: FetchPushSettings):
-    """The :class:`latentpi_lite.train.TrainConfig` of a job: CUDA when available, else the CPU (one
+    """The :class:`latentpi_lite.core.train.TrainConfig` of a job: CUDA when available, else the CPU (one
     thread per job: jobs parallelise as processes)."""
-    from latentpi_lite.train import TrainConfig
+    from latentpi_lite.core.train import TrainConfig
 
     return TrainConfig(learning_rate=settings.learning_rate, batch_size=settings.batch_size,
                        max_epochs=settings.max_epochs, patience=settings.patience, seed=seed, device="auto",
@@ -444,7 +446,7 @@ def train_model(method: str, n_skills: int | None, data_fraction: float, seed: i
                 settings: FetchPushSettings, train: fetchpush.Demonstrations | None = None):
     """Train one model on the cached demonstrations (``train``: already loaded ones); returns the
     fitted :class:`Trainer`."""
-    from latentpi_lite.train import Trainer
+    from latentpi_lite.core.train import Trainer
 
     train = load_job_demonstrations("train", settings) if train is None else train
     demos = train.subset(np.arange(n_episodes_for_fraction(data_fraction, settings.n_train_demos)))
@@ -516,7 +518,7 @@ def run_fetchpush_job(job: sweep.Job) -> dict:
 
 
 _COUNT = schema.Number(0, integer=True)
-#: What :func:`run_fetchpush_job` returns (:mod:`latentpi_lite.schema`); checked on every read.
+#: What :func:`run_fetchpush_job` returns (:mod:`latentpi_lite.core.schema`); checked on every read.
 RESULT_SCHEMA = {
     "success_percent": schema.Number(0, 100),
     "robustness_auc": schema.Number(0, 100),

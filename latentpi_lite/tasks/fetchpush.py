@@ -21,7 +21,7 @@ successful episodes and is deterministic given its seed; :func:`save_demonstrati
 episodes use disjoint env-seed ranges (:data:`TRAIN_SEEDS`, :data:`VALIDATION_SEEDS`,
 :data:`TEST_SEEDS`).
 
-Measured here (``python -m latentpi_lite.fetchpush``, CPU, mujoco 3.11, gymnasium-robotics 1.4.2):
+Measured here (``python -m latentpi_lite.tasks.fetchpush``, CPU, mujoco 3.11, gymnasium-robotics 1.4.2):
 on 200 fresh seeds (TEST_SEEDS.start ...) the randomised expert, as used for collection, succeeds
 on 197 / 200 (98.5 %); the nominal expert run through :func:`evaluate` from the 28-D vector on
 200 / 200 (100.0 %). The expert was tuned on train seeds only.
@@ -56,9 +56,9 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from latentpi_lite import config
-from latentpi_lite.metrics import robustness_auc  # re-exported: the canonical Table II metric
-from latentpi_lite.provenance import atomic_write_bytes, package_versions
+from latentpi_lite.pipeline import config
+from latentpi_lite.core.metrics import robustness_auc  # re-exported: the canonical Table II metric
+from latentpi_lite.pipeline.provenance import atomic_write_bytes, package_versions
 
 ENV_ID = "FetchPush-v4"
 EPISODE_STEPS = 50            # FetchPush-v4's TimeLimit; success is read at the last of them
@@ -87,7 +87,7 @@ OBS_FIELDS: dict[str, slice] = {
 #: from TEST_SEEDS.start): 0 -> 37 %, 0.5 mm -> 14 %, 1 mm -> 11 %, 2 mm -> 6 % (the zero policy's
 #: floor is 4-6 %: blocks that start within 5 cm of the goal), so the grid spans BC's fall from its
 #: clean success to near zero. Learnt policies are far more sensitive than the scripted expert
-#: (0.0025 -> 100 %, 0.005 -> 82 %, 0.01 -> 8 %; ``python -m latentpi_lite.fetchpush``) because
+#: (0.0025 -> 100 %, 0.005 -> 82 %, 0.01 -> 8 %; ``python -m latentpi_lite.tasks.fetchpush``) because
 #: they normalise every input by its training std, and a few inputs are nearly constant (goal
 #: height: std 0.15 mm, block height: 0.45 mm, finger velocities ~1 mm): 1 mm of noise is several
 #: of their stds. Flooring the normaliser's std at 1 cm was tried: it bought little robustness
@@ -948,7 +948,7 @@ def robot_model_sha256() -> str:
 
 
 # --------------------------------------------------------------------------------------------
-# Measurement (not a test): `python -m latentpi_lite.fetchpush`
+# Measurement (not a test): `python -m latentpi_lite.tasks.fetchpush`
 # --------------------------------------------------------------------------------------------
 
 def measure_expert(n_seeds: int = 200, seed: int = DEFAULT_TEST_SEED, noise_levels=NOISE_LEVELS,

@@ -2,13 +2,13 @@
 
 Each stage is one function of the ``experiments*`` modules that writes its files (with
 provenance) and returns their paths; the last one, ``report``, judges the paper's claims from what
-the others cached (:mod:`latentpi_lite.report`). Stages reuse the sweep runner's results cache,
+the others cached (:mod:`latentpi_lite.pipeline.report`). Stages reuse the sweep runner's results cache,
 so a second run with nothing changed only re-renders, an interrupted run resumes, and a changed
 setting re-runs only the jobs that carry it.
 
 Sweeps run where ``--backend`` says (joblib: ``loky`` processes on this machine, ``dask`` on a
 ``dask.distributed`` cluster or a LocalCluster, ``ray`` through ``ray.util.joblib``); the stage
-functions do not know: :func:`latentpi_lite.sweep.sweep_options` hands the choice to every
+functions do not know: :func:`latentpi_lite.pipeline.sweep.sweep_options` hands the choice to every
 ``run_jobs`` call inside a stage and logs what each one computed and read from the cache.
 
 Every run updates ``figures/reproduce_run.provenance.json``: its own command, profile, commit,
@@ -32,7 +32,7 @@ from typing import Any
 
 from tqdm.auto import tqdm
 
-from latentpi_lite import config, provenance
+from latentpi_lite.pipeline import config, provenance
 
 BACKENDS = ("loky", "dask", "ray")
 RUN_PROVENANCE = "reproduce_run.provenance.json"
@@ -40,7 +40,8 @@ RUN_PROVENANCE = "reproduce_run.provenance.json"
 
 def _stages() -> dict[str, Callable[..., list[Path]]]:
     """Stage name -> function(command=...) returning written paths, in run order."""
-    from latentpi_lite import experiments, experiments_fetchpush, experiments_letters, experiments_ur5, report
+    from latentpi_lite.experiments import notebook01 as experiments, fetchpush_tables as experiments_fetchpush, fig2_letters as experiments_letters, ur5_pages as experiments_ur5
+    from latentpi_lite.pipeline import report
 
     return {
         "notebook01": experiments.notebook01_figures,
@@ -198,7 +199,7 @@ def _prepare_outputs(args: argparse.Namespace, parser: argparse.ArgumentParser) 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the selected stages in order; 0 if every stage succeeded, 1 if any failed (each failure
     is in the final summary, and the stages after a failed one still run)."""
-    from latentpi_lite import sweep
+    from latentpi_lite.pipeline import sweep
 
     parser = build_parser()
     args = parser.parse_args(argv)

@@ -9,15 +9,15 @@ rollouts and models, the latent size for the letters, the integral window) are o
 ``kl_latent_weight = 0.1`` (the paper weights every ELBO term 1); with weight 1 the models did
 not learn to write the letters (the diagnosis is in :func:`fig2_settings`).
 
-The pipeline, one sweep job per (head, model seed) through :func:`latentpi_lite.sweep.run_jobs`:
+The pipeline, one sweep job per (head, model seed) through :func:`latentpi_lite.pipeline.sweep.run_jobs`:
 
 1. :func:`letter_job` trains one model (MLP + LSTM encoder shared by all heads; head ``pi`` or
    ``p``) on all demonstrations of the four letters, one model for all of them conditioned on the
    letter's one-hot (the predecessor's setup: the skills are shared across letters and every
    skill sees ~270 sequences instead of 57-83), then, per letter, rolls out ``n_rollouts``
    closed-loop letters at every noise level in one policy batch
-   (:func:`latentpi_lite.letters.rollout_letter`) and computes the per-step Frechet curves in the
-   model's latent space and in the 3-D position space (:func:`latentpi_lite.letters.frechet_curves`).
+   (:func:`latentpi_lite.tasks.letters.rollout_letter`) and computes the per-step Frechet curves in the
+   model's latent space and in the 3-D position space (:func:`latentpi_lite.tasks.letters.frechet_curves`).
 2. :func:`collect_fig2` stacks the cached records into arrays ``(n_seeds, n_levels, T)``.
 3. :func:`write_fig2_files` draws ``fig2_frechet.png`` (latent) and ``fig2_frechet_position.png``
    and writes the CSV behind each and a summary CSV (PI vs P per letter, noise kind and level,
@@ -37,11 +37,13 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from latentpi_lite import config, letters, metrics, provenance, schema, sweep
+from latentpi_lite.pipeline import config, provenance, sweep
+from latentpi_lite.tasks import letters
+from latentpi_lite.core import metrics, schema
 
 if TYPE_CHECKING:  # imported where used: torch stays out of a plain import of this module
-    from latentpi_lite.model import ModelConfig
-    from latentpi_lite.train import TrainConfig
+    from latentpi_lite.core.model import ModelConfig
+    from latentpi_lite.core.train import TrainConfig
 
 EXPERIMENT = "fig2_letters"
 METHOD_HEADS = {"latent_pi": "pi", "latent_p": "p"}          # sweep method name -> model head
@@ -64,7 +66,7 @@ class Fig2Settings:
 
     Noise levels are standard deviations in normalised units: a fraction of each channel's
     half-range (positions for observation noise, per-step displacements for plant noise; see
-    :mod:`latentpi_lite.letters`). Level 0 is run once and is the first point of both rows.
+    :mod:`latentpi_lite.tasks.letters`). Level 0 is run once and is the first point of both rows.
     In data units (the four letters' scales): a pen step is ~1.1 units long (path lengths
     175-227 over 178-205 steps) and a letter spans ~40 units. Observation noise sigma_obs = 0.01
     is (0.9, 0.58, 0.36) units on (x, y, force) -- about one pen step; plant noise sigma_plant =
@@ -214,13 +216,13 @@ def fig2_settings(**overrides: Any) -> Fig2Settings:
 
 
 def letters_data_sha256() -> str:
-    """sha256 of the letter data file the jobs read (:func:`latentpi_lite.letters.find_letters_file`)."""
+    """sha256 of the letter data file the jobs read (:func:`latentpi_lite.tasks.letters.find_letters_file`)."""
     path = letters.find_letters_file()
     return sweep.input_hash(path, letters.sha256_of_file)
 
 
 def fig2_jobs(settings: Fig2Settings | None = None) -> list[sweep.Job]:
-    """One :class:`~latentpi_lite.sweep.Job` per (head, seed): P first, then PI, seeds in order.
+    """One :class:`~latentpi_lite.pipeline.sweep.Job` per (head, seed): P first, then PI, seeds in order.
 
     Each job's key holds the settings, the letter data file's sha256 and :data:`CODE_VERSION`.
     """
@@ -264,8 +266,8 @@ def letter_model_configs(settings: "Fig2Settings", sequences: letters.LetterSequ
 
     The one place these are built: Fig. 2's jobs and the UR5 pages train the same models.
     """
-    from latentpi_lite.model import ModelConfig
-    from latentpi_lite.train import TrainConfig
+    from latentpi_lite.core.model import ModelConfig
+    from latentpi_lite.core.train import TrainConfig
 
     model_config = ModelConfig(
         obs_dim=sequences.obs_dim, act_dim=3, head=head,
@@ -302,7 +304,7 @@ def letter_job(job: sweep.Job) -> dict[str, Any]:
     """
     import torch
 
-    from latentpi_lite.train import Trainer
+    from latentpi_lite.core.train import Trainer
 
     if job.method not in METHOD_HEADS:
         raise ValueError(f"job.method must be one of {sorted(METHOD_HEADS)}, got {job.method!r}")
@@ -411,7 +413,7 @@ def _per_space(spec: Any) -> schema.MapOf:
     return schema.MapOf(spec, keys=SPACES)
 
 
-#: What :func:`letter_job` returns for one letter (:mod:`latentpi_lite.schema`); NaN is stored as
+#: What :func:`letter_job` returns for one letter (:mod:`latentpi_lite.core.schema`); NaN is stored as
 #: null where a distance can be undefined (a step no rollout reached).
 LETTER_RESULT_SCHEMA = {
     "n_steps": _POSITIVE_INT,
@@ -670,10 +672,10 @@ def compare_heads(results: Fig2Results, space: str, n_resamples: int = 10_000,
     """PI against P per letter, noise kind and level (the paper's claim: PI lies below P).
 
     Per row: the mean-over-time distance of each head (mean over seeds), ``p_minus_pi``
-    with a percentile bootstrap CI over seeds (:func:`latentpi_lite.metrics.bootstrap_difference`;
+    with a percentile bootstrap CI over seeds (:func:`latentpi_lite.core.metrics.bootstrap_difference`;
     positive = PI closer to the data), ``fraction_steps_pi_below`` (steps where PI's seed-mean
     curve is below P's) and ``verdict`` of the claim "P - PI > 0"
-    (:func:`latentpi_lite.metrics.claim_verdict`). Needs >= 2 seeds per head.
+    (:func:`latentpi_lite.core.metrics.claim_verdict`). Needs >= 2 seeds per head.
     """
     _check_space(space)
     missing = [method for method in ("latent_pi", "latent_p") if method not in results.methods]

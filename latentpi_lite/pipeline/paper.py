@@ -16,7 +16,7 @@ import re
 from pathlib import Path
 from typing import Any
 
-DATA_DIR = Path(__file__).resolve().parent / "data"
+DATA_DIR = Path(__file__).resolve().parents[1] / "data"
 PAPER_TABLES_PATH = DATA_DIR / "paper_tables.json"
 
 #: Our table name -> its entry in the JSON file.

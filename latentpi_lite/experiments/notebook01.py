@@ -1,7 +1,7 @@
 """One function per table/figure set: which computations, with which settings, written where.
 
 ``python -m latentpi_lite reproduce`` calls these; the notebooks call the same package functions
-cell by cell. Every function writes through :func:`latentpi_lite.provenance.save_figure` (atomic,
+cell by cell. Every function writes through :func:`latentpi_lite.pipeline.provenance.save_figure` (atomic,
 with provenance beside each file) and returns the paths it wrote.
 """
 
@@ -12,7 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from latentpi_lite import config, control, provenance
+from latentpi_lite.pipeline import config, provenance
+from latentpi_lite.core import control
 
 
 def notebook01_figures(command: str | None = None) -> list[Path]:

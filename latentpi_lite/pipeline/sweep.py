@@ -16,7 +16,7 @@ what is missing. A result file (a *record*) holds::
     wall_time_s, started_utc, finished_utc, provenance (git commit, machine, versions, profile)
 
 A cached record is used only if it is complete, current and its ``result`` passes the caller's
-``check_result`` (keys, types, finite values, ranges; see :mod:`latentpi_lite.schema`); anything
+``check_result`` (keys, types, finite values, ranges; see :mod:`latentpi_lite.core.schema`); anything
 else is logged with its path and recomputed.
 
 Jobs run through ``joblib.Parallel`` under ``joblib.parallel_config(backend=...)``: ``"loky"``
@@ -57,7 +57,8 @@ from typing import Any, Callable, Iterable, Iterator
 
 import numpy as np
 
-from latentpi_lite import config, provenance, schema
+from latentpi_lite.pipeline import config, provenance
+from latentpi_lite.core import schema
 
 logger = logging.getLogger(__name__)
 

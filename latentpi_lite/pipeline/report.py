@@ -4,9 +4,9 @@ A claim is judged from the per-seed results the other stages cached (the FetchPu
 Tables I-II, the letter sweep for Fig. 2). Each claim is a list of *comparisons*: one method
 against another in one cell, e.g. "Table Ia, C = 20: latent PI > latent P". A comparison
 bootstraps the difference of the two methods' means over seeds
-(:func:`latentpi_lite.metrics.bootstrap_difference`: 95 % percentile interval, 10 000
+(:func:`latentpi_lite.core.metrics.bootstrap_difference`: 95 % percentile interval, 10 000
 resamples, seeds resampled independently per method, since different seeds train different
-models) and turns its interval into a verdict (:func:`latentpi_lite.metrics.claim_verdict`):
+models) and turns its interval into a verdict (:func:`latentpi_lite.core.metrics.claim_verdict`):
 
 * ``reproduced``: the whole interval lies where the claim says;
 * ``not reproduced``: the whole interval lies on the other side;
@@ -37,9 +37,10 @@ from typing import Any
 
 import numpy as np
 
-from latentpi_lite import config, metrics, provenance
-from latentpi_lite.paper import claims as paper_claims
-from latentpi_lite import experiments_fetchpush as ef
+from latentpi_lite.pipeline import config, provenance
+from latentpi_lite.core import metrics
+from latentpi_lite.pipeline.paper import claims as paper_claims
+from latentpi_lite.experiments import fetchpush_tables as ef
 
 METHOD_LABELS = ef.CURVE_LABELS          # "latent_pi" -> "latent PI", ...
 
@@ -49,7 +50,7 @@ ON_PAR_MARGIN_POINTS = 2.0
 VERDICTS = ("reproduced", "not reproduced", "inconclusive")
 TABLE_LABELS = {"table_1a": "Table Ia", "table_1b": "Table Ib", "table_2a": "Table IIa", "table_2b": "Table IIb"}
 
-#: The paper's five claims, in its order (package data, :mod:`latentpi_lite.paper`).
+#: The paper's five claims, in its order (package data, :mod:`latentpi_lite.pipeline.paper`).
 CLAIM_TEXTS = paper_claims()
 
 _DIRECTION_WORDS = {"greater": ">", "less": "<", "equal_or_greater": ">= (on par or better)",
@@ -170,10 +171,10 @@ def fetchpush_claims(values: TableValues) -> list[ClaimResult]:
 def letter_comparisons(results, space: str) -> list[Comparison]:
     """P's distance > PI's distance (PI closer to the data) per letter, noise kind and level > 0.
 
-    ``results`` is a :class:`latentpi_lite.experiments_letters.Fig2Results`; values are each model
+    ``results`` is a :class:`latentpi_lite.experiments.fig2_letters.Fig2Results`; values are each model
     seed's Fréchet distance averaged over the letter's steps.
     """
-    from latentpi_lite import experiments_letters as exl
+    from latentpi_lite.experiments import fig2_letters as exl
 
     comparisons = []
     for letter in results.letters:
@@ -240,7 +241,7 @@ def _cells_section(values: TableValues) -> list[str]:
 
 def _setup_section() -> list[str]:
     """What the numbers come from: the settings that differ from, or are missing in, the paper."""
-    from latentpi_lite import experiments_letters as exl
+    from latentpi_lite.experiments import fig2_letters as exl
 
     fp, letters = ef.sweep_settings(), exl.fig2_settings()
     return ["## What our numbers come from", "",
@@ -353,7 +354,7 @@ def claims_to_json(claims: Sequence[ClaimResult]) -> list[dict[str, Any]]:
 
 def judge_all(n_jobs: int | None = None) -> tuple[list[ClaimResult], TableValues, list[dict]]:
     """Run (normally: read from the cache) both sweeps and judge the five claims."""
-    from latentpi_lite import experiments_letters as exl
+    from latentpi_lite.experiments import fig2_letters as exl
 
     settings = ef.sweep_settings()
     fetchpush_records = list(ef.run_tables(ef.TABLES, n_jobs=n_jobs, settings=settings, progress=False))
@@ -365,7 +366,7 @@ def judge_all(n_jobs: int | None = None) -> tuple[list[ClaimResult], TableValues
 
 def write_report(command: str | None = None, n_jobs: int | None = None) -> list[Path]:
     """The ``reproduce`` stage: ``report.md`` and ``report_claims.json`` (with provenance) in figures/."""
-    from latentpi_lite import reproduce
+    from latentpi_lite.pipeline import reproduce
 
     started = time.perf_counter()
     claims, values, fetchpush_records = judge_all(n_jobs)

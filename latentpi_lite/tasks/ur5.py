@@ -81,7 +81,7 @@ from typing import Any
 
 import numpy as np
 
-from latentpi_lite import config, provenance
+from latentpi_lite.pipeline import config, provenance
 
 # ==================================================================================================
 # Robot model: the Menagerie UR5e with a pen and a table, FK, Jacobians, IK.
@@ -408,7 +408,7 @@ class ReplayPolicy:
     """Plays back given normalised displacements, ignoring what it sees (a test and teaching aid).
 
     ``actions (T, 3)`` normalised units (e.g. ``sequences.actions[i]``); step ``t`` of every
-    rollout in the batch gets ``actions[t]``. Same protocol as :class:`latentpi_lite.model.SkillPolicy`.
+    rollout in the batch gets ``actions[t]``. Same protocol as :class:`latentpi_lite.core.model.SkillPolicy`.
     """
 
     def __init__(self, actions: Any, obs_dim: int | None = None) -> None:

@@ -1,6 +1,6 @@
 """Control-theory side of the paper: linear head <=> P controller, integrators, python-control loops.
 
-Conventions shared with :mod:`latentpi_lite.model` (so the notebook's algebra is the model's):
+Conventions shared with :mod:`latentpi_lite.core.model` (so the notebook's algebra is the model's):
 
 * A linear action head ``u = W z + b`` with ``W`` of shape ``(action_dim, latent_dim)``.
 * The paper's integrator feature ``i_t = (1/W) sum_{w=0}^{W-1} (g - z_{t-w})``.
@@ -705,7 +705,7 @@ def simulate_switching_loop(plant: LatentPlant, controller: LatentController, go
 
 # ---------------------------------------------------------------------------------------------
 # Sweeps and figures for notebook 01 (each figure function returns a matplotlib Figure, not shown;
-# :func:`latentpi_lite.experiments.notebook01_figures` saves them)
+# :func:`latentpi_lite.experiments.notebook01.notebook01_figures` saves them)
 # ---------------------------------------------------------------------------------------------
 
 def _new_figure(width: float, height: float):

@@ -1,0 +1,1 @@
+"""The pipeline: profiles and output folders, provenance, the cached sweep runner, ``reproduce``, the report."""
