@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 import scipy.io
 
+import latentpi_lite
 from latentpi_lite.tasks import letters
 
 
@@ -88,7 +89,7 @@ def test_known_locations_are_the_user_cache_then_the_packaged_half(tmp_path, mon
     places = letters.known_locations()
     assert places == [tmp_path / "cache" / "latentpi" / "character_trajectories" / letters.UCI_MAT_FILENAME,
                       letters.PACKAGED_HALF_PATH]
-    package_dir = Path(letters.__file__).resolve().parents[1]        # latentpi_lite/
+    package_dir = Path(latentpi_lite.__file__).resolve().parent     # latentpi_lite/
     assert letters.PACKAGED_HALF_PATH.is_relative_to(package_dir)     # found relative to the package
 
 

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from latentpi_lite.pipeline import config, sweep
+from latentpi_lite.pipeline import jobs as sweep_jobs
 from latentpi_lite.pipeline.sweep import Job
 
 
@@ -93,7 +94,7 @@ def test_key_changes_with_every_field_and_nothing_else(monkeypatch):
         pass
     other = OtherJob(**{f.name: getattr(base, f.name) for f in dataclasses.fields(base)})
     assert sweep.job_key(other) != sweep.job_key(base)
-    monkeypatch.setattr(sweep, "RESULT_SCHEMA_VERSION", sweep.RESULT_SCHEMA_VERSION + 1)
+    monkeypatch.setattr(sweep_jobs, "RESULT_SCHEMA_VERSION", sweep_jobs.RESULT_SCHEMA_VERSION + 1)
     assert sweep.job_key(base) not in keys
 
 
@@ -359,3 +360,15 @@ def test_sweep_options_set_defaults_for_run_jobs_and_log_each_call(dirs, monkeyp
     sweep.run_jobs(jobs, counting_job, results_dir=results_dir, progress=False)
     assert len(outer) == 3, "a call after the block is not logged"
     assert sweep._ACTIVE_OPTIONS.get() == sweep.SweepOptions()
+
+
+def test_cached_records_reads_exactly_the_jobs_asked_for_and_computes_nothing(dirs):
+    calls_dir, results_dir = dirs
+    jobs = make_jobs(calls_dir, seeds=(2, 0, 1))
+    computed = sweep.run_jobs(jobs, counting_job, results_dir=results_dir, progress=False)
+    assert calls(calls_dir) == 3
+    read = sweep.cached_records(jobs, results_dir)
+    assert read == list(computed) and [r["job"]["seed"] for r in read] == [2, 0, 1]
+    with pytest.raises(sweep.MissingResultsError, match=r"1 of 4 jobs have no valid cached record"):
+        sweep.cached_records(make_jobs(calls_dir, seeds=(2, 0, 1, 7)), results_dir)
+    assert calls(calls_dir) == 3                                        # nothing was computed

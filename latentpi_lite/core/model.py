@@ -1,4 +1,4 @@
-"""The switching latent skill model: encoder, decoder, switcher, P/PI/MDN/BC heads, ELBO, policy.
+"""The switching latent skill model: encoder, decoder, switcher, P/PI/MDN/BC heads, ELBO.
 
 Read this file beside Section III of the paper. Per time step ``t`` of a demonstration:
 
@@ -8,7 +8,8 @@ Read this file beside Section III of the paper. Per time step ``t`` of a demonst
 * switcher ``p(delta_t | z_t) = softmax(A z_t + a)`` over ``C`` skills;
 * skill library: goals ``G`` (C, d), gains ``K_P``, ``K_I`` (C, m, d), and per-skill diagonal action
   covariance ``Sigma_delta(z) = diag(softplus(.) + floor)^2``;
-* integrator feature (Eq. 1), the same convention as :func:`latentpi_lite.core.control.window_integral`::
+* integrator feature (Eq. 1), computed by :mod:`latentpi_lite.core.integrator` (the same code behind
+  :class:`SkillPolicy` and :func:`latentpi_lite.core.control.window_integral`)::
 
       i_t(delta) = (1/W) sum_{w=0}^{W-1} (g_delta - z_{t-w})
 
@@ -51,6 +52,11 @@ Shapes used throughout: ``B`` sequences, ``T`` time steps, ``S`` latent samples,
 ``d`` latent dim, ``m`` action dim, ``obs_dim`` observation dim. ``obs (B, T, obs_dim)``,
 ``actions (B, T, m)``, ``mask (B, T)`` bool (True = a real step; padding comes after the real steps),
 latents ``(..., B, T, d)``.
+
+This file holds :class:`ModelConfig` and :class:`SwitchingSkillModel`; its networks are in
+:mod:`latentpi_lite.core.networks`, the input checks in :mod:`latentpi_lite.core.inputs`, the
+integrator in :mod:`latentpi_lite.core.integrator` and the deployed policy in
+:mod:`latentpi_lite.core.policy` (all importable from here).
 """
 
 from __future__ import annotations
@@ -64,6 +70,16 @@ import numpy as np
 import torch
 from torch import nn
 from torch.nn import functional as F
+
+from latentpi_lite.core.inputs import as_float_tensor, check_sequences
+from latentpi_lite.core.integrator import integral_feature, switch_starts, window_sums
+from latentpi_lite.core.networks import (GaussianDecoder, GaussianEncoder, LatentPIHead,
+                                         LinearMixtureHead, ObservationNormalizer)
+from latentpi_lite.core.policy import SkillPolicy
+
+__all__ = ["HEADS", "ModelConfig", "SwitchingSkillModel", "SkillPolicy", "check_sequences",
+           "window_sums", "integral_feature", "GaussianEncoder", "GaussianDecoder", "LatentPIHead",
+           "LinearMixtureHead", "ObservationNormalizer"]
 
 HEADS = ("pi", "p", "mdn", "bc")
 _LATENT_HEADS = ("pi", "p")          # trained on the ELBO (decoder + KL terms)
@@ -149,255 +165,6 @@ class ModelConfig:
             if name in values:
                 values[name] = tuple(values[name])
         return cls(**values)
-
-
-# --------------------------------------------------------------------------- input checks
-
-def _as_float_tensor(name: str, value: Any, device: torch.device | None = None) -> torch.Tensor:
-    """``value`` (numpy, tensor or nested lists of numbers) as float32 on ``device``.
-
-    Strings, objects, bools, complex numbers and ragged lists raise ``ValueError`` naming ``name``
-    (torch itself would raise a ``TypeError`` about numpy dtypes).
-    """
-    if not isinstance(value, torch.Tensor):
-        try:
-            value = np.asarray(value)
-        except ValueError as error:                                    # ragged nested lists
-            raise ValueError(f"{name} must be an array of numbers, got {type(value).__name__}: {error}") from error
-        if value.dtype.kind not in "iuf":
-            raise ValueError(f"{name} must hold numbers (ints or floats), got dtype {value.dtype}")
-    tensor = torch.as_tensor(value)
-    if tensor.dtype == torch.bool or tensor.is_complex():
-        raise ValueError(f"{name} must hold numbers (ints or floats), got dtype {tensor.dtype}")
-    return tensor.to(dtype=torch.float32, device=device)
-
-
-def check_sequences(obs: Any, actions: Any, mask: Any, obs_dim: int, act_dim: int,
-                    device: torch.device | None = None
-                    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Validate a batch of padded sequences and return float32/bool tensors on ``device``.
-
-    ======= ================== ============================================================
-    obs     ``(B, T, obs_dim)`` finite numbers on the real steps
-    actions ``(B, T, act_dim)`` finite numbers on the real steps
-    mask    ``(B, T)``          bool (or 0/1), True on real steps; every sequence has one
-    ======= ================== ============================================================
-
-    Raises ``ValueError`` naming the offending shape or value. Padded steps may hold anything
-    (NaN included): they are zeroed here so they cannot leak into sums.
-    """
-    obs = _as_float_tensor("obs", obs, device)
-    actions = _as_float_tensor("actions", actions, device)
-    mask = torch.as_tensor(mask, device=device)
-    if obs.ndim != 3 or obs.shape[-1] != obs_dim:
-        raise ValueError(f"obs must have shape (B, T, obs_dim={obs_dim}), got {tuple(obs.shape)}")
-    if actions.ndim != 3 or actions.shape[-1] != act_dim:
-        raise ValueError(f"actions must have shape (B, T, act_dim={act_dim}), got {tuple(actions.shape)}")
-    if actions.shape[:2] != obs.shape[:2]:
-        raise ValueError(f"actions (B, T) = {tuple(actions.shape[:2])} does not match obs (B, T) = "
-                         f"{tuple(obs.shape[:2])}")
-    if mask.shape != obs.shape[:2]:
-        raise ValueError(f"mask must have shape (B, T) = {tuple(obs.shape[:2])}, got {tuple(mask.shape)}")
-    if mask.dtype != torch.bool:
-        if mask.is_floating_point() or not bool(((mask == 0) | (mask == 1)).all()):
-            raise ValueError(f"mask must be bool (or 0/1 ints), got dtype {mask.dtype}")
-        mask = mask.bool()
-    if obs.shape[0] == 0 or obs.shape[1] == 0:
-        raise ValueError(f"need at least one sequence and one step, got obs shape {tuple(obs.shape)}")
-    empty = (~mask.any(dim=1)).nonzero().flatten()
-    if len(empty):
-        raise ValueError(f"sequences {empty[:10].tolist()} have no valid step in mask")
-    for name, tensor in (("obs", obs), ("actions", actions)):
-        bad = ~torch.isfinite(tensor) & mask[..., None]
-        if bool(bad.any()):
-            b, t, k = bad.nonzero()[0].tolist()
-            raise ValueError(f"{name} has a non-finite value {tensor[b, t, k].item()} at "
-                             f"[sequence {b}, step {t}, dim {k}] (a valid step)")
-    obs = torch.where(mask[..., None], obs, torch.zeros((), device=obs.device))
-    actions = torch.where(mask[..., None], actions, torch.zeros((), device=actions.device))
-    return obs, actions, mask
-
-
-# --------------------------------------------------------------------------- the integrator
-
-def window_sums(values: torch.Tensor, window: int, valid: torch.Tensor | None = None,
-                starts: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
-    """Sums and counts of the last ``window`` entries of every step, by cumulative sums.
-
-    ====== ================ ==========================================================================
-    values ``(..., T, d)``  e.g. latents ``z``
-    valid  ``(..., T)``     optional bool; invalid steps contribute nothing (padding)
-    starts ``(..., T)``     optional bool; True where the window restarts (a reset: nothing before
-                            that step counts). The sequence start is always a start.
-    sums   ``(..., T, d)``  ``sum_{s in window(t)} values_s``, ``window(t) = {s : max(t-W+1, last
-                            start <= t) <= s <= t, valid_s}``
-    counts ``(..., T)``     ``|window(t)|`` as float
-    ====== ================ ==========================================================================
-
-    ``valid`` and ``starts`` broadcast against ``values.shape[:-1]`` (e.g. ``(B, T)`` against latent
-    samples ``(S, B, T, d)``). No Python loop over time: ``csum[t+1] - csum[lo_t]``.
-    """
-    if isinstance(window, bool) or not isinstance(window, (int, np.integer)) or window < 1:
-        raise ValueError(f"window must be an int >= 1, got {window!r}")
-    if values.ndim < 2:
-        raise ValueError(f"values must have shape (..., T, d), got {tuple(values.shape)}")
-    lead, n_steps = values.shape[:-1], values.shape[-2]
-    ones = torch.ones(lead, dtype=values.dtype, device=values.device)
-    if valid is not None:
-        valid_f = valid.to(values.dtype).expand(lead)
-        values = values * valid_f[..., None]
-        ones = ones * valid_f
-    zero = torch.zeros(*lead[:-1], 1, values.shape[-1], dtype=values.dtype, device=values.device)
-    csum = torch.cat([zero, values.cumsum(dim=-2)], dim=-2)             # (..., T+1, d); csum[k] = sum_{s<k}
-    ccount = torch.cat([zero[..., 0], ones.cumsum(dim=-1)], dim=-1)      # (..., T+1)
-    steps = torch.arange(n_steps, device=values.device)
-    first = (steps - window + 1).clamp(min=0).expand(lead)               # first step inside the window
-    if starts is not None:
-        start_index = torch.where(starts.expand(lead), steps, torch.zeros_like(steps))
-        first = torch.maximum(first, start_index.cummax(dim=-1).values)
-    first = first.contiguous()
-    sums = csum[..., 1:, :] - torch.gather(csum, -2, first[..., None].expand(*lead, values.shape[-1]))
-    counts = ccount[..., 1:] - torch.gather(ccount, -1, first)
-    return sums, counts
-
-
-def integral_feature(goals: torch.Tensor, latent_sums: torch.Tensor, counts: torch.Tensor,
-                     window: int) -> torch.Tensor:
-    """The paper's ``i_t(delta) = (1/W) sum_{w<W} (g_delta - z_{t-w})`` for every skill.
-
-    ``goals (C, d)``, ``latent_sums (..., T, d)`` and ``counts (..., T)`` from :func:`window_sums`
-    -> ``(..., T, C, d)``. (The heads use the algebraically equal ``(count g - sum z) / W`` without
-    materialising this tensor.)
-    """
-    return (counts[..., None, None] * goals - latent_sums[..., None, :]) / window
-
-
-# --------------------------------------------------------------------------- building blocks
-
-def _mlp(sizes: list[int], activation: type[nn.Module] = nn.Tanh) -> nn.Sequential:
-    layers: list[nn.Module] = []
-    for n_in, n_out in zip(sizes[:-1], sizes[1:]):
-        layers += [nn.Linear(n_in, n_out), activation()]
-    return nn.Sequential(*layers)
-
-
-class ObservationNormalizer(nn.Module):
-    """``(obs - mean) / std`` with statistics of the training data (buffers: saved with the model)."""
-
-    def __init__(self, obs_dim: int) -> None:
-        super().__init__()
-        self.register_buffer("mean", torch.zeros(obs_dim))
-        self.register_buffer("std", torch.ones(obs_dim))
-        self.register_buffer("fitted", torch.tensor(False))
-
-    @torch.no_grad()
-    def fit(self, obs: torch.Tensor, mask: torch.Tensor) -> None:
-        """Statistics over the valid steps. ``obs (N, T, obs_dim)``, ``mask (N, T)`` bool."""
-        flat = obs[mask]                                                   # (n_valid, obs_dim)
-        mean = flat.mean(dim=0)
-        std = flat.std(dim=0, unbiased=False)
-        # A constant feature keeps std 1: centred, not blown up.
-        self.mean.copy_(mean)
-        self.std.copy_(torch.where(std > 1e-6, std, torch.ones_like(std)))
-        self.fitted.fill_(True)
-
-    def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        return (obs - self.mean) / self.std
-
-    def inverse(self, normalised: torch.Tensor) -> torch.Tensor:
-        return normalised * self.std + self.mean
-
-
-class GaussianEncoder(nn.Module):
-    """``q(z_t | o_t)``: MLP (tanh) [-> LSTM over the sequence] -> mean and softplus std."""
-
-    def __init__(self, cfg: ModelConfig) -> None:
-        super().__init__()
-        self.mlp = _mlp([cfg.obs_dim, *cfg.encoder_hidden])
-        width = cfg.encoder_hidden[-1] if cfg.encoder_hidden else cfg.obs_dim
-        self.lstm = nn.LSTM(width, cfg.lstm_hidden, batch_first=True) if cfg.use_lstm else None
-        if self.lstm is not None:
-            width = cfg.lstm_hidden
-        self.out = nn.Linear(width, 2 * cfg.latent_dim)
-        self.std_floor = cfg.latent_std_floor
-
-    def forward(self, obs_normalised: torch.Tensor, lstm_state: tuple | None = None
-                ) -> tuple[torch.Tensor, torch.Tensor, tuple | None]:
-        """``obs_normalised (B, T, obs_dim)`` -> ``mean, std (B, T, d)``, LSTM state (or None).
-
-        ``lstm_state`` is ``(h, c)``, each ``(1, B, lstm_hidden)``; None starts from zeros.
-        """
-        features = self.mlp(obs_normalised)
-        if self.lstm is not None:
-            features, lstm_state = self.lstm(features, lstm_state)
-        mean, raw_std = self.out(features).chunk(2, dim=-1)
-        return mean, F.softplus(raw_std) + self.std_floor, lstm_state
-
-
-class GaussianDecoder(nn.Module):
-    """``p(o_t | z_t) = N(mlp(z_t), diag s^2)`` in normalised observation units, ``s`` learned.
-
-    ``s = softplus(raw_std) + cfg.decoder_std_floor``. With ``cfg.categorical_obs_dims = k > 0``
-    the last ``k`` outputs are the logits of a categorical over a one-hot block of the
-    observation (their ``std`` entries are unused).
-    """
-
-    def __init__(self, cfg: ModelConfig) -> None:
-        super().__init__()
-        sizes = [cfg.latent_dim, *cfg.decoder_hidden]
-        self.mlp = _mlp(sizes)
-        self.out = nn.Linear(sizes[-1], cfg.obs_dim)
-        self.raw_std = nn.Parameter(torch.zeros(cfg.obs_dim))
-        self.std_floor = cfg.decoder_std_floor
-
-    def forward(self, latent: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """``latent (..., d)`` -> ``mean (..., obs_dim)``, ``std (obs_dim,)``."""
-        return self.out(self.mlp(latent)), F.softplus(self.raw_std) + self.std_floor
-
-
-class LatentPIHead(nn.Module):
-    """Per-skill goals ``G (C, d)``, gains ``K_P, K_I (C, m, d)``; ``K_I`` absent for the P head."""
-
-    def __init__(self, cfg: ModelConfig, integral: bool) -> None:
-        super().__init__()
-        d, m, c = cfg.latent_dim, cfg.act_dim, cfg.n_skills
-        self.window = cfg.integral_window
-        self.goals = nn.Parameter(torch.randn(c, d))                      # spread like the prior N(0, I)
-        self.gain_p = nn.Parameter(torch.randn(c, m, d) / math.sqrt(d))
-        # Start the integral small, so a PI model begins near its P counterpart.
-        self.gain_i = (nn.Parameter(0.1 * torch.randn(c, m, d) / (math.sqrt(d) * self.window))
-                       if integral else None)
-
-    def forward(self, latent: torch.Tensor, latent_sums: torch.Tensor, counts: torch.Tensor
-                ) -> torch.Tensor:
-        """Action means of every skill.
-
-        ``latent (..., T, d)``, ``latent_sums (..., T, d)``, ``counts (..., T)`` -> ``(..., T, C, m)``::
-
-            K_P (g - z_t) + K_I (count_t g - sum_w z_{t-w})   ( = K_P (g - z_t) + W K_I i_t )
-        """
-        proportional = (torch.einsum("cmd,cd->cm", self.gain_p, self.goals)
-                        - torch.einsum("cmd,...d->...cm", self.gain_p, latent))
-        if self.gain_i is None:
-            return proportional
-        integral = (counts[..., None, None] * torch.einsum("cmd,cd->cm", self.gain_i, self.goals)
-                    - torch.einsum("cmd,...d->...cm", self.gain_i, latent_sums))
-        return proportional + integral
-
-
-class LinearMixtureHead(nn.Module):
-    """MDN component means ``W_delta z + b_delta``: ``weight (C, m, d)``, ``bias (C, m)``."""
-
-    def __init__(self, cfg: ModelConfig) -> None:
-        super().__init__()
-        d, m, c = cfg.latent_dim, cfg.act_dim, cfg.n_skills
-        self.weight = nn.Parameter(torch.randn(c, m, d) / math.sqrt(d))
-        self.bias = nn.Parameter(torch.zeros(c, m))
-
-    def forward(self, latent: torch.Tensor, latent_sums: torch.Tensor | None = None,
-                counts: torch.Tensor | None = None) -> torch.Tensor:
-        """``latent (..., T, d)`` -> ``(..., T, C, m)`` (the window arguments are ignored)."""
-        return torch.einsum("cmd,...d->...cm", self.weight, latent) + self.bias
 
 
 # --------------------------------------------------------------------------- the model
@@ -556,9 +323,7 @@ class SwitchingSkillModel(nn.Module):
         if cfg.window_reset_in_training:
             # The deployed policy's restarts: where argmax p(delta | z) changes (no gradient flows
             # through the choice; it only decides which latents each window sums).
-            skill = log_prior.detach().argmax(dim=-1)                      # (S, B, T)
-            starts = torch.zeros_like(skill, dtype=torch.bool)
-            starts[..., 1:] = skill[..., 1:] != skill[..., :-1]
+            starts = switch_starts(log_prior.detach().argmax(dim=-1))      # (S, B, T)
         means, stds = self.action_distribution(latent, mask, starts)      # (S, B, T, C, m)
         joint = self.skill_joint_log_prob(log_prior, actions, means, stds)
         log_mixture = joint.logsumexp(dim=-1, keepdim=True)
@@ -578,7 +343,7 @@ class SwitchingSkillModel(nn.Module):
         }
         terms = {name: value * valid for name, value in terms.items()}
         if cfg.action_weight == 1:
-            # Kept apart so the paper's ELBO keeps its exact floating-point graph (cached results).
+            # Kept apart: the paper's ELBO keeps its floating-point graph (why: docs/decisions.md, 'Core').
             terms["elbo"] = (terms["reconstruction"] + terms["action"]
                              - cfg.kl_latent_weight * terms["kl_latent"] - terms["kl_skill"])
         else:
@@ -611,7 +376,7 @@ class SwitchingSkillModel(nn.Module):
         restarts at every step whose skill differs from the previous step's. Returns ``latent
         (B, T, d)``, ``skill (B, T)`` long (zeros for ``bc``), ``action (B, T, m)``.
         """
-        obs_t = _as_float_tensor("obs", obs, self._device())
+        obs_t = as_float_tensor("obs", obs, self._device())
         if obs_t.ndim != 3:
             raise ValueError(f"obs must have shape (B, T, obs_dim={self.cfg.obs_dim}), got {tuple(obs_t.shape)}")
         if mask is None:
@@ -625,10 +390,7 @@ class SwitchingSkillModel(nn.Module):
                                                            device=latent.device),
                     "action": self.action_means(latent)}
         skill = self.switcher(latent).argmax(dim=-1)                       # (B, T)
-        starts = None
-        if reset_window_on_switch:
-            starts = torch.zeros_like(mask)
-            starts[:, 1:] = skill[:, 1:] != skill[:, :-1]
+        starts = switch_starts(skill) if reset_window_on_switch else None
         latent_sums, counts = window_sums(latent, self.cfg.integral_window, mask, starts)
         means = self.action_means(latent, latent_sums, counts)             # (B, T, C, m)
         action = torch.gather(means, -2, skill[..., None, None].expand(*skill.shape, 1,
@@ -657,80 +419,3 @@ class SwitchingSkillModel(nn.Module):
     def _device(self) -> torch.device:
         return next(self.parameters()).device
 
-
-# --------------------------------------------------------------------------- deployment
-
-class SkillPolicy:
-    """A batched, stateful policy over ``B`` parallel rollouts of a trained model.
-
-    Usage: ``policy.reset(B)`` before an episode, then ``action = policy.act(obs)`` every step.
-
-    Each step, per rollout: encode ``o_t`` (the encoder mean; an LSTM encoder carries its state),
-    pick the skill ``argmax p(delta | z_t)``; if it differs from the previous step's skill, empty
-    that rollout's integrator window (``reset_window_on_switch``); push ``z_t`` into the window
-    (only the last ``W`` latents are kept) and return the active skill's mean action (Eq. 6).
-    ``mdn`` returns its component mean (robomimic's tiny-std evaluation); ``bc`` regresses.
-
-    After each ``act``: ``last_latent (B, d)``, ``last_skill (B,)`` int64 (zeros for ``bc``) and
-    ``last_skill_probs (B, C)`` (None for ``bc``) as numpy arrays, for analysis (e.g. Frechet
-    distances in latent space). Same observations -> same actions (no sampling).
-    """
-
-    def __init__(self, model: SwitchingSkillModel, reset_window_on_switch: bool = True) -> None:
-        if not isinstance(model, SwitchingSkillModel):
-            raise ValueError(f"model must be a SwitchingSkillModel, got {type(model).__name__}")
-        self.model = model.eval()
-        self.reset_window_on_switch = reset_window_on_switch
-        self.batch_size: int | None = None
-        self.last_latent: np.ndarray | None = None
-        self.last_skill: np.ndarray | None = None
-        self.last_skill_probs: np.ndarray | None = None
-
-    def reset(self, batch_size: int) -> None:
-        """Start ``batch_size`` fresh rollouts: empty windows, no previous skill, zero LSTM state."""
-        if isinstance(batch_size, bool) or not isinstance(batch_size, (int, np.integer)) or batch_size < 1:
-            raise ValueError(f"batch_size must be an int >= 1, got {batch_size!r}")
-        cfg, device = self.model.cfg, self.model._device()
-        self.batch_size = int(batch_size)
-        self._window = torch.zeros(batch_size, cfg.integral_window, cfg.latent_dim, device=device)
-        self._count = torch.zeros(batch_size, device=device)
-        self._previous_skill = torch.full((batch_size,), -1, dtype=torch.long, device=device)
-        self._lstm_state = None
-        self.last_latent = self.last_skill = self.last_skill_probs = None
-
-    @torch.no_grad()
-    def act(self, obs: Any) -> np.ndarray:
-        """``obs (B, obs_dim)`` numpy or tensor -> actions ``(B, act_dim)`` numpy float32."""
-        if self.batch_size is None:
-            raise ValueError("call reset(batch_size) before act(obs)")
-        cfg, device = self.model.cfg, self.model._device()
-        obs_t = _as_float_tensor("obs", obs, device)
-        if obs_t.shape != (self.batch_size, cfg.obs_dim):
-            raise ValueError(f"obs must have shape (B={self.batch_size}, obs_dim={cfg.obs_dim}), "
-                             f"got {tuple(obs_t.shape)}")
-        if not bool(torch.isfinite(obs_t).all()):
-            rollout, dim = (~torch.isfinite(obs_t)).nonzero()[0].tolist()
-            raise ValueError(f"obs has a non-finite value {obs_t[rollout, dim].item()} at "
-                             f"[rollout {rollout}, dim {dim}]")
-        latent, _, self._lstm_state = self.model.encode(obs_t[:, None, :], self._lstm_state)
-        latent = latent[:, 0]                                              # (B, d)
-        self.last_latent = latent.cpu().numpy()
-        if cfg.head == "bc":
-            self.last_skill = np.zeros(self.batch_size, dtype=np.int64)
-            return self.model.action_means(latent).cpu().numpy()
-
-        skill_probs = self.model.skill_log_prior(latent).exp()             # (B, C)
-        skill = skill_probs.argmax(dim=-1)
-        if self.reset_window_on_switch:
-            switched = (skill != self._previous_skill)[:, None, None]
-            self._window = torch.where(switched, torch.zeros_like(self._window), self._window)
-            self._count = torch.where(switched[:, 0, 0], torch.zeros_like(self._count), self._count)
-        self._window = torch.cat([self._window[:, 1:], latent[:, None]], dim=1)
-        self._count = (self._count + 1).clamp(max=cfg.integral_window)
-        self._previous_skill = skill
-        means = self.model.action_means(latent[:, None], self._window.sum(1)[:, None],
-                                        self._count[:, None])[:, 0]       # (B, C, m)
-        action = means[torch.arange(self.batch_size, device=device), skill]
-        self.last_skill = skill.cpu().numpy()
-        self.last_skill_probs = skill_probs.cpu().numpy()
-        return action.cpu().numpy()

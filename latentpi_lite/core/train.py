@@ -42,9 +42,7 @@ SELECT_BY = ("loss", "action")
 class TrainConfig:
     """Optimisation settings. Profile-dependent sizes come from :func:`latentpi_lite.pipeline.config.pick`."""
 
-    # Predecessor: 1e-4. On the point-mass task of notebook 02 (64 demos, 150 epochs) 1e-3 reached
-    # a validation -ELBO/step of 3.8 (pi) / 4.3 (p) against 5.5 / 8.0 at 1e-4; not yet checked on FetchPush.
-    learning_rate: float = 1e-3
+    learning_rate: float = 1e-3                         # Adam step (predecessor: 1e-4; why: docs/decisions.md, 'Core')
     batch_size: int = 32                                # sequences per minibatch (predecessor: 32)
     max_epochs: int = field(default_factory=lambda: config.pick(quick=20, full=1000))  # predecessor: 1000
     patience: int = field(default_factory=lambda: config.pick(quick=10, full=100))     # epochs w/o val gain

@@ -34,13 +34,14 @@ from typing import Any
 
 import numpy as np
 
+from latentpi_lite.experiments import methods
 from latentpi_lite.pipeline import config
 from latentpi_lite.tasks import letters, ur5
 
 logger = logging.getLogger(__name__)
 
-HEADS = ("pi", "p")                                       # latent PI, latent P
-HEAD_LABELS = {"pi": "latent PI", "p": "latent P"}
+HEADS = ("pi", "p")                                       # model heads: latent PI, latent P
+HEAD_LABELS = {head: methods.by_head(head).label for head in HEADS}   # "pi" -> "latent PI"
 TRAIL_RGBA = {"pi": (0.12, 0.35, 0.85, 1.0), "p": (0.95, 0.5, 0.1, 1.0)}   # the paper: PI blue, P orange
 MODEL_FORMAT = "latentpi_lite.ur5_letter_model/1"
 

@@ -42,7 +42,7 @@ from latentpi_lite.core import metrics
 from latentpi_lite.pipeline.paper import claims as paper_claims
 from latentpi_lite.experiments import fetchpush_tables as ef
 
-METHOD_LABELS = ef.CURVE_LABELS          # "latent_pi" -> "latent PI", ...
+from latentpi_lite.experiments.methods import LABELS as METHOD_LABELS  # "latent_pi" -> "latent PI", ...
 
 ON_PAR_MARGIN_POINTS = 2.0
 """Percentage points within which two methods count as on par (the paper's stds are 1-6 points)."""

@@ -33,6 +33,7 @@ from typing import Any
 from tqdm.auto import tqdm
 
 from latentpi_lite.pipeline import config, provenance
+from latentpi_lite.pipeline.jobs import utc_now
 
 BACKENDS = ("loky", "dask", "ray")
 RUN_PROVENANCE = "reproduce_run.provenance.json"
@@ -40,20 +41,22 @@ RUN_PROVENANCE = "reproduce_run.provenance.json"
 
 def _stages() -> dict[str, Callable[..., list[Path]]]:
     """Stage name -> function(command=...) returning written paths, in run order."""
-    from latentpi_lite.experiments import notebook01 as experiments, fetchpush_tables as experiments_fetchpush, fig2_letters as experiments_letters, ur5_pages as experiments_ur5
+    from latentpi_lite.experiments import fetchpush_tables, fig2_letters, notebook01, notebook02, ur5_pages
     from latentpi_lite.pipeline import report
 
     return {
-        "notebook01": experiments.notebook01_figures,
+        "notebook01": notebook01.notebook01_figures,
+        # notebook 02's point mass: a latent P and a latent PI model trained, figures/02_*.png
+        "notebook02": notebook02.notebook02_figures,
         # FetchPush: the four tables share one results cache (a shared cell is one job);
         # table_2b also writes fetchpush_noise_curves.png
-        "table_1a": experiments_fetchpush.table_1a,
-        "table_1b": experiments_fetchpush.table_1b,
-        "table_2a": experiments_fetchpush.table_2a,
-        "table_2b": experiments_fetchpush.table_2b,
-        "fig2": experiments_letters.fig2,
+        "table_1a": fetchpush_tables.table_1a,
+        "table_1b": fetchpush_tables.table_1b,
+        "table_2a": fetchpush_tables.table_2a,
+        "table_2b": fetchpush_tables.table_2b,
+        "fig2": fig2_letters.fig2,
         # UR5e writes a, m, o, q (PI and P arms, one page each): figures/06_ur5_<letter>.html/.png
-        "ur5": experiments_ur5.ur5_pages,
+        "ur5": ur5_pages.ur5_pages,
         # figures/report.md: every cell beside the paper's, the five claims judged, time per stage
         "report": report.write_report,
     }
@@ -239,7 +242,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "jobs_computed": sum(results.n_computed for results in log) if log else None,
             "jobs_cached": sum(results.n_cached for results in log) if log else None,
             "files": sorted(Path(path).name for path in paths),
-            "finished_utc": sweep._utc_now(),
+            "finished_utc": utc_now(),
             "git_commit": provenance.git_commit().get("commit"),
             "profile": config.profile_name(),
             "backend": args.backend,

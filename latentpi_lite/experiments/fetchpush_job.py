@@ -1,0 +1,416 @@
+"""One FetchPush job: its settings, the demonstrations it reads, and what it computes.
+
+:func:`run_fetchpush_job` trains one model (method, C, data fraction, seed) on the first
+``round(fraction x n_train_demos)`` episodes of the cached training demonstrations (nested
+subsets; the trainer holds out 10 % of them, seeded, for early stopping), measures its action
+error on the separate validation demonstrations (:data:`fetchpush.VALIDATION_SEEDS`, never used
+for selection), and rolls it out on the fixed test episodes (``fetchpush.DEFAULT_TEST_SEED``, the
+same for every method) at every level of the noise grid. Table I reads the clean success rate,
+Table II the robustness AUC (:func:`latentpi_lite.core.metrics.robustness_auc` over the grid).
+
+The demonstrations are collected once per profile under ``config.results_dir() / "fetchpush_demos"``
+(:func:`ensure_demonstrations`, written atomically); a job's key names them by content hash, with
+the robot model (:func:`job_inputs`). Which jobs the tables list, and their keys, is
+:mod:`latentpi_lite.experiments.fetchpush_tables`. Settings: :class:`FetchPushSettings`, picked per
+profile by :func:`sweep_settings` (why each value: docs/decisions.md, 'Experiments').
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from latentpi_lite.core import metrics, schema
+from latentpi_lite.experiments import methods
+from latentpi_lite.pipeline import config, sweep
+from latentpi_lite.tasks import fetchpush
+
+DEMOS_FOLDER = "fetchpush_demos"
+
+logger = logging.getLogger(__name__)
+
+#: The files a job reads, named in its ``inputs`` by content hash (:func:`job_inputs`).
+INPUT_NAMES = ("train_demonstrations", "validation_demonstrations", "robot_model")
+
+FULL_PROFILE_SEEDS = 5         # trained models per cell in the full profile (as the paper)
+#: The full profile's data and training sizes (one job's model); notebook 04 trains its two models
+#: with them in both profiles.
+FULL_PROFILE_TRAINING = {"n_train_demos": 400, "n_validation_demos": 50, "max_epochs": 40, "patience": 40}
+
+
+# --------------------------------------------------------------------------------------------
+# Settings
+# --------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class FetchPushSettings:
+    """Everything besides (method, C, fraction, seed) that changes a job's result.
+
+    Stored in each job's ``params`` (so changing one re-runs exactly the jobs that carry it; a
+    method's unused fields are left out, :data:`latentpi_lite.experiments.methods.METHODS`).
+    Lengths in metres, actions in the env's [-1, 1] displacement units. The values
+    :func:`sweep_settings` picks for the action std floor, the batch and epoch budget, the window
+    restart in training, the action weight, the learning rate and W: why, docs/decisions.md,
+    'Experiments'.
+    """
+
+    n_train_demos: int                     # successful expert episodes collected for training (100 %)
+    n_validation_demos: int                # episodes from VALIDATION_SEEDS, for the held-out action error
+    n_seeds: int                           # trained models per cell (seeds 0 .. n_seeds - 1)
+    max_epochs: int                        # training epochs (the best validation epoch is kept)
+    patience: int                          # early stopping: epochs without validation gain
+    learning_rate: float                   # Adam
+    batch_size: int                        # sequences (episodes) per minibatch
+    latent_dim: int                        # d
+    integral_window: int                   # W of Eq. 1 (latent PI only)
+    n_latent_samples: int                  # S, posterior samples per step in the ELBO
+    encoder_hidden: tuple[int, ...]        # encoder MLP widths (BC's backbone too)
+    decoder_hidden: tuple[int, ...]        # decoder MLP widths (latent P / PI)
+    action_std_floor: float                # floor on each skill's action std ([-1, 1] units)
+    n_test_episodes: int                   # test episodes per model and noise level
+    noise_levels: tuple[float, ...]        # observation-noise stds of the robustness curve
+    kl_latent_weight: float = 1.0          # beta on KL(q(z|o) || p(z)) (latent P / PI); 1 = the paper
+    window_reset_in_training: bool = True  # latent PI: the ELBO restarts windows as deployment does
+    select_by: str = "action"              # kept epoch: best validation action term (the predecessor)
+    action_weight: float = 1.0             # lambda on the ELBO's action likelihood (latent P / PI); 1 = the paper
+
+    def __post_init__(self) -> None:
+        for name in ("n_train_demos", "n_validation_demos", "n_seeds", "max_epochs", "patience",
+                     "batch_size", "latent_dim", "integral_window", "n_latent_samples", "n_test_episodes"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise ValueError(f"FetchPushSettings.{name} must be an int >= 1, got {value!r}")
+        for name in ("learning_rate", "action_std_floor"):
+            if not float(getattr(self, name)) > 0:
+                raise ValueError(f"FetchPushSettings.{name} must be > 0, got {getattr(self, name)!r}")
+        object.__setattr__(self, "encoder_hidden", tuple(int(w) for w in self.encoder_hidden))
+        object.__setattr__(self, "decoder_hidden", tuple(int(w) for w in self.decoder_hidden))
+        levels = tuple(float(level) for level in self.noise_levels)
+        fetchpush._check_noise_levels(levels)                      # >= 2, increasing, from >= 0
+        if levels[0] != 0.0:
+            raise ValueError(f"noise_levels must start at 0 (the clean success of Table I), got {levels!r}")
+        object.__setattr__(self, "noise_levels", levels)
+        if not isinstance(self.window_reset_in_training, bool):
+            raise ValueError(f"FetchPushSettings.window_reset_in_training must be a bool, "
+                             f"got {self.window_reset_in_training!r}")
+        if self.select_by not in ("loss", "action"):
+            raise ValueError(f"FetchPushSettings.select_by must be 'loss' or 'action', got {self.select_by!r}")
+        if not float(self.kl_latent_weight) >= 0:
+            raise ValueError(f"FetchPushSettings.kl_latent_weight must be >= 0, got {self.kl_latent_weight!r}")
+        if not float(self.action_weight) > 0:
+            raise ValueError(f"FetchPushSettings.action_weight must be > 0, got {self.action_weight!r}")
+
+    def as_params(self) -> dict[str, Any]:
+        """Every field but ``n_seeds`` (which only says how many jobs there are), for provenance."""
+        values = dataclasses.asdict(self)
+        values.pop("n_seeds")
+        return values
+
+    def job_params(self, method: str) -> dict[str, Any]:
+        """The ``params`` of a ``method``'s jobs: :meth:`as_params` without the fields the method
+        does not use (:attr:`methods.Method.unused_settings`), so changing e.g. the integral window
+        re-runs the latent PI jobs only, and BC's cached results stay valid."""
+        values = self.as_params()
+        for name in methods.get(method).unused_settings:
+            values.pop(name)
+        return values
+
+    @classmethod
+    def from_job(cls, job: sweep.Job) -> "FetchPushSettings":
+        """The settings a job was made with (``n_seeds`` is not part of a job: 1). Fields the job's
+        method does not use are not in its params; they are filled from :func:`sweep_settings`."""
+        values = dict(job.params)
+        names = {f.name for f in dataclasses.fields(cls)} - {"n_seeds"}
+        unused = set(methods.METHODS[job.method].unused_settings) if job.method in methods.METHODS else set()
+        missing, unknown = names - set(values) - unused, set(values) - names
+        if missing or unknown:
+            raise ValueError(f"job params do not describe FetchPushSettings: missing {sorted(missing)}, "
+                             f"unknown {sorted(unknown)} in {job!r}")
+        defaults = sweep_settings().as_params()
+        return cls(n_seeds=1, **{name: defaults[name] for name in unused - set(values)}, **values)
+
+
+def sweep_settings() -> FetchPushSettings:
+    """The active profile's settings (:func:`latentpi_lite.pipeline.config.pick`).
+
+    ``quick`` is tiny (CI: about half a second per job) but runs every code path: every cell, two
+    seeds (so the std is defined), two noise levels (so the AUC is defined). ``full`` is the
+    paper's 5 seeds per cell, 125 jobs, sized for the project's 2-core machine with ``--jobs 2``.
+    The other values are the same in both profiles (why each: docs/decisions.md, 'Experiments').
+    """
+    return FetchPushSettings(
+        n_train_demos=config.pick(quick=8, full=FULL_PROFILE_TRAINING["n_train_demos"]),
+        n_validation_demos=config.pick(quick=2, full=FULL_PROFILE_TRAINING["n_validation_demos"]),
+        n_seeds=config.pick(quick=2, full=FULL_PROFILE_SEEDS),
+        max_epochs=config.pick(quick=1, full=FULL_PROFILE_TRAINING["max_epochs"]),
+        patience=config.pick(quick=1, full=FULL_PROFILE_TRAINING["patience"]),  # best validation epoch kept
+        learning_rate=3e-3,                               # predecessor: 1e-4
+        batch_size=16,                                    # predecessor: 32
+        latent_dim=16,                                    # predecessor: 16
+        integral_window=3,                                # W, not published
+        n_latent_samples=1,
+        encoder_hidden=(256, 256),                        # predecessor: 256-wide
+        decoder_hidden=(256,),
+        action_std_floor=0.2,                             # MDN, latent P and PI (BC has none)
+        action_weight=10.0,                               # a deviation from the paper's ELBO (1)
+        n_test_episodes=config.pick(quick=2, full=100),   # the paper's granularity: 100
+        noise_levels=config.pick(quick=(0.0, 0.002), full=fetchpush.NOISE_LEVELS),
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# Demonstrations (collected once per profile, cached as .npz)
+# --------------------------------------------------------------------------------------------
+
+def demonstrations_path(split: str, n_episodes: int) -> Path:
+    """``<results_dir>/fetchpush_demos/<split>_<n>eps_v<format>.npz``; ``split`` is train or validation."""
+    if split not in ("train", "validation"):
+        raise ValueError(f"split must be 'train' or 'validation', got {split!r}")
+    return config.results_dir() / DEMOS_FOLDER / f"{split}_{int(n_episodes)}eps_v{fetchpush.FORMAT_VERSION}.npz"
+
+
+def _split_range(split: str) -> fetchpush.SeedRange:
+    return fetchpush.TRAIN_SEEDS if split == "train" else fetchpush.VALIDATION_SEEDS
+
+
+def ensure_demonstrations(settings: FetchPushSettings | None = None) -> dict[str, Path]:
+    """Collect (first call) or check (later calls) the train and validation demonstration files.
+
+    Train episodes come from env seeds ``TRAIN_SEEDS.start, ...``, validation ones from
+    ``VALIDATION_SEEDS.start, ...`` (disjoint from each other and from the test seeds); collection is
+    deterministic, so a deleted file comes back identical. A file that exists but cannot be read,
+    or holds another number of episodes, is named in a warning and collected again. Returns
+    ``{split: path}``.
+    """
+    settings = sweep_settings() if settings is None else settings
+    paths = {}
+    for split, n_episodes in (("train", settings.n_train_demos), ("validation", settings.n_validation_demos)):
+        path = demonstrations_path(split, n_episodes)
+        if path.exists():
+            try:
+                problem = None
+                demos = fetchpush.load_demonstrations(path)
+                if demos.n_episodes != n_episodes:
+                    problem = f"{path}: holds {demos.n_episodes} episodes, expected {n_episodes}"
+            except ValueError as error:
+                problem = str(error)
+            if problem is None:
+                paths[split] = path
+                continue
+            logger.warning("collecting the %s demonstrations again: %s", split, problem)
+        seed_range = _split_range(split)
+        demos = fetchpush.collect_demonstrations(n_episodes, seed=seed_range.start, seed_range=seed_range)
+        fetchpush.save_demonstrations(demos, path)
+        paths[split] = path
+    return paths
+
+
+def demonstration_hash(path: Path) -> str:
+    """:func:`fetchpush.demonstrations_sha256` of the file at ``path`` (ValueError naming it if unreadable)."""
+    return fetchpush.demonstrations_sha256(fetchpush.load_demonstrations(path))
+
+
+def job_inputs(settings: FetchPushSettings) -> dict[str, str | None]:
+    """The content hashes of what the jobs of ``settings`` read (:data:`INPUT_NAMES`): the two
+    demonstration files (``None`` for one not collected yet: such a job refuses to run) and the
+    FetchPush robot model the evaluation simulates."""
+    return {
+        "train_demonstrations": sweep.input_hash(demonstrations_path("train", settings.n_train_demos),
+                                                 demonstration_hash),
+        "validation_demonstrations": sweep.input_hash(
+            demonstrations_path("validation", settings.n_validation_demos), demonstration_hash),
+        "robot_model": fetchpush.robot_model_sha256(),
+    }
+
+
+def check_job_inputs(job: sweep.Job, train: fetchpush.Demonstrations,
+                     validation: fetchpush.Demonstrations) -> None:
+    """ValueError unless the data a job is about to read is the data its key names."""
+    found = {"train_demonstrations": fetchpush.demonstrations_sha256(train),
+             "validation_demonstrations": fetchpush.demonstrations_sha256(validation),
+             "robot_model": fetchpush.robot_model_sha256()}
+    for name, digest in found.items():
+        listed = job.input_hash(name)
+        if listed != digest:
+            raise ValueError(f"job {job!r}: its {name} changed since the job was listed (sha256 {listed} in "
+                             f"its key, {digest} now); list the jobs again (table_jobs) after "
+                             "ensure_demonstrations()")
+
+
+def load_job_demonstrations(split: str, settings: FetchPushSettings) -> fetchpush.Demonstrations:
+    """The cached demonstrations a job trains (``train``) or is checked (``validation``) on.
+
+    Raises ValueError naming the file if it is missing (run :func:`ensure_demonstrations`) or
+    unreadable, or if it holds another number of episodes than the settings say.
+    """
+    n_episodes = settings.n_train_demos if split == "train" else settings.n_validation_demos
+    path = demonstrations_path(split, n_episodes)
+    if not path.exists():
+        raise ValueError(f"{path}: no such demonstration file; ensure_demonstrations() collects it")
+    demos = fetchpush.load_demonstrations(path)
+    if demos.n_episodes != n_episodes:
+        raise ValueError(f"{path}: holds {demos.n_episodes} episodes, expected {n_episodes}")
+    return demos
+
+
+def n_episodes_for_fraction(data_fraction: float, n_train_demos: int) -> int:
+    """``round(fraction x n)`` episodes, at least 1 (the first ones: fractions are nested)."""
+    if not 0.0 < float(data_fraction) <= 1.0:
+        raise ValueError(f"data_fraction must be in (0, 1], got {data_fraction!r}")
+    return max(1, int(round(float(data_fraction) * n_train_demos)))
+
+
+# --------------------------------------------------------------------------------------------
+# One job: train, check, evaluate
+# --------------------------------------------------------------------------------------------
+
+def model_config(method: str, n_skills: int | None, settings: FetchPushSettings):
+    """The :class:`latentpi_lite.core.model.ModelConfig` of a method (BC: ``n_skills`` is unused)."""
+    from latentpi_lite.core.model import ModelConfig
+
+    return ModelConfig(
+        obs_dim=fetchpush.OBS_DIM, act_dim=fetchpush.ACTION_DIM, head=methods.get(method).head,
+        latent_dim=settings.latent_dim, n_skills=n_skills if n_skills is not None else 1,
+        integral_window=settings.integral_window, encoder_hidden=settings.encoder_hidden,
+        decoder_hidden=settings.decoder_hidden, action_std_floor=settings.action_std_floor,
+        n_latent_samples=settings.n_latent_samples, kl_latent_weight=settings.kl_latent_weight,
+        action_weight=settings.action_weight if methods.get(method).uses("action_weight") else 1.0,
+        window_reset_in_training=settings.window_reset_in_training and method == "latent_pi",
+    )
+
+
+def train_config(seed: int, settings: FetchPushSettings):
+    """The :class:`latentpi_lite.core.train.TrainConfig` of a job: CUDA when available, else the CPU (one
+    thread per job: jobs parallelise as processes)."""
+    from latentpi_lite.core.train import TrainConfig
+
+    return TrainConfig(learning_rate=settings.learning_rate, batch_size=settings.batch_size,
+                       max_epochs=settings.max_epochs, patience=settings.patience, seed=seed, device="auto",
+                       select_by=settings.select_by)
+
+
+def train_model(method: str, n_skills: int | None, data_fraction: float, seed: int,
+                settings: FetchPushSettings, train: fetchpush.Demonstrations | None = None):
+    """Train one model on the cached demonstrations (``train``: already loaded ones); returns the
+    fitted :class:`Trainer`."""
+    from latentpi_lite.core.train import Trainer
+
+    train = load_job_demonstrations("train", settings) if train is None else train
+    demos = train.subset(np.arange(n_episodes_for_fraction(data_fraction, settings.n_train_demos)))
+    obs, actions = demos.padded()                                  # (E, 50, 28), (E, 50, 3)
+    mask = np.ones(obs.shape[:2], dtype=bool)
+    config.set_seed(seed)
+    trainer = Trainer(model_config(method, n_skills, settings), train_config(seed, settings))
+    trainer.fit(obs, actions, mask)
+    return trainer
+
+
+def validation_action_error(trainer, validation: fetchpush.Demonstrations) -> float:
+    """Mean squared action error per step (summed over dx, dy, dz) of the deployed policy's
+    deterministic prediction (``model.predict``) on held-out expert episodes, actions clipped to
+    [-1, 1] as the env clips them."""
+    obs, actions = validation.padded()
+    predicted = trainer.model.predict(obs)["action"].numpy()
+    return float(np.mean(np.sum((np.clip(predicted, -1.0, 1.0) - actions) ** 2, axis=-1)))
+
+
+def run_fetchpush_job(job: sweep.Job) -> dict:
+    """Train, check and evaluate one model; the sweep runner caches what this returns.
+
+    Returns (JSON-able): ``success_percent`` (clean, Table I), ``robustness_auc`` (Table II),
+    ``noise_levels`` and ``success_percent_per_level``, ``clean_success`` (per-episode bools of the
+    clean run) and ``clean_final_distance_m``, ``validation_action_mse``, ``best_epoch``,
+    ``n_epochs``, ``best_val_loss``, ``n_train_episodes``, ``train_wall_time_s``,
+    ``eval_wall_time_s``, ``device`` and ``torch_threads``.
+    """
+    import torch
+
+    if job.method not in methods.METHODS:
+        raise ValueError(f"job.method must be one of {sorted(methods.METHODS)}, got {job.method!r}")
+    settings = FetchPushSettings.from_job(job)
+    torch.set_num_threads(1)        # jobs run one per core (--jobs N); threads would oversubscribe
+    train = load_job_demonstrations("train", settings)
+    validation = load_job_demonstrations("validation", settings)
+    check_job_inputs(job, train, validation)
+    started = time.perf_counter()
+    trainer = train_model(job.method, job.n_skills, job.data_fraction, job.seed, settings, train)
+    train_wall_time_s = time.perf_counter() - started
+    trainer.model.cpu()        # the simulator steps on the CPU; B = 25 observations per call
+    validation_mse = validation_action_error(trainer, validation)
+
+    started = time.perf_counter()
+    curve = fetchpush.evaluate_noise_curve(trainer.policy(), settings.noise_levels,
+                                           settings.n_test_episodes, fetchpush.DEFAULT_TEST_SEED)
+    eval_wall_time_s = time.perf_counter() - started
+    per_level = [result.success_percent for result in curve]
+    history = trainer.history
+    return {
+        "success_percent": per_level[0],
+        "robustness_auc": metrics.robustness_auc(settings.noise_levels, per_level),
+        "noise_levels": list(settings.noise_levels),
+        "success_percent_per_level": per_level,
+        "clean_success": curve[0].success.tolist(),
+        "clean_final_distance_m": np.round(curve[0].final_distance, 5).tolist(),
+        "test_seed": fetchpush.DEFAULT_TEST_SEED,
+        "validation_action_mse": validation_mse,
+        "best_epoch": history.best_epoch,
+        "n_epochs": len(history.train_loss),
+        "best_val_loss": history.best_val_loss,
+        "n_train_episodes": history.n_train + history.n_val,
+        "train_wall_time_s": train_wall_time_s,
+        "eval_wall_time_s": eval_wall_time_s,
+        "device": str(trainer.device),
+        "torch_threads": torch.get_num_threads(),
+    }
+
+
+_COUNT = schema.Number(0, integer=True)
+#: What :func:`run_fetchpush_job` returns (:mod:`latentpi_lite.core.schema`); checked on every read.
+RESULT_SCHEMA = {
+    "success_percent": schema.Number(0, 100),
+    "robustness_auc": schema.Number(0, 100),
+    "noise_levels": schema.Array(1, low=0),
+    "success_percent_per_level": schema.Array(1, 0, 100),
+    "clean_success": schema.ListOf(bool),
+    "clean_final_distance_m": schema.Array(1, low=0),
+    "test_seed": _COUNT,
+    "validation_action_mse": schema.Number(0),
+    "best_epoch": _COUNT,
+    "n_epochs": schema.Number(1, integer=True),
+    "best_val_loss": schema.Number(),
+    "n_train_episodes": schema.Number(1, integer=True),
+    "train_wall_time_s": schema.Number(0),
+    "eval_wall_time_s": schema.Number(0),
+    "device": str,
+    "torch_threads": schema.Number(1, integer=True),
+}
+
+
+def check_fetchpush_result(fields: dict, result: dict) -> list[str]:
+    """Problems of one job's result (a ``sweep.ResultCheck``): :data:`RESULT_SCHEMA`, then agreement
+    with the job (its noise grid and test-episode count) and within itself (the clean success is
+    the first level's and the per-episode outcomes' rate)."""
+    problems = schema.problems(result, RESULT_SCHEMA)
+    if problems:
+        return problems
+    params = dict((name, value) for name, value in fields["params"])
+    levels, per_level = result["noise_levels"], result["success_percent_per_level"]
+    if levels != list(params["noise_levels"]):
+        problems.append(f"result.noise_levels {levels} differ from the job's {list(params['noise_levels'])}")
+    if len(per_level) != len(levels):
+        problems.append(f"{len(per_level)} success rates for {len(levels)} noise levels")
+    n_episodes = len(result["clean_success"])
+    if n_episodes != params["n_test_episodes"] or len(result["clean_final_distance_m"]) != n_episodes:
+        problems.append(f"{n_episodes} clean episodes and {len(result['clean_final_distance_m'])} distances; "
+                        f"the job runs {params['n_test_episodes']}")
+    elif abs(result["success_percent"] - 100 * sum(result["clean_success"]) / n_episodes) > 1e-6 or (
+            per_level and per_level[0] != result["success_percent"]):
+        problems.append(f"result.success_percent {result['success_percent']} is not the clean episodes' "
+                        f"rate ({sum(result['clean_success'])} of {n_episodes}) or the first level's")
+    return problems

@@ -1,0 +1,407 @@
+"""One Fig. 2 job: its settings, the letter model it trains, and the curves it measures.
+
+:func:`letter_job` trains one model (MLP + LSTM encoder shared by all heads; head ``pi`` or
+``p``) on all demonstrations of the four letters, one model for all of them conditioned on the
+letter's one-hot (the predecessor's setup: the skills are shared across letters and every skill
+sees ~270 sequences instead of 57-83), then, per letter, rolls out ``n_rollouts`` closed-loop
+letters at every noise level in one policy batch (:func:`latentpi_lite.tasks.letters.rollout_letter`)
+and computes the per-step Frechet curves in the model's latent space and in the 3-D position
+space (:func:`latentpi_lite.tasks.letters.frechet_curves`). :func:`check_letter_result` checks a
+cached result. Which jobs Fig. 2 lists, and their keys: :mod:`.fig2_letters`.
+
+Settings: :class:`Fig2Settings`, sizes per profile from :func:`fig2_settings` (why each value:
+docs/decisions.md, 'Experiments').
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from latentpi_lite.core import schema
+from latentpi_lite.experiments import methods
+from latentpi_lite.pipeline import config, sweep
+from latentpi_lite.tasks import letters
+
+if TYPE_CHECKING:  # imported where used: torch stays out of a plain import of this module
+    from latentpi_lite.core.model import ModelConfig
+    from latentpi_lite.core.train import TrainConfig
+
+EXPERIMENT = "fig2_letters"
+#: The compared methods (:data:`latentpi_lite.experiments.methods.METHODS`), in the figures' and
+#: CSVs' order: latent PI, then latent P.
+COMPARED_METHODS = ("latent_pi", "latent_p")
+NOISE_KINDS = ("observation", "plant")
+SPACES = ("latent", "position")
+N_EXAMPLE_ROLLOUTS = 3                                        # rollouts kept per level for drawing
+
+
+@dataclass(frozen=True)
+class Fig2Settings:
+    """Every setting of the Fig. 2 sweep. Sizes differ by profile (:func:`fig2_settings`).
+
+    Noise levels are standard deviations in normalised units: a fraction of each channel's
+    half-range (positions for observation noise, per-step displacements for plant noise; see
+    :mod:`latentpi_lite.tasks.letters`). Level 0 is run once and is the first point of both rows.
+    In data units (the four letters' scales): a pen step is ~1.1 units long and a letter spans ~40
+    units; sigma_obs = 0.01 is (0.9, 0.58, 0.36) units on (x, y, force), about one pen step;
+    sigma_plant = 0.1 adds (0.30, 0.32, 0.27) units per step.
+
+    Each job also runs one *stress* level per kind (``observation_stress_level``,
+    ``plant_stress_level``), where the noise must dominate any model's own bias. It is not drawn
+    in Fig. 2; it checks that the distances grow with noise even where the grid's moderate levels
+    first lower them (see :func:`latentpi_lite.experiments.fig2_stats.stress_growth`).
+
+    ``kl_latent_weight``, ``decoder_std_floor`` and the categorical letter code are the model
+    settings that make the letters trainable on this budget; the first is a deviation from the
+    paper's ELBO (all weights 1). Why these, the noise levels and the window convention:
+    docs/decisions.md, 'Experiments'.
+    """
+
+    letters: tuple[str, ...] = letters.PAPER_LETTERS
+    observation_levels: tuple[float, ...] = (0.01, 0.03, 0.1)    # sigma_obs > 0, ~x3 apart
+    plant_levels: tuple[float, ...] = (0.02, 0.05, 0.1)          # sigma_plant > 0, ~x2 apart
+    n_rollouts: int = 64                      # N rollouts per letter and level (one batch per letter)
+    seeds: tuple[int, ...] = (0, 1, 2)        # model seeds per head (also seed the rollout noise)
+    latent_dim: int = 16                      # d; the predecessor's 128 exceeds the 57-83 samples per
+                                              # letter, so the data's covariance would be singular
+    n_skills: int = 10                        # C, the predecessor's letter model
+    integral_window: int = 10                 # W (unpublished): 50 ms at 200 Hz, ~1/20 of a letter
+    encoder_hidden: tuple[int, ...] = (64, 64)  # MLP widths (predecessor: 256, 256)
+    lstm_hidden: int = 64                     # LSTM state size after the MLP
+    decoder_hidden: tuple[int, ...] = (64,)   # decoder MLP widths
+    max_epochs: int = 80                      # full passes over the data (early stopping may end sooner)
+    patience: int = 20                        # epochs without validation gain before stopping
+    learning_rate: float = 3e-3               # Adam
+    batch_size: int = 16                      # sequences per minibatch (predecessor: 32)
+    kl_latent_weight: float = 0.1             # beta on KL(q(z|o) || N(0, I)); 1 = the paper (deviation)
+    decoder_std_floor: float = 0.01           # floor on the decoder's position std (normalised units)
+    letter_as_categorical: bool = True        # decode the letter one-hot as a categorical (predecessor)
+    reset_window_on_switch: bool = False      # deployment: keep the training convention (Sec. III-C)
+    observation_stress_level: float = 1.0     # one more level per kind, off the figure: 10x the grid's
+    plant_stress_level: float = 1.0           # largest (see the class docstring)
+
+    def __post_init__(self) -> None:
+        for name in ("observation_levels", "plant_levels"):
+            levels = tuple(float(level) for level in getattr(self, name))
+            if not levels or any(not math.isfinite(level) or level <= 0 for level in levels):
+                raise ValueError(f"{name} must be positive finite noise stds (0 is added), got {levels!r}")
+            if list(levels) != sorted(set(levels)):
+                raise ValueError(f"{name} must be strictly increasing, got {levels!r}")
+            object.__setattr__(self, name, levels)
+        unknown = [letter for letter in self.letters if not isinstance(letter, str) or len(letter) != 1]
+        if not self.letters or unknown:
+            raise ValueError(f"letters must be single letters, got {self.letters!r}")
+        for name in ("n_rollouts", "latent_dim", "n_skills", "integral_window", "lstm_hidden",
+                     "max_epochs", "patience", "batch_size"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise ValueError(f"{name} must be an int >= 1, got {value!r}")
+        if self.n_rollouts < 2:
+            raise ValueError(f"n_rollouts must be >= 2 (a covariance needs 2 samples), got {self.n_rollouts}")
+        if not self.seeds or len(set(self.seeds)) != len(self.seeds) or any(
+                isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 0 for s in self.seeds):
+            raise ValueError(f"seeds must be distinct ints >= 0, got {self.seeds!r}")
+        object.__setattr__(self, "letters", tuple(self.letters))
+        object.__setattr__(self, "seeds", tuple(int(s) for s in self.seeds))
+        object.__setattr__(self, "encoder_hidden", tuple(int(w) for w in self.encoder_hidden))
+        object.__setattr__(self, "decoder_hidden", tuple(int(w) for w in self.decoder_hidden))
+        if not (isinstance(self.learning_rate, (int, float)) and self.learning_rate > 0):
+            raise ValueError(f"learning_rate must be > 0, got {self.learning_rate!r}")
+        if not (isinstance(self.kl_latent_weight, (int, float)) and math.isfinite(self.kl_latent_weight)
+                and self.kl_latent_weight >= 0):
+            raise ValueError(f"kl_latent_weight must be a finite float >= 0, got {self.kl_latent_weight!r}")
+        if not (isinstance(self.decoder_std_floor, (int, float)) and math.isfinite(self.decoder_std_floor)
+                and self.decoder_std_floor > 0):
+            raise ValueError(f"decoder_std_floor must be a positive float, got {self.decoder_std_floor!r}")
+        for name in ("letter_as_categorical", "reset_window_on_switch"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name} must be a bool, got {getattr(self, name)!r}")
+        for kind in NOISE_KINDS:
+            stress = getattr(self, f"{kind}_stress_level")
+            largest = self.levels(kind)[-1]
+            if not (isinstance(stress, (int, float)) and math.isfinite(stress) and stress > largest):
+                raise ValueError(f"{kind}_stress_level must be a finite float above the grid's largest "
+                                 f"level {largest}, got {stress!r}")
+
+    def levels(self, kind: str) -> tuple[float, ...]:
+        """The levels of one noise kind, zero first: ``(0.0, *observation_levels)``."""
+        if kind not in NOISE_KINDS:
+            raise ValueError(f"noise kind must be one of {NOISE_KINDS}, got {kind!r}")
+        return (0.0, *(self.observation_levels if kind == "observation" else self.plant_levels))
+
+    def job_params(self) -> dict[str, Any]:
+        """What a job needs besides head and seed (all of it enters the cache key)."""
+        return {name: getattr(self, name) for name in (
+            "letters", "observation_levels", "plant_levels", "n_rollouts", "latent_dim",
+            "integral_window", "encoder_hidden", "lstm_hidden", "decoder_hidden", "max_epochs",
+            "patience", "learning_rate", "batch_size", "kl_latent_weight", "decoder_std_floor",
+            "letter_as_categorical", "reset_window_on_switch", "observation_stress_level",
+            "plant_stress_level")}
+
+    def stress_level(self, kind: str) -> float:
+        """The off-figure stress level of one noise kind."""
+        if kind not in NOISE_KINDS:
+            raise ValueError(f"noise kind must be one of {NOISE_KINDS}, got {kind!r}")
+        return float(getattr(self, f"{kind}_stress_level"))
+
+
+def fig2_settings(**overrides: Any) -> Fig2Settings:
+    """The active profile's settings; ``overrides`` replace single fields (e.g. for tests).
+
+    Full: 5 seeds per head (as the FetchPush tables; the report's bootstrap needs them), 64
+    rollouts per letter and level, 80 epochs of a 64-wide MLP + LSTM encoder (lr 3e-3, batch 16).
+    Quick: 16-wide networks, 3 epochs, 2 seeds, 24 rollouts; the noise levels, model settings and
+    every code path are the same.
+    """
+    sizes = config.pick(
+        quick=dict(n_rollouts=24, seeds=(0, 1), encoder_hidden=(16, 16), lstm_hidden=16,
+                   decoder_hidden=(16,), max_epochs=3, patience=3),
+        full=dict(n_rollouts=64, seeds=(0, 1, 2, 3, 4), encoder_hidden=(64, 64), lstm_hidden=64,
+                  decoder_hidden=(64,), max_epochs=80, patience=20),
+    )
+    sizes.update(overrides)
+    return Fig2Settings(**sizes)
+
+
+# --------------------------------------------------------------------------------- the job
+
+def _rounded(values: np.ndarray, digits: int = 6) -> list:
+    """Floats with ``digits`` significant digits for compact JSON; NaN -> None."""
+    flat = np.asarray(values, dtype=np.float64)
+    out = np.vectorize(lambda v: None if not np.isfinite(v) else float(f"{v:.{digits}g}"),
+                       otypes=[object])(flat) if flat.size else flat
+    return out.tolist()
+
+
+def positional_spread(positions: np.ndarray) -> float:
+    """How spread out a set of paths is: ``positions (N, T, 3)`` -> the per-step trace of the
+    positions' covariance over the ``N`` paths (ddof 1, data units^2), averaged over the ``T`` steps.
+
+    Zero for identical paths (e.g. noise-free rollouts); the data's value is the scale noise
+    has to reach before the Frechet distance's covariance term stops shrinking.
+    """
+    positions = np.asarray(positions, dtype=np.float64)
+    if positions.ndim != 3 or positions.shape[2] != 3 or positions.shape[0] < 2:
+        raise ValueError(f"positions must have shape (N >= 2, T, 3), got {positions.shape}")
+    return float(positions.var(axis=0, ddof=1).sum(axis=-1).mean())
+
+
+def letter_model_configs(settings: "Fig2Settings", sequences: letters.LetterSequences, head: str,
+                         seed: int) -> tuple["ModelConfig", "TrainConfig"]:
+    """The letter model (MLP + LSTM encoder) and optimiser of Fig. 2 for ``head`` and ``seed``.
+
+    The one place these are built: Fig. 2's jobs and the UR5 pages train the same models.
+    """
+    from latentpi_lite.core.model import ModelConfig
+    from latentpi_lite.core.train import TrainConfig
+
+    model_config = ModelConfig(
+        obs_dim=sequences.obs_dim, act_dim=3, head=head,
+        latent_dim=settings.latent_dim, n_skills=settings.n_skills,
+        integral_window=settings.integral_window, encoder_hidden=settings.encoder_hidden,
+        decoder_hidden=settings.decoder_hidden, use_lstm=True, lstm_hidden=settings.lstm_hidden,
+        decoder_std_floor=settings.decoder_std_floor, kl_latent_weight=settings.kl_latent_weight,
+        categorical_obs_dims=len(sequences.letter_key) if settings.letter_as_categorical else 0)
+    train_config = TrainConfig(learning_rate=settings.learning_rate, batch_size=settings.batch_size,
+                               max_epochs=settings.max_epochs, patience=settings.patience,
+                               seed=seed, device="auto")      # CUDA when available
+    return model_config, train_config
+
+
+def letter_job(job: sweep.Job) -> dict[str, Any]:
+    """Train one model and measure Fig. 2's curves for all its letters and noise levels.
+
+    ``job.method`` is ``latent_pi`` or ``latent_p``; ``job.params`` are
+    :meth:`Fig2Settings.job_params`. Uses one torch thread (jobs run in parallel processes).
+
+    Training: ``Trainer.fit(observations, actions, action_mask)``. The trainer's mask weights
+    every loss term and marks the steps the encoder sees; ``action_mask`` (valid states minus the
+    last one) is right because the last state has no action: under ``mask`` its padded action
+    (0 in normalised units, which is *not* "no motion") would be fitted. The encoder is causal
+    (MLP + forward LSTM), so dropping the last state changes no other step's latent; only that
+    state's reconstruction and KL terms go (1 step of ~190).
+
+    Returns (JSON-able) ``letters``: per letter ``n_steps``, ``levels`` per noise kind,
+    ``curves[space][kind]`` as ``(n_levels, T)`` lists and ``examples[kind]`` (positions
+    ``(n_levels, N_EXAMPLE_ROLLOUTS, T, 3)``), ``spread[kind]`` (:func:`positional_spread` of
+    the ``n_rollouts`` rollouts per level) and ``data_spread`` (the same for the letter's data);
+    ``training`` (losses, epochs, the teacher-forced
+    action MSE summed over the 3 normalised channels beside the actions' variance); ``timings``.
+    """
+    import torch
+
+    from latentpi_lite.core.train import Trainer
+
+    if job.method not in COMPARED_METHODS:
+        raise ValueError(f"job.method must be one of {sorted(COMPARED_METHODS)}, got {job.method!r}")
+    params = dict(job.params)
+    settings = Fig2Settings(n_skills=job.n_skills, seeds=(job.seed,), **params)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        started = time.perf_counter()
+        dataset = letters.load_character_trajectories()
+        if dataset.sha256 != job.input_hash("letters_data"):
+            raise ValueError(f"{dataset.path}: sha256 {dataset.sha256} is not the letter data this job was "
+                             f"listed with ({job.input_hash('letters_data')}); list the jobs again (fig2_jobs)")
+        sequences = letters.to_padded_sequences(dataset, settings.letters)
+        model_config, train_config = letter_model_configs(settings, sequences, methods.get(job.method).head, job.seed)
+        trainer = Trainer(model_config, train_config)
+        history = trainer.fit(sequences.observations, sequences.actions, sequences.action_mask)
+        trained = time.perf_counter()
+        trainer.model.cpu()        # rollouts step one batch at a time: the CPU is the faster place
+
+        latents_of_data = letters.data_latents(trainer.model, sequences)
+        # How well the model fits the demonstrated actions when fed the data (teacher forcing).
+        predicted = trainer.model.predict(sequences.observations, sequences.mask,
+                                          settings.reset_window_on_switch)["action"].cpu().numpy()
+        squared_error = ((predicted - sequences.actions) ** 2).sum(-1)[sequences.action_mask]
+        action_variance = sequences.actions[sequences.action_mask].var(axis=0).sum()
+        policy = trainer.policy(reset_window_on_switch=settings.reset_window_on_switch)
+        # One batch per letter: level 0, then each kind's positive levels, N rollouts each.
+        groups = [("zero", 0.0, 0.0)]
+        groups += [("observation", level, 0.0) for level in settings.observation_levels]
+        groups += [("plant", 0.0, level) for level in settings.plant_levels]
+        groups += [("observation_stress", settings.observation_stress_level, 0.0),
+                   ("plant_stress", 0.0, settings.plant_stress_level)]
+        group_index = {name: g for g, (name, _, _) in enumerate(groups)}
+        group_of_rollout = np.repeat(np.arange(len(groups)), settings.n_rollouts)
+        obs_std = np.array([groups[g][1] for g in group_of_rollout])
+        plant_std = np.array([groups[g][2] for g in group_of_rollout])
+        per_letter = {}
+        for letter_index, letter in enumerate(settings.letters):
+            rows = sequences.labels == letter_index
+            n_steps = int(sequences.lengths[rows].max())
+            rollouts = letters.rollout_letter(policy, sequences, letter, n_steps,
+                                              obs_noise_std=obs_std, plant_noise_std=plant_std,
+                                              seed=(job.seed, letter_index))
+            curves_by_group, examples_by_group, spread_by_group = [], [], []
+            for group in range(len(groups)):
+                subset = rollouts.where(group_of_rollout == group)
+                curves_by_group.append(letters.frechet_curves(subset, sequences, latents_of_data))
+                examples_by_group.append(subset.positions[:N_EXAMPLE_ROLLOUTS])
+                spread_by_group.append(positional_spread(subset.positions))
+            curves = {space: {} for space in SPACES}
+            examples, spread = {}, {}
+            stress = {space: {kind: float(np.nanmean(curves_by_group[group_index[f"{kind}_stress"]][space]))
+                              for kind in NOISE_KINDS} for space in SPACES}
+            for kind in NOISE_KINDS:
+                members = [0] + [g for g, (name, _, _) in enumerate(groups) if name == kind]
+                for space in SPACES:
+                    curves[space][kind] = _rounded(np.stack([curves_by_group[g][space] for g in members]))
+                examples[kind] = _rounded(np.stack([examples_by_group[g] for g in members]), 5)
+                spread[kind] = [float(spread_by_group[g]) for g in members]
+            per_letter[letter] = {
+                "n_steps": n_steps,
+                "n_data_sequences": int(rows.sum()),
+                "levels": {kind: list(settings.levels(kind)) for kind in NOISE_KINDS},
+                "curves": curves,
+                "examples": examples,
+                "spread": spread,
+                "stress": stress,                      # mean-over-time distance at the stress level
+                "stress_levels": {kind: settings.stress_level(kind) for kind in NOISE_KINDS},
+                "data_spread": float(positional_spread(sequences.positions[rows, :n_steps])),
+                "skills_used_zero_noise": sorted(set(rollouts.skills[group_of_rollout == 0][0].tolist())),
+            }
+        finished = time.perf_counter()
+    finally:
+        torch.set_num_threads(threads)
+    return {
+        "letters": per_letter,
+        "training": {
+            "n_epochs": len(history.train_loss),
+            "best_epoch": history.best_epoch,
+            "first_train_loss": history.train_loss[0],
+            "last_train_loss": history.train_loss[-1],
+            "best_val_loss": history.best_val_loss,
+            "teacher_forced_action_mse": float(squared_error.mean()),
+            "action_variance": float(action_variance),
+            "n_train": history.n_train,
+            "n_val": history.n_val,
+            "model_config": model_config.to_dict(),
+        },
+        "data": {"source": sequences.source, "sha256": sequences.sha256, "n_sequences": len(sequences)},
+        "timings": {"train_s": trained - started, "rollouts_and_metrics_s": finished - trained,
+                    "total_s": finished - started},
+        "device": str(trainer.device),          # where it trained (rollouts: CPU)
+    }
+
+
+_FINITE = schema.Number()
+_POSITIVE_INT = schema.Number(1, integer=True)
+
+
+def _per_kind(spec: Any) -> schema.MapOf:
+    return schema.MapOf(spec, keys=NOISE_KINDS)
+
+
+def _per_space(spec: Any) -> schema.MapOf:
+    return schema.MapOf(spec, keys=SPACES)
+
+
+#: What :func:`letter_job` returns for one letter (:mod:`latentpi_lite.core.schema`); NaN is stored as
+#: null where a distance can be undefined (a step no rollout reached).
+LETTER_RESULT_SCHEMA = {
+    "n_steps": _POSITIVE_INT,
+    "n_data_sequences": _POSITIVE_INT,
+    "levels": _per_kind(schema.Array(1, low=0)),
+    "curves": _per_space(_per_kind(schema.Array(2, none=True))),
+    "examples": _per_kind(schema.Array(4, none=True)),
+    "spread": _per_kind(schema.Array(1, low=0, none=True)),
+    "stress": _per_space(_per_kind(schema.Number(none=True))),
+    "stress_levels": _per_kind(schema.Number(0)),
+    "data_spread": schema.Number(0),
+    "skills_used_zero_noise": schema.Array(1, low=0),
+}
+#: What :func:`letter_job` returns; checked on every read of a cached record.
+RESULT_SCHEMA = {
+    "letters": schema.MapOf(LETTER_RESULT_SCHEMA),
+    "training": {"n_epochs": _POSITIVE_INT, "best_epoch": schema.Number(0, integer=True),
+                 "first_train_loss": _FINITE, "last_train_loss": _FINITE, "best_val_loss": _FINITE,
+                 "teacher_forced_action_mse": schema.Number(0), "action_variance": schema.Number(0),
+                 "n_train": _POSITIVE_INT, "n_val": schema.Number(0, integer=True), "model_config": {}},
+    "data": {"source": str, "sha256": str, "n_sequences": _POSITIVE_INT},
+    "timings": schema.MapOf(schema.Number(0)),
+    "device": str,
+}
+
+
+def check_letter_result(fields: dict, result: dict) -> list[str]:
+    """Problems of one Fig. 2 job's result (a ``sweep.ResultCheck``): :data:`RESULT_SCHEMA`, then
+    agreement with the job: its letters, noise levels and data hash, and each curve ``(n_levels,
+    n_steps)`` and example ``(n_levels, k, n_steps, 3)`` array sized for its letter."""
+    problems = schema.problems(result, RESULT_SCHEMA)
+    if problems:
+        return problems
+    params = dict((name, value) for name, value in fields["params"])
+    inputs = dict((name, value) for name, value in fields.get("inputs", []))
+    if sorted(result["letters"]) != sorted(params["letters"]):
+        problems.append(f"result.letters has {sorted(result['letters'])}, the job writes {sorted(params['letters'])}")
+    if result["data"]["sha256"] != inputs.get("letters_data"):
+        problems.append(f"result.data.sha256 {result['data']['sha256']} is not the job's letter data "
+                        f"{inputs.get('letters_data')}")
+    levels = {kind: [0.0, *params[f"{kind}_levels"]] for kind in NOISE_KINDS}
+    for letter, entry in result["letters"].items():
+        where = f"result.letters.{letter}"
+        if entry["levels"] != levels:
+            problems.append(f"{where}.levels {entry['levels']} differ from the job's {levels}")
+            continue
+        for kind in NOISE_KINDS:
+            n_levels, n_steps = len(levels[kind]), entry["n_steps"]
+            for space in SPACES:
+                shape = np.shape(entry["curves"][space][kind])
+                if shape != (n_levels, n_steps):
+                    problems.append(f"{where}.curves.{space}.{kind} has shape {shape}, expected "
+                                    f"({n_levels}, {n_steps})")
+            shape = np.shape(entry["examples"][kind])
+            if shape[:1] + shape[2:] != (n_levels, n_steps, 3) or not 1 <= shape[1] <= N_EXAMPLE_ROLLOUTS:
+                problems.append(f"{where}.examples.{kind} has shape {shape}, expected ({n_levels}, "
+                                f"1..{N_EXAMPLE_ROLLOUTS}, {n_steps}, 3)")
+            if len(entry["spread"][kind]) != n_levels:
+                problems.append(f"{where}.spread.{kind} has {len(entry['spread'][kind])} levels, expected {n_levels}")
+    return problems[:schema.MAX_PROBLEMS]

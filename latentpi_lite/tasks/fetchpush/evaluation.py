@@ -1,0 +1,207 @@
+"""Batched FetchPush evaluation under observation noise.
+
+:func:`evaluate` rolls ``B`` environments in lockstep, one batched policy call per step, episode
+``k`` on env seed ``seed + k``. Observation noise for robustness is zero-mean Gaussian, added to
+the 28-D vector the policy sees and never to the simulator; it is drawn per episode from
+``(seed + k, noise stream)`` so it does not depend on the batch size, and the same
+standard-normal draws are scaled for every noise level (common random numbers make the curve
+smooth). :func:`evaluate_noise_curve` runs it at each level of :data:`NOISE_LEVELS`. Policies
+follow :class:`BatchPolicy`; :class:`ExpertPolicy` and :class:`ZeroPolicy` are two reference ones.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from latentpi_lite.tasks.fetchpush.env import (
+    ACTION_DIM, DEFAULT_TEST_SEED, EPISODE_STEPS, OBS_DIM, FetchPushBatch, _check_count, _check_seed,
+    n_test_episodes, shared_batch,
+)
+from latentpi_lite.tasks.fetchpush.expert import ExpertSettings, _stack_settings, expert_actions
+
+#: Observation-noise grid of the robustness tables (std of the Gaussian added to all 28 numbers the
+#: policy sees, raw observation units: metres, metres per step, radians), the same for every method.
+#: It spans the trained BC's fall from its clean success to near zero (how it was chosen, and why
+#: learnt policies are so sensitive to it: docs/decisions.md, 'Tasks').
+NOISE_LEVELS: tuple[float, ...] = (0.0, 0.0005, 0.001, 0.002)
+
+_NOISE_STREAM = 0x0B5E           # second word of the per-episode noise seed: (env seed, stream)
+
+
+@runtime_checkable
+class BatchPolicy(Protocol):
+    """What :func:`evaluate` needs: ``reset(batch_size)`` then ``act(obs (B, 28) float32) -> (B, 3)``."""
+
+    def reset(self, batch_size: int) -> None: ...
+
+    def act(self, obs: np.ndarray) -> np.ndarray: ...
+
+
+class ExpertPolicy:
+    """The scripted expert as a :class:`BatchPolicy` that reads the 28-D vector (one settings set
+    for every row). It sees exactly what a learnt policy sees, noise included."""
+
+    def __init__(self, settings: ExpertSettings | None = None):
+        self.settings = settings if settings is not None else ExpertSettings()
+        self._stacked: dict[str, np.ndarray] = {}
+
+    def reset(self, batch_size: int) -> None:
+        self._stacked = _stack_settings([self.settings] * batch_size)
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        obs = np.asarray(obs, dtype=np.float64)
+        return expert_actions(obs[:, 0:3], obs[:, 3:6], obs[:, 25:28], self._stacked)
+
+
+class ZeroPolicy:
+    """Sends no motion (a baseline with a known outcome: the block never moves)."""
+
+    def reset(self, batch_size: int) -> None:
+        pass
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        return np.zeros((len(obs), ACTION_DIM))
+
+
+@dataclass
+class EvaluationResult:
+    """Per-episode outcomes of :func:`evaluate` (so later code can bootstrap).
+
+    ====================== =================== ===============================================
+    field                  shape               meaning
+    ====================== =================== ===============================================
+    seeds                  ``(n,)``            env seed of each episode (``seed + k``)
+    success                ``(n,)`` bool       ``is_success`` at the last (50th) step
+    final_distance         ``(n,)``            block-goal distance at the last step, m
+    obs_noise_std          float               std of the observation noise, raw units
+    observations           ``(n, 51, 28)``     clean observations (only if recorded)
+    policy_observations    ``(n, 50, 28)``     what the policy saw (only if recorded)
+    actions                ``(n, 50, 3)``      the policy's actions (only if recorded)
+    ====================== =================== ===============================================
+    """
+
+    seeds: np.ndarray
+    success: np.ndarray
+    final_distance: np.ndarray
+    obs_noise_std: float
+    wall_time_s: float = 0.0
+    observations: np.ndarray | None = field(default=None, repr=False)
+    policy_observations: np.ndarray | None = field(default=None, repr=False)
+    actions: np.ndarray | None = field(default=None, repr=False)
+
+    @property
+    def n_episodes(self) -> int:
+        return len(self.success)
+
+    @property
+    def success_rate(self) -> float:
+        """Fraction of successful episodes, in [0, 1]."""
+        return float(np.mean(self.success))
+
+    @property
+    def success_percent(self) -> float:
+        """Success rate in percent, as the paper reports it."""
+        return 100.0 * self.success_rate
+
+
+def episode_noise(seed: int, n_episodes: int, obs_noise_std: float) -> np.ndarray:
+    """The observation noise of episodes ``seed .. seed + n - 1``: ``(n, 50, 28)``.
+
+    Episode ``k``'s draws come from ``default_rng((seed + k, stream))``: independent of the batch
+    size and of the policy, and the same standard normals for every ``obs_noise_std``.
+    """
+    noise = np.empty((n_episodes, EPISODE_STEPS, OBS_DIM))
+    for k in range(n_episodes):
+        rng = np.random.default_rng([seed + k, _NOISE_STREAM])
+        noise[k] = rng.standard_normal((EPISODE_STEPS, OBS_DIM))
+    return noise * obs_noise_std
+
+
+def evaluate(policy: BatchPolicy, n_episodes: int | None = None, seed: int = DEFAULT_TEST_SEED,
+             obs_noise_std: float = 0.0, batch_size: int = 25, record: bool = False,
+             envs: FetchPushBatch | None = None) -> EvaluationResult:
+    """Success of ``policy`` over ``n_episodes`` FetchPush episodes (env seeds ``seed + k``).
+
+    ``n_episodes`` defaults to :func:`n_test_episodes` (100; 10 in the quick profile). Episodes run
+    ``batch_size`` at a time in lockstep, one ``policy.reset(B)`` per batch and one
+    ``policy.act(obs (B, 28) float32)`` per step; ``obs`` is the clean observation plus Gaussian
+    noise of std ``obs_noise_std`` (the simulator never sees it). ``record=True`` keeps the
+    trajectories (see :class:`EvaluationResult`). ``envs`` reuses a :class:`FetchPushBatch`
+    (default: :func:`shared_batch`).
+    """
+    import time
+
+    if not isinstance(policy, BatchPolicy):
+        raise ValueError(f"policy must have reset(batch_size) and act(obs), got {type(policy).__name__}")
+    n_episodes = n_test_episodes() if n_episodes is None else _check_count(n_episodes, "n_episodes")
+    seed = _check_seed(seed)
+    batch_size = _check_count(batch_size, "batch_size")
+    obs_noise_std = float(obs_noise_std)
+    if not np.isfinite(obs_noise_std) or obs_noise_std < 0:
+        raise ValueError(f"obs_noise_std must be a finite number >= 0, got {obs_noise_std!r}")
+    batch_size = min(batch_size, n_episodes)
+    if envs is None:
+        envs = shared_batch(batch_size)
+    elif envs.n_envs < batch_size:
+        raise ValueError(f"envs holds {envs.n_envs} envs, fewer than batch_size={batch_size}")
+
+    start_time = time.perf_counter()
+    seeds = seed + np.arange(n_episodes)
+    success = np.zeros(n_episodes, dtype=bool)
+    final_distance = np.zeros(n_episodes)
+    if record:
+        observations = np.zeros((n_episodes, EPISODE_STEPS + 1, OBS_DIM))
+        policy_observations = np.zeros((n_episodes, EPISODE_STEPS, OBS_DIM), dtype=np.float32)
+        actions_taken = np.zeros((n_episodes, EPISODE_STEPS, ACTION_DIM))
+    for first in range(0, n_episodes, batch_size):
+        rows = slice(first, min(first + batch_size, n_episodes))
+        batch_seeds = seeds[rows]
+        n_batch = len(batch_seeds)
+        noise = episode_noise(int(batch_seeds[0]), n_batch, obs_noise_std) if obs_noise_std > 0 else None
+        obs = envs.reset(batch_seeds)
+        policy.reset(n_batch)
+        for t in range(EPISODE_STEPS):
+            seen = (obs + noise[:, t]) if noise is not None else obs
+            seen = seen.astype(np.float32)
+            actions = np.asarray(policy.act(seen))
+            if actions.shape != (n_batch, ACTION_DIM) or not np.all(np.isfinite(actions)):
+                raise ValueError(
+                    f"policy.act returned {actions.shape} (finite: {bool(np.all(np.isfinite(actions)))}); "
+                    f"expected finite ({n_batch}, {ACTION_DIM})"
+                )
+            if record:
+                observations[rows, t] = obs
+                policy_observations[rows, t] = seen
+                actions_taken[rows, t] = actions
+            obs = envs.step(actions.astype(np.float64))
+        if record:
+            observations[rows, EPISODE_STEPS] = obs
+        success[rows] = envs.success()
+        final_distance[rows] = envs.goal_distance()
+    return EvaluationResult(
+        seeds=seeds, success=success, final_distance=final_distance, obs_noise_std=obs_noise_std,
+        wall_time_s=time.perf_counter() - start_time,
+        observations=observations if record else None,
+        policy_observations=policy_observations if record else None,
+        actions=actions_taken if record else None,
+    )
+
+
+def evaluate_noise_curve(policy: BatchPolicy, noise_levels=NOISE_LEVELS, n_episodes: int | None = None,
+                         seed: int = DEFAULT_TEST_SEED, batch_size: int = 25) -> list[EvaluationResult]:
+    """:func:`evaluate` at each noise std of ``noise_levels`` (same episodes for every level)."""
+    levels = _check_noise_levels(noise_levels)
+    n_episodes = n_test_episodes() if n_episodes is None else _check_count(n_episodes, "n_episodes")
+    envs = shared_batch(min(_check_count(batch_size, "batch_size"), n_episodes))
+    return [evaluate(policy, n_episodes, seed, float(std), batch_size, envs=envs) for std in levels]
+
+
+def _check_noise_levels(noise_levels) -> np.ndarray:
+    levels = np.asarray(noise_levels, dtype=float)
+    if levels.ndim != 1 or len(levels) < 2 or not np.all(np.isfinite(levels)) or np.any(levels < 0) \
+            or np.any(np.diff(levels) <= 0):
+        raise ValueError(f"noise_levels must be >= 2 finite, non-negative, increasing stds, got {noise_levels!r}")
+    return levels

@@ -1,0 +1,98 @@
+"""The explicit download of the official Character Trajectories archive (never implicit, never in tests).
+
+:func:`download_character_trajectories` fetches the UCI zip, checks it against the pinned hashes
+when they are pinned, unpacks ``mixoutALL_shifted.mat`` into the cache folder that
+:func:`~latentpi_lite.tasks.letters.files.find_letters_file` searches, records what it got
+(``download_record.json``) and parses the file once.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import hashlib
+import io
+import os
+import urllib.error
+import urllib.request
+import zipfile
+from pathlib import Path
+
+from latentpi_lite.pipeline.provenance import atomic_write_bytes, atomic_write_json
+from latentpi_lite.tasks.letters.files import (
+    LETTERS_PATH_ENV_VAR, UCI_ARCHIVE_SHA256, UCI_ARCHIVE_URL, UCI_MAT_FILENAME, UCI_MAT_SHA256,
+    LettersChecksumError, default_cache_dir,
+)
+from latentpi_lite.tasks.letters.reading import read_letters_mat
+
+
+def download_character_trajectories(cache_dir: str | os.PathLike | None = None, *,
+                                    url: str = UCI_ARCHIVE_URL,
+                                    expected_sha256: str | None = UCI_ARCHIVE_SHA256,
+                                    expected_mat_sha256: str | None = UCI_MAT_SHA256,
+                                    timeout_s: float = 120.0, overwrite: bool = False) -> Path:
+    """Download the official zip, check it, and unpack ``mixoutALL_shifted.mat`` into ``cache_dir``.
+
+    Only ever called explicitly (nothing in the package calls it). ``cache_dir`` defaults to
+    :func:`default_cache_dir`, one of the places :func:`find_letters_file` looks. An existing file
+    is kept unless ``overwrite``.
+
+    While ``UCI_ARCHIVE_SHA256`` is ``None`` (not pinned yet), so is the default
+    ``expected_sha256``: with ``expected_sha256=None`` the download is not checked; its
+    SHA-256 (and the .mat's) is printed and recorded in ``download_record.json`` beside the file,
+    to be pinned in ``UCI_ARCHIVE_SHA256`` / ``UCI_MAT_SHA256``. With a hash given (either), a
+    mismatch raises :class:`LettersChecksumError` and nothing is written. ``url`` may be a
+    ``file://`` URL of a zip obtained by hand.
+
+    The unpacked file is parsed once (:func:`read_letters_mat`) so a changed layout fails here.
+    Returns the path of the ``.mat``.
+    """
+    cache_dir = Path(cache_dir).expanduser() if cache_dir is not None else default_cache_dir()
+    target = cache_dir / UCI_MAT_FILENAME
+    if target.is_file() and not overwrite:
+        return target
+    try:
+        with urllib.request.urlopen(url, timeout=timeout_s) as response:
+            archive = response.read()
+    except (urllib.error.URLError, OSError) as error:
+        raise ConnectionError(
+            f"could not download {url}: {error}. Without network access, download the zip "
+            f"elsewhere and put its {UCI_MAT_FILENAME} in {cache_dir}, or set "
+            f"${LETTERS_PATH_ENV_VAR}."
+        ) from error
+    archive_sha256 = hashlib.sha256(archive).hexdigest()
+    if expected_sha256 is not None and archive_sha256 != expected_sha256.lower():
+        raise LettersChecksumError(
+            f"{url}: sha256 {archive_sha256} differs from the expected {expected_sha256}; "
+            "nothing written"
+        )
+    try:
+        with zipfile.ZipFile(io.BytesIO(archive)) as bundle:
+            members = bundle.namelist()
+            matches = [name for name in members if Path(name).name == UCI_MAT_FILENAME]
+            if not matches:
+                raise ValueError(f"{url}: the zip holds no {UCI_MAT_FILENAME}; it holds {members}")
+            mat_bytes = bundle.read(matches[0])
+    except zipfile.BadZipFile as error:
+        raise ValueError(f"{url}: not a zip archive ({len(archive)} bytes): {error}") from error
+    mat_sha256 = hashlib.sha256(mat_bytes).hexdigest()
+    if expected_mat_sha256 is not None and mat_sha256 != expected_mat_sha256.lower():
+        raise LettersChecksumError(
+            f"{url}: {UCI_MAT_FILENAME} has sha256 {mat_sha256}, expected {expected_mat_sha256}; "
+            "nothing written"
+        )
+    atomic_write_bytes(target, mat_bytes)
+    atomic_write_json(cache_dir / "download_record.json", {
+        "url": url,
+        "archive_sha256": archive_sha256,
+        "archive_members": members,
+        "mat_file": matches[0],
+        "mat_sha256": mat_sha256,
+        "date_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "checked_against": expected_sha256,
+    })
+    if expected_sha256 is None:
+        print(f"Downloaded {url}\n  zip sha256 {archive_sha256}\n  {UCI_MAT_FILENAME} sha256 "
+              f"{mat_sha256}\nPin these as UCI_ARCHIVE_SHA256 / UCI_MAT_SHA256 in "
+              "latentpi_lite/tasks/letters/files.py.")
+    read_letters_mat(target, check_hash=False)
+    return target

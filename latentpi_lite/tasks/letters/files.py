@@ -1,0 +1,146 @@
+"""Where the Character Trajectories data is: file names, pinned hashes, and the search for the file.
+
+The UCI "Character Trajectories" data set (Ben H. Williams; UCI data set 175, CC BY 4.0; cite
+Williams, Toussaint and Storkey, ICANN 2006 / NIPS 2008) comes as one of two files:
+
+* the official archive ``character+trajectories.zip`` -> ``mixoutALL_shifted.mat`` (2858
+  samples), fetched only by an explicit call of
+  :func:`~latentpi_lite.tasks.letters.download.download_character_trajectories` into
+  :func:`default_cache_dir`;
+* the labelled half ``trajectories_train.mat`` (1429 samples) shipped as package data in
+  ``latentpi_lite/data/character_trajectories/`` (with its README: source, licence, hash) for
+  offline use and CI.
+
+:func:`find_letters_file` picks the file to load: an explicit path, ``$LATENTPI_LETTERS_PATH``,
+or the first existing one of :func:`known_locations`; when there is none it lists every place it
+looked and how to get the file.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+LETTERS_PATH_ENV_VAR = "LATENTPI_LETTERS_PATH"
+
+UCI_ARCHIVE_URL = "https://archive.ics.uci.edu/static/public/175/character+trajectories.zip"
+UCI_MAT_FILENAME = "mixoutALL_shifted.mat"
+#: SHA-256 of the UCI zip and of the .mat inside it: not pinned yet (why: docs/decisions.md,
+#: 'Tasks'). ``None`` means "do not check; print and record the hash
+#: (in ``download_record.json`` beside the file) on the first download" -- then pin it here.
+UCI_ARCHIVE_SHA256: str | None = None
+UCI_MAT_SHA256: str | None = None
+
+LABELLED_HALF_FILENAME = "trajectories_train.mat"
+#: From data/character_trajectories/README.md; checked on every load of that file.
+LABELLED_HALF_SHA256 = "97fd57710818c740f411985681c1cde11fdc5ce2e05ab988121a9f82854218fb"
+#: The labelled half shipped with the package (found relative to it, wherever it is installed).
+PACKAGED_HALF_PATH = Path(__file__).resolve().parents[2] / "data" / "character_trajectories" / LABELLED_HALF_FILENAME
+
+#: Expected hashes by file name; a file with one of these names must match (when pinned).
+KNOWN_SHA256: dict[str, str | None] = {
+    LABELLED_HALF_FILENAME: LABELLED_HALF_SHA256,
+    UCI_MAT_FILENAME: UCI_MAT_SHA256,
+}
+
+
+class LettersDataNotFoundError(FileNotFoundError):
+    """No Character Trajectories file where we looked; ``searched`` lists the places."""
+
+    def __init__(self, message: str, searched: Sequence[Path]):
+        super().__init__(message)
+        self.searched = tuple(searched)
+
+
+class LettersChecksumError(ValueError):
+    """A file's SHA-256 differs from the one pinned for it."""
+
+
+def sha256_of_file(path: str | os.PathLike) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def default_cache_dir() -> Path:
+    """Where :func:`download_character_trajectories` puts the official file by default.
+
+    ``$XDG_CACHE_HOME/latentpi/character_trajectories`` (``~/.cache/...`` when unset): outside
+    the repository, so a download never shows up in ``git status``.
+    """
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "latentpi" / "character_trajectories"
+
+
+def known_locations() -> list[Path]:
+    """The files :func:`find_letters_file` tries, in order, when no path is given.
+
+    1. the official ``mixoutALL_shifted.mat`` in :func:`default_cache_dir` (present only after an
+       explicit download; preferred because it is the whole data set);
+    2. the labelled half shipped with the package (:data:`PACKAGED_HALF_PATH`).
+    """
+    return [Path(os.path.abspath(default_cache_dir() / UCI_MAT_FILENAME)), PACKAGED_HALF_PATH]
+
+
+def _how_to_get_the_file() -> str:
+    return (
+        "To get the data: call latentpi_lite.tasks.letters.download_character_trajectories() (needs "
+        f"network access to {UCI_ARCHIVE_URL}), or download that zip by hand and put its "
+        f"{UCI_MAT_FILENAME} in {default_cache_dir()}; or restore the packaged {LABELLED_HALF_FILENAME} "
+        f"({PACKAGED_HALF_PATH}, e.g. `git checkout -- latentpi_lite/data`); or point "
+        f"${LETTERS_PATH_ENV_VAR} (or the path argument) at the .mat file."
+    )
+
+
+def _resolve_given(path: Path, origin: str) -> Path:
+    """An explicit path (argument or env var): a .mat file, or a folder holding a known one."""
+    path = path.expanduser()
+    if path.is_file():
+        return path
+    if path.is_dir():
+        inside = [path / UCI_MAT_FILENAME, path / LABELLED_HALF_FILENAME]
+        for candidate in inside:
+            if candidate.is_file():
+                return candidate
+        searched = inside
+    else:
+        searched = [path]
+    places = "\n".join(f"  - {place}" for place in searched)
+    raise LettersDataNotFoundError(
+        f"Character Trajectories file given by {origin} not found. Looked at:\n{places}\n"
+        + _how_to_get_the_file(),
+        searched,
+    )
+
+
+def find_letters_file(path: str | os.PathLike | None = None, *,
+                      search_locations: Sequence[str | os.PathLike] | None = None) -> Path:
+    """The Character Trajectories ``.mat`` to load.
+
+    Precedence: ``path`` (a file, or a folder holding ``mixoutALL_shifted.mat`` or
+    ``trajectories_train.mat``) > ``$LATENTPI_LETTERS_PATH`` (same) > the first existing file of
+    ``search_locations`` (default :func:`known_locations`). An explicit path or env var that does
+    not exist is an error; it never falls back to the known places.
+
+    Raises :class:`LettersDataNotFoundError` (a ``FileNotFoundError``) listing every place looked
+    at and how to get the file.
+    """
+    if path is not None:
+        return _resolve_given(Path(path), f"path={str(path)!r}")
+    from_env = os.environ.get(LETTERS_PATH_ENV_VAR, "").strip()
+    if from_env:
+        return _resolve_given(Path(from_env), f"${LETTERS_PATH_ENV_VAR}={from_env!r}")
+    locations = [Path(p) for p in (known_locations() if search_locations is None else search_locations)]
+    for candidate in locations:
+        if candidate.is_file():
+            return candidate
+    places = "\n".join(f"  - {place}" for place in locations) or "  (no places given)"
+    raise LettersDataNotFoundError(
+        f"No Character Trajectories file found (${LETTERS_PATH_ENV_VAR} is unset). Looked at:\n"
+        f"{places}\n" + _how_to_get_the_file(),
+        locations,
+    )

@@ -1,0 +1,127 @@
+"""Writing runs as output: a top-view plot, and self-contained Meshcat pages with PNG stills.
+
+:func:`export_page` writes ``vis.static_html()`` atomically with provenance; :func:`write_page`
+draws runs in a :class:`~latentpi_lite.tasks.ur5.scene.WritingScene`, animates them, exports the
+page and, optionally, a PNG still of the end pose rendered in headless Chromium
+(:mod:`latentpi_lite.tasks.ur5.browser`). :func:`plot_trails` is the matplotlib top view.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from latentpi_lite.pipeline import config, provenance
+from latentpi_lite.tasks.ur5.browser import chromium_version, render_page_png
+from latentpi_lite.tasks.ur5.kinematics import Ur5Arm, load_ur5
+from latentpi_lite.tasks.ur5.scene import ArmDrawing, WritingScene, meshcat_visualizer
+from latentpi_lite.tasks.ur5.writing import WritingRun
+
+
+def plot_trails(runs: dict[str, WritingRun], colours: dict[str, str] | None = None, ax=None):
+    """Top view of each run's pen trail (coloured) over its training letter (grey), in mm on the
+    table, oriented as seen from the front of the robot (letter x right, letter y up).
+    Returns the matplotlib figure."""
+    import matplotlib.pyplot as plt
+
+    if not runs:
+        raise ValueError("no runs to plot")
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(4.5, 3.5))
+    fig = ax.figure
+    for index, (label, run) in enumerate(runs.items()):
+        origin = np.array(run.workspace.origin_xy_m)
+        trail = (origin - run.pen_tip_m[:, :2]) * 1e3                    # mm, letter orientation
+        reference = (origin - run.reference_m[:, :2]) * 1e3
+        if index == 0 or not np.array_equal(run.reference_m, next(iter(runs.values())).reference_m):
+            ax.plot(reference[:, 0], reference[:, 1], color="0.6", lw=4, alpha=0.5, zorder=1)
+        colour = None if colours is None else colours.get(label)
+        ax.plot(trail[:, 0], trail[:, 1], lw=1.4, color=colour, label=label, zorder=2)
+    ax.plot([], [], color="0.6", lw=4, alpha=0.5, label="training letter")
+    ax.set_aspect("equal")
+    ax.set_xlabel("mm on the table (letter x)")
+    ax.set_ylabel("mm (letter y)")
+    ax.legend(fontsize=8)
+    return fig
+
+
+def export_page(visualizer, name: str, *, command: str | None = None,
+                wall_time_s: float | None = None, directory: Path | None = None, **extra: Any) -> Path:
+    """Write ``visualizer.static_html()`` (self-contained: opens from disk, no server) atomically
+    to ``figures_dir()/name`` (or ``directory``) with provenance beside it; returns the path."""
+    if Path(name).name != name or not name.endswith(".html"):
+        raise ValueError(f"page name must be a bare file name ending in .html, got {name!r}")
+    path = (config.figures_dir() if directory is None else Path(directory)) / name
+    html = visualizer.static_html()
+    provenance.atomic_write_text(path, html)
+    provenance.write_provenance(path, command=command, wall_time_s=wall_time_s,
+                                size_bytes=len(html.encode("utf-8")), **extra)
+    return path
+
+
+def default_camera(runs: dict[str, WritingRun], arms: Sequence[ArmDrawing]
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """``(position_m, target_m)``: from the front (+y) and above (about 60 degrees), looking at
+    the middle of everything written (the training letters and the trails, wherever a pen
+    wandered), backing off as that spreads."""
+    drawings = {drawing.name: drawing for drawing in arms}
+    points = np.concatenate([np.concatenate([run.reference_m, run.pen_tip_m]) + np.asarray(drawings[name].offset_m)
+                             for name, run in runs.items()])
+    low, high = points.min(axis=0), points.max(axis=0)
+    target = (low + high) / 2 + np.array([0.0, -0.03, 0.0])
+    extent = float(max(high[0] - low[0], 1.6 * (high[1] - low[1])))
+    direction = np.array([0.0, 0.5, 0.866])                 # 60 degrees above the table
+    return target + direction * (0.3 + 0.75 * extent), target
+
+
+def write_page(runs: dict[str, WritingRun], arms: Sequence[ArmDrawing], name: str, *,
+               arm: Ur5Arm | None = None, command: str | None = None, still_png: bool = True,
+               camera_position_m: Sequence[float] | None = None,
+               camera_target_m: Sequence[float] | None = None, lift_after_m: float = 0.1,
+               **extra: Any) -> list[Path]:
+    """Draw ``runs`` (arm name -> run) on ``arms``, animate (ending with the pen lifted
+    ``lift_after_m``), export ``name`` (.html) and, with ``still_png``, a PNG of the end pose
+    (``name`` with .png) rendered in headless Chromium from a page of that pose. Starts and stops
+    its own Meshcat server. Returns the written paths."""
+    start = time.perf_counter()
+    arm = load_ur5() if arm is None else arm
+    drawings = {drawing.name: drawing for drawing in arms}
+    if set(runs) - set(drawings):
+        raise ValueError(f"runs for arms {sorted(set(runs) - set(drawings))} that are not drawn")
+    if camera_position_m is None or camera_target_m is None:
+        default_position, default_target = default_camera(runs, arms)
+        camera_position_m = default_position if camera_position_m is None else camera_position_m
+        camera_target_m = default_target if camera_target_m is None else camera_target_m
+    paths = []
+    with meshcat_visualizer() as vis:
+        scene = WritingScene(vis, arm, arms)
+        scene.draw_robots()
+        for arm_name, run in runs.items():
+            scene.draw_letters(arm_name, run)
+            if drawings[arm_name].label:            # in front of the letter, on the table
+                low, high = run.reference_m.min(axis=0), run.reference_m.max(axis=0)
+                scene.draw_label(arm_name, drawings[arm_name].label,
+                                 [(low[0] + high[0]) / 2, high[1] + 0.03, arm.table_height_m + 1e-3])
+        scene.set_camera(camera_position_m, camera_target_m)
+        scene.animate(runs, lift_after_m=lift_after_m)
+        page = export_page(vis, name, command=command, wall_time_s=time.perf_counter() - start,
+                           arms={d.name: d.label for d in arms}, **extra)
+        paths.append(page)
+        if still_png:
+            from meshcat.animation import Animation
+
+            vis.set_animation(Animation(), play=False)           # the still: no animation, last pose
+            scene.show_last_step(runs, lift_after_m)
+            with tempfile.TemporaryDirectory(prefix="latentpi_still_") as scratch:
+                still_page = export_page(vis, "still.html", directory=Path(scratch), command=command)
+                png = render_page_png(still_page, page.with_suffix(".png"))
+            provenance.write_provenance(png, command=command, wall_time_s=time.perf_counter() - start,
+                                        rendered_from=page.name, renderer=chromium_version(),
+                                        **extra)
+            paths.append(png)
+    return paths

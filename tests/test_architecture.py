@@ -1,0 +1,123 @@
+"""The package's shape: no import cycles, layers import only downwards, modules stay readable.
+
+Imports are read from the source (every ``import`` and ``from ... import``, at module level or
+inside functions; ``if TYPE_CHECKING:`` blocks excluded, they never run), so a cycle hidden in a
+function-level import counts too.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+PACKAGE_DIR = Path(__file__).resolve().parents[1] / "latentpi_lite"
+#: Each layer may import from the layers before it in this list (and from itself).
+LAYERS = ("core", "tasks", "experiments", "pipeline")
+MAX_LINES = 520
+
+
+def module_name(path: Path) -> str:
+    parts = path.relative_to(PACKAGE_DIR.parent).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def package_modules() -> dict[str, Path]:
+    return {module_name(path): path for path in sorted(PACKAGE_DIR.rglob("*.py"))}
+
+
+def _is_type_checking(node: ast.If) -> bool:
+    test = node.test
+    return (isinstance(test, ast.Name) and test.id == "TYPE_CHECKING") or \
+           (isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING")
+
+
+def imported_modules(path: Path, modules: dict[str, Path]) -> set[str]:
+    """The package modules ``path`` imports (``from pkg import mod`` counts as importing ``pkg.mod``)."""
+    this = module_name(path)
+    package = this if path.name == "__init__.py" else this.rpartition(".")[0]
+    found: set[str] = set()
+
+    def visit(node: ast.AST) -> None:
+        if isinstance(node, ast.If) and _is_type_checking(node):
+            for child in node.orelse:
+                visit(child)
+            return
+        if isinstance(node, ast.Import):
+            found.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                base = ".".join(package.split(".")[: len(package.split(".")) - node.level + 1] + ([base] if base else []))
+            found.add(base)
+            found.update(f"{base}.{alias.name}" for alias in node.names)
+        for child in ast.iter_child_nodes(node):
+            visit(child)
+
+    visit(ast.parse(path.read_text(), filename=str(path)))
+    return {name for name in found if name in modules and name != this}
+
+
+def import_graph() -> dict[str, set[str]]:
+    modules = package_modules()
+    return {name: imported_modules(path, modules) for name, path in modules.items()}
+
+
+def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
+    """One import cycle as ``[a, b, ..., a]``, or None. Importing a package's ``__init__`` from its
+    own submodule is not counted as a cycle when the ``__init__`` only re-exports (it runs first)."""
+    state: dict[str, int] = {}
+    stack: list[str] = []
+
+    def visit(node: str) -> list[str] | None:
+        state[node] = 1
+        stack.append(node)
+        for target in sorted(graph.get(node, ())):
+            if node.startswith(target + "."):          # a submodule importing its own package
+                continue
+            if state.get(target) == 1:
+                return stack[stack.index(target):] + [target]
+            if state.get(target) is None and (cycle := visit(target)):
+                return cycle
+        stack.pop()
+        state[node] = 2
+        return None
+
+    for node in sorted(graph):
+        if state.get(node) is None and (cycle := visit(node)):
+            return cycle
+    return None
+
+
+def layer_of(module: str) -> str | None:
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 and parts[1] in LAYERS else None
+
+
+def test_the_cycle_finder_finds_cycles():
+    assert find_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
+    assert find_cycle({"a": {"b"}, "b": {"c"}, "c": set()}) is None
+    assert find_cycle({"p": {"p.x"}, "p.x": {"p"}}) is None          # package re-exporting its submodule
+
+
+def test_there_is_no_import_cycle_in_the_package():
+    cycle = find_cycle(import_graph())
+    assert cycle is None, f"import cycle: {' -> '.join(cycle)}"
+
+
+def test_layers_import_only_downwards():
+    upward = []
+    for module, targets in import_graph().items():
+        source = layer_of(module)
+        for target in targets:
+            destination = layer_of(target)
+            if source and destination and LAYERS.index(destination) > LAYERS.index(source):
+                upward.append(f"{module} -> {target}")
+    assert not upward, "imports from a higher layer: " + "; ".join(sorted(upward))
+
+
+@pytest.mark.parametrize("module", sorted(package_modules()))
+def test_no_module_is_over_the_size_a_reader_can_hold(module):
+    n_lines = len(package_modules()[module].read_text().splitlines())
+    assert n_lines <= MAX_LINES, f"{module}: {n_lines} lines (at most {MAX_LINES}: split it by job)"
