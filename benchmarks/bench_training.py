@@ -17,7 +17,7 @@ import time
 
 import torch
 
-from latentpi_lite.pipeline import config
+from latentpi_lite import config
 from latentpi_lite.core.model import ModelConfig, SwitchingSkillModel
 
 
@@ -76,8 +76,7 @@ def throughput(step, n_steps: int, batch: int) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--steps", type=int, default=config.pick(quick=3, full=20),
-                        help="timed Adam steps per path")
+    parser.add_argument("--steps", type=int, default=20, help="timed Adam steps per path")
     parser.add_argument("--batch", type=int, default=32)
     parser.add_argument("--length", type=int, default=50, help="time steps per sequence")
     parser.add_argument("--head", choices=["pi", "p"], default="pi")

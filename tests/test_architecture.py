@@ -1,5 +1,10 @@
 """The package's shape: no import cycles, layers import only downwards, modules stay readable.
 
+The layers are ``core`` < ``tasks`` < ``experiments`` < ``pipeline``; the top-level modules
+(``config``: profiles, folders, seeds; ``provenance``: atomic writes and provenance records) are the
+foundation every layer uses and import no layer. Experiments may use the pipeline's sweep runner
+(:data:`SWEEP_MODULES`), as DESIGN.md says; nothing else below the pipeline imports it.
+
 Imports are read from the source (every ``import`` and ``from ... import``, at module level or
 inside functions; ``if TYPE_CHECKING:`` blocks excluded, they never run), so a cycle hidden in a
 function-level import counts too.
@@ -15,6 +20,8 @@ import pytest
 PACKAGE_DIR = Path(__file__).resolve().parents[1] / "latentpi_lite"
 #: Each layer may import from the layers before it in this list (and from itself).
 LAYERS = ("core", "tasks", "experiments", "pipeline")
+#: The sweep runner's modules, which the experiments may use although they live in the pipeline.
+SWEEP_MODULES = {f"latentpi_lite.pipeline.{name}" for name in ("sweep", "jobs", "claims", "backends")}
 MAX_LINES = 520
 
 
@@ -106,15 +113,36 @@ def test_there_is_no_import_cycle_in_the_package():
     assert cycle is None, f"import cycle: {' -> '.join(cycle)}"
 
 
-def test_layers_import_only_downwards():
+def upward_imports(graph: dict[str, set[str]]) -> list[str]:
+    """``"a -> b"`` for every import of a higher layer (or, from the foundation, of any layer)."""
     upward = []
-    for module, targets in import_graph().items():
+    for module, targets in graph.items():
         source = layer_of(module)
         for target in targets:
             destination = layer_of(target)
-            if source and destination and LAYERS.index(destination) > LAYERS.index(source):
+            if destination is None or target == "latentpi_lite":
+                continue                                            # the foundation, or the package
+            if source is None and module != "latentpi_lite.__main__":
+                upward.append(f"{module} -> {target}")             # the foundation imports no layer
+            elif source == "experiments" and (target in SWEEP_MODULES or target == "latentpi_lite.pipeline"):
+                continue
+            elif source and LAYERS.index(destination) > LAYERS.index(source):
                 upward.append(f"{module} -> {target}")
-    assert not upward, "imports from a higher layer: " + "; ".join(sorted(upward))
+    return sorted(upward)
+
+
+def test_the_layer_rule_flags_upward_imports():
+    graph = {"latentpi_lite.core.model": {"latentpi_lite.tasks.letters", "latentpi_lite.config"},
+             "latentpi_lite.experiments.x": {"latentpi_lite.pipeline.sweep", "latentpi_lite.pipeline.report"},
+             "latentpi_lite.config": {"latentpi_lite.core.model"}}
+    assert upward_imports(graph) == ["latentpi_lite.config -> latentpi_lite.core.model",
+                                     "latentpi_lite.core.model -> latentpi_lite.tasks.letters",
+                                     "latentpi_lite.experiments.x -> latentpi_lite.pipeline.report"]
+
+
+def test_layers_import_only_downwards():
+    upward = upward_imports(import_graph())
+    assert not upward, "imports from a higher layer: " + "; ".join(upward)
 
 
 @pytest.mark.parametrize("module", sorted(package_modules()))

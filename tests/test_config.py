@@ -4,14 +4,14 @@ import numpy as np
 import pytest
 import torch
 
-from latentpi_lite.pipeline import config, provenance
+from latentpi_lite import config, provenance
 
 
 def test_is_quick_reads_the_variable(monkeypatch):
     monkeypatch.setenv("LATENTPI_QUICK", "0")
-    assert not config.is_quick() and config.pick(quick=1, full=2) == 2
+    assert not config.is_quick() and config.profile_name() == "full"
     monkeypatch.setenv("LATENTPI_QUICK", "1")
-    assert config.is_quick() and config.pick(quick=1, full=2) == 1
+    assert config.is_quick() and config.profile_name() == "quick"
     monkeypatch.delenv("LATENTPI_QUICK")
     assert config.is_quick() and config.profile_name() == "quick"      # unset: quick, full is chosen
     monkeypatch.setenv("LATENTPI_QUICK", "maybe")

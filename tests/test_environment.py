@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from latentpi_lite.pipeline import config
+from latentpi_lite import config
 
 FETCH_MUJOCO_MAX = (3, 12)  # gymnasium-robotics 1.4.2's Fetch envs fail from mujoco 3.12 on
 

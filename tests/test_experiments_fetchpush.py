@@ -17,16 +17,19 @@ import textwrap
 import numpy as np
 import pytest
 
-from latentpi_lite.pipeline import config, paper, sweep
+from latentpi_lite import config
+from latentpi_lite.experiments import paper
+from latentpi_lite.pipeline import sweep
 from latentpi_lite.tasks import fetchpush
 from latentpi_lite.core import metrics
 from latentpi_lite.experiments import fetchpush_tables as ef
+from latentpi_lite.experiments.stage import StageOutput
 
 TINY = ef.FetchPushSettings(
     n_train_demos=3, n_validation_demos=1, n_seeds=2, max_epochs=1, patience=1, learning_rate=1e-3,
     batch_size=32, latent_dim=4, integral_window=2, n_latent_samples=1, encoder_hidden=(16,),
     decoder_hidden=(16,), action_std_floor=0.2, n_test_episodes=2,
-    noise_levels=(0.0, 0.01),
+    noise_levels=(0.0, 0.01), action_weight=1.0, profile="quick",
 )
 
 
@@ -52,7 +55,7 @@ def in_results(tiny_results, monkeypatch):
 def test_noise_grid_starts_clean_and_increases():
     levels = np.asarray(fetchpush.NOISE_LEVELS)
     assert levels[0] == 0.0 and np.all(np.diff(levels) > 0) and len(levels) >= 4
-    assert ef.sweep_settings().noise_levels[0] == 0.0
+    assert ef.sweep_settings("quick").noise_levels[0] == 0.0
     with pytest.raises(ValueError, match="start at 0"):
         ef.FetchPushSettings(**{**TINY.as_params(), "n_seeds": 1, "noise_levels": (0.001, 0.01)})
     with pytest.raises(ValueError, match="increasing"):
@@ -105,7 +108,7 @@ def test_bad_jobs_and_settings_are_refused():
     with pytest.raises(ValueError, match="max_epochs"):
         ef.FetchPushSettings(**{**TINY.as_params(), "n_seeds": 1, "max_epochs": 0})
     job = sweep.Job(experiment=ef.EXPERIMENT, task=ef.TASK, method="bc", n_skills=None, data_fraction=1.0,
-                    seed=0, params={"n_train_demos": 3})
+                    seed=0, profile="quick", params={"n_train_demos": 3})
     with pytest.raises(ValueError, match="missing"):
         ef.FetchPushSettings.from_job(job)
 
@@ -161,8 +164,8 @@ KILLED_SWEEP = textwrap.dedent("""
     from latentpi_lite.experiments import fetchpush_tables as ef
     from latentpi_lite.tasks import fetchpush
     from latentpi_lite.pipeline import sweep
-    settings = ef.FetchPushSettings(**{**ef.FetchPushSettings.from_job(
-        sweep.Job.from_fields(__import__("json").loads(sys.argv[1]))).as_params(), "n_seeds": 2})
+    settings = __import__("dataclasses").replace(ef.FetchPushSettings.from_job(
+        sweep.Job.from_fields(__import__("json").loads(sys.argv[1]))), n_seeds=2)
     real_curve = fetchpush.evaluate_noise_curve
     def dies_in_evaluation(policy, levels, n_episodes, seed):
         if os.environ.get("KILL_DURING") == str(len([n for n in os.listdir(sys.argv[2]) if n.endswith(".json")])):
@@ -204,15 +207,15 @@ def test_resume_after_a_job_is_killed_mid_way(in_results, tmp_path):
 # ----------------------------------------------------------------------------- tables
 
 def test_shared_cells_are_one_job():
-    settings = ef.sweep_settings()
-    all_jobs = ef.table_jobs(ef.TABLES, settings)
+    settings = ef.sweep_settings("quick")
+    all_jobs = ef.table_jobs(settings, ef.TABLES)
     keys = [sweep.job_key(job) for job in all_jobs]
     assert len(keys) == len(set(keys))
     # Ia: 3 methods x 4 C; Ib: 4 methods x 4 fractions; shared: MDN(10), P(20), PI(20) at 100 %;
     # IIa, IIb: the same models as Ia, Ib (IIa's BC row is Ib's BC at 100 %)
     assert len(all_jobs) == (12 + 16 - 3) * settings.n_seeds
-    assert set(ef.table_jobs(["table_2a", "table_2b"], settings)) == set(all_jobs)
-    per_table = {table: {sweep.job_key(job) for job in ef.table_jobs(table, settings)} for table in ef.TABLES}
+    assert set(ef.table_jobs(settings, ["table_2a", "table_2b"])) == set(all_jobs)
+    per_table = {table: {sweep.job_key(job) for job in ef.table_jobs(settings, table)} for table in ef.TABLES}
     pi_20 = {sweep.job_key(ef.make_job("latent_pi", 20, 1.0, seed, settings)) for seed in range(settings.n_seeds)}
     bc_100 = {sweep.job_key(ef.make_job("bc", None, 1.0, seed, settings)) for seed in range(settings.n_seeds)}
     assert all(pi_20 <= keys for keys in per_table.values())
@@ -340,14 +343,14 @@ def test_reproduce_knows_the_table_stages_and_passes_jobs(monkeypatch):
     assert reproduce.build_parser().parse_args(["reproduce"]).jobs == 1
     seen = {}
 
-    def fake_stage(command=None, n_jobs=None):      # the stage leaves n_jobs to the sweep options
-        seen.update(n_jobs=n_jobs, options=sweep._ACTIVE_OPTIONS.get())
-        return []
+    def fake_stage(profile, command=None, n_jobs=None):   # the stage leaves n_jobs to the sweep options
+        seen.update(profile=profile, n_jobs=n_jobs, options=sweep._ACTIVE_OPTIONS.get())
+        return StageOutput([])
 
     monkeypatch.setattr(ef, "table_1a", fake_stage)
     assert reproduce.main(["reproduce", "--profile", "quick", "--only", "table_1a", "--jobs", "2",
                            "--backend", "dask"]) == 0
-    assert seen == {"n_jobs": None, "options": sweep.SweepOptions(n_jobs=2, backend="dask")}
+    assert seen == {"profile": "quick", "n_jobs": None, "options": sweep.SweepOptions(n_jobs=2, backend="dask")}
     with pytest.raises(SystemExit):
         reproduce.main(["reproduce", "--only", "table_1a", "--jobs", "0"])
 

@@ -305,4 +305,4 @@ def test_noise_curve_uses_the_same_episodes_at_each_level():
 def test_noise_grid_is_documented_shape():
     levels = np.array(fp.NOISE_LEVELS)
     assert levels[0] == 0.0 and np.all(np.diff(levels) > 0)
-    assert fp.n_test_episodes() == 10          # conftest sets the quick profile
+    assert fp.N_TEST_EPISODES == 100           # the paper's granularity, when a caller gives none

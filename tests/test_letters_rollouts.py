@@ -16,7 +16,8 @@ import numpy as np
 import pytest
 import torch
 
-from latentpi_lite.pipeline import config, sweep
+from latentpi_lite import config
+from latentpi_lite.pipeline import sweep
 from latentpi_lite.experiments import fig2_letters as exl
 from latentpi_lite.tasks import letters
 from latentpi_lite.core import metrics
@@ -231,7 +232,7 @@ TINY = dict(letters=("a", "o"), observation_levels=(0.05, 0.2), plant_levels=(0.
 
 
 def test_settings_validate_and_levels_start_at_zero():
-    settings = exl.fig2_settings(**TINY)
+    settings = exl.fig2_settings("quick", **TINY)
     assert settings.levels("plant") == (0.0, 0.1, 0.4)
     with pytest.raises(ValueError, match="strictly increasing"):
         exl.Fig2Settings(observation_levels=(0.2, 0.1))
@@ -250,7 +251,7 @@ def test_settings_validate_and_levels_start_at_zero():
     with pytest.raises(ValueError, match="plant_stress_level must be a finite float above the grid's largest"):
         exl.Fig2Settings(plant_levels=(0.1, 0.5), plant_stress_level=0.5)
     assert settings.stress_level("observation") == 1.0 and settings.stress_level("plant") == 1.0
-    changed = exl.fig2_settings(**{**TINY, "kl_latent_weight": 0.5})
+    changed = exl.fig2_settings("quick", **{**TINY, "kl_latent_weight": 0.5})
     assert sweep.job_key(exl.fig2_jobs(changed)[0]) != sweep.job_key(exl.fig2_jobs(settings)[0])
     jobs = exl.fig2_jobs(settings)
     assert [(job.method, job.seed) for job in jobs] == [("latent_p", 0), ("latent_p", 1),
@@ -259,7 +260,7 @@ def test_settings_validate_and_levels_start_at_zero():
 
 
 def test_job_function_through_the_sweep_runner_and_the_written_files(tmp_path, monkeypatch):
-    settings = exl.fig2_settings(**TINY)
+    settings = exl.fig2_settings("quick", **TINY)
     records = exl.run_fig2_jobs(settings, results_dir=tmp_path / "results", progress=False)
     assert records.n_computed == 4
     # The letter settings reach the model: categorical letter code, KL weight, decoder floor.
@@ -307,7 +308,7 @@ def test_job_function_through_the_sweep_runner_and_the_written_files(tmp_path, m
     names = sorted(path.name for path in written)
     assert names == sorted(["fig2_frechet.png", "fig2_frechet.csv", "fig2_frechet_position.png",
                             "fig2_frechet_position.csv", "fig2_frechet_summary.csv",
-                            "fig2_writing_extent.csv"])
+                            "fig2_writing_extent.csv", "05_data_letters.png", "05_letter_examples.png"])
     for path in written:
         assert path.is_file() and path.with_name(path.name + ".provenance.json").is_file()
     with open([p for p in written if p.name == "fig2_frechet.csv"][0]) as handle:
@@ -326,8 +327,9 @@ def test_job_function_through_the_sweep_runner_and_the_written_files(tmp_path, m
 
     assert reproduce._stages()["fig2"] is exl.fig2
     monkeypatch.setenv(config.RESULTS_ENV_VAR, str(tmp_path / "results"))
-    staged = exl.fig2(command="test", settings=settings, progress=False)
-    assert sorted(path.name for path in staged) == names
+    staged = exl.fig2("quick", command="test", settings=settings, progress=False)
+    assert sorted(path.name for path in staged.files) == names
+    assert {record["key"] for record in staged.records[exl.EXPERIMENT]} == {record["key"] for record in records}
 
 
 def results_sequences_labels():

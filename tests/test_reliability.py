@@ -28,7 +28,8 @@ import psutil
 import pytest
 import torch
 
-from latentpi_lite.pipeline import config, provenance, sweep
+from latentpi_lite import config, provenance
+from latentpi_lite.pipeline import sweep
 from latentpi_lite.tasks import fetchpush, letters
 from latentpi_lite.core import schema
 from latentpi_lite.experiments import fetchpush_tables as ef
@@ -40,7 +41,8 @@ from latentpi_lite.core.train import TrainConfig, Trainer
 TINY = ef.FetchPushSettings(
     n_train_demos=3, n_validation_demos=1, n_seeds=2, max_epochs=1, patience=1, learning_rate=1e-3,
     batch_size=32, latent_dim=4, integral_window=2, n_latent_samples=1, encoder_hidden=(16,),
-    decoder_hidden=(16,), action_std_floor=0.2, n_test_episodes=2, noise_levels=(0.0, 0.01),
+    decoder_hidden=(16,), action_std_floor=0.2, n_test_episodes=2, noise_levels=(0.0, 0.01), action_weight=1.0,
+    profile="quick",
 )
 
 
@@ -109,13 +111,13 @@ def test_each_input_recomputes_exactly_the_jobs_that_read_it(workspace, monkeypa
     """Row 1: the letter data, the demonstrations, the robot model and each experiment's
     CODE_VERSION are in the key; changing one recomputes exactly the jobs that read it."""
     results, letters_copy = workspace
-    fig2_settings = exl.fig2_settings()
+    fig2_settings = exl.fig2_settings("quick")
 
     def run():
-        jobs = exl.fig2_jobs(fig2_settings) + ef.table_jobs(["table_1a"], TINY)
+        jobs = exl.fig2_jobs(fig2_settings) + ef.table_jobs(TINY, ["table_1a"])
         return sweep.run_jobs(jobs, echo_job, progress=False)
 
-    n_fig2, n_fetchpush = len(exl.fig2_jobs(fig2_settings)), len(ef.table_jobs(["table_1a"], TINY))
+    n_fig2, n_fetchpush = len(exl.fig2_jobs(fig2_settings)), len(ef.table_jobs(TINY, ["table_1a"]))
     assert (run().n_computed, run().n_computed) == (n_fig2 + n_fetchpush, 0)
 
     write_scaled_letters(letters_copy, 3.0)           # a valid file, velocities x 3 (issue 18's probe)
@@ -135,7 +137,7 @@ def test_each_input_recomputes_exactly_the_jobs_that_read_it(workspace, monkeypa
     assert run().n_computed == n_fig2
     monkeypatch.setattr(ef, "CODE_VERSION", ef.CODE_VERSION + 1)
     assert run().n_computed == n_fetchpush
-    job = ef.table_jobs(["table_1a"], TINY)[0]
+    job = ef.table_jobs(TINY, ["table_1a"])[0]
     assert job.code_version == ef.CODE_VERSION and job.input_hash("robot_model") == "e" * 64
 
 
@@ -149,7 +151,7 @@ def test_robot_model_hash_covers_the_simulated_files():
 def test_jobs_refuse_data_other_than_their_key_names(workspace):
     """Row 1: a job run against other data than it was listed with raises instead of caching."""
     _, letters_copy = workspace
-    job = exl.fig2_jobs(exl.fig2_settings())[0]
+    job = exl.fig2_jobs(exl.fig2_settings("quick"))[0]
     write_scaled_letters(letters_copy, 3.0)
     with pytest.raises(ValueError, match="not the letter data this job was listed with"):
         exl.letter_job(job)
@@ -168,7 +170,7 @@ def test_jobs_refuse_data_other_than_their_key_names(workspace):
 ])
 def test_a_bad_cached_result_is_logged_with_its_path_and_recomputed(workspace, caplog, bad_result, problem):
     """Row 2: a record with a valid wrapper and a bad result is named in the log and recomputed."""
-    jobs = ef.table_jobs(["table_1a"], TINY)[:2]
+    jobs = ef.table_jobs(TINY, ["table_1a"])[:2]
     first = sweep.run_jobs(jobs, fake_fetchpush_job, progress=False, check_result=ef.check_fetchpush_result)
     path = sweep.result_path(jobs[0])
     record = json.loads(path.read_text())
@@ -201,7 +203,7 @@ def test_results_that_disagree_with_their_job_are_refused():
 
 def test_a_computed_result_that_fails_its_check_fails_the_job_and_is_not_cached(workspace):
     """Row 2: a job_fn returning an out-of-range result is a failed job, not a cached record."""
-    jobs = ef.table_jobs(["table_1a"], TINY)[:1]
+    jobs = ef.table_jobs(TINY, ["table_1a"])[:1]
     with pytest.raises(sweep.JobFailedError, match="fails its check.*outside"):
         sweep.run_jobs(jobs, out_of_range_job, progress=False, check_result=ef.check_fetchpush_result)
     assert not sweep.result_path(jobs[0]).exists() and not list(sweep.result_path(jobs[0]).parent.glob("*.claim"))
@@ -232,10 +234,11 @@ def letter_result(n_steps=4, letters_=("a",), sha="0" * 64, levels=(0.01,)):
 
 def test_letter_results_are_checked_against_their_job():
     """Row 2: Fig. 2 records: letters, levels, data hash and array shapes must fit the job."""
-    settings = exl.fig2_settings(letters=("a",), observation_levels=(0.01,), plant_levels=(0.01,),
+    settings = exl.fig2_settings("quick", letters=("a",), observation_levels=(0.01,), plant_levels=(0.01,),
                                  observation_stress_level=1.0, plant_stress_level=1.0)
     job = sweep.Job(experiment=exl.EXPERIMENT, task="letters", method="latent_pi", n_skills=10,
-                    data_fraction=1.0, seed=0, params=settings.job_params(), inputs={"letters_data": "0" * 64})
+                    data_fraction=1.0, seed=0, profile="quick", params=settings.job_params(),
+                    inputs={"letters_data": "0" * 64})
     fields = json.loads(json.dumps(sweep.job_fields(job)))
     good = letter_result()
     assert exl.check_letter_result(fields, good) == []
@@ -288,28 +291,28 @@ def test_unreadable_checkpoints_raise_naming_the_path(tmp_path, content):
         Trainer.load(path)
 
 
-def test_a_truncated_ur5_model_is_named_and_trained_again(tmp_path, monkeypatch, caplog):
-    """Row 3: a truncated ``ur5_models/*.pt`` is reported with its path and retrained."""
-    settings = exl.fig2_settings(max_epochs=1, patience=1)
-    monkeypatch.setattr(experiments_ur5, "_fig2_settings", lambda: settings)
+def test_a_truncated_letter_model_is_named_and_trained_again(tmp_path, caplog):
+    """Row 3: a truncated Fig. 2 model (which the UR5 pages load) is reported with its path and retrained."""
+    settings = exl.fig2_settings("quick", max_epochs=1, patience=1)
     sequences = experiments_ur5.letter_sequences()
-    first = experiments_ur5.trained_letter_models(sequences, heads=("p",), results_dir=tmp_path)["p"]
-    path = experiments_ur5.model_cache_path("p", sequences, 0, tmp_path)
+    first = experiments_ur5.trained_letter_models(settings, sequences, heads=("p",), results_dir=tmp_path)["p"]
+    path = exl.letter_model_path(experiments_ur5.fig2_job(settings, "p", 0), tmp_path)
+    assert path.is_file() and path.parent.parent == tmp_path / exl.EXPERIMENT
     path.write_bytes(path.read_bytes()[:1000])
     with caplog.at_level(logging.WARNING, logger=experiments_ur5.__name__):
-        again = experiments_ur5.trained_letter_models(sequences, heads=("p",), results_dir=tmp_path)["p"]
+        again = experiments_ur5.trained_letter_models(settings, sequences, heads=("p",), results_dir=tmp_path)["p"]
     assert str(path) in caplog.text and "training the p letter model again" in caplog.text
     for name, value in first.model.state_dict().items():
         assert torch.equal(value, again.model.state_dict()[name]), name
     Trainer.load(path)                                              # the rebuilt file loads
 
 
-def test_ur5_model_cache_name_holds_the_code_version(monkeypatch):
-    """Row 1 for the UR5 model cache: the letter code's version is part of the file name's hash."""
-    sequences = experiments_ur5.letter_sequences()
-    before = experiments_ur5.model_cache_path("pi", sequences, 0, "/tmp")
+def test_the_letter_model_file_is_named_by_its_job_key(monkeypatch):
+    """Row 1 for the models the UR5 pages load: Fig. 2's job key (settings, data hash, code version)."""
+    settings = exl.fig2_settings("quick")
+    before = exl.letter_model_path(experiments_ur5.fig2_job(settings, "pi", 0), "/tmp")
     monkeypatch.setattr(exl, "CODE_VERSION", exl.CODE_VERSION + 1)
-    assert experiments_ur5.model_cache_path("pi", sequences, 0, "/tmp") != before
+    assert exl.letter_model_path(experiments_ur5.fig2_job(settings, "pi", 0), "/tmp") != before
 
 
 # ------------------------------------------------------------------ row 4: file modes
@@ -323,7 +326,7 @@ def test_written_files_get_the_mode_the_umask_says(tmp_path, umask, mode):
         written = [provenance.atomic_write_text(tmp_path / "table.md", "x"),
                    provenance.atomic_write_json(tmp_path / "table.md.provenance.json", {"a": 1}),
                    tiny_trainer().save(tmp_path / "model.pt"), tmp_path / "model.pt.json"]
-        job = sweep.Job("modes", "toy", "m", None, 1.0, 0)
+        job = sweep.Job("modes", "toy", "m", None, 1.0, 0, "quick")
         sweep.run_jobs([job], echo_job, results_dir=tmp_path / "results", progress=False)
         written.append(sweep.result_path(job, tmp_path / "results"))
     finally:
@@ -344,7 +347,7 @@ INTERRUPTED_SWEEP = textwrap.dedent("""
         time.sleep(300)
         return {"seed": job.seed}
 
-    jobs = [sweep.Job("interrupted", "toy", "m", None, 1.0, seed) for seed in range(4)]
+    jobs = [sweep.Job("interrupted", "toy", "m", None, 1.0, seed, "quick") for seed in range(4)]
     with sweep.sweep_options(n_jobs=2):
         sweep.run_jobs(jobs, slow_job, results_dir=Path(sys.argv[1]) / "results", progress=False)
 """)
@@ -450,7 +453,7 @@ CONCURRENT_SWEEP = textwrap.dedent("""
     (folder / f"ready-{sys.argv[2]}").touch()
     while not (folder / "go").exists():
         time.sleep(0.01)
-    jobs = [sweep.Job("shared", "toy", "m", None, 1.0, seed) for seed in range(6)]
+    jobs = [sweep.Job("shared", "toy", "m", None, 1.0, seed, "quick") for seed in range(6)]
     records = sweep.run_jobs(jobs, counted_job, results_dir=folder / "results", n_jobs=1, progress=False)
     print(json.dumps({"computed": records.n_computed, "by_others": records.n_by_other_runs,
                       "results": [record["result"] for record in records]}))
@@ -490,7 +493,7 @@ def test_stale_claims_are_broken_and_live_ones_waited_for(tmp_path, caplog):
     """Row 10: a claim whose pid is gone on this host, or that is older than the timeout, is broken;
     a live one is waited for: its record is read, or the job computed here once the claim goes."""
     results = tmp_path / "results"
-    jobs = [sweep.Job("claims", "toy", "m", None, 1.0, seed) for seed in range(4)]
+    jobs = [sweep.Job("claims", "toy", "m", None, 1.0, seed, "quick") for seed in range(4)]
     dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
                           text=True).stdout.strip()
     write_claim(sweep.claim_path(sweep.result_path(jobs[0], results)), int(dead), socket.gethostname())
@@ -532,7 +535,7 @@ def worker_pid(job):
 def test_sigterm_becomes_keyboard_interrupt_and_stops_the_loky_workers(tmp_path):
     """Row 5, the mechanism: inside sweep_options SIGTERM raises Terminated (a KeyboardInterrupt)
     instead of ending the process, and on it the loky workers are killed, not left idle."""
-    jobs = [sweep.Job("workers", "toy", "m", None, 1.0, seed) for seed in range(4)]
+    jobs = [sweep.Job("workers", "toy", "m", None, 1.0, seed, "quick") for seed in range(4)]
     with pytest.raises(sweep.Terminated):
         with sweep.sweep_options(n_jobs=2):
             records = sweep.run_jobs(jobs, worker_pid, results_dir=tmp_path, progress=False)

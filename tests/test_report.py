@@ -107,7 +107,9 @@ def test_rendered_report_holds_every_cell_every_claim_and_the_stage_times():
     stages = {"table_1a": {"wall_time_s": 600.0, "jobs_computed": 60, "jobs_cached": 0, "profile": "full",
                            "finished_utc": "2026-12-13T00:00:00", "git_commit": "abcdef1234567"}}
     header = {"profile": "full", "commit": "abcdef123456", "date_utc": "2026-12-13", "command": "cmd"}
-    text = report.render_report(claims, values, stages, records, header)
+    setup = report._setup_section(ef.sweep_settings("full"), exl.fig2_settings("full"))
+    text = report.render_report(claims, values, stages, records, header, setup)
+    assert "400 scripted-expert demonstrations" in text and "W = 3" in text
     for number, claim in enumerate(claims, start=1):
         assert f"### Claim {number}: {claim.verdict}" in text
     for table in ef.TABLES:

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from latentpi_lite.pipeline import config
+from latentpi_lite import config
 
 #: What points outside the repository: the sibling ``shared`` folder, an absolute path under a
 #: machine's top-level folders, or a path built above the repository root.

@@ -2,6 +2,7 @@ import json
 
 import pytest
 
+from latentpi_lite.experiments.stage import StageOutput
 from latentpi_lite.pipeline import reproduce
 
 
@@ -97,7 +98,7 @@ def test_output_env_vars_must_name_folders(tmp_path, monkeypatch, capsys, variab
 
 
 def test_only_a_full_profile_reproduce_writes_the_committed_figures(tmp_path, monkeypatch):
-    from latentpi_lite.pipeline import config
+    from latentpi_lite import config
 
     monkeypatch.delenv(config.FIGURES_ENV_VAR, raising=False)
     monkeypatch.setattr(config, "REPO_ROOT", tmp_path)
@@ -115,17 +116,17 @@ def test_a_failed_stage_is_reported_and_the_later_stages_still_run(tmp_path, mon
     monkeypatch.setenv("LATENTPI_FIGURES_DIR", str(tmp_path))
     written = tmp_path / "after.txt"
 
-    def broken(command):
+    def broken(profile, command=None, n_jobs=None):
         raise RuntimeError("the simulator fell over")
 
-    def after(command):
-        written.write_text("ran")
-        return [written]
+    def after(profile, command=None, n_jobs=None):
+        written.write_text(profile)
+        return StageOutput([written])
 
     monkeypatch.setattr(reproduce, "_stages", lambda: {"broken": broken, "after": after})
     assert reproduce.main(["reproduce", "--profile", "quick"]) == 1
     out = capsys.readouterr().out
-    assert written.read_text() == "ran"
+    assert written.read_text() == "quick"                              # the profile, passed as a value
     assert "FAILED (broken): RuntimeError: the simulator fell over" in out
     assert "FAILED stages: broken" in out
     run = json.loads((tmp_path / "reproduce_run.provenance.json").read_text())
@@ -152,7 +153,7 @@ def test_without_a_browser_the_ur5_pages_are_written_and_the_stills_skipped_with
 def test_a_second_run_reads_everything_from_the_cache_and_keeps_other_stage_records(tmp_path, monkeypatch,
                                                                                    capsys):
     """--results points the cache elsewhere; the summary says computed vs cached per stage."""
-    from latentpi_lite.pipeline import config
+    from latentpi_lite import config
 
     monkeypatch.setenv("LATENTPI_FIGURES_DIR", str(tmp_path / "figures"))
     monkeypatch.delenv(config.RESULTS_ENV_VAR, raising=False)

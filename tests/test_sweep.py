@@ -13,7 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from latentpi_lite.pipeline import config, sweep
+from latentpi_lite import config
+from latentpi_lite.pipeline import sweep
 from latentpi_lite.pipeline import jobs as sweep_jobs
 from latentpi_lite.pipeline.sweep import Job
 
@@ -29,7 +30,6 @@ def counting_job(job):
         "draw": np.random.rand(),                       # global numpy RNG, seeded by the runner
         "outcomes": np.arange(job.seed + 1) % 2 == 0,   # numpy arrays are converted
         "profile_seen": config.profile_name(),
-        "size": config.pick(quick=3, full=300),
     }
 
 
@@ -109,14 +109,14 @@ def test_key_changes_with_every_field_and_nothing_else(monkeypatch):
     (dict(code_version=-1), "code_version"), (dict(code_version="1"), "code_version"),
 ])
 def test_job_validates_fields(overrides, match):
-    fields = dict(experiment="e", task="t", method="m", n_skills=5, data_fraction=0.5, seed=0)
+    fields = dict(experiment="e", task="t", method="m", n_skills=5, data_fraction=0.5, seed=0, profile="quick")
     fields.update(overrides)
     with pytest.raises(ValueError, match=match):
         Job(**fields)
 
 
 def test_job_params_and_round_trip_through_a_record():
-    job = Job("e", "t", "m", None, 0.75, 2, params={"b": 1, "a": [1, 2]})
+    job = Job("e", "t", "m", None, 0.75, 2, "quick", params={"b": 1, "a": [1, 2]})
     assert job.params == (("a", (1, 2)), ("b", 1))
     assert job.param("a") == (1, 2) and job.param("zzz", default=None) is None
     assert job.profile == config.profile_name() == "quick"          # conftest sets quick mode
@@ -124,7 +124,7 @@ def test_job_params_and_round_trip_through_a_record():
         job.param("zzz")
     fields = json.loads(json.dumps(sweep.job_fields(job)))
     assert Job.from_fields(fields) == job
-    with_inputs = Job("e", "t", "m", None, 0.75, 2, inputs={"b": None, "a": "f" * 64}, code_version=3)
+    with_inputs = Job("e", "t", "m", None, 0.75, 2, "quick", inputs={"b": None, "a": "f" * 64}, code_version=3)
     assert with_inputs.inputs == (("a", "f" * 64), ("b", None)) and with_inputs.input_hash("a") == "f" * 64
     assert Job.from_fields(json.loads(json.dumps(sweep.job_fields(with_inputs)))) == with_inputs
     with pytest.raises(KeyError, match="zzz"):
@@ -168,8 +168,7 @@ def test_job_runs_under_its_profile_and_seed_and_restores_the_parent(dirs):
     before = os.environ.get(config.QUICK_ENV_VAR)
     quick, full = sweep.run_jobs(make_jobs(calls_dir, seeds=(5,)) + make_jobs(calls_dir, seeds=(5,), profile="full"),
                                  counting_job, results_dir=results_dir, progress=False)
-    assert (quick["result"]["profile_seen"], quick["result"]["size"]) == ("quick", 3)
-    assert (full["result"]["profile_seen"], full["result"]["size"]) == ("full", 300)
+    assert quick["result"]["profile_seen"] == "quick" and full["result"]["profile_seen"] == "full"
     assert os.environ.get(config.QUICK_ENV_VAR) == before
     np.random.seed(5)
     assert quick["result"]["draw"] == full["result"]["draw"] == np.random.rand()

@@ -396,12 +396,12 @@ def test_ur5_settings_reject_bad_values():
     from latentpi_lite.experiments import ur5_pages as experiments_ur5
 
     with pytest.raises(ValueError, match="joint_noise_std"):
-        experiments_ur5.ur5_settings(joint_noise_std=-0.1)
+        experiments_ur5.ur5_settings("quick", joint_noise_std=-0.1)
     with pytest.raises(ValueError, match="letters"):
-        experiments_ur5.ur5_settings(letters=("ab",))
+        experiments_ur5.ur5_settings("quick", letters=("ab",))
     with pytest.raises(ValueError, match="n_steps"):
-        experiments_ur5.ur5_settings(n_steps=1)
-    assert experiments_ur5.ur5_settings().letters == ("a",)            # quick profile: one letter
+        experiments_ur5.ur5_settings("quick", n_steps=1)
+    assert experiments_ur5.ur5_settings("quick").letters == ("a",)            # quick profile: one letter
 
 
 def test_trained_models_are_cached_and_write_deterministic_runs(arm, sequences):
@@ -409,17 +409,20 @@ def test_trained_models_are_cached_and_write_deterministic_runs(arm, sequences):
 
     from latentpi_lite.experiments import ur5_pages as experiments_ur5
 
-    trainers = experiments_ur5.trained_letter_models(sequences)
+    from latentpi_lite.experiments import fig2_letters
+
+    fig2 = fig2_letters.fig2_settings("quick")
+    trainers = experiments_ur5.trained_letter_models(fig2, sequences)
     assert set(trainers) == {"pi", "p"}
     assert trainers["pi"].model_config.head == "pi" and trainers["p"].model_config.head == "p"
     assert trainers["pi"].model_config.use_lstm and trainers["pi"].model_config.obs_dim == 7
-    for head in ("pi", "p"):
-        assert experiments_ur5.model_cache_path(head, sequences, 0).is_file()
-    again = experiments_ur5.trained_letter_models(sequences)               # loaded from the cache
+    for head in ("pi", "p"):                  # where Fig. 2's job for that head and seed keeps its model
+        assert fig2_letters.letter_model_path(experiments_ur5.fig2_job(fig2, head, 0)).is_file()
+    again = experiments_ur5.trained_letter_models(fig2, sequences)         # loaded, not trained
     for head in ("pi", "p"):
         for name, tensor in trainers[head].model.state_dict().items():
             assert torch.equal(tensor, again[head].model.state_dict()[name]), name
-    settings = experiments_ur5.ur5_settings(letters=("o",), n_steps=12, joint_noise_std=1e-3)
+    settings = experiments_ur5.ur5_settings("quick", letters=("o",), n_steps=12, joint_noise_std=1e-3)
     runs = experiments_ur5.write_runs("o", trainers, sequences, settings, arm)
     rerun = experiments_ur5.write_runs("o", again, sequences, settings, arm)
     for head in ("pi", "p"):
@@ -449,13 +452,13 @@ def test_chromium_lookup_and_render_arguments_fail_clearly(tmp_path, monkeypatch
 def test_robot_loop_matches_the_letter_rollout_of_the_same_model(arm, sequences):
     """Without noise the arm is the letters module's plant (the pen moves by the displacement),
     up to the IK residuals: both closed loops with the same trained model write the same letter."""
-    from latentpi_lite.experiments import ur5_pages as experiments_ur5
+    from latentpi_lite.experiments import fig2_letters, ur5_pages as experiments_ur5
 
-    trainers = experiments_ur5.trained_letter_models(sequences)
-    settings = experiments_ur5.ur5_settings(letters=("q",), n_steps=30, joint_noise_std=0.0)
+    trainers = experiments_ur5.trained_letter_models(fig2_letters.fig2_settings("quick"), sequences)
+    settings = experiments_ur5.ur5_settings("quick", letters=("q",), n_steps=30, joint_noise_std=0.0)
     runs = experiments_ur5.write_runs("q", trainers, sequences, settings, arm)
     for head, trainer in trainers.items():
-        rollout = letters.rollout_letter(experiments_ur5.deployed_policy(trainer), sequences, "q", 30,
+        rollout = letters.rollout_letter(experiments_ur5.deployed_policy(trainer, fig2_letters.fig2_settings("quick")), sequences, "q", 30,
                                          n_rollouts=1)
         deviation = np.abs(runs[head].letter_positions - rollout.positions[0]).max()
         assert deviation < 0.05, (head, deviation)          # data units; a pen step is ~1.2

@@ -73,8 +73,8 @@ def test_ur5_pages_write_each_letter_page_and_its_still(chromium, tmp_path, monk
     from latentpi_lite.experiments import ur5_pages as experiments_ur5
 
     monkeypatch.setenv("LATENTPI_FIGURES_DIR", str(tmp_path))
-    settings = experiments_ur5.ur5_settings(n_steps=20)                # quick: the letter a
-    paths = experiments_ur5.ur5_pages(command="pytest", settings=settings)
+    settings = experiments_ur5.ur5_settings("quick", n_steps=20)                # quick: the letter a
+    paths = experiments_ur5.ur5_pages("quick", command="pytest", settings=settings).files
     assert [p.name for p in paths] == ["06_ur5_a.html", "06_ur5_a.png"]
     for path in paths:
         record = json.loads(path.with_name(path.name + ".provenance.json").read_text())

@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from latentpi_lite.pipeline import config, provenance
+from latentpi_lite import config, provenance
 from latentpi_lite.core.model import ModelConfig, SkillPolicy, SwitchingSkillModel, check_sequences
 
 _FORMAT = "latentpi_lite.trainer/1"
@@ -40,12 +40,13 @@ SELECT_BY = ("loss", "action")
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """Optimisation settings. Profile-dependent sizes come from :func:`latentpi_lite.pipeline.config.pick`."""
+    """Optimisation settings. The defaults are the predecessor's budget; each experiment sets the
+    sizes of its profiles (quick/full) explicitly."""
 
     learning_rate: float = 1e-3                         # Adam step (predecessor: 1e-4; why: docs/decisions.md, 'Core')
     batch_size: int = 32                                # sequences per minibatch (predecessor: 32)
-    max_epochs: int = field(default_factory=lambda: config.pick(quick=20, full=1000))  # predecessor: 1000
-    patience: int = field(default_factory=lambda: config.pick(quick=10, full=100))     # epochs w/o val gain
+    max_epochs: int = 1000             # the predecessor's; experiments set their own (their profiles)
+    patience: int = 100                # early stopping: epochs without validation gain
     val_fraction: float = 0.1                           # share of sequences held out (at least 1 if N >= 2)
     grad_clip_norm: float = 100.0                       # global gradient-norm clip (predecessor's letters: 100)
     weight_decay: float = 0.0                           # Adam L2 penalty; 0 = plain Adam

@@ -28,7 +28,9 @@ import numpy as np
 
 from latentpi_lite.core import metrics, schema
 from latentpi_lite.experiments import methods
-from latentpi_lite.pipeline import config, sweep
+from latentpi_lite.experiments.profiles import PROFILES, replace_fields, resolve
+from latentpi_lite import config
+from latentpi_lite.pipeline import sweep
 from latentpi_lite.tasks import fetchpush
 
 DEMOS_FOLDER = "fetchpush_demos"
@@ -38,10 +40,6 @@ logger = logging.getLogger(__name__)
 #: The files a job reads, named in its ``inputs`` by content hash (:func:`job_inputs`).
 INPUT_NAMES = ("train_demonstrations", "validation_demonstrations", "robot_model")
 
-FULL_PROFILE_SEEDS = 5         # trained models per cell in the full profile (as the paper)
-#: The full profile's data and training sizes (one job's model); notebook 04 trains its two models
-#: with them in both profiles.
-FULL_PROFILE_TRAINING = {"n_train_demos": 400, "n_validation_demos": 50, "max_epochs": 40, "patience": 40}
 
 
 # --------------------------------------------------------------------------------------------
@@ -60,25 +58,26 @@ class FetchPushSettings:
     'Experiments'.
     """
 
-    n_train_demos: int                     # successful expert episodes collected for training (100 %)
-    n_validation_demos: int                # episodes from VALIDATION_SEEDS, for the held-out action error
-    n_seeds: int                           # trained models per cell (seeds 0 .. n_seeds - 1)
-    max_epochs: int                        # training epochs (the best validation epoch is kept)
-    patience: int                          # early stopping: epochs without validation gain
-    learning_rate: float                   # Adam
-    batch_size: int                        # sequences (episodes) per minibatch
-    latent_dim: int                        # d
-    integral_window: int                   # W of Eq. 1 (latent PI only)
-    n_latent_samples: int                  # S, posterior samples per step in the ELBO
-    encoder_hidden: tuple[int, ...]        # encoder MLP widths (BC's backbone too)
-    decoder_hidden: tuple[int, ...]        # decoder MLP widths (latent P / PI)
-    action_std_floor: float                # floor on each skill's action std ([-1, 1] units)
-    n_test_episodes: int                   # test episodes per model and noise level
-    noise_levels: tuple[float, ...]        # observation-noise stds of the robustness curve
+    n_train_demos: int = 400               # successful expert episodes collected for training (100 %)
+    n_validation_demos: int = 50           # episodes from VALIDATION_SEEDS, for the held-out action error
+    n_seeds: int = 5                       # trained models per cell (seeds 0 .. n_seeds - 1), as the paper
+    max_epochs: int = 40                   # training epochs (the best validation epoch is kept)
+    patience: int = 40                     # early stopping: epochs without validation gain
+    learning_rate: float = 3e-3            # Adam (predecessor: 1e-4)
+    batch_size: int = 16                   # sequences (episodes) per minibatch (predecessor: 32)
+    latent_dim: int = 16                   # d (predecessor: 16)
+    integral_window: int = 3               # W of Eq. 1 (latent PI only; not published)
+    n_latent_samples: int = 1              # S, posterior samples per step in the ELBO
+    encoder_hidden: tuple[int, ...] = (256, 256)   # encoder MLP widths (BC's backbone too; predecessor 256)
+    decoder_hidden: tuple[int, ...] = (256,)       # decoder MLP widths (latent P / PI)
+    action_std_floor: float = 0.2          # floor on each skill's action std ([-1, 1] units; MDN, P, PI)
+    n_test_episodes: int = 100             # test episodes per model and noise level (the paper's granularity)
+    noise_levels: tuple[float, ...] = fetchpush.NOISE_LEVELS   # observation-noise stds of the robustness curve
     kl_latent_weight: float = 1.0          # beta on KL(q(z|o) || p(z)) (latent P / PI); 1 = the paper
     window_reset_in_training: bool = True  # latent PI: the ELBO restarts windows as deployment does
     select_by: str = "action"              # kept epoch: best validation action term (the predecessor)
-    action_weight: float = 1.0             # lambda on the ELBO's action likelihood (latent P / PI); 1 = the paper
+    action_weight: float = 10.0            # lambda on the ELBO's action likelihood (latent P / PI); the paper: 1
+    profile: str = "full"                  # the profile these settings were resolved for (names the jobs)
 
     def __post_init__(self) -> None:
         for name in ("n_train_demos", "n_validation_demos", "n_seeds", "max_epochs", "patience",
@@ -105,11 +104,14 @@ class FetchPushSettings:
             raise ValueError(f"FetchPushSettings.kl_latent_weight must be >= 0, got {self.kl_latent_weight!r}")
         if not float(self.action_weight) > 0:
             raise ValueError(f"FetchPushSettings.action_weight must be > 0, got {self.action_weight!r}")
+        if self.profile not in PROFILES:
+            raise ValueError(f"FetchPushSettings.profile must be one of {PROFILES}, got {self.profile!r}")
 
     def as_params(self) -> dict[str, Any]:
-        """Every field but ``n_seeds`` (which only says how many jobs there are), for provenance."""
+        """Every field but ``n_seeds`` (how many jobs there are) and ``profile`` (a job's own field)."""
         values = dataclasses.asdict(self)
         values.pop("n_seeds")
+        values.pop("profile")
         return values
 
     def job_params(self, method: str) -> dict[str, Any]:
@@ -124,44 +126,36 @@ class FetchPushSettings:
     @classmethod
     def from_job(cls, job: sweep.Job) -> "FetchPushSettings":
         """The settings a job was made with (``n_seeds`` is not part of a job: 1). Fields the job's
-        method does not use are not in its params; they are filled from :func:`sweep_settings`."""
+        method does not use are not in its params; they take the class defaults (never read)."""
         values = dict(job.params)
-        names = {f.name for f in dataclasses.fields(cls)} - {"n_seeds"}
+        names = {f.name for f in dataclasses.fields(cls)} - {"n_seeds", "profile"}
         unused = set(methods.METHODS[job.method].unused_settings) if job.method in methods.METHODS else set()
         missing, unknown = names - set(values) - unused, set(values) - names
         if missing or unknown:
             raise ValueError(f"job params do not describe FetchPushSettings: missing {sorted(missing)}, "
                              f"unknown {sorted(unknown)} in {job!r}")
-        defaults = sweep_settings().as_params()
-        return cls(n_seeds=1, **{name: defaults[name] for name in unused - set(values)}, **values)
+        defaults = cls().as_params()
+        return cls(n_seeds=1, profile=job.profile, **{name: defaults[name] for name in unused - set(values)},
+                   **values)
 
 
-def sweep_settings() -> FetchPushSettings:
-    """The active profile's settings (:func:`latentpi_lite.pipeline.config.pick`).
+#: Per profile, the fields that differ from the defaults (the full profile). ``quick`` is tiny (CI:
+#: about half a second per job) but runs every code path: every cell, two seeds (so the std is
+#: defined), two noise levels (so the AUC is defined).
+OVERRIDES = {
+    "quick": {"profile": "quick", "n_train_demos": 8, "n_validation_demos": 2, "n_seeds": 2, "max_epochs": 1,
+              "patience": 1, "n_test_episodes": 2, "noise_levels": (0.0, 0.002)},
+    "full": {},
+}
 
-    ``quick`` is tiny (CI: about half a second per job) but runs every code path: every cell, two
-    seeds (so the std is defined), two noise levels (so the AUC is defined). ``full`` is the
-    paper's 5 seeds per cell, 125 jobs, sized for the project's 2-core machine with ``--jobs 2``.
-    The other values are the same in both profiles (why each: docs/decisions.md, 'Experiments').
+
+def sweep_settings(profile: str, **overrides: Any) -> FetchPushSettings:
+    """The settings of ``profile`` ("quick" or "full"), with ``overrides`` of single fields on top.
+
+    ``full`` is the paper's 5 seeds per cell, 125 jobs, sized for the project's 2-core machine with
+    ``--jobs 2``; why each value: docs/decisions.md, 'Experiments'.
     """
-    return FetchPushSettings(
-        n_train_demos=config.pick(quick=8, full=FULL_PROFILE_TRAINING["n_train_demos"]),
-        n_validation_demos=config.pick(quick=2, full=FULL_PROFILE_TRAINING["n_validation_demos"]),
-        n_seeds=config.pick(quick=2, full=FULL_PROFILE_SEEDS),
-        max_epochs=config.pick(quick=1, full=FULL_PROFILE_TRAINING["max_epochs"]),
-        patience=config.pick(quick=1, full=FULL_PROFILE_TRAINING["patience"]),  # best validation epoch kept
-        learning_rate=3e-3,                               # predecessor: 1e-4
-        batch_size=16,                                    # predecessor: 32
-        latent_dim=16,                                    # predecessor: 16
-        integral_window=3,                                # W, not published
-        n_latent_samples=1,
-        encoder_hidden=(256, 256),                        # predecessor: 256-wide
-        decoder_hidden=(256,),
-        action_std_floor=0.2,                             # MDN, latent P and PI (BC has none)
-        action_weight=10.0,                               # a deviation from the paper's ELBO (1)
-        n_test_episodes=config.pick(quick=2, full=100),   # the paper's granularity: 100
-        noise_levels=config.pick(quick=(0.0, 0.002), full=fetchpush.NOISE_LEVELS),
-    )
+    return replace_fields(resolve(FetchPushSettings(), OVERRIDES, profile), overrides)
 
 
 # --------------------------------------------------------------------------------------------
@@ -179,7 +173,7 @@ def _split_range(split: str) -> fetchpush.SeedRange:
     return fetchpush.TRAIN_SEEDS if split == "train" else fetchpush.VALIDATION_SEEDS
 
 
-def ensure_demonstrations(settings: FetchPushSettings | None = None) -> dict[str, Path]:
+def ensure_demonstrations(settings: FetchPushSettings) -> dict[str, Path]:
     """Collect (first call) or check (later calls) the train and validation demonstration files.
 
     Train episodes come from env seeds ``TRAIN_SEEDS.start, ...``, validation ones from
@@ -188,7 +182,6 @@ def ensure_demonstrations(settings: FetchPushSettings | None = None) -> dict[str
     or holds another number of episodes, is named in a warning and collected again. Returns
     ``{split: path}``.
     """
-    settings = sweep_settings() if settings is None else settings
     paths = {}
     for split, n_episodes in (("train", settings.n_train_demos), ("validation", settings.n_validation_demos)):
         path = demonstrations_path(split, n_episodes)

@@ -37,15 +37,17 @@ import numpy as np
 from latentpi_lite.core import metrics
 from latentpi_lite.experiments import methods
 from latentpi_lite.experiments.fetchpush_job import (  # noqa: F401  (re-exported: one place to import from)
-    DEMOS_FOLDER, FULL_PROFILE_SEEDS, FULL_PROFILE_TRAINING, INPUT_NAMES, RESULT_SCHEMA, FetchPushSettings,
+    DEMOS_FOLDER, INPUT_NAMES, OVERRIDES, RESULT_SCHEMA, FetchPushSettings,
     check_fetchpush_result, check_job_inputs, demonstration_hash, demonstrations_path, ensure_demonstrations,
     job_inputs, load_job_demonstrations, model_config, n_episodes_for_fraction, run_fetchpush_job,
     sweep_settings, train_config, train_model, validation_action_error)
 from latentpi_lite.experiments.fetchpush_notebook import (  # noqa: F401  (re-exported)
     RandomPolicy, demonstration_statistics, plot_demonstration_actions, plot_demonstration_paths,
     plot_noise_curves)
-from latentpi_lite.pipeline import config, provenance, sweep
-from latentpi_lite.pipeline.paper import table_values as paper_table_values
+from latentpi_lite import config, provenance
+from latentpi_lite.pipeline import sweep
+from latentpi_lite.experiments.paper import table_values as paper_table_values
+from latentpi_lite.experiments.stage import StageOutput
 from latentpi_lite.tasks import fetchpush
 
 EXPERIMENT = "fetchpush"      # results sub-folder shared by all four tables (shared cells = one job)
@@ -67,7 +69,7 @@ DATA_FRACTION_SKILLS = {name: method.reported_n_skills for name, method in metho
 
 TABLES = ("table_1a", "table_1b", "table_2a", "table_2b")
 
-#: The paper's values (package data, :mod:`latentpi_lite.pipeline.paper`): mean, std in %.
+#: The paper's values (package data, :mod:`latentpi_lite.experiments.paper`): mean, std in %.
 #: Keys: table -> (paper row label, our method) -> column -> (mean, std).
 PAPER_VALUES: dict[str, dict[tuple[str, str], dict[float, tuple[float, float]]]] = {
     table: paper_table_values(table) for table in TABLES}
@@ -91,7 +93,7 @@ TABLE_SPECS = {
 # --------------------------------------------------------------------------------------------
 
 def make_job(method: str, n_skills: int | None, data_fraction: float, seed: int,
-             settings: FetchPushSettings | None = None, inputs: dict[str, str | None] | None = None
+             settings: FetchPushSettings, inputs: dict[str, str | None] | None = None
              ) -> sweep.Job:
     """The :class:`sweep.Job` of one trained model (``n_skills`` is None for BC).
 
@@ -101,11 +103,10 @@ def make_job(method: str, n_skills: int | None, data_fraction: float, seed: int,
     if methods.get(method).has_skills == (n_skills is None):
         raise ValueError(f"method {method!r} with n_skills={n_skills!r}: BC has no skills (None), "
                          "the others need an int")
-    settings = sweep_settings() if settings is None else settings
     inputs = job_inputs(settings) if inputs is None else inputs
     return sweep.Job(experiment=EXPERIMENT, task=TASK, method=method, n_skills=n_skills,
-                     data_fraction=float(data_fraction), seed=seed, params=settings.job_params(method),
-                     inputs=inputs, code_version=CODE_VERSION)
+                     data_fraction=float(data_fraction), seed=seed, profile=settings.profile,
+                     params=settings.job_params(method), inputs=inputs, code_version=CODE_VERSION)
 
 
 # --------------------------------------------------------------------------------------------
@@ -139,9 +140,8 @@ def table_cells(table: str) -> list[Cell]:
     return cells
 
 
-def table_jobs(tables: Iterable[str] = TABLES, settings: FetchPushSettings | None = None) -> list[sweep.Job]:
+def table_jobs(settings: FetchPushSettings, tables: Iterable[str] = TABLES) -> list[sweep.Job]:
     """The distinct jobs behind ``tables`` (a cell shared by several tables is listed once)."""
-    settings = sweep_settings() if settings is None else settings
     if isinstance(tables, str):
         tables = [tables]
     inputs = job_inputs(settings)
@@ -154,12 +154,11 @@ def table_jobs(tables: Iterable[str] = TABLES, settings: FetchPushSettings | Non
     return list(jobs.values())
 
 
-def run_tables(tables: Iterable[str] = TABLES, n_jobs: int | None = None, settings: FetchPushSettings | None = None,
+def run_tables(settings: FetchPushSettings, tables: Iterable[str] = TABLES, n_jobs: int | None = None,
                progress: bool = True) -> sweep.SweepResults:
     """Collect the demonstrations if needed, then run (or read from the cache) every job of ``tables``."""
-    settings = sweep_settings() if settings is None else settings
     ensure_demonstrations(settings)             # once, here: workers only read the files
-    return sweep.run_jobs(table_jobs(tables, settings), run_fetchpush_job, n_jobs=n_jobs, progress=progress,
+    return sweep.run_jobs(table_jobs(settings, tables), run_fetchpush_job, n_jobs=n_jobs, progress=progress,
                           check_result=check_fetchpush_result)
 
 
@@ -176,9 +175,8 @@ class TableData:
     paper: dict[tuple[str, float], tuple[float, float]]     # (row, column) -> (mean, std)
 
 
-def build_table(table: str, records: Iterable[dict], settings: FetchPushSettings | None = None) -> TableData:
+def build_table(table: str, records: Iterable[dict], settings: FetchPushSettings) -> TableData:
     """Aggregate sweep records into one table; ValueError names any cell with no or missing seeds."""
-    settings = sweep_settings() if settings is None else settings
     spec = TABLE_SPECS[table] if table in TABLE_SPECS else None
     if spec is None:
         raise ValueError(f"table must be one of {TABLES}, got {table!r}")
@@ -206,9 +204,8 @@ def column_label(table: str, column: float) -> str:
     return f"C = {int(column)}" if TABLE_SPECS[table]["axis"] == "n_skills" else f"{100 * column:.0f} %"
 
 
-def render_markdown(table: TableData, settings: FetchPushSettings | None = None) -> str:
+def render_markdown(table: TableData, settings: FetchPushSettings) -> str:
     """A Markdown table, each cell ``ours mean ± std (paper mean ± std)``, and a note on the setup."""
-    settings = sweep_settings() if settings is None else settings
     header = ["method", *(column_label(table.name, column) for column in table.columns)]
     lines = [f"# {table.title}", "",
              "Each cell: **ours** mean ± std over seeds (paper mean ± std). Std: sample std (ddof = 1).", "",
@@ -248,10 +245,9 @@ def render_csv(table: TableData) -> str:
     return buffer.getvalue()
 
 
-def write_table(table: str, records: Iterable[dict], command: str | None = None,
-                wall_time_s: float | None = None, settings: FetchPushSettings | None = None) -> list[Path]:
+def write_table(table: str, records: Iterable[dict], settings: FetchPushSettings, command: str | None = None,
+                wall_time_s: float | None = None) -> list[Path]:
     """Write ``<table>.md`` and ``<table>.csv`` into ``figures_dir()`` with provenance; return the paths."""
-    settings = sweep_settings() if settings is None else settings
     data = build_table(table, records, settings)
     written = []
     for suffix, text in ((".md", render_markdown(data, settings)), (".csv", render_csv(data))):
@@ -262,45 +258,46 @@ def write_table(table: str, records: Iterable[dict], command: str | None = None,
     return written
 
 
-def _table_stage(table: str, command: str | None, n_jobs: int | None) -> list[Path]:
+def _table_stage(table: str, profile: str, command: str | None, n_jobs: int | None) -> StageOutput:
     started = time.perf_counter()
-    settings = sweep_settings()
-    records = run_tables([table], n_jobs=n_jobs, settings=settings)
-    return write_table(table, records, command=command, wall_time_s=time.perf_counter() - started,
-                       settings=settings)
+    settings = sweep_settings(profile)
+    records = run_tables(settings, [table], n_jobs=n_jobs)
+    files = write_table(table, records, settings, command=command, wall_time_s=time.perf_counter() - started)
+    return StageOutput(files, {EXPERIMENT: list(records)})
 
 
-def table_1a(command: str | None = None, n_jobs: int | None = None) -> list[Path]:
+def table_1a(profile: str, command: str | None = None, n_jobs: int | None = None) -> StageOutput:
     """Table Ia: clean success vs C for MDN, latent P, latent PI (100 % of the data)."""
-    return _table_stage("table_1a", command, n_jobs)
+    return _table_stage("table_1a", profile, command, n_jobs)
 
 
-def table_1b(command: str | None = None, n_jobs: int | None = None) -> list[Path]:
+def table_1b(profile: str, command: str | None = None, n_jobs: int | None = None) -> StageOutput:
     """Table Ib: clean success vs data fraction for BC, MDN (10), latent P (20), latent PI (20)."""
-    return _table_stage("table_1b", command, n_jobs)
+    return _table_stage("table_1b", profile, command, n_jobs)
 
 
-def table_2a(command: str | None = None, n_jobs: int | None = None) -> list[Path]:
+def table_2a(profile: str, command: str | None = None, n_jobs: int | None = None) -> StageOutput:
     """Table IIa: robustness AUC vs C (BC as the constant row)."""
-    return _table_stage("table_2a", command, n_jobs)
+    return _table_stage("table_2a", profile, command, n_jobs)
 
 
-def table_2b(command: str | None = None, n_jobs: int | None = None) -> list[Path]:
+def table_2b(profile: str, command: str | None = None, n_jobs: int | None = None) -> StageOutput:
     """Table IIb: robustness AUC vs data fraction; also writes ``fetchpush_noise_curves.png``
     (whose right panel needs Table Ia's latent PI models: computed here if not cached yet)."""
-    written = _table_stage("table_2b", command, n_jobs)
-    return written + [noise_curves_figure(command=command, n_jobs=n_jobs)]
+    output = _table_stage("table_2b", profile, command, n_jobs)
+    figure_path, curve_records = noise_curves_figure(sweep_settings(profile), command=command, n_jobs=n_jobs)
+    merged = {record["key"]: record for record in output.records[EXPERIMENT] + curve_records}
+    return StageOutput(output.files + [figure_path], {EXPERIMENT: list(merged.values())})
 
 
 # --------------------------------------------------------------------------------------------
 # Success-vs-noise curves
 # --------------------------------------------------------------------------------------------
 
-def noise_curves(records: Iterable[dict], settings: FetchPushSettings | None = None
+def noise_curves(records: Iterable[dict], settings: FetchPushSettings
                  ) -> dict[str, dict[str, np.ndarray]]:
     """Per-seed success-vs-noise curves of the Table Ib models at 100 % data and of latent PI at
     every C: ``{label: {"levels": (L,), "success": (n_seeds, L)}}``."""
-    settings = sweep_settings() if settings is None else settings
     by_key = {record["key"]: record for record in records}
     wanted = [(methods.LABELS[m] + (f" (C={c})" if c else ""), m, c) for m, c in DATA_FRACTION_SKILLS.items()]
     wanted += [(f"{methods.LABELS['latent_pi']} (C={c})", "latent_pi", c)
@@ -318,16 +315,17 @@ def noise_curves(records: Iterable[dict], settings: FetchPushSettings | None = N
     return curves
 
 
-def noise_curves_figure(command: str | None = None, n_jobs: int | None = None) -> Path:
-    """Run (or read) the jobs behind the curves and write ``fetchpush_noise_curves.png``."""
+def noise_curves_figure(settings: FetchPushSettings, command: str | None = None, n_jobs: int | None = None
+                        ) -> tuple[Path, list[dict]]:
+    """Run (or read) the jobs behind the curves, write ``fetchpush_noise_curves.png``; returns the
+    path and those jobs' records."""
     import matplotlib.pyplot as plt
 
     started = time.perf_counter()
-    settings = sweep_settings()
-    records = run_tables(("table_1a", "table_1b"), n_jobs=n_jobs, settings=settings, progress=False)
+    records = run_tables(settings, ("table_1a", "table_1b"), n_jobs=n_jobs, progress=False)
     figure = plot_noise_curves(noise_curves(records, settings))
     path = provenance.save_figure(figure, "fetchpush_noise_curves.png", command=command,
                                   wall_time_s=time.perf_counter() - started,
                                   settings=settings.as_params() | {"n_seeds": settings.n_seeds})
     plt.close(figure)
-    return path
+    return path, list(records)

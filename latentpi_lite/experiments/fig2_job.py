@@ -18,13 +18,15 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from latentpi_lite.core import schema
 from latentpi_lite.experiments import methods
-from latentpi_lite.pipeline import config, sweep
+from latentpi_lite.experiments.profiles import PROFILES, replace_fields, resolve
+from latentpi_lite.pipeline import sweep
 from latentpi_lite.tasks import letters
 
 if TYPE_CHECKING:  # imported where used: torch stays out of a plain import of this module
@@ -66,7 +68,7 @@ class Fig2Settings:
     observation_levels: tuple[float, ...] = (0.01, 0.03, 0.1)    # sigma_obs > 0, ~x3 apart
     plant_levels: tuple[float, ...] = (0.02, 0.05, 0.1)          # sigma_plant > 0, ~x2 apart
     n_rollouts: int = 64                      # N rollouts per letter and level (one batch per letter)
-    seeds: tuple[int, ...] = (0, 1, 2)        # model seeds per head (also seed the rollout noise)
+    seeds: tuple[int, ...] = (0, 1, 2, 3, 4)  # model seeds per head (also seed the rollout noise)
     latent_dim: int = 16                      # d; the predecessor's 128 exceeds the 57-83 samples per
                                               # letter, so the data's covariance would be singular
     n_skills: int = 10                        # C, the predecessor's letter model
@@ -84,6 +86,7 @@ class Fig2Settings:
     reset_window_on_switch: bool = False      # deployment: keep the training convention (Sec. III-C)
     observation_stress_level: float = 1.0     # one more level per kind, off the figure: 10x the grid's
     plant_stress_level: float = 1.0           # largest (see the class docstring)
+    profile: str = "full"                     # the profile these settings were resolved for (names the jobs)
 
     def __post_init__(self) -> None:
         for name in ("observation_levels", "plant_levels"):
@@ -127,6 +130,8 @@ class Fig2Settings:
             if not (isinstance(stress, (int, float)) and math.isfinite(stress) and stress > largest):
                 raise ValueError(f"{kind}_stress_level must be a finite float above the grid's largest "
                                  f"level {largest}, got {stress!r}")
+        if self.profile not in PROFILES:
+            raise ValueError(f"Fig2Settings.profile must be one of {PROFILES}, got {self.profile!r}")
 
     def levels(self, kind: str) -> tuple[float, ...]:
         """The levels of one noise kind, zero first: ``(0.0, *observation_levels)``."""
@@ -150,22 +155,20 @@ class Fig2Settings:
         return float(getattr(self, f"{kind}_stress_level"))
 
 
-def fig2_settings(**overrides: Any) -> Fig2Settings:
-    """The active profile's settings; ``overrides`` replace single fields (e.g. for tests).
+#: Per profile, the fields that differ from the defaults (the full profile: 5 seeds per head, 64
+#: rollouts per letter and level, 80 epochs of a 64-wide MLP + LSTM encoder). Quick: 16-wide
+#: networks, 3 epochs, 2 seeds, 24 rollouts; the noise levels, model settings and every code path
+#: are the same.
+OVERRIDES = {
+    "quick": {"profile": "quick", "n_rollouts": 24, "seeds": (0, 1), "encoder_hidden": (16, 16), "lstm_hidden": 16,
+              "decoder_hidden": (16,), "max_epochs": 3, "patience": 3},
+    "full": {},
+}
 
-    Full: 5 seeds per head (as the FetchPush tables; the report's bootstrap needs them), 64
-    rollouts per letter and level, 80 epochs of a 64-wide MLP + LSTM encoder (lr 3e-3, batch 16).
-    Quick: 16-wide networks, 3 epochs, 2 seeds, 24 rollouts; the noise levels, model settings and
-    every code path are the same.
-    """
-    sizes = config.pick(
-        quick=dict(n_rollouts=24, seeds=(0, 1), encoder_hidden=(16, 16), lstm_hidden=16,
-                   decoder_hidden=(16,), max_epochs=3, patience=3),
-        full=dict(n_rollouts=64, seeds=(0, 1, 2, 3, 4), encoder_hidden=(64, 64), lstm_hidden=64,
-                  decoder_hidden=(64,), max_epochs=80, patience=20),
-    )
-    sizes.update(overrides)
-    return Fig2Settings(**sizes)
+
+def fig2_settings(profile: str, **overrides: Any) -> Fig2Settings:
+    """The settings of ``profile`` ("quick" or "full"); ``overrides`` replace single fields (e.g. for tests)."""
+    return replace_fields(resolve(Fig2Settings(), OVERRIDES, profile), overrides)
 
 
 # --------------------------------------------------------------------------------- the job
@@ -213,6 +216,23 @@ def letter_model_configs(settings: "Fig2Settings", sequences: letters.LetterSequ
     return model_config, train_config
 
 
+def letter_model_path(job: sweep.Job, results_dir: str | Path | None = None) -> Path:
+    """Where a Fig. 2 job keeps its trained model: ``<results>/fig2_letters/models/<key>.pt``
+    (the UR5 pages load it from there)."""
+    return sweep.result_path(job, results_dir).parent / "models" / f"{sweep.job_key(job)}.pt"
+
+
+def train_letter_model(settings: "Fig2Settings", sequences: letters.LetterSequences, head: str, seed: int):
+    """Fit Fig. 2's ``head`` model for ``seed`` on every sequence: ``Trainer.fit(observations, actions,
+    action_mask)``; returns the fitted :class:`~latentpi_lite.core.train.Trainer`."""
+    from latentpi_lite.core.train import Trainer
+
+    model_config, train_config = letter_model_configs(settings, sequences, head, seed)
+    trainer = Trainer(model_config, train_config)
+    trainer.fit(sequences.observations, sequences.actions, sequences.action_mask)
+    return trainer
+
+
 def letter_job(job: sweep.Job) -> dict[str, Any]:
     """Train one model and measure Fig. 2's curves for all its letters and noise levels.
 
@@ -235,8 +255,6 @@ def letter_job(job: sweep.Job) -> dict[str, Any]:
     """
     import torch
 
-    from latentpi_lite.core.train import Trainer
-
     if job.method not in COMPARED_METHODS:
         raise ValueError(f"job.method must be one of {sorted(COMPARED_METHODS)}, got {job.method!r}")
     params = dict(job.params)
@@ -250,9 +268,9 @@ def letter_job(job: sweep.Job) -> dict[str, Any]:
             raise ValueError(f"{dataset.path}: sha256 {dataset.sha256} is not the letter data this job was "
                              f"listed with ({job.input_hash('letters_data')}); list the jobs again (fig2_jobs)")
         sequences = letters.to_padded_sequences(dataset, settings.letters)
-        model_config, train_config = letter_model_configs(settings, sequences, methods.get(job.method).head, job.seed)
-        trainer = Trainer(model_config, train_config)
-        history = trainer.fit(sequences.observations, sequences.actions, sequences.action_mask)
+        trainer = train_letter_model(settings, sequences, methods.get(job.method).head, job.seed)
+        history = trainer.history
+        trainer.save(letter_model_path(job))           # the UR5 pages deploy these models
         trained = time.perf_counter()
         trainer.model.cpu()        # rollouts step one batch at a time: the CPU is the faster place
 
@@ -323,7 +341,7 @@ def letter_job(job: sweep.Job) -> dict[str, Any]:
             "action_variance": float(action_variance),
             "n_train": history.n_train,
             "n_val": history.n_val,
-            "model_config": model_config.to_dict(),
+            "model_config": trainer.model_config.to_dict(),
         },
         "data": {"source": sequences.source, "sha256": sequences.sha256, "n_sequences": len(sequences)},
         "timings": {"train_s": trained - started, "rollouts_and_metrics_s": finished - trained,

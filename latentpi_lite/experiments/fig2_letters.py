@@ -35,12 +35,15 @@ import numpy as np
 from latentpi_lite.experiments import methods
 from latentpi_lite.experiments.fig2_job import (  # noqa: F401  (re-exported: one place to import from)
     COMPARED_METHODS, EXPERIMENT, LETTER_RESULT_SCHEMA, N_EXAMPLE_ROLLOUTS, NOISE_KINDS, RESULT_SCHEMA, SPACES,
-    Fig2Settings, check_letter_result, fig2_settings, letter_job, letter_model_configs, positional_spread)
+    Fig2Settings, check_letter_result, fig2_settings, letter_job, letter_model_configs, letter_model_path,
+    positional_spread, train_letter_model)
 from latentpi_lite.experiments.fig2_stats import (  # noqa: F401  (re-exported)
     Fig2Results, collect_fig2, compare_heads, curve_table, mean_over_time, noise_growth, path_length,
     spread_growth, stress_growth, writing_extent, _check_space)
-from latentpi_lite.pipeline import config, provenance, sweep
+from latentpi_lite import config, provenance
+from latentpi_lite.pipeline import sweep
 from latentpi_lite.tasks import letters
+from latentpi_lite.experiments.stage import StageOutput
 
 #: The figures' (and notebook 05's) labels; a view of :data:`latentpi_lite.experiments.methods.METHODS`.
 METHOD_LABELS = methods.labels(COMPARED_METHODS)
@@ -59,22 +62,21 @@ def letters_data_sha256() -> str:
     return sweep.input_hash(path, letters.sha256_of_file)
 
 
-def fig2_jobs(settings: Fig2Settings | None = None) -> list[sweep.Job]:
+def fig2_jobs(settings: Fig2Settings) -> list[sweep.Job]:
     """One :class:`~latentpi_lite.pipeline.sweep.Job` per (head, seed): P first, then PI, seeds in order.
 
     Each job's key holds the settings, the letter data file's sha256 and :data:`CODE_VERSION`.
     """
-    settings = settings if settings is not None else fig2_settings()
     inputs = {"letters_data": letters_data_sha256()}
     return [
         sweep.Job(experiment=EXPERIMENT, task="letters", method=method, n_skills=settings.n_skills,
-                  data_fraction=1.0, seed=seed, params=settings.job_params(), inputs=inputs,
+                  data_fraction=1.0, seed=seed, profile=settings.profile, params=settings.job_params(), inputs=inputs,
                   code_version=CODE_VERSION)
         for method in ("latent_p", "latent_pi") for seed in settings.seeds
     ]
 
 
-def run_fig2_jobs(settings: Fig2Settings | None = None, n_jobs: int | None = None, progress: bool = True,
+def run_fig2_jobs(settings: Fig2Settings, n_jobs: int | None = None, progress: bool = True,
                   results_dir: str | Path | None = None) -> sweep.SweepResults:
     """Run (or read from the cache) every job of :func:`fig2_jobs`; cached results are checked
     with :func:`check_letter_result`."""
@@ -268,13 +270,21 @@ def write_fig2_files(results: Fig2Results, command: str | None = None,
     provenance.atomic_write_text(extent_path, rows_to_csv(writing_extent(results, sequences)))
     provenance.write_provenance(extent_path, command=command, wall_time_s=wall_time_s, **extra)
     written.append(extent_path)
+    # Notebook 05's two figures: the training letters, and letters the models wrote under noise.
+    for name, figure in (("05_data_letters.png", plot_data_letters(sequences)),
+                         ("05_letter_examples.png", plot_letter_examples(results, sequences))):
+        written.append(provenance.save_figure(figure, name, command=command, wall_time_s=wall_time_s, **extra))
+        plt.close(figure)
     return written
 
 
-def fig2(command: str | None = None, n_jobs: int | None = None, settings: Fig2Settings | None = None,
-         progress: bool = True) -> list[Path]:
-    """The ``reproduce`` stage: run (or read) the jobs, write Fig. 2's files, return their paths."""
+def fig2(profile: str, command: str | None = None, n_jobs: int | None = None, progress: bool = True,
+         settings: Fig2Settings | None = None) -> StageOutput:
+    """The ``reproduce`` stage: run (or read) the jobs of ``profile``'s settings (or of ``settings``),
+    write Fig. 2's files (and notebook 05's two figures); returns their paths and the jobs' records."""
     started = time.perf_counter()
+    settings = fig2_settings(profile) if settings is None else settings
     records = run_fig2_jobs(settings, n_jobs=n_jobs, progress=progress)
     results = collect_fig2(list(records))
-    return write_fig2_files(results, command=command, wall_time_s=time.perf_counter() - started)
+    files = write_fig2_files(results, command=command, wall_time_s=time.perf_counter() - started)
+    return StageOutput(files, {EXPERIMENT: list(records)})

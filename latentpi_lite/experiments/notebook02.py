@@ -13,18 +13,19 @@ from __future__ import annotations
 import dataclasses
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from latentpi_lite.core.model import ModelConfig
 from latentpi_lite.core.train import Trainer, TrainConfig
+from latentpi_lite.experiments import methods
 from latentpi_lite.experiments.profiles import resolve
-from latentpi_lite.pipeline import config, provenance
+from latentpi_lite.experiments.stage import StageOutput
+from latentpi_lite import config, provenance
 from latentpi_lite.tasks import synthetic
 
-HEADS = ("p", "pi")
+HEADS = (methods.METHODS["latent_p"].head, methods.METHODS["latent_pi"].head)   # "p", "pi"
 
 
 @dataclass(frozen=True)
@@ -142,11 +143,12 @@ FIGURES = {"02_elbo_curves.png": elbo_figure, "02_segmentation.png": segmentatio
            "02_goals.png": goals_figure, "02_offsets.png": offsets_figure}
 
 
-def notebook02_figures(command: str | None = None, settings: Notebook02Config | None = None) -> list[Path]:
+def notebook02_figures(profile: str, command: str | None = None, n_jobs: int | None = None,
+                       settings: Notebook02Config | None = None) -> StageOutput:
     """The ``reproduce`` stage: train, evaluate and write notebook 02's four figures (with provenance)."""
     import matplotlib.pyplot as plt
 
-    settings = notebook02_config(config.profile_name()) if settings is None else settings
+    settings = notebook02_config(profile) if settings is None else settings
     started = time.perf_counter()
     results = run_notebook02(settings)
     written = []
@@ -156,4 +158,4 @@ def notebook02_figures(command: str | None = None, settings: Notebook02Config | 
                                               wall_time_s=time.perf_counter() - started,
                                               settings=dataclasses.asdict(settings) | {"task": repr(settings.task)}))
         plt.close(figure)
-    return written
+    return StageOutput(written)

@@ -4,10 +4,9 @@ The paper deploys its letter model on a UR5, computing "the immediate waypoint w
 pose from the sensor and the predicted displacement from the model". Here (simulation, see
 :mod:`latentpi_lite.tasks.ur5`):
 
-1. :func:`trained_letter_models` trains the latent PI and latent P letter models (one model per
-   head for all four letters, conditioned on the letter's one-hot) with the architecture and
-   optimiser settings of Fig. 2 (:func:`latentpi_lite.experiments.fig2_letters.fig2_settings`), and
-   caches each in ``results_dir()/ur5_models/`` (a second call loads it).
+1. :func:`trained_letter_models` loads Fig. 2's latent PI and latent P letter models (one model
+   per head for all four letters, conditioned on the letter's one-hot) from where Fig. 2's jobs
+   keep them, training one the same way if it is not there yet.
 2. :func:`write_runs` lets the arm write one letter with each model through
    :func:`latentpi_lite.tasks.ur5.write_letter`, both under the same joint noise draws (common random
    numbers), starting where the data starts.
@@ -22,8 +21,6 @@ pose from the sensor and the predicted displacement from the model". Here (simul
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import json
 import logging
 import math
 import time
@@ -34,8 +31,9 @@ from typing import Any
 
 import numpy as np
 
-from latentpi_lite.experiments import methods
-from latentpi_lite.pipeline import config
+from latentpi_lite.experiments import fig2_letters, methods
+from latentpi_lite.experiments.profiles import PROFILES, replace_fields, resolve
+from latentpi_lite.experiments.stage import StageOutput
 from latentpi_lite.tasks import letters, ur5
 
 logger = logging.getLogger(__name__)
@@ -43,7 +41,6 @@ logger = logging.getLogger(__name__)
 HEADS = ("pi", "p")                                       # model heads: latent PI, latent P
 HEAD_LABELS = {head: methods.by_head(head).label for head in HEADS}   # "pi" -> "latent PI"
 TRAIL_RGBA = {"pi": (0.12, 0.35, 0.85, 1.0), "p": (0.95, 0.5, 0.1, 1.0)}   # the paper: PI blue, P orange
-MODEL_FORMAT = "latentpi_lite.ur5_letter_model/1"
 
 
 @dataclass(frozen=True)
@@ -57,6 +54,7 @@ class Ur5Settings:
     model_seed: int = 0                # seeds each model's training
     n_steps: int | None = None         # states per letter; None = the letter's length in the data
     arm_spacing_m: float = 0.5         # the P arm stands this far along -x from the PI arm
+    profile: str = "full"              # the profile these settings (and Fig. 2's models) come from
 
     def __post_init__(self) -> None:
         if not self.letters or any(not isinstance(l, str) or len(l) != 1 for l in self.letters):
@@ -73,14 +71,18 @@ class Ur5Settings:
             raise ValueError(f"n_steps must be None or an int >= 2, got {self.n_steps!r}")
         if not (math.isfinite(self.arm_spacing_m) and self.arm_spacing_m > 0.3):
             raise ValueError(f"arm_spacing_m must exceed 0.3 m (the arms would overlap), got {self.arm_spacing_m!r}")
+        if self.profile not in PROFILES:
+            raise ValueError(f"profile must be one of {PROFILES}, got {self.profile!r}")
 
 
-def ur5_settings(**overrides: Any) -> Ur5Settings:
-    """The active profile's settings. Quick: one letter (a), its first 40 steps; full: all four
-    letters, whole. ``overrides`` replace single fields."""
-    sizes = config.pick(quick=dict(letters=("a",), n_steps=40), full=dict(letters=letters.PAPER_LETTERS))
-    sizes.update(overrides)
-    return Ur5Settings(**sizes)
+#: Per profile, the fields that differ from the defaults (the full profile: all four letters, whole).
+OVERRIDES = {"quick": {"profile": "quick", "letters": ("a",), "n_steps": 40}, "full": {}}
+
+
+def ur5_settings(profile: str, **overrides: Any) -> Ur5Settings:
+    """The settings of ``profile`` ("quick": one letter, a, its first 40 steps); ``overrides``
+    replace single fields."""
+    return replace_fields(resolve(Ur5Settings(), OVERRIDES, profile), overrides)
 
 
 # ------------------------------------------------------------------------------------ the models
@@ -90,42 +92,22 @@ def letter_sequences() -> letters.LetterSequences:
     return letters.to_padded_sequences(letters.load_character_trajectories(), letters.PAPER_LETTERS)
 
 
-def _fig2_settings():
-    from latentpi_lite.experiments import fig2_letters as experiments_letters
-
-    return experiments_letters.fig2_settings()
-
-
-def _model_configs(head: str, sequences: letters.LetterSequences, seed: int):
-    """Fig. 2's architecture and optimiser for ``head`` (the active profile's sizes), built as
-    :func:`latentpi_lite.experiments.fig2_letters.letter_job` builds them."""
-    from latentpi_lite.experiments.fig2_letters import letter_model_configs
-
-    return letter_model_configs(_fig2_settings(), sequences, head, seed)
+def fig2_job(fig2: fig2_letters.Fig2Settings, head: str, seed: int):
+    """Fig. 2's sweep job that trains ``head``'s model for ``seed``."""
+    method = methods.by_head(head).name
+    for job in fig2_letters.fig2_jobs(fig2):
+        if job.method == method and job.seed == seed:
+            return job
+    raise ValueError(f"Fig. 2's settings train no {head!r} model for seed {seed} (seeds {fig2.seeds})")
 
 
-def model_cache_path(head: str, sequences: letters.LetterSequences, seed: int,
-                     results_dir: str | Path | None = None) -> Path:
-    """Where the trained ``head`` model is cached: named by a hash of its configs, the data's
-    sha256 and the letter code's version (:data:`latentpi_lite.experiments.fig2_letters.CODE_VERSION`)."""
-    from latentpi_lite.experiments.fig2_letters import CODE_VERSION
-
-    model_config, train_config = _model_configs(head, sequences, seed)
-    identity = json.dumps({"format": MODEL_FORMAT, "model": model_config.to_dict(),
-                           "train": train_config.to_dict(), "data_sha256": sequences.sha256,
-                           "letters": sequences.letter_key, "code_version": CODE_VERSION},
-                          sort_keys=True, default=str)
-    digest = hashlib.sha256(identity.encode()).hexdigest()[:16]
-    base = config.results_dir() if results_dir is None else Path(results_dir)
-    return base / "ur5_models" / f"letters_{head}_seed{seed}_{digest}.pt"
-
-
-def trained_letter_models(sequences: letters.LetterSequences | None = None, seed: int = 0,
-                          heads: tuple[str, ...] = HEADS, results_dir: str | Path | None = None,
-                          progress: bool = False) -> dict[str, Any]:
-    """``{head: Trainer}``, trained on all sequences (``action_mask``, as Fig. 2's jobs do) or
-    loaded from :func:`model_cache_path`; a cached file that cannot be loaded (truncated, foreign)
-    is named in a warning and trained again. One torch thread (the machine is shared)."""
+def trained_letter_models(fig2: fig2_letters.Fig2Settings, sequences: letters.LetterSequences | None = None,
+                          seed: int = 0, heads: tuple[str, ...] = HEADS,
+                          results_dir: str | Path | None = None) -> dict[str, Any]:
+    """``{head: Trainer}``: Fig. 2's models for ``seed``, loaded from where its jobs keep them
+    (:func:`~latentpi_lite.experiments.fig2_letters.letter_model_path`). A model that is missing
+    or cannot be loaded (truncated, foreign; named in a warning) is trained as Fig. 2's job trains
+    it and saved there. One torch thread (the machine is shared)."""
     import torch
 
     from latentpi_lite.core.train import Trainer
@@ -139,16 +121,14 @@ def trained_letter_models(sequences: letters.LetterSequences | None = None, seed
     torch.set_num_threads(1)
     try:
         for head in heads:
-            path = model_cache_path(head, sequences, seed, results_dir)
+            path = fig2_letters.letter_model_path(fig2_job(fig2, head, seed), results_dir)
             if path.is_file():
                 try:
                     trainers[head] = Trainer.load(path, device="cpu")
                     continue
                 except ValueError as error:                  # Trainer.load names the path
                     logger.warning("training the %s letter model again: %s", head, error)
-            model_config, train_config = _model_configs(head, sequences, seed)
-            trainer = Trainer(model_config, train_config)
-            trainer.fit(sequences.observations, sequences.actions, sequences.action_mask, progress=progress)
+            trainer = fig2_letters.train_letter_model(fig2, sequences, head, seed)
             trainer.save(path)
             trainers[head] = trainer
     finally:
@@ -158,23 +138,22 @@ def trained_letter_models(sequences: letters.LetterSequences | None = None, seed
 
 # ----------------------------------------------------------------------------------- the writing
 
-def deployed_policy(trainer):
-    """The trainer's :class:`~latentpi_lite.core.model.SkillPolicy` as Fig. 2 deploys it (its
+def deployed_policy(trainer, fig2: fig2_letters.Fig2Settings):
+    """The trainer's :class:`~latentpi_lite.core.policy.SkillPolicy` as Fig. 2 deploys it (its
     ``reset_window_on_switch`` setting)."""
-    return trainer.policy(reset_window_on_switch=_fig2_settings().reset_window_on_switch)
+    return trainer.policy(reset_window_on_switch=fig2.reset_window_on_switch)
 
 
 def write_runs(letter: str, trainers: dict[str, Any], sequences: letters.LetterSequences,
-               settings: Ur5Settings | None = None, arm: ur5.Ur5Arm | None = None
-               ) -> dict[str, ur5.WritingRun]:
+               settings: Ur5Settings, arm: ur5.Ur5Arm | None = None) -> dict[str, ur5.WritingRun]:
     """``{head: WritingRun}``: the arm writes ``letter`` with each trained model, the same joint
     noise draws for every head; the reference is :func:`latentpi_lite.tasks.ur5.reference_letter`'s medoid."""
-    settings = ur5_settings() if settings is None else settings
     arm = ur5.load_ur5() if arm is None else arm
+    fig2 = fig2_letters.fig2_settings(settings.profile)
     reference = ur5.reference_letter(sequences, letter)
     n_steps = len(reference) if settings.n_steps is None else min(settings.n_steps, len(reference))
     workspace = ur5.LetterWorkspace.centred_on(sequences)
-    return {head: ur5.write_letter(arm, deployed_policy(trainer), sequences, letter, n_steps,
+    return {head: ur5.write_letter(arm, deployed_policy(trainer, fig2), sequences, letter, n_steps,
                                    workspace=workspace, joint_noise_std=settings.joint_noise_std,
                                    seed=settings.noise_seed, reference=reference[:n_steps])
             for head, trainer in trainers.items()}
@@ -197,15 +176,16 @@ def arm_drawings(settings: Ur5Settings, heads: tuple[str, ...] = HEADS) -> list[
                            HEAD_LABELS[head]) for index, head in enumerate(heads)]
 
 
-def ur5_pages(command: str | None = None, settings: Ur5Settings | None = None,
-              progress: bool = False) -> list[Path]:
+def ur5_pages(profile: str, command: str | None = None, n_jobs: int | None = None,
+              settings: Ur5Settings | None = None) -> StageOutput:
     """Write ``06_ur5_<letter>.html`` (PI and P arms in one animated page) and its ``.png`` still
     for every letter of ``settings``, with provenance; returns the written paths. Without a browser
-    the pages are still written and the stills skipped with one :class:`~latentpi_lite.tasks.ur5.MissingBrowserWarning`."""
+    the pages are still written and the stills skipped with one :class:`~latentpi_lite.tasks.ur5.MissingBrowserWarning`.
+    The models are Fig. 2's (``profile``'s settings, seed ``settings.model_seed``)."""
     started = time.perf_counter()
-    settings = ur5_settings() if settings is None else settings
+    settings = ur5_settings(profile) if settings is None else settings
     sequences = letter_sequences()
-    trainers = trained_letter_models(sequences, seed=settings.model_seed, progress=progress)
+    trainers = trained_letter_models(fig2_letters.fig2_settings(profile), sequences, seed=settings.model_seed)
     arm = ur5.load_ur5()
     still_png = ur5.chromium_available()
     if not still_png:
@@ -227,4 +207,4 @@ def ur5_pages(command: str | None = None, settings: Ur5Settings | None = None,
                     for head, trainer in trainers.items()},
             letter_wall_time_s=round(time.perf_counter() - letter_started, 3),
             total_wall_time_s=round(time.perf_counter() - started, 3))
-    return written
+    return StageOutput(written)

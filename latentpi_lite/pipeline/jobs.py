@@ -33,7 +33,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from latentpi_lite.pipeline import config
+from latentpi_lite import config
 
 logger = logging.getLogger("latentpi_lite.pipeline.sweep")
 
@@ -83,7 +83,7 @@ class Job:
     n_skills       int or None   number of skills C (``None`` for methods without skills)
     data_fraction  float         fraction of the demonstrations trained on, in ``(0, 1]``
     seed           int >= 0      the training/evaluation seed
-    profile        str           ``"quick"`` or ``"full"``; defaults to the active profile, and
+    profile        str           ``"quick"`` or ``"full"``, the profile its settings were resolved for;
                                  :func:`run_jobs` runs ``job_fn`` under it
     params         tuple         every other setting that changes the result, as sorted
                                  ``(name, value)`` pairs; a dict is accepted and sorted
@@ -100,7 +100,7 @@ class Job:
     n_skills: int | None
     data_fraction: float
     seed: int
-    profile: str = dataclasses.field(default_factory=config.profile_name)
+    profile: str
     params: tuple = ()
     inputs: tuple = ()
     code_version: int = 0

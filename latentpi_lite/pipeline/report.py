@@ -37,9 +37,9 @@ from typing import Any
 
 import numpy as np
 
-from latentpi_lite.pipeline import config, provenance
+from latentpi_lite import config, provenance
 from latentpi_lite.core import metrics
-from latentpi_lite.pipeline.paper import claims as paper_claims
+from latentpi_lite.experiments.paper import claims as paper_claims
 from latentpi_lite.experiments import fetchpush_tables as ef
 
 from latentpi_lite.experiments.methods import LABELS as METHOD_LABELS  # "latent_pi" -> "latent PI", ...
@@ -50,7 +50,7 @@ ON_PAR_MARGIN_POINTS = 2.0
 VERDICTS = ("reproduced", "not reproduced", "inconclusive")
 TABLE_LABELS = {"table_1a": "Table Ia", "table_1b": "Table Ib", "table_2a": "Table IIa", "table_2b": "Table IIb"}
 
-#: The paper's five claims, in its order (package data, :mod:`latentpi_lite.pipeline.paper`).
+#: The paper's five claims, in its order (package data, :mod:`latentpi_lite.experiments.paper`).
 CLAIM_TEXTS = paper_claims()
 
 _DIRECTION_WORDS = {"greater": ">", "less": "<", "equal_or_greater": ">= (on par or better)",
@@ -122,9 +122,9 @@ TableValues = dict[str, dict[tuple[str, float], np.ndarray]]
 """table -> (method, column) -> per-seed values (column: C, or the data fraction)."""
 
 
-def fetchpush_table_values(records: Sequence[dict], settings=None) -> TableValues:
-    """Per-seed values of every cell of the four tables from the FetchPush sweep's records."""
-    settings = ef.sweep_settings() if settings is None else settings
+def fetchpush_table_values(records: Sequence[dict], settings) -> TableValues:
+    """Per-seed values of every cell of the four tables from the FetchPush sweep's records
+    (``settings``: the :class:`~latentpi_lite.experiments.fetchpush_tables.FetchPushSettings` behind them)."""
     values: TableValues = {}
     for table in ef.TABLES:
         data = ef.build_table(table, records, settings)
@@ -239,11 +239,9 @@ def _cells_section(values: TableValues) -> list[str]:
     return lines
 
 
-def _setup_section() -> list[str]:
-    """What the numbers come from: the settings that differ from, or are missing in, the paper."""
-    from latentpi_lite.experiments import fig2_letters as exl
-
-    fp, letters = ef.sweep_settings(), exl.fig2_settings()
+def _setup_section(fp, letters) -> list[str]:
+    """What the numbers come from: the settings that differ from, or are missing in, the paper
+    (``fp``: FetchPush's settings, ``letters``: Fig. 2's)."""
     return ["## What our numbers come from", "",
             f"* FetchPush: {fp.n_train_demos} scripted-expert demonstrations = 100 % (the paper's were never "
             f"published), {fp.n_seeds} model seeds per cell, {fp.max_epochs} epochs in minibatches of "
@@ -263,8 +261,9 @@ def _setup_section() -> list[str]:
             f"paper's ELBO); observation-noise levels {list(letters.observation_levels)}, plant-noise "
             f"levels {list(letters.plant_levels)} (normalised units), {letters.n_rollouts} rollouts per "
             "letter and level.",
-            "* Settings, and the measurements behind them, are documented in "
-            "`experiments_fetchpush.sweep_settings` and `experiments_letters.fig2_settings`.", ""]
+            "* Settings: `latentpi_lite.experiments.fetchpush_job.FetchPushSettings` and "
+            "`latentpi_lite.experiments.fig2_job.Fig2Settings`; the measurements behind them: "
+            "`docs/decisions.md`, 'Experiments'.", ""]
 
 
 def _time_section(stage_runs: dict[str, dict], fetchpush_records: Sequence[dict]) -> list[str]:
@@ -306,7 +305,8 @@ def _time_section(stage_runs: dict[str, dict], fetchpush_records: Sequence[dict]
 
 
 def render_report(claims: Sequence[ClaimResult], values: TableValues, stage_runs: dict[str, dict],
-                  fetchpush_records: Sequence[dict], header: dict[str, Any]) -> str:
+                  fetchpush_records: Sequence[dict], header: dict[str, Any], setup: Sequence[str] = ()) -> str:
+    """The Markdown report; ``setup``: the lines of the "what our numbers come from" section."""
     lines = ["# latentpi reproduction report", "",
              f"Profile **{header['profile']}**, commit `{header['commit']}`, generated {header['date_utc']} "
              f"by `{header['command']}`. Every number below was measured by this repository's code; "
@@ -333,7 +333,7 @@ def render_report(claims: Sequence[ClaimResult], values: TableValues, stage_runs
                       f"({sum(c.verdict == 'reproduced' for c in claim.checks)} of {len(claim.checks)} "
                       "comparisons reproduced).", ""]
             lines += _comparison_table(claim.checks, digits) + [""]
-    lines += _setup_section()
+    lines += list(setup)
     lines += _cells_section(values)
     lines += _time_section(stage_runs, fetchpush_records)
     return "\n".join(lines) + "\n"
@@ -352,31 +352,32 @@ def claims_to_json(claims: Sequence[ClaimResult]) -> list[dict[str, Any]]:
              "checks": [_comparison_json(x) for x in c.checks]} for c in claims]
 
 
-def judge_all(n_jobs: int | None = None) -> tuple[list[ClaimResult], TableValues, list[dict]]:
-    """Run (normally: read from the cache) both sweeps and judge the five claims."""
+def judge_all(fetchpush_records: Sequence[dict], letter_records: Sequence[dict], fetchpush_settings
+              ) -> tuple[list[ClaimResult], TableValues]:
+    """The five claims judged from the two sweeps' records (nothing is run), and the table values."""
     from latentpi_lite.experiments import fig2_letters as exl
 
-    settings = ef.sweep_settings()
-    fetchpush_records = list(ef.run_tables(ef.TABLES, n_jobs=n_jobs, settings=settings, progress=False))
-    values = fetchpush_table_values(fetchpush_records, settings)
-    letter_results = exl.collect_fig2(list(exl.run_fig2_jobs(n_jobs=n_jobs, progress=False)))
-    claims = fetchpush_claims(values) + [letter_claim(letter_results)]
-    return claims, values, fetchpush_records
+    values = fetchpush_table_values(fetchpush_records, fetchpush_settings)
+    letter_results = exl.collect_fig2(list(letter_records))
+    return fetchpush_claims(values) + [letter_claim(letter_results)], values
 
 
-def write_report(command: str | None = None, n_jobs: int | None = None) -> list[Path]:
-    """The ``reproduce`` stage: ``report.md`` and ``report_claims.json`` (with provenance) in figures/."""
-    from latentpi_lite.pipeline import reproduce
+def write_report(fetchpush_records: Sequence[dict], letter_records: Sequence[dict], fetchpush_settings,
+                 letter_settings, stage_runs: dict[str, dict], profile: str, command: str | None = None
+                 ) -> list[Path]:
+    """The ``report`` stage: ``report.md`` and ``report_claims.json`` (with provenance) in figures/.
 
+    Receives what the other stages produced (their sweep records, the settings behind them, and
+    ``stage_runs``: the last run of each stage, in run order) and runs nothing itself.
+    """
     started = time.perf_counter()
-    claims, values, fetchpush_records = judge_all(n_jobs)
-    run = reproduce.read_run_provenance()
-    stage_runs = run.get("stages", {}) if isinstance(run.get("stages"), dict) else {}
-    stage_runs = reproduce.in_stage_order({name: entry for name, entry in stage_runs.items() if name != "report"})
+    claims, values = judge_all(fetchpush_records, letter_records, fetchpush_settings)
+    stage_runs = {name: entry for name, entry in stage_runs.items() if name != "report"}
     record = provenance.provenance_record(command=command)
-    header = {"profile": config.profile_name(), "commit": (record["git"].get("commit") or "unknown")[:12],
+    header = {"profile": profile, "commit": (record["git"].get("commit") or "unknown")[:12],
               "date_utc": record["date_utc"], "command": record["command"]}
-    text = render_report(claims, values, stage_runs, fetchpush_records, header)
+    text = render_report(claims, values, stage_runs, fetchpush_records, header,
+                         setup=_setup_section(fetchpush_settings, letter_settings))
     wall_time_s = time.perf_counter() - started
     written = []
     for name, content in (("report.md", text), ("report_claims.json", None)):

@@ -1,10 +1,12 @@
 """``python -m latentpi_lite reproduce``: regenerate the paper's tables and figures into figures/.
 
-Each stage is one function of the ``experiments*`` modules that writes its files (with
-provenance) and returns their paths; the last one, ``report``, judges the paper's claims from what
-the others cached (:mod:`latentpi_lite.pipeline.report`). Stages reuse the sweep runner's results cache,
-so a second run with nothing changed only re-renders, an interrupted run resumes, and a changed
-setting re-runs only the jobs that carry it.
+The profile is read once, here, and passed to every stage as a value. Each stage is one function
+of :mod:`latentpi_lite.experiments`, ``stage(profile, command, n_jobs) -> StageOutput``: it writes
+its files (with provenance) and returns them with the sweep records it produced. The last stage,
+``report``, receives those records (a producer that did not run in this invocation is read from
+the results cache, computing nothing) and judges the paper's claims (:mod:`latentpi_lite.pipeline.report`).
+Stages reuse the sweep runner's results cache, so a second run with nothing changed only
+re-renders, an interrupted run resumes, and a changed setting re-runs only the jobs that carry it.
 
 Sweeps run where ``--backend`` says (joblib: ``loky`` processes on this machine, ``dask`` on a
 ``dask.distributed`` cluster or a LocalCluster, ``ray`` through ``ray.util.joblib``); the stage
@@ -19,7 +21,6 @@ cached, files, when and at which commit), so a run with ``--only`` keeps the oth
 from __future__ import annotations
 
 import argparse
-import inspect
 import json
 import os
 import sys
@@ -32,17 +33,17 @@ from typing import Any
 
 from tqdm.auto import tqdm
 
-from latentpi_lite.pipeline import config, provenance
+from latentpi_lite import config, provenance
 from latentpi_lite.pipeline.jobs import utc_now
 
 BACKENDS = ("loky", "dask", "ray")
 RUN_PROVENANCE = "reproduce_run.provenance.json"
 
 
-def _stages() -> dict[str, Callable[..., list[Path]]]:
-    """Stage name -> function(command=...) returning written paths, in run order."""
+def _stages() -> dict[str, Callable[..., Any] | None]:
+    """Stage name -> ``function(profile, command=..., n_jobs=...) -> StageOutput``, in run order
+    (``report`` is run by :func:`_run_report`: it receives the other stages' records)."""
     from latentpi_lite.experiments import fetchpush_tables, fig2_letters, notebook01, notebook02, ur5_pages
-    from latentpi_lite.pipeline import report
 
     return {
         "notebook01": notebook01.notebook01_figures,
@@ -54,12 +55,43 @@ def _stages() -> dict[str, Callable[..., list[Path]]]:
         "table_1b": fetchpush_tables.table_1b,
         "table_2a": fetchpush_tables.table_2a,
         "table_2b": fetchpush_tables.table_2b,
+        # Fig. 2 (and notebook 05's figures 05_*.png); its jobs keep the models the UR5 stage deploys
         "fig2": fig2_letters.fig2,
         # UR5e writes a, m, o, q (PI and P arms, one page each): figures/06_ur5_<letter>.html/.png
         "ur5": ur5_pages.ur5_pages,
         # figures/report.md: every cell beside the paper's, the five claims judged, time per stage
-        "report": report.write_report,
+        "report": None,
     }
+
+
+def _complete_records(jobs: Sequence[Any], produced: dict[str, dict], check_result) -> list[dict]:
+    """The records of ``jobs``: those this run's stages produced, the rest read from the cache
+    (:func:`latentpi_lite.pipeline.sweep.cached_records`: computing nothing; missing ones raise)."""
+    from latentpi_lite.pipeline import sweep
+
+    keys = [sweep.job_key(job) for job in jobs]
+    missing = [job for job, key in zip(jobs, keys) if key not in produced]
+    cached = {record["key"]: record for record in sweep.cached_records(missing, check_result=check_result)}
+    return [produced.get(key) or cached[key] for key in keys]
+
+
+def _run_report(profile: str, command: str, produced: dict[str, dict[str, dict]],
+                stage_runs: dict[str, dict]) -> Any:
+    """The ``report`` stage: hand the FetchPush and Fig. 2 records (and the stage runs) to the report."""
+    from latentpi_lite.experiments import fetchpush_tables, fig2_letters
+    from latentpi_lite.experiments.stage import StageOutput
+    from latentpi_lite.pipeline import report
+
+    fetchpush_settings = fetchpush_tables.sweep_settings(profile)
+    letter_settings = fig2_letters.fig2_settings(profile)
+    fetchpush_records = _complete_records(fetchpush_tables.table_jobs(fetchpush_settings),
+                                          produced.get(fetchpush_tables.EXPERIMENT, {}),
+                                          fetchpush_tables.check_fetchpush_result)
+    letter_records = _complete_records(fig2_letters.fig2_jobs(letter_settings),
+                                       produced.get(fig2_letters.EXPERIMENT, {}), fig2_letters.check_letter_result)
+    files = report.write_report(fetchpush_records, letter_records, fetchpush_settings, letter_settings,
+                                in_stage_order(stage_runs), profile, command=command)
+    return StageOutput(files)
 
 
 def parse_only(value: str | None, valid: Sequence[str]) -> list[str]:
@@ -102,12 +134,6 @@ def build_parser() -> argparse.ArgumentParser:
                      help=f"the results cache (one JSON per job); default results/<profile>/ "
                           f"(${config.RESULTS_ENV_VAR}). On a cluster: a folder every worker can write")
     return parser
-
-
-def _stage_runner(stage: Callable[..., list[Path]]) -> Callable[[str], list[Path]]:
-    """Call a stage with the command (and ``n_jobs=None``: the active sweep options decide)."""
-    accepts_jobs = "n_jobs" in inspect.signature(stage).parameters
-    return lambda command: stage(command=command, n_jobs=None) if accepts_jobs else stage(command=command)
 
 
 def in_stage_order(stages: dict[str, Any]) -> dict[str, Any]:
@@ -159,8 +185,8 @@ def _summary_table(this_run: dict[str, dict]) -> str:
     return "\n".join(lines)
 
 
-def _run_stage(stage: Callable[[str], list[Path]], command: str) -> tuple[list[Path], list[str], str | None]:
-    """Run one stage: ``(paths, warnings, error)``. The package's own warnings (e.g. no browser for
+def _run_stage(stage: Callable[[], Any]) -> tuple[Any, list[str], str | None]:
+    """Run one stage: ``(StageOutput or None, warnings, error)``. The package's own warnings (e.g. no browser for
     the UR5 stills) are collected for the final summary, each said once there; an exception becomes
     ``error`` (its traceback is printed) so that the stages after it still run."""
     caught: list[str] = []
@@ -176,11 +202,11 @@ def _run_stage(stage: Callable[[str], list[Path]], command: str) -> tuple[list[P
     try:
         with warnings.catch_warnings():
             warnings.showwarning = show
-            paths = stage(command)
+            output = stage()
     except Exception as error:      # noqa: BLE001 -- reported in the summary; the exit code says it
         traceback.print_exc()
-        return [], caught, f"{type(error).__name__}: {error}"
-    return list(paths), caught, None
+        return None, caught, f"{type(error).__name__}: {error}"
+    return output, caught, None
 
 
 def _prepare_outputs(args: argparse.Namespace, parser: argparse.ArgumentParser) -> None:
@@ -206,8 +232,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     parser = build_parser()
     args = parser.parse_args(argv)
-    # --profile, else $LATENTPI_QUICK, else quick; set in the environment for the workers too
-    config.set_profile(args.profile if args.profile is not None else config.profile_name())
+    # The one place the profile is resolved: --profile, else $LATENTPI_QUICK, else quick. It is
+    # passed to every stage; the environment carries it to the workers (and their provenance).
+    profile = args.profile if args.profile is not None else config.profile_name()
+    config.set_profile(profile)
     if args.jobs == 0:
         parser.error("--jobs must be a non-zero int (-1 = one per core), got 0")
     if args.scheduler_address and args.backend == "loky":
@@ -219,20 +247,28 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(str(error))
     _prepare_outputs(args, parser)
     command = "python -m latentpi_lite " + " ".join(argv if argv is not None else sys.argv[1:])
-    print(f"latentpi reproduce: profile={config.profile_name()}, stages={selected}, "
+    print(f"latentpi reproduce: profile={profile}, stages={selected}, "
           f"backend={args.backend}, jobs={args.jobs}, output={config.figures_dir()}, "
           f"results={config.results_dir()}")
     this_run: dict[str, dict] = {}
+    produced: dict[str, dict[str, dict]] = {}      # experiment -> key -> record, from this run's stages
     run_start = time.perf_counter()
     bar = tqdm(selected, desc="reproduce", unit="stage")
     for name in bar:
         bar.set_postfix_str(name)
-        if name == "report":           # the report reads the stage records: write them first
+        if name == "report":
             _write_run_provenance(command, time.perf_counter() - run_start, this_run)
+            stage_runs = dict(read_run_provenance().get("stages", {}))       # earlier runs' stages too
+            run = lambda: _run_report(profile, command, produced, stage_runs)  # noqa: E731
+        else:
+            run = lambda: stages[name](profile, command=command, n_jobs=None)  # noqa: E731 (options decide)
         start = time.perf_counter()
         with sweep.sweep_options(n_jobs=args.jobs, backend=args.backend,
                                  scheduler_address=args.scheduler_address) as log:
-            paths, stage_warnings, error = _run_stage(_stage_runner(stages[name]), command)
+            output, stage_warnings, error = _run_stage(run)
+        paths = [] if output is None else output.files
+        for experiment, records in ({} if output is None else output.records).items():
+            produced.setdefault(experiment, {}).update((record["key"], record) for record in records)
         wall_time_s = time.perf_counter() - start
         this_run[name] = {
             "status": "failed" if error else ("warning" if stage_warnings else "ok"),
@@ -244,7 +280,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "files": sorted(Path(path).name for path in paths),
             "finished_utc": utc_now(),
             "git_commit": provenance.git_commit().get("commit"),
-            "profile": config.profile_name(),
+            "profile": profile,
             "backend": args.backend,
             "n_jobs": args.jobs,
         }

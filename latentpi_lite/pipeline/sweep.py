@@ -25,7 +25,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Callable, Iterable
 
-from latentpi_lite.pipeline import config, provenance
+from latentpi_lite import config, provenance
 
 from latentpi_lite.pipeline.backends import (_ACTIVE_LOGS, _ACTIVE_OPTIONS, SweepOptions, Terminated, cluster_backend,
                                              stop_local_workers, stop_workers_on_interrupt, sweep_options)

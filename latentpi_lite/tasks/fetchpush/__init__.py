@@ -34,7 +34,7 @@ from latentpi_lite.tasks.fetchpush.env import (
     SeedRange,
     check_seed_ranges_disjoint,
     make_env,
-    n_test_episodes,
+    N_TEST_EPISODES,
     policy_observation,
     robot_model_sha256,
     shared_batch,
@@ -70,6 +70,6 @@ __all__ = [
     "ScriptedExpert", "SeedRange", "ZeroPolicy",
     "check_seed_ranges_disjoint", "collect_demonstrations", "demonstrations_sha256", "episode_noise",
     "evaluate", "evaluate_noise_curve", "expert_actions", "load_demonstrations", "make_env",
-    "measure_expert", "n_test_episodes", "policy_observation", "robot_model_sha256", "robustness_auc",
+    "measure_expert", "N_TEST_EPISODES", "policy_observation", "robot_model_sha256", "robustness_auc",
     "run_expert_episodes", "save_demonstrations", "shared_batch",
 ]

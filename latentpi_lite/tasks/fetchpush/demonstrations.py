@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from latentpi_lite.pipeline.provenance import atomic_write_bytes, package_versions
+from latentpi_lite.provenance import atomic_write_bytes, package_versions
 from latentpi_lite.tasks.fetchpush.env import (
     ACTION_DIM, ENV_ID, EPISODE_STEPS, OBS_DIM, TRAIN_SEEDS, FetchPushBatch, SeedRange, _check_count,
     _check_seed, shared_batch,

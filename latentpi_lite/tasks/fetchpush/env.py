@@ -34,7 +34,6 @@ from pathlib import Path
 
 import numpy as np
 
-from latentpi_lite.pipeline import config
 
 ENV_ID = "FetchPush-v4"
 EPISODE_STEPS = 50            # FetchPush-v4's TimeLimit; success is read at the last of them
@@ -99,9 +98,8 @@ def check_seed_ranges_disjoint(ranges: tuple[SeedRange, ...] = SEED_RANGES) -> N
 check_seed_ranges_disjoint()
 
 
-def n_test_episodes() -> int:
-    """Test episodes per trained model: 100 (full profile; the paper's granularity), 10 (quick)."""
-    return config.pick(quick=10, full=100)
+N_TEST_EPISODES = 100
+"""Test episodes per trained model when a caller gives none: the paper's granularity (1 %)."""
 
 
 def _check_seed(seed, what: str = "seed") -> int:

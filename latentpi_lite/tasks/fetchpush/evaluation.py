@@ -18,7 +18,7 @@ import numpy as np
 
 from latentpi_lite.tasks.fetchpush.env import (
     ACTION_DIM, DEFAULT_TEST_SEED, EPISODE_STEPS, OBS_DIM, FetchPushBatch, _check_count, _check_seed,
-    n_test_episodes, shared_batch,
+    N_TEST_EPISODES, shared_batch,
 )
 from latentpi_lite.tasks.fetchpush.expert import ExpertSettings, _stack_settings, expert_actions
 
@@ -125,7 +125,7 @@ def evaluate(policy: BatchPolicy, n_episodes: int | None = None, seed: int = DEF
              envs: FetchPushBatch | None = None) -> EvaluationResult:
     """Success of ``policy`` over ``n_episodes`` FetchPush episodes (env seeds ``seed + k``).
 
-    ``n_episodes`` defaults to :func:`n_test_episodes` (100; 10 in the quick profile). Episodes run
+    ``n_episodes`` defaults to :data:`N_TEST_EPISODES` (100). Episodes run
     ``batch_size`` at a time in lockstep, one ``policy.reset(B)`` per batch and one
     ``policy.act(obs (B, 28) float32)`` per step; ``obs`` is the clean observation plus Gaussian
     noise of std ``obs_noise_std`` (the simulator never sees it). ``record=True`` keeps the
@@ -136,7 +136,7 @@ def evaluate(policy: BatchPolicy, n_episodes: int | None = None, seed: int = DEF
 
     if not isinstance(policy, BatchPolicy):
         raise ValueError(f"policy must have reset(batch_size) and act(obs), got {type(policy).__name__}")
-    n_episodes = n_test_episodes() if n_episodes is None else _check_count(n_episodes, "n_episodes")
+    n_episodes = N_TEST_EPISODES if n_episodes is None else _check_count(n_episodes, "n_episodes")
     seed = _check_seed(seed)
     batch_size = _check_count(batch_size, "batch_size")
     obs_noise_std = float(obs_noise_std)
@@ -194,7 +194,7 @@ def evaluate_noise_curve(policy: BatchPolicy, noise_levels=NOISE_LEVELS, n_episo
                          seed: int = DEFAULT_TEST_SEED, batch_size: int = 25) -> list[EvaluationResult]:
     """:func:`evaluate` at each noise std of ``noise_levels`` (same episodes for every level)."""
     levels = _check_noise_levels(noise_levels)
-    n_episodes = n_test_episodes() if n_episodes is None else _check_count(n_episodes, "n_episodes")
+    n_episodes = N_TEST_EPISODES if n_episodes is None else _check_count(n_episodes, "n_episodes")
     envs = shared_batch(min(_check_count(batch_size, "batch_size"), n_episodes))
     return [evaluate(policy, n_episodes, seed, float(std), batch_size, envs=envs) for std in levels]
 

@@ -17,7 +17,7 @@ import urllib.request
 import zipfile
 from pathlib import Path
 
-from latentpi_lite.pipeline.provenance import atomic_write_bytes, atomic_write_json
+from latentpi_lite.provenance import atomic_write_bytes, atomic_write_json
 from latentpi_lite.tasks.letters.files import (
     LETTERS_PATH_ENV_VAR, UCI_ARCHIVE_SHA256, UCI_ARCHIVE_URL, UCI_MAT_FILENAME, UCI_MAT_SHA256,
     LettersChecksumError, default_cache_dir,

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from latentpi_lite.pipeline import provenance
+from latentpi_lite import provenance
 
 CHROMIUM_CANDIDATES = ("chromium", "chromium-browser", "google-chrome", "google-chrome-stable")
 #: How to get a browser for the stills (``make test`` runs scripts/ensure_chromium.sh, which does this).

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from latentpi_lite.pipeline import config, provenance
+from latentpi_lite import config, provenance
 from latentpi_lite.tasks.ur5.browser import chromium_version, render_page_png
 from latentpi_lite.tasks.ur5.kinematics import Ur5Arm, load_ur5
 from latentpi_lite.tasks.ur5.scene import ArmDrawing, WritingScene, meshcat_visualizer

@@ -1,10 +1,10 @@
-"""The quick/full profile switch, seeding, and where things are written.
+"""The quick/full profile switch, seeding, and where things are written (the package's foundation).
 
-Quick mode is one environment variable, ``LATENTPI_QUICK``, read only here (:func:`is_quick`).
-Quick mode shrinks sizes (episodes, epochs, seeds); it never skips a code path. Everything that
-depends on the profile asks :func:`pick` for its size::
-
-    n_epochs = pick(quick=3, full=300)
+The profile is one environment variable, ``LATENTPI_QUICK``, read here (:func:`profile_name`) by
+the entry points only: ``reproduce`` and each notebook's first cell. They pass the name down as a
+value; each experiment turns it into its settings once (``<experiment>_settings(profile)``, the
+profile's overrides on the full-profile defaults: :mod:`latentpi_lite.experiments.profiles`).
+Quick mode shrinks sizes (episodes, epochs, seeds); it never skips a code path.
 """
 
 from __future__ import annotations
@@ -13,7 +13,6 @@ import os
 import random
 import tempfile
 from pathlib import Path
-from typing import TypeVar
 
 import numpy as np
 
@@ -21,9 +20,7 @@ QUICK_ENV_VAR = "LATENTPI_QUICK"
 FIGURES_ENV_VAR = "LATENTPI_FIGURES_DIR"
 RESULTS_ENV_VAR = "LATENTPI_RESULTS_DIR"
 
-REPO_ROOT = Path(__file__).resolve().parents[2]
-
-T = TypeVar("T")
+REPO_ROOT = Path(__file__).resolve().parents[1]
 
 
 def is_quick() -> bool:
@@ -52,18 +49,13 @@ def set_profile(name: str) -> None:
     os.environ[QUICK_ENV_VAR] = "1" if name == "quick" else "0"
 
 
-def pick(quick: T, full: T) -> T:
-    """The value for the active profile."""
-    return quick if is_quick() else full
-
-
 def set_seed(seed: int) -> None:
     """Seed ``random``, numpy's global generator and torch (CPU and CUDA)."""
     if not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed must be a non-negative int, got {seed!r}")
     random.seed(int(seed))
     np.random.seed(int(seed) % 2**32)
-    import torch  # local: keep `import latentpi_lite.pipeline.config` light for the control notebook
+    import torch  # local: keep `import latentpi_lite.config` light for the control notebook
 
     torch.manual_seed(int(seed))
 

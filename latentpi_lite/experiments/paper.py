@@ -16,6 +16,8 @@ import re
 from pathlib import Path
 from typing import Any
 
+from latentpi_lite.experiments.methods import METHODS
+
 DATA_DIR = Path(__file__).resolve().parents[1] / "data"
 PAPER_TABLES_PATH = DATA_DIR / "paper_tables.json"
 
@@ -27,8 +29,8 @@ TABLE_ENTRIES = {
     "table_2b": "table_2b_robustness_auc_vs_data_fraction",
 }
 
-#: The paper's row label (without its "(C)" suffix) -> our method name.
-ROW_METHODS = {"BC": "bc", "MDN": "mdn", "Latent P controllers": "latent_p", "Latent PI controllers": "latent_pi"}
+#: The paper's row label (without its "(C)" suffix) -> our method name (from the method registry).
+ROW_METHODS = {method.paper_row: method.name for method in METHODS.values()}
 
 N_CLAIMS = 5
 

@@ -19,7 +19,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-from latentpi_lite.pipeline import config
+from latentpi_lite import config
 
 _VERSIONED_PACKAGES = (
     "latentpi_lite", "numpy", "scipy", "torch", "control", "mujoco", "gymnasium",

@@ -1,0 +1,20 @@
+"""What a ``reproduce`` stage returns: the files it wrote and the sweep records it produced.
+
+Every stage function has the signature ``stage(profile, command=None, n_jobs=None) ->
+StageOutput``: the profile arrives as a value, resolved once at the entry point. The records
+(per experiment folder, e.g. ``"fetchpush"``) let later stages, the report above all, use what a
+stage computed without running anything again.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+
+@dataclass
+class StageOutput:
+    """``files``: the paths written; ``records``: experiment -> the sweep records behind them."""
+
+    files: list[Path]
+    records: dict[str, list[dict]] = field(default_factory=dict)
