@@ -1,8 +1,9 @@
-"""One function per table/figure set: which computations, with which settings, written where.
+"""Notebook 01 and the ``reproduce`` stage ``notebook01``: the P-to-PI algebra and the latent PI loops.
 
-``python -m latentpi_lite reproduce`` calls these; the notebooks call the same package functions
-cell by cell. Every function writes through :func:`latentpi_lite.provenance.save_figure` (atomic,
-with provenance beside each file) and returns the paths it wrote.
+The settings are the notebook's: a unit-gain integrator plant and a first-order lag (pole 0.8),
+``K_P = 0.5``, ``K_I = 0.05``, windows 1..20, leak 0.9 (DC-equivalent to ``W = 10``). One function
+per figure; the notebook calls them cell by cell (with its checks beside them) and
+:func:`notebook01_figures` calls them all, so both draw the same pictures. Runs in seconds.
 """
 
 from __future__ import annotations
@@ -12,53 +13,83 @@ import time
 import numpy as np
 
 from latentpi_lite import provenance
-from latentpi_lite.experiments.stage import StageOutput
 from latentpi_lite.core import control
+from latentpi_lite.experiments.stage import StageOutput
 
-
+KP, KI = 0.5, 0.05                 # the loops' proportional and integral gains (per step)
+WINDOWS = (1, 2, 5, 10, 20)        # integral windows W compared
+LEAK = 0.9                         # the leaky integrator's lambda (DC-equivalent to W = 10)
 #: Grid sizes per profile: the Bode plot's frequency points and the ``K_I`` values of the stability map.
 GRIDS = {"quick": {"n_frequencies": 200, "n_ki_values": 21}, "full": {"n_frequencies": 1000, "n_ki_values": 161}}
 
 
-def notebook01_figures(profile: str, command: str | None = None, n_jobs: int | None = None) -> StageOutput:
-    """Regenerate every ``01_*.png`` of notebook 01 (P <=> linear head, latent PI loops); no sweep (``n_jobs`` unused).
+def plants() -> list[control.LatentPlant]:
+    """The two latent plants: a unit-gain integrator and a first-order lag with pole 0.8."""
+    return [control.LatentPlant("integrator", gain=1.0), control.LatentPlant("lag", gain=1.0, pole=0.8)]
 
-    The settings are the notebook's: a unit-gain integrator plant and a first-order lag (pole
-    0.8), ``K_P = 0.5``, ``K_I = 0.05``, windows 1..20, leak 0.9 (DC-equivalent to ``W = 10``).
-    Quick mode only coarsens the ``K_I`` grid and the Bode frequency grid (:data:`GRIDS`). Runs in seconds.
-    """
+
+def step_controllers() -> list[control.LatentController]:
+    """The controllers of the step-response figure: P, window PI (W = 3, 10), leaky PI, true PI."""
+    return [control.LatentController(KP),
+            control.LatentController(KP, KI, "window", window=3),
+            control.LatentController(KP, KI, "window", window=10),
+            control.LatentController(KP, KI, "leaky", leak=LEAK),
+            control.LatentController(KP, KI, "true")]
+
+
+def ki_values(grid: dict[str, int]) -> np.ndarray:
+    """The ``K_I`` grid of the stability map, 0 .. 0.4."""
+    return np.linspace(0.0, 0.4, grid["n_ki_values"])
+
+
+def linear_vs_p_figure(grid: dict[str, int]):
+    """``01_linear_vs_p.png``: a linear head as a P controller, with a bias in and off range(W)."""
+    return control.plot_linear_vs_p(weight=[[1.0], [0.5]], bias_in_range=[-0.5, -0.25], bias_off_range=[-0.5, 0.5])
+
+
+def integrator_bode_figure(grid: dict[str, int]):
+    """``01_integrator_bode.png``: the window integrators' (W = 2, 5, 10) and the leaky one's Bode plots."""
+    return control.plot_integrator_bode(windows=(2, 5, 10), leak=LEAK, n_points=grid["n_frequencies"])
+
+
+def step_responses_figure(grid: dict[str, int]):
+    """``01_step_responses.png``: step and load-disturbance responses on both plants."""
+    return control.plot_step_responses(plants(), step_controllers(), steps=120, disturbance_at=60, disturbance=0.5)
+
+
+def stability_figure(grid: dict[str, int]):
+    """``01_stability.png``: the closed loop's spectral radius against ``K_I`` per window."""
+    return control.plot_stability(plants(), KP, ki_values(grid), windows=WINDOWS)
+
+
+def steady_state_figure(grid: dict[str, int]):
+    """``01_steady_state.png``: constant-disturbance offsets and ramp tracking per window."""
+    return control.plot_steady_state(plants(), KP, KI, windows=WINDOWS, steps=800, ramp_rate=0.01, ramp_window=10)
+
+
+def skill_switch_figure(grid: dict[str, int]):
+    """``01_skill_switch.png``: two skills in sequence, with and without the integrator reset."""
+    return control.plot_skill_switch(plants()[0], control.LatentController(KP, KI, "window", window=10),
+                                     goal_table=[[1.0, -0.5], [-0.5, 1.0]], skill_labels=np.repeat([0, 1], [40, 60]))
+
+
+#: File name -> the function drawing it, in the notebook's order.
+FIGURES = {"01_linear_vs_p.png": linear_vs_p_figure, "01_integrator_bode.png": integrator_bode_figure,
+           "01_step_responses.png": step_responses_figure, "01_stability.png": stability_figure,
+           "01_steady_state.png": steady_state_figure, "01_skill_switch.png": skill_switch_figure}
+
+
+def notebook01_figures(profile: str, command: str | None = None, n_jobs: int | None = None) -> StageOutput:
+    """The ``reproduce`` stage: every ``01_*.png`` with provenance (no sweep: ``n_jobs`` is unused).
+    The profile only coarsens the ``K_I`` grid and the Bode frequency grid (:data:`GRIDS`)."""
+    import matplotlib.pyplot as plt
+
     if profile not in GRIDS:
         raise ValueError(f"profile must be one of {tuple(GRIDS)}, got {profile!r}")
-    grid = GRIDS[profile]
-    plants = [control.LatentPlant("integrator", gain=1.0), control.LatentPlant("lag", gain=1.0, pole=0.8)]
-    kp, ki = 0.5, 0.05
-    windows = (1, 2, 5, 10, 20)
-    leak = 0.9
-    figures = {
-        "01_linear_vs_p.png": lambda: control.plot_linear_vs_p(
-            weight=[[1.0], [0.5]], bias_in_range=[-0.5, -0.25], bias_off_range=[-0.5, 0.5]),
-        "01_integrator_bode.png": lambda: control.plot_integrator_bode(
-            windows=(2, 5, 10), leak=leak, n_points=grid["n_frequencies"]),
-        "01_step_responses.png": lambda: control.plot_step_responses(
-            plants,
-            [control.LatentController(kp),
-             control.LatentController(kp, ki, "window", window=3),
-             control.LatentController(kp, ki, "window", window=10),
-             control.LatentController(kp, ki, "leaky", leak=leak),
-             control.LatentController(kp, ki, "true")],
-            steps=120, disturbance_at=60, disturbance=0.5),
-        "01_stability.png": lambda: control.plot_stability(
-            plants, kp, np.linspace(0.0, 0.4, grid["n_ki_values"]), windows=windows),
-        "01_steady_state.png": lambda: control.plot_steady_state(
-            plants, kp, ki, windows=windows, steps=800, ramp_rate=0.01, ramp_window=10),
-        "01_skill_switch.png": lambda: control.plot_skill_switch(
-            plants[0], control.LatentController(kp, ki, "window", window=10),
-            goal_table=[[1.0, -0.5], [-0.5, 1.0]], skill_labels=np.repeat([0, 1], [40, 60])),
-    }
     written = []
-    for name, make_figure in figures.items():
+    for name, draw in FIGURES.items():
         started = time.perf_counter()
-        figure = make_figure()
-        written.append(provenance.save_figure(
-            figure, name, command=command, wall_time_s=time.perf_counter() - started))
+        figure = draw(GRIDS[profile])
+        written.append(provenance.save_figure(figure, name, command=command, wall_time_s=time.perf_counter() - started))
+        plt.close(figure)
     return StageOutput(written)
