@@ -83,14 +83,18 @@ def atomic_write_json(path: str | os.PathLike, obj: Any) -> Path:
 
 
 def git_commit() -> dict[str, Any]:
-    """``{"commit": sha or None, "dirty": bool or None}`` of the repository holding the package."""
+    """``{"commit": sha or None, "dirty": bool or None}`` of the repository holding the package.
+
+    ``dirty`` says whether tracked files other than ``figures/`` differ from the commit: the
+    outputs a run rewrites as it goes do not make the code that wrote them dirty."""
     try:
         sha = subprocess.run(
             ["git", "rev-parse", "HEAD"], cwd=config.REPO_ROOT, capture_output=True, text=True,
             check=True, timeout=10,
         ).stdout.strip()
         status = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"], cwd=config.REPO_ROOT,
+            ["git", "status", "--porcelain", "--untracked-files=no", "--", ".", ":(exclude)figures"],
+            cwd=config.REPO_ROOT,
             capture_output=True, text=True, check=True, timeout=10,
         ).stdout
         return {"commit": sha, "dirty": bool(status.strip())}

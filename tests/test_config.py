@@ -75,3 +75,23 @@ def test_save_figure_writes_provenance(tmp_path, monkeypatch):
         assert key in record
     with pytest.raises(ValueError, match="bare file name"):
         provenance.save_figure(fig, "../escape.png")
+
+
+def test_dirty_means_code_changed_not_the_figures_a_run_rewrites(tmp_path, monkeypatch):
+    import subprocess
+
+    def git(*args):
+        subprocess.run(["git", *args], cwd=tmp_path, check=True, capture_output=True)
+
+    (tmp_path / "figures").mkdir()
+    (tmp_path / "figures" / "table.md").write_text("old\n")
+    (tmp_path / "code.py").write_text("x = 1\n")
+    git("init", "-q")
+    git("add", ".")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "init")
+    monkeypatch.setattr(config, "REPO_ROOT", tmp_path)
+    assert provenance.git_commit()["dirty"] is False
+    (tmp_path / "figures" / "table.md").write_text("new\n")
+    assert provenance.git_commit()["dirty"] is False                 # an output, rewritten by the run
+    (tmp_path / "code.py").write_text("x = 2\n")
+    assert provenance.git_commit()["dirty"] is True
