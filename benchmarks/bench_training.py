@@ -1,4 +1,5 @@
-"""Training throughput of the vectorised ELBO against a naive per-time-step loop (not a test).
+"""Training throughput: the vectorised ELBO against a naive per-time-step loop, and fp32 against
+bf16 autocast (not a test; ratios measured in one run).
 
 Both paths compute the same loss (checked on one batch with shared latent noise before timing)
 and take Adam steps on FetchPush-sized batches: 32 sequences of 50 steps, obs_dim 28, act_dim 3,
@@ -6,7 +7,11 @@ latent dim 16, 20 skills, 256-wide encoder. The naive path encodes one time step
 rebuilds each integrator window from a Python list of past latents and loops over skills; the
 vectorised path is :meth:`SwitchingSkillModel.loss` (all steps at once, windows by cumulative sums).
 
-    .venv/bin/python benchmarks/bench_training.py [--steps 20] [--lstm] [--head pi]
+The precision comparison times the same vectorised Adam step in fp32 and under
+``torch.autocast("cpu", dtype=torch.bfloat16)`` (what ``TrainConfig(precision="bf16")`` does),
+at FetchPush batch sizes of ``--bf16-batches`` sequences, and prints samples/s and the ratio.
+
+    .venv/bin/python benchmarks/bench_training.py [--steps 20] [--lstm] [--head pi] [--bf16-batches 16,64,256]
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ import torch
 
 from latentpi_lite import config
 from latentpi_lite.core.model import ModelConfig, SwitchingSkillModel
+from latentpi_lite.core.train import native_bf16
 
 
 def naive_loss(model: SwitchingSkillModel, obs: torch.Tensor, actions: torch.Tensor,
@@ -74,6 +80,34 @@ def throughput(step, n_steps: int, batch: int) -> float:
     return n_steps * batch / (time.perf_counter() - start)
 
 
+def precision_throughput(cfg: ModelConfig, batch: int, length: int, n_steps: int) -> tuple[float, float]:
+    """Sequences/s of the vectorised Adam step in fp32 and under bf16 autocast, one model each,
+    the two timed alternately (best of 3 rounds, so a busy neighbour hurts both alike)."""
+    rates = {False: [], True: []}
+    steps = {}
+    for bf16 in (False, True):
+        config.set_seed(0)
+        model = SwitchingSkillModel(cfg)
+        obs = torch.randn(batch, length, cfg.obs_dim)
+        actions = torch.tanh(torch.randn(batch, length, cfg.act_dim))
+        mask = torch.ones(batch, length, dtype=torch.bool)
+        model.normalizer.fit(obs, mask)
+        optimiser = torch.optim.Adam(model.parameters(), lr=1e-4)
+
+        def step(model=model, optimiser=optimiser, obs=obs, actions=actions, mask=mask, bf16=bf16):
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+                loss, _ = model.loss(obs, actions, mask)
+            optimiser.zero_grad()
+            loss.backward()
+            optimiser.step()
+
+        steps[bf16] = step
+    for _ in range(3):
+        for bf16 in (False, True):
+            rates[bf16].append(throughput(steps[bf16], n_steps, batch))
+    return max(rates[False]), max(rates[True])
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--steps", type=int, default=20, help="timed Adam steps per path")
@@ -81,6 +115,8 @@ def main() -> None:
     parser.add_argument("--length", type=int, default=50, help="time steps per sequence")
     parser.add_argument("--head", choices=["pi", "p"], default="pi")
     parser.add_argument("--lstm", action="store_true", help="LSTM encoder (the letter model's shape)")
+    parser.add_argument("--bf16-batches", default="16,64,256",
+                        help="comma-separated batch sizes (sequences) for the fp32 / bf16 comparison")
     args = parser.parse_args()
 
     config.set_seed(0)
@@ -121,6 +157,11 @@ def main() -> None:
     print(f"vectorised: {fast:8.1f} sequences/s")
     print(f"naive loop: {slow:8.1f} sequences/s")
     print(f"speed-up:   {fast / slow:8.1f}x")
+    print(f"native bf16 on this CPU: {native_bf16(torch.device('cpu'))}")
+    for batch in (int(size) for size in args.bf16_batches.split(",")):
+        fp32_rate, bf16_rate = precision_throughput(cfg, batch, args.length, args.steps)
+        print(f"batch {batch:4d}: fp32 {fp32_rate:8.1f} sequences/s, bf16 {bf16_rate:8.1f} sequences/s, "
+              f"bf16 {bf16_rate / fp32_rate:.2f}x")
 
 
 if __name__ == "__main__":

@@ -8,7 +8,8 @@ import pytest
 import torch
 
 from latentpi_lite.tasks import synthetic
-from latentpi_lite.core.model import ModelConfig
+from latentpi_lite import config
+from latentpi_lite.core.model import ModelConfig, SwitchingSkillModel
 from latentpi_lite.core.train import Trainer, TrainConfig
 
 TINY = dict(latent_dim=3, n_skills=3, integral_window=3, encoder_hidden=(16,), decoder_hidden=(16,),
@@ -205,3 +206,53 @@ def test_select_by_action_keeps_the_epoch_with_the_best_validation_action_term()
     assert -again["action_mixture"] == pytest.approx(history.best_val_loss, rel=1e-6)
     with pytest.raises(ValueError, match="select_by"):
         TrainConfig(select_by="accuracy")
+
+
+@pytest.mark.parametrize("head", ["pi", "p", "mdn", "bc"])
+def test_bf16_loss_and_gradients_agree_with_fp32(head):
+    """On a fixed batch, bf16 autocast (networks in bfloat16; heads, likelihoods and KLs in fp32)
+    gives the fp32 loss within 0.1 % and its gradient within 5 % (relative L2), cosine > 0.999."""
+    config.set_seed(0)
+    cfg = ModelConfig(obs_dim=28, act_dim=3, head=head, n_skills=5, latent_dim=8, encoder_hidden=(64, 64),
+                      decoder_hidden=(64,), integral_window=3)
+    model = SwitchingSkillModel(cfg)
+    generator = torch.Generator().manual_seed(1)
+    obs = torch.randn(16, 20, 28, generator=generator)
+    actions = torch.tanh(torch.randn(16, 20, 3, generator=generator))
+    mask = torch.ones(16, 20, dtype=torch.bool)
+    mask[::3, 15:] = False
+    model.normalizer.fit(obs, mask)
+    noise = torch.randn(1, 16, 20, 8, generator=generator)
+
+    def loss_and_gradient(bf16: bool):
+        model.zero_grad()
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+            loss, _ = model.loss(obs, actions, mask, noise=noise)
+        assert loss.dtype == torch.float32                          # reductions stay fp32
+        loss.backward()
+        return float(loss.detach()), torch.cat([p.grad.flatten() for p in model.parameters() if p.grad is not None])
+
+    loss32, grad32 = loss_and_gradient(False)
+    loss16, grad16 = loss_and_gradient(True)
+    assert loss16 != loss32                                         # bf16 did run somewhere
+    assert abs(loss16 - loss32) <= 1e-3 * abs(loss32)
+    assert float((grad16 - grad32).norm() / grad32.norm()) < 0.05
+    assert float(torch.nn.functional.cosine_similarity(grad16, grad32, dim=0)) > 0.999
+
+
+def test_precision_setting_resolves_and_is_recorded():
+    from latentpi_lite.core.train import native_bf16
+
+    cpu = torch.device("cpu")
+    assert TrainConfig(precision="auto").resolved_precision(cpu) == ("bf16" if native_bf16(cpu) else "fp32")
+    assert TrainConfig().resolved_precision(cpu) == "fp32"            # the default keeps the fp32 numbers
+    with pytest.raises(ValueError, match="precision"):
+        TrainConfig(precision="fp16")
+    obs = np.random.default_rng(0).normal(size=(6, 5, 4))
+    actions = np.tanh(obs[..., :2])
+    mask = np.ones((6, 5), dtype=bool)
+    model_config = ModelConfig(obs_dim=4, act_dim=2, head="pi", latent_dim=2, n_skills=2, encoder_hidden=(8,),
+                               decoder_hidden=(8,))
+    trainer = Trainer(model_config, TrainConfig(max_epochs=2, patience=2, precision="bf16", device="cpu"))
+    history = trainer.fit(obs, actions, mask)
+    assert history.precision == "bf16" and np.all(np.isfinite(history.train_loss))

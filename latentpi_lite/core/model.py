@@ -196,7 +196,7 @@ class SwitchingSkillModel(nn.Module):
 
     def skill_log_prior(self, latent: torch.Tensor) -> torch.Tensor:
         """``log p(delta | z)``: ``latent (..., d)`` -> ``(..., C)``."""
-        return F.log_softmax(self.switcher(latent), dim=-1)
+        return F.log_softmax(self.switcher(latent).float(), dim=-1)
 
     def action_means(self, latent: torch.Tensor, latent_sums: torch.Tensor | None = None,
                      counts: torch.Tensor | None = None) -> torch.Tensor:
@@ -206,14 +206,14 @@ class SwitchingSkillModel(nn.Module):
         ``counts (..., T)`` of :func:`window_sums`.
         """
         if self.cfg.head == "bc":
-            return self.skills(latent)
+            return self.skills(latent).float()
         if self.cfg.head == "pi" and (latent_sums is None or counts is None):
             raise ValueError("the pi head needs latent_sums and counts (see window_sums)")
         return self.skills(latent, latent_sums, counts)
 
     def action_stds(self, latent: torch.Tensor) -> torch.Tensor:
         """``Sigma_delta(z)^(1/2)``: ``latent (..., d)`` -> ``(..., C, m)``, softplus + floor."""
-        raw = self.action_std_head(latent).unflatten(-1, (self.cfg.n_skills, self.cfg.act_dim))
+        raw = self.action_std_head(latent).float().unflatten(-1, (self.cfg.n_skills, self.cfg.act_dim))
         return F.softplus(raw) + self.cfg.action_std_floor
 
     def action_distribution(self, latent: torch.Tensor, valid: torch.Tensor | None = None,

@@ -25,6 +25,12 @@ def _mlp(sizes: list[int], activation: type[nn.Module] = nn.Tanh) -> nn.Sequenti
     return nn.Sequential(*layers)
 
 
+
+def full_precision(tensor: torch.Tensor):
+    """A context in which ``tensor``'s device computes in fp32 even inside a bf16 autocast region
+    (a no-op outside one): for the controller heads and the likelihoods."""
+    return torch.autocast(device_type=tensor.device.type, enabled=False)
+
 class ObservationNormalizer(nn.Module):
     """``(obs - mean) / std`` with statistics of the training data (buffers: saved with the model)."""
 
@@ -74,7 +80,7 @@ class GaussianEncoder(nn.Module):
         features = self.mlp(obs_normalised)
         if self.lstm is not None:
             features, lstm_state = self.lstm(features, lstm_state)
-        mean, raw_std = self.out(features).chunk(2, dim=-1)
+        mean, raw_std = self.out(features).float().chunk(2, dim=-1)     # fp32 from here (bf16 training)
         return mean, F.softplus(raw_std) + self.std_floor, lstm_state
 
 
@@ -96,7 +102,7 @@ class GaussianDecoder(nn.Module):
 
     def forward(self, latent: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``latent (..., d)`` -> ``mean (..., obs_dim)``, ``std (obs_dim,)``."""
-        return self.out(self.mlp(latent)), F.softplus(self.raw_std) + self.std_floor
+        return self.out(self.mlp(latent)).float(), F.softplus(self.raw_std) + self.std_floor
 
 
 class LatentPIHead(nn.Module):
@@ -120,13 +126,14 @@ class LatentPIHead(nn.Module):
 
             K_P (g - z_t) + K_I (count_t g - sum_w z_{t-w})   ( = K_P (g - z_t) + W K_I i_t )
         """
-        proportional = (torch.einsum("cmd,cd->cm", self.gain_p, self.goals)
-                        - torch.einsum("cmd,...d->...cm", self.gain_p, latent))
-        if self.gain_i is None:
-            return proportional
-        integral = (counts[..., None, None] * torch.einsum("cmd,cd->cm", self.gain_i, self.goals)
-                    - torch.einsum("cmd,...d->...cm", self.gain_i, latent_sums))
-        return proportional + integral
+        with full_precision(latent):                     # the controllers stay fp32 under bf16 autocast
+            proportional = (torch.einsum("cmd,cd->cm", self.gain_p, self.goals)
+                            - torch.einsum("cmd,...d->...cm", self.gain_p, latent))
+            if self.gain_i is None:
+                return proportional
+            integral = (counts[..., None, None] * torch.einsum("cmd,cd->cm", self.gain_i, self.goals)
+                        - torch.einsum("cmd,...d->...cm", self.gain_i, latent_sums))
+            return proportional + integral
 
 
 class LinearMixtureHead(nn.Module):
@@ -141,5 +148,6 @@ class LinearMixtureHead(nn.Module):
     def forward(self, latent: torch.Tensor, latent_sums: torch.Tensor | None = None,
                 counts: torch.Tensor | None = None) -> torch.Tensor:
         """``latent (..., T, d)`` -> ``(..., T, C, m)`` (the window arguments are ignored)."""
-        return torch.einsum("cmd,...d->...cm", self.weight, latent) + self.bias
+        with full_precision(latent):
+            return torch.einsum("cmd,...d->...cm", self.weight, latent) + self.bias
 

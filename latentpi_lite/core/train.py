@@ -55,6 +55,10 @@ class TrainConfig:
     # Which validation number picks the kept epoch: "loss" (-ELBO) or "action" (-log p(u | z), the
     # action term alone: the predecessor chose by validation action loss). Same for bc / mdn.
     select_by: str = "loss"
+    # Network arithmetic in training steps: "fp32"; "bf16" (torch.autocast: the MLPs and LSTM in
+    # bfloat16, the controller heads, likelihoods, KLs and reductions in fp32); "auto" = bf16 where
+    # the device has native bfloat16 (CUDA with bf16, a CPU with AMX or AVX512-BF16), else fp32.
+    precision: str = "fp32"
 
     def __post_init__(self) -> None:
         def number(value: Any) -> bool:
@@ -74,6 +78,7 @@ class TrainConfig:
             "weight_decay": number(self.weight_decay) and self.weight_decay >= 0,
             "seed": count(self.seed) and self.seed >= 0,
             "select_by": isinstance(self.select_by, str) and self.select_by in SELECT_BY,
+            "precision": isinstance(self.precision, str) and self.precision in PRECISIONS,
         }
         for name, ok in checks.items():
             if not ok:
@@ -98,6 +103,29 @@ class TrainConfig:
         if self.device == "auto":
             return torch.device("cuda" if torch.cuda.is_available() else "cpu")
         return check_device(self.device)
+
+    def resolved_precision(self, device: torch.device) -> str:
+        """``"fp32"`` or ``"bf16"``: what ``precision`` means on ``device``."""
+        if self.precision == "auto":
+            return "bf16" if native_bf16(device) else "fp32"
+        return self.precision
+
+
+PRECISIONS = ("fp32", "bf16", "auto")
+
+
+def native_bf16(device: torch.device) -> bool:
+    """Whether ``device`` computes bfloat16 natively: CUDA with bf16 support, or a CPU whose flags
+    include ``amx_bf16`` or ``avx512_bf16`` (Linux ``/proc/cpuinfo``; elsewhere: no)."""
+    if device.type == "cuda":
+        return bool(torch.cuda.is_bf16_supported())
+    if device.type != "cpu":
+        return False
+    try:
+        flags = Path("/proc/cpuinfo").read_text().split()
+    except OSError:
+        return False
+    return "amx_bf16" in flags or "avx512_bf16" in flags
 
 
 def available_devices() -> list[str]:
@@ -148,6 +176,7 @@ class TrainHistory:
     val_indices: list[int] = field(default_factory=list)        # held-out sequences (rows of obs)
     wall_time_s: float = 0.0
     samples_per_s: float = 0.0                                   # training sequences per second
+    precision: str = "fp32"                                      # the training steps' arithmetic
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -191,7 +220,9 @@ class Trainer:
         shuffle_generator = torch.Generator().manual_seed(int(tc.seed))
         noise_generator = torch.Generator(device=self.device).manual_seed(int(tc.seed) + 1)
 
-        history = TrainHistory(n_train=len(train_index), n_val=n_val, val_indices=val_index.tolist())
+        use_bf16 = tc.resolved_precision(self.device) == "bf16"     # validation stays fp32
+        history = TrainHistory(n_train=len(train_index), n_val=n_val, val_indices=val_index.tolist(),
+                               precision="bf16" if use_bf16 else "fp32")
         best_state = copy.deepcopy(self.model.state_dict())
         start = time.perf_counter()
         epochs_without_gain = 0
@@ -207,8 +238,9 @@ class Trainer:
             for batch_index in permutation.split(tc.batch_size):
                 batch_obs, batch_actions, batch_mask = _crop(obs[batch_index], actions[batch_index],
                                                              mask[batch_index])
-                loss, terms = self.model.loss(batch_obs, batch_actions, batch_mask,
-                                              generator=noise_generator)
+                with torch.autocast(device_type=self.device.type, dtype=torch.bfloat16, enabled=use_bf16):
+                    loss, terms = self.model.loss(batch_obs, batch_actions, batch_mask,
+                                                  generator=noise_generator)
                 optimiser.zero_grad(set_to_none=True)
                 loss.backward()
                 torch.nn.utils.clip_grad_norm_(self.model.parameters(), tc.grad_clip_norm)
