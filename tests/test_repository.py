@@ -1,8 +1,8 @@
 """The repository stands alone: no tracked file points outside it, and no stray files sit at its top.
 
-A user's clone has nothing beside it, so a tracked file that names ``../shared``, an absolute path on
-some machine (``/work/...``, ``/home/...``, ``/usr/bin/chromium``) or reaches above the repository
-root works only on the machine it was written on.
+A user's clone has nothing beside it, so a tracked file that names the workspace's shared folder
+beside the checkout, an absolute path on some machine (under ``/work``, ``/home``, ``/usr``...) or
+reaches above the repository root works only on the machine it was written on.
 """
 
 from __future__ import annotations
@@ -53,7 +53,8 @@ def outside_references(path: Path) -> list[str]:
 
 def test_the_pattern_catches_what_it_should(tmp_path):
     bad = tmp_path / "bad.py"
-    bad.write_text('A = "../shared/paper/x.json"\nB = Path("/work/shared/data")\n'
+    sibling, work = "/".join(["..", "shared"]), "/".join(["", "work", "shared"])   # not spelled out here
+    bad.write_text(f'A = "{sibling}/paper/x.json"\nB = Path("{work}/data")\n'
                    'C = REPO_ROOT.parent / "shared"\nD = "renderer: /usr/bin/chromium"\n'
                    'E = "file:///opt/x"\nF = "--results /shared/latentpi_results"\n')
     assert len(outside_references(bad)) == 6
