@@ -23,13 +23,18 @@ from latentpi_lite.pipeline import sweep
 from latentpi_lite.tasks import fetchpush
 from latentpi_lite.core import metrics
 from latentpi_lite.experiments import fetchpush_tables as ef
+from latentpi_lite.experiments import methods
+from latentpi_lite.experiments.profiles import replace_fields
 from latentpi_lite.experiments.stage import StageOutput
 
 TINY = ef.FetchPushSettings(
-    n_train_demos=3, n_validation_demos=1, n_seeds=2, max_epochs=1, patience=1, learning_rate=1e-3,
-    batch_size=32, latent_dim=4, integral_window=2, n_latent_samples=1, encoder_hidden=(16,),
-    decoder_hidden=(16,), action_std_floor=0.2, n_test_episodes=2,
-    noise_levels=(0.0, 0.01), action_weight=1.0, profile="quick",
+    model=dataclasses.replace(ef.FetchPushSettings().model, latent_dim=4, integral_window=2, encoder_hidden=(16,),
+                              decoder_hidden=(16,), action_weight=1.0),
+    train=dataclasses.replace(ef.FetchPushSettings().train, max_epochs=1, patience=1, learning_rate=1e-3,
+                              batch_size=32),
+    data=ef.FetchPushData(n_train_demos=3, n_validation_demos=1),
+    evaluation=ef.FetchPushEvaluation(n_test_episodes=2, noise_levels=(0.0, 0.01)),
+    n_seeds=2, profile="quick",
 )
 
 
@@ -55,11 +60,11 @@ def in_results(tiny_results, monkeypatch):
 def test_noise_grid_starts_clean_and_increases():
     levels = np.asarray(fetchpush.NOISE_LEVELS)
     assert levels[0] == 0.0 and np.all(np.diff(levels) > 0) and len(levels) >= 4
-    assert ef.sweep_settings("quick").noise_levels[0] == 0.0
+    assert ef.sweep_settings("quick").evaluation.noise_levels[0] == 0.0
     with pytest.raises(ValueError, match="start at 0"):
-        ef.FetchPushSettings(**{**TINY.as_params(), "n_seeds": 1, "noise_levels": (0.001, 0.01)})
+        replace_fields(TINY, {"evaluation.noise_levels": (0.001, 0.01)})
     with pytest.raises(ValueError, match="increasing"):
-        ef.FetchPushSettings(**{**TINY.as_params(), "n_seeds": 1, "noise_levels": (0.0, 0.02, 0.01)})
+        replace_fields(TINY, {"evaluation.noise_levels": (0.0, 0.02, 0.01)})
 
 
 def test_auc_matches_a_hand_computed_example():
@@ -78,13 +83,13 @@ def test_job_trains_evaluates_and_is_deterministic(in_results):
     again = ef.run_fetchpush_job(job)
     assert result == {**again, "train_wall_time_s": result["train_wall_time_s"],
                       "eval_wall_time_s": result["eval_wall_time_s"]}        # same seed -> same numbers
-    assert result["noise_levels"] == list(TINY.noise_levels)
-    assert len(result["success_percent_per_level"]) == len(TINY.noise_levels)
-    assert len(result["clean_success"]) == TINY.n_test_episodes
+    assert result["noise_levels"] == list(TINY.evaluation.noise_levels)
+    assert len(result["success_percent_per_level"]) == len(TINY.evaluation.noise_levels)
+    assert len(result["clean_success"]) == TINY.evaluation.n_test_episodes
     assert result["success_percent"] == pytest.approx(100 * np.mean(result["clean_success"]))
     assert result["success_percent"] == result["success_percent_per_level"][0]
     # the AUC is the trapezoid rule over the grid, divided by the span (brute force here)
-    levels, rates = TINY.noise_levels, result["success_percent_per_level"]
+    levels, rates = TINY.evaluation.noise_levels, result["success_percent_per_level"]
     area = sum((rates[i] + rates[i + 1]) / 2 * (levels[i + 1] - levels[i]) for i in range(len(levels) - 1))
     assert result["robustness_auc"] == pytest.approx(area / (levels[-1] - levels[0]))
     assert result["n_train_episodes"] == 3 and result["n_epochs"] == 1 and result["device"] == "cpu"
@@ -106,7 +111,7 @@ def test_bad_jobs_and_settings_are_refused():
     with pytest.raises(ValueError, match="BC has no skills"):
         ef.make_job("latent_p", None, 1.0, 0, TINY)
     with pytest.raises(ValueError, match="max_epochs"):
-        ef.FetchPushSettings(**{**TINY.as_params(), "n_seeds": 1, "max_epochs": 0})
+        replace_fields(TINY, {"train.max_epochs": 0})
     job = sweep.Job(experiment=ef.EXPERIMENT, task=ef.TASK, method="bc", n_skills=None, data_fraction=1.0,
                     seed=0, profile="quick", params={"n_train_demos": 3})
     with pytest.raises(ValueError, match="missing"):
@@ -117,7 +122,7 @@ def test_bad_jobs_and_settings_are_refused():
 
 def test_missing_or_corrupt_dataset_files_raise_with_the_path(tmp_path, monkeypatch, caplog):
     monkeypatch.setenv(config.RESULTS_ENV_VAR, str(tmp_path))
-    train_path = ef.demonstrations_path("train", TINY.n_train_demos)
+    train_path = ef.demonstrations_path("train", TINY.data.n_train_demos)
     with pytest.raises(ValueError, match=f"{train_path}.*no such demonstration file"):
         ef.load_job_demonstrations("train", TINY)
     job = ef.make_job("bc", None, 1.0, 0, TINY)
@@ -130,7 +135,7 @@ def test_missing_or_corrupt_dataset_files_raise_with_the_path(tmp_path, monkeypa
     with caplog.at_level("WARNING", logger=ef.__name__):
         ef.ensure_demonstrations(TINY)                     # a corrupt file is named and collected again
     assert f"{train_path}: not a readable" in caplog.text
-    assert fetchpush.load_demonstrations(train_path).n_episodes == TINY.n_train_demos
+    assert fetchpush.load_demonstrations(train_path).n_episodes == TINY.data.n_train_demos
     with pytest.raises(ValueError, match="split must be"):
         ef.demonstrations_path("test", 3)
 
@@ -138,7 +143,7 @@ def test_missing_or_corrupt_dataset_files_raise_with_the_path(tmp_path, monkeypa
 def test_a_file_with_the_wrong_episode_count_is_refused(in_results, tmp_path, monkeypatch):
     _, paths = in_results
     monkeypatch.setenv(config.RESULTS_ENV_VAR, str(tmp_path))
-    wrong = ef.demonstrations_path("validation", TINY.n_validation_demos)
+    wrong = ef.demonstrations_path("validation", TINY.data.n_validation_demos)
     demos = fetchpush.load_demonstrations(paths["train"])          # 3 episodes where 1 is expected
     fetchpush.save_demonstrations(demos, wrong)
     with pytest.raises(ValueError, match="holds 3 episodes, expected 1"):
@@ -357,9 +362,9 @@ def test_reproduce_knows_the_table_stages_and_passes_jobs(monkeypatch):
 
 def test_job_params_leave_out_what_a_method_does_not_use():
     """Changing the integral window re-runs only latent PI; changing the KL weight not BC or MDN."""
-    other_window = dataclasses.replace(TINY, integral_window=TINY.integral_window + 1)
-    other_kl = dataclasses.replace(TINY, kl_latent_weight=0.5)
-    other_action_weight = dataclasses.replace(TINY, action_weight=3.0)
+    other_window = replace_fields(TINY, {"model.integral_window": TINY.model.integral_window + 1})
+    other_kl = replace_fields(TINY, {"model.kl_latent_weight": 0.5})
+    other_action_weight = replace_fields(TINY, {"model.action_weight": 3.0})
     for method, n_skills in (("bc", None), ("mdn", 2), ("latent_p", 2), ("latent_pi", 2)):
         key = sweep.job_key(ef.make_job(method, n_skills, 1.0, 0, TINY))
         window_key = sweep.job_key(ef.make_job(method, n_skills, 1.0, 0, other_window))
@@ -373,11 +378,17 @@ def test_job_params_leave_out_what_a_method_does_not_use():
         assert model_cfg.action_weight == (3.0 if method in ("latent_p", "latent_pi") else 1.0), method
         job = ef.make_job(method, n_skills, 1.0, 0, TINY)
         params = dict(job.params)
-        assert set(params) == set(TINY.as_params()) - set(ef.METHOD_UNUSED_FIELDS[method])
-        settings = ef.FetchPushSettings.from_job(job)        # the unused fields are filled back in
-        for name in params:
-            assert getattr(settings, name) == getattr(TINY, name)
+        unused = set(methods.METHODS[method].unused_settings)
+        assert set(params) == {name for name in TINY.as_params() if name.split(".", 1)[1] not in unused}
+        assert "model.integral_window" in params if method == "latent_pi" else "model.integral_window" not in params
+        settings = ef.FetchPushSettings.from_job(job)        # the unused fields take the defaults
+        assert {name: settings.as_params()[name] for name in params} == params
+        def read(config):                                    # what the method's job trains with
+            return {name: value for name, value in dataclasses.asdict(config).items() if name not in unused}
+
+        assert read(ef.model_config(method, n_skills, settings)) == read(ef.model_config(method, n_skills, TINY))
+        assert read(ef.train_config(0, settings)) == read(ef.train_config(0, TINY))
     with pytest.raises(ValueError, match="select_by"):
-        dataclasses.replace(TINY, select_by="accuracy")
-    with pytest.raises(ValueError, match="action_weight.*0.0"):
-        dataclasses.replace(TINY, action_weight=0.0)
+        replace_fields(TINY, {"train.select_by": "accuracy"})
+    with pytest.raises(ValueError, match="action_weight"):
+        replace_fields(TINY, {"model.action_weight": 0.0})

@@ -9,6 +9,7 @@ return well-formed results instantly: what is under test is the cache, not the t
 from __future__ import annotations
 
 import io
+import dataclasses
 import json
 import logging
 import os
@@ -39,10 +40,13 @@ from latentpi_lite.core.model import ModelConfig, SkillPolicy, SwitchingSkillMod
 from latentpi_lite.core.train import TrainConfig, Trainer
 
 TINY = ef.FetchPushSettings(
-    n_train_demos=3, n_validation_demos=1, n_seeds=2, max_epochs=1, patience=1, learning_rate=1e-3,
-    batch_size=32, latent_dim=4, integral_window=2, n_latent_samples=1, encoder_hidden=(16,),
-    decoder_hidden=(16,), action_std_floor=0.2, n_test_episodes=2, noise_levels=(0.0, 0.01), action_weight=1.0,
-    profile="quick",
+    model=dataclasses.replace(ef.FetchPushSettings().model, latent_dim=4, integral_window=2, encoder_hidden=(16,),
+                              decoder_hidden=(16,), action_weight=1.0),
+    train=dataclasses.replace(ef.FetchPushSettings().train, max_epochs=1, patience=1, learning_rate=1e-3,
+                              batch_size=32),
+    data=ef.FetchPushData(n_train_demos=3, n_validation_demos=1),
+    evaluation=ef.FetchPushEvaluation(n_test_episodes=2, noise_levels=(0.0, 0.01)),
+    n_seeds=2, profile="quick",
 )
 
 
@@ -66,7 +70,7 @@ def synthetic_demonstrations(n_episodes: int, offset: float = 0.0) -> fetchpush.
 def fake_fetchpush_job(job):
     """A well-formed FetchPush result for ``job`` (passes :func:`ef.check_fetchpush_result`)."""
     params = dict(job.params)
-    n_episodes, levels = params["n_test_episodes"], list(params["noise_levels"])
+    n_episodes, levels = params["evaluation.n_test_episodes"], list(params["evaluation.noise_levels"])
     clean = [episode % 2 == 0 for episode in range(n_episodes)]
     success = 100.0 * sum(clean) / n_episodes
     return {"success_percent": success, "robustness_auc": success / 2, "noise_levels": levels,
@@ -85,7 +89,7 @@ def workspace(tmp_path, monkeypatch):
     """A results folder with tiny synthetic demonstrations, and a copy of the letter data."""
     results = tmp_path / "results"
     monkeypatch.setenv(config.RESULTS_ENV_VAR, str(results))
-    for split, n in (("train", TINY.n_train_demos), ("validation", TINY.n_validation_demos)):
+    for split, n in (("train", TINY.data.n_train_demos), ("validation", TINY.data.n_validation_demos)):
         fetchpush.save_demonstrations(synthetic_demonstrations(n), ef.demonstrations_path(split, n))
     letters_copy = tmp_path / "letters" / "letters.mat"           # a name with no pinned hash
     write_scaled_letters(letters_copy, 1.0)
@@ -124,10 +128,10 @@ def test_each_input_recomputes_exactly_the_jobs_that_read_it(workspace, monkeypa
     again = run()
     assert (again.n_computed, again.n_cached) == (n_fig2, n_fetchpush)
 
-    train_path = ef.demonstrations_path("train", TINY.n_train_demos)
-    fetchpush.save_demonstrations(synthetic_demonstrations(TINY.n_train_demos), train_path)
+    train_path = ef.demonstrations_path("train", TINY.data.n_train_demos)
+    fetchpush.save_demonstrations(synthetic_demonstrations(TINY.data.n_train_demos), train_path)
     assert run().n_computed == 0                      # the same episodes saved again: the same content
-    fetchpush.save_demonstrations(synthetic_demonstrations(TINY.n_train_demos, offset=1.0), train_path)
+    fetchpush.save_demonstrations(synthetic_demonstrations(TINY.data.n_train_demos, offset=1.0), train_path)
     again = run()
     assert (again.n_computed, again.n_cached) == (n_fetchpush, n_fig2)
 
@@ -156,8 +160,8 @@ def test_jobs_refuse_data_other_than_their_key_names(workspace):
     with pytest.raises(ValueError, match="not the letter data this job was listed with"):
         exl.letter_job(job)
     job = ef.make_job("bc", None, 1.0, 0, TINY)
-    fetchpush.save_demonstrations(synthetic_demonstrations(TINY.n_train_demos, offset=2.0),
-                                  ef.demonstrations_path("train", TINY.n_train_demos))
+    fetchpush.save_demonstrations(synthetic_demonstrations(TINY.data.n_train_demos, offset=2.0),
+                                  ef.demonstrations_path("train", TINY.data.n_train_demos))
     with pytest.raises(ValueError, match="train_demonstrations changed since the job was listed"):
         ef.run_fetchpush_job(job)
 

@@ -27,6 +27,8 @@ from typing import Any
 import numpy as np
 
 from latentpi_lite.core import metrics, schema
+from latentpi_lite.core.model import ModelConfig
+from latentpi_lite.core.train import TrainConfig
 from latentpi_lite.experiments import methods
 from latentpi_lite.experiments.profiles import PROFILES, replace_fields, resolve
 from latentpi_lite import config
@@ -46,116 +48,143 @@ INPUT_NAMES = ("train_demonstrations", "validation_demonstrations", "robot_model
 # Settings
 # --------------------------------------------------------------------------------------------
 
+def _count(value: Any) -> bool:
+    return not isinstance(value, bool) and isinstance(value, (int, np.integer)) and value >= 1
+
+
 @dataclass(frozen=True)
-class FetchPushSettings:
-    """Everything besides (method, C, fraction, seed) that changes a job's result.
+class FetchPushData:
+    """The demonstrations a job trains on (successful scripted-expert episodes)."""
 
-    Stored in each job's ``params`` (so changing one re-runs exactly the jobs that carry it; a
-    method's unused fields are left out, :data:`latentpi_lite.experiments.methods.METHODS`).
-    Lengths in metres, actions in the env's [-1, 1] displacement units. The values
-    :func:`sweep_settings` picks for the action std floor, the batch and epoch budget, the window
-    restart in training, the action weight, the learning rate and W: why, docs/decisions.md,
-    'Experiments'.
-    """
-
-    n_train_demos: int = 400               # successful expert episodes collected for training (100 %)
+    n_train_demos: int = 400               # episodes from TRAIN_SEEDS for training (= 100 % of the data)
     n_validation_demos: int = 50           # episodes from VALIDATION_SEEDS, for the held-out action error
-    n_seeds: int = 5                       # trained models per cell (seeds 0 .. n_seeds - 1), as the paper
-    max_epochs: int = 40                   # training epochs (the best validation epoch is kept)
-    patience: int = 40                     # early stopping: epochs without validation gain
-    learning_rate: float = 3e-3            # Adam (predecessor: 1e-4)
-    batch_size: int = 16                   # sequences (episodes) per minibatch (predecessor: 32)
-    latent_dim: int = 16                   # d (predecessor: 16)
-    integral_window: int = 3               # W of Eq. 1 (latent PI only; not published)
-    n_latent_samples: int = 1              # S, posterior samples per step in the ELBO
-    encoder_hidden: tuple[int, ...] = (256, 256)   # encoder MLP widths (BC's backbone too; predecessor 256)
-    decoder_hidden: tuple[int, ...] = (256,)       # decoder MLP widths (latent P / PI)
-    action_std_floor: float = 0.2          # floor on each skill's action std ([-1, 1] units; MDN, P, PI)
-    n_test_episodes: int = 100             # test episodes per model and noise level (the paper's granularity)
-    noise_levels: tuple[float, ...] = fetchpush.NOISE_LEVELS   # observation-noise stds of the robustness curve
-    kl_latent_weight: float = 1.0          # beta on KL(q(z|o) || p(z)) (latent P / PI); 1 = the paper
-    window_reset_in_training: bool = True  # latent PI: the ELBO restarts windows as deployment does
-    select_by: str = "action"              # kept epoch: best validation action term (the predecessor)
-    action_weight: float = 10.0            # lambda on the ELBO's action likelihood (latent P / PI); the paper: 1
-    profile: str = "full"                  # the profile these settings were resolved for (names the jobs)
 
     def __post_init__(self) -> None:
-        for name in ("n_train_demos", "n_validation_demos", "n_seeds", "max_epochs", "patience",
-                     "batch_size", "latent_dim", "integral_window", "n_latent_samples", "n_test_episodes"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-                raise ValueError(f"FetchPushSettings.{name} must be an int >= 1, got {value!r}")
-        for name in ("learning_rate", "action_std_floor"):
-            if not float(getattr(self, name)) > 0:
-                raise ValueError(f"FetchPushSettings.{name} must be > 0, got {getattr(self, name)!r}")
-        object.__setattr__(self, "encoder_hidden", tuple(int(w) for w in self.encoder_hidden))
-        object.__setattr__(self, "decoder_hidden", tuple(int(w) for w in self.decoder_hidden))
+        for name in ("n_train_demos", "n_validation_demos"):
+            if not _count(getattr(self, name)):
+                raise ValueError(f"FetchPushData.{name} must be an int >= 1, got {getattr(self, name)!r}")
+
+
+@dataclass(frozen=True)
+class FetchPushEvaluation:
+    """How a trained model is evaluated: test episodes at every level of an observation-noise grid."""
+
+    n_test_episodes: int = 100                                  # per model and level (the paper's granularity)
+    noise_levels: tuple[float, ...] = fetchpush.NOISE_LEVELS     # observation-noise stds, raw units, from 0
+
+    def __post_init__(self) -> None:
+        if not _count(self.n_test_episodes):
+            raise ValueError(f"FetchPushEvaluation.n_test_episodes must be an int >= 1, got {self.n_test_episodes!r}")
         levels = tuple(float(level) for level in self.noise_levels)
         fetchpush._check_noise_levels(levels)                      # >= 2, increasing, from >= 0
         if levels[0] != 0.0:
             raise ValueError(f"noise_levels must start at 0 (the clean success of Table I), got {levels!r}")
         object.__setattr__(self, "noise_levels", levels)
-        if not isinstance(self.window_reset_in_training, bool):
-            raise ValueError(f"FetchPushSettings.window_reset_in_training must be a bool, "
-                             f"got {self.window_reset_in_training!r}")
-        if self.select_by not in ("loss", "action"):
-            raise ValueError(f"FetchPushSettings.select_by must be 'loss' or 'action', got {self.select_by!r}")
-        if not float(self.kl_latent_weight) >= 0:
-            raise ValueError(f"FetchPushSettings.kl_latent_weight must be >= 0, got {self.kl_latent_weight!r}")
-        if not float(self.action_weight) > 0:
-            raise ValueError(f"FetchPushSettings.action_weight must be > 0, got {self.action_weight!r}")
+
+
+def _full_model() -> ModelConfig:
+    """The full profile's model: the head and C are set per job (:func:`model_config`)."""
+    return ModelConfig(obs_dim=fetchpush.OBS_DIM, act_dim=fetchpush.ACTION_DIM, head="pi", n_skills=20,
+                       latent_dim=16, integral_window=3, encoder_hidden=(256, 256), decoder_hidden=(256,),
+                       action_std_floor=0.2, n_latent_samples=1, kl_latent_weight=1.0, action_weight=10.0,
+                       window_reset_in_training=True)
+
+
+def _full_train() -> TrainConfig:
+    """The full profile's optimiser and budget: the seed is set per job (:func:`train_config`)."""
+    return TrainConfig(learning_rate=3e-3, batch_size=16, max_epochs=40, patience=40, select_by="action",
+                       device="auto")
+
+
+#: Model and training fields that are properties of a job, not of the settings (its method, C, seed)
+#: or of where it runs (the device): left out of a job's params.
+_PER_JOB = {"model": ("head", "n_skills"), "train": ("seed", "device")}
+
+
+@dataclass(frozen=True)
+class FetchPushSettings:
+    """Everything besides (method, C, fraction, seed) that changes a job's result, in four parts.
+
+    ``model``: a :class:`~latentpi_lite.core.model.ModelConfig` whose ``head`` and ``n_skills`` each
+    job sets; ``train``: a :class:`~latentpi_lite.core.train.TrainConfig` whose ``seed`` each job
+    sets; ``data``: the demonstrations; ``evaluation``: test episodes and the noise grid. A job's
+    ``params`` are these parts flattened to dotted names (``"model.integral_window"``), less the
+    fields its method does not read (:data:`latentpi_lite.experiments.methods.METHODS`), so changing
+    one re-runs exactly the jobs that read it. Lengths in metres, actions in the env's [-1, 1]
+    displacement units. Why each value: docs/decisions.md, 'Experiments'.
+    """
+
+    model: ModelConfig = dataclasses.field(default_factory=_full_model)
+    train: TrainConfig = dataclasses.field(default_factory=_full_train)
+    data: FetchPushData = dataclasses.field(default_factory=FetchPushData)
+    evaluation: FetchPushEvaluation = dataclasses.field(default_factory=FetchPushEvaluation)
+    n_seeds: int = 5                       # trained models per cell (seeds 0 .. n_seeds - 1), as the paper
+    profile: str = "full"                  # the profile these settings were resolved for (names the jobs)
+
+    def __post_init__(self) -> None:
+        for name, kind in (("model", ModelConfig), ("train", TrainConfig), ("data", FetchPushData),
+                           ("evaluation", FetchPushEvaluation)):
+            if not isinstance(getattr(self, name), kind):
+                raise ValueError(f"FetchPushSettings.{name} must be a {kind.__name__}, got {getattr(self, name)!r}")
+        if not _count(self.n_seeds):
+            raise ValueError(f"FetchPushSettings.n_seeds must be an int >= 1, got {self.n_seeds!r}")
         if self.profile not in PROFILES:
             raise ValueError(f"FetchPushSettings.profile must be one of {PROFILES}, got {self.profile!r}")
 
-    def as_params(self) -> dict[str, Any]:
-        """Every field but ``n_seeds`` (how many jobs there are) and ``profile`` (a job's own field)."""
-        values = dataclasses.asdict(self)
-        values.pop("n_seeds")
-        values.pop("profile")
+    def parts(self) -> dict[str, dict[str, Any]]:
+        """``{part: {field: value}}`` of the four parts, without the per-job fields."""
+        values = {"model": self.model.to_dict(), "train": self.train.to_dict(),
+                  "data": dataclasses.asdict(self.data), "evaluation": dataclasses.asdict(self.evaluation)}
+        for part, names in _PER_JOB.items():
+            for name in names:
+                values[part].pop(name)
         return values
 
+    def as_params(self) -> dict[str, Any]:
+        """Every setting as ``{"part.field": value}`` (provenance; without ``n_seeds`` and ``profile``)."""
+        return {f"{part}.{name}": value for part, fields in self.parts().items() for name, value in fields.items()}
+
     def job_params(self, method: str) -> dict[str, Any]:
-        """The ``params`` of a ``method``'s jobs: :meth:`as_params` without the fields the method
-        does not use (:attr:`methods.Method.unused_settings`), so changing e.g. the integral window
+        """The ``params`` of a ``method``'s jobs: :meth:`as_params` without the settings the method
+        does not read (:attr:`methods.Method.unused_settings`), so changing e.g. the integral window
         re-runs the latent PI jobs only, and BC's cached results stay valid."""
-        values = self.as_params()
-        for name in methods.get(method).unused_settings:
-            values.pop(name)
-        return values
+        unused = set(methods.get(method).unused_settings)
+        return {name: value for name, value in self.as_params().items() if name.split(".", 1)[1] not in unused}
 
     @classmethod
     def from_job(cls, job: sweep.Job) -> "FetchPushSettings":
-        """The settings a job was made with (``n_seeds`` is not part of a job: 1). Fields the job's
-        method does not use are not in its params; they take the class defaults (never read)."""
+        """The settings a job was made with (``n_seeds``: 1). Settings its method does not read are
+        not in its params; they keep the class defaults (never read)."""
         values = dict(job.params)
-        names = {f.name for f in dataclasses.fields(cls)} - {"n_seeds", "profile"}
+        known = set(cls().as_params())
+        unknown = set(values) - known
         unused = set(methods.METHODS[job.method].unused_settings) if job.method in methods.METHODS else set()
-        missing, unknown = names - set(values) - unused, set(values) - names
+        missing = {name for name in known - set(values) if name.split(".", 1)[1] not in unused}
         if missing or unknown:
             raise ValueError(f"job params do not describe FetchPushSettings: missing {sorted(missing)}, "
                              f"unknown {sorted(unknown)} in {job!r}")
-        defaults = cls().as_params()
-        return cls(n_seeds=1, profile=job.profile, **{name: defaults[name] for name in unused - set(values)},
-                   **values)
+        return replace_fields(cls(n_seeds=1, profile=job.profile), values)
 
 
 #: Per profile, the fields that differ from the defaults (the full profile). ``quick`` is tiny (CI:
 #: about half a second per job) but runs every code path: every cell, two seeds (so the std is
 #: defined), two noise levels (so the AUC is defined).
 OVERRIDES = {
-    "quick": {"profile": "quick", "n_train_demos": 8, "n_validation_demos": 2, "n_seeds": 2, "max_epochs": 1,
-              "patience": 1, "n_test_episodes": 2, "noise_levels": (0.0, 0.002)},
+    "quick": {"profile": "quick", "data.n_train_demos": 8, "data.n_validation_demos": 2, "n_seeds": 2,
+              "train.max_epochs": 1, "train.patience": 1, "evaluation.n_test_episodes": 2,
+              "evaluation.noise_levels": (0.0, 0.002)},
     "full": {},
 }
 
 
-def sweep_settings(profile: str, **overrides: Any) -> FetchPushSettings:
-    """The settings of ``profile`` ("quick" or "full"), with ``overrides`` of single fields on top.
+def sweep_settings(profile: str, overrides: dict[str, Any] | None = None) -> FetchPushSettings:
+    """The settings of ``profile`` ("quick" or "full"), with ``overrides`` (dotted names, e.g.
+    ``{"model.integral_window": 5}``) on top.
 
     ``full`` is the paper's 5 seeds per cell, 125 jobs, sized for the project's 2-core machine with
     ``--jobs 2``; why each value: docs/decisions.md, 'Experiments'.
     """
-    return replace_fields(resolve(FetchPushSettings(), OVERRIDES, profile), overrides)
+    return replace_fields(resolve(FetchPushSettings(), OVERRIDES, profile), overrides or {})
 
 
 # --------------------------------------------------------------------------------------------
@@ -183,7 +212,7 @@ def ensure_demonstrations(settings: FetchPushSettings) -> dict[str, Path]:
     ``{split: path}``.
     """
     paths = {}
-    for split, n_episodes in (("train", settings.n_train_demos), ("validation", settings.n_validation_demos)):
+    for split, n_episodes in (("train", settings.data.n_train_demos), ("validation", settings.data.n_validation_demos)):
         path = demonstrations_path(split, n_episodes)
         if path.exists():
             try:
@@ -214,10 +243,10 @@ def job_inputs(settings: FetchPushSettings) -> dict[str, str | None]:
     demonstration files (``None`` for one not collected yet: such a job refuses to run) and the
     FetchPush robot model the evaluation simulates."""
     return {
-        "train_demonstrations": sweep.input_hash(demonstrations_path("train", settings.n_train_demos),
+        "train_demonstrations": sweep.input_hash(demonstrations_path("train", settings.data.n_train_demos),
                                                  demonstration_hash),
         "validation_demonstrations": sweep.input_hash(
-            demonstrations_path("validation", settings.n_validation_demos), demonstration_hash),
+            demonstrations_path("validation", settings.data.n_validation_demos), demonstration_hash),
         "robot_model": fetchpush.robot_model_sha256(),
     }
 
@@ -242,7 +271,7 @@ def load_job_demonstrations(split: str, settings: FetchPushSettings) -> fetchpus
     Raises ValueError naming the file if it is missing (run :func:`ensure_demonstrations`) or
     unreadable, or if it holds another number of episodes than the settings say.
     """
-    n_episodes = settings.n_train_demos if split == "train" else settings.n_validation_demos
+    n_episodes = settings.data.n_train_demos if split == "train" else settings.data.n_validation_demos
     path = demonstrations_path(split, n_episodes)
     if not path.exists():
         raise ValueError(f"{path}: no such demonstration file; ensure_demonstrations() collects it")
@@ -263,29 +292,21 @@ def n_episodes_for_fraction(data_fraction: float, n_train_demos: int) -> int:
 # One job: train, check, evaluate
 # --------------------------------------------------------------------------------------------
 
-def model_config(method: str, n_skills: int | None, settings: FetchPushSettings):
-    """The :class:`latentpi_lite.core.model.ModelConfig` of a method (BC: ``n_skills`` is unused)."""
-    from latentpi_lite.core.model import ModelConfig
-
-    return ModelConfig(
-        obs_dim=fetchpush.OBS_DIM, act_dim=fetchpush.ACTION_DIM, head=methods.get(method).head,
-        latent_dim=settings.latent_dim, n_skills=n_skills if n_skills is not None else 1,
-        integral_window=settings.integral_window, encoder_hidden=settings.encoder_hidden,
-        decoder_hidden=settings.decoder_hidden, action_std_floor=settings.action_std_floor,
-        n_latent_samples=settings.n_latent_samples, kl_latent_weight=settings.kl_latent_weight,
-        action_weight=settings.action_weight if methods.get(method).uses("action_weight") else 1.0,
-        window_reset_in_training=settings.window_reset_in_training and method == "latent_pi",
-    )
+def model_config(method: str, n_skills: int | None, settings: FetchPushSettings) -> ModelConfig:
+    """The :class:`~latentpi_lite.core.model.ModelConfig` of a method's job: ``settings.model`` with
+    the method's head and C (1 for BC, which has no skills); the action weight only for the heads
+    that read it, the window restart in training only for latent PI."""
+    method_entry = methods.get(method)
+    return dataclasses.replace(
+        settings.model, head=method_entry.head, n_skills=n_skills if n_skills is not None else 1,
+        action_weight=settings.model.action_weight if method_entry.uses("action_weight") else 1.0,
+        window_reset_in_training=settings.model.window_reset_in_training and method == "latent_pi")
 
 
-def train_config(seed: int, settings: FetchPushSettings):
-    """The :class:`latentpi_lite.core.train.TrainConfig` of a job: CUDA when available, else the CPU (one
-    thread per job: jobs parallelise as processes)."""
-    from latentpi_lite.core.train import TrainConfig
-
-    return TrainConfig(learning_rate=settings.learning_rate, batch_size=settings.batch_size,
-                       max_epochs=settings.max_epochs, patience=settings.patience, seed=seed, device="auto",
-                       select_by=settings.select_by)
+def train_config(seed: int, settings: FetchPushSettings) -> TrainConfig:
+    """The :class:`~latentpi_lite.core.train.TrainConfig` of a job: ``settings.train`` with its seed
+    (device "auto": CUDA when available, else the CPU, one thread per job)."""
+    return dataclasses.replace(settings.train, seed=seed)
 
 
 def train_model(method: str, n_skills: int | None, data_fraction: float, seed: int,
@@ -295,7 +316,7 @@ def train_model(method: str, n_skills: int | None, data_fraction: float, seed: i
     from latentpi_lite.core.train import Trainer
 
     train = load_job_demonstrations("train", settings) if train is None else train
-    demos = train.subset(np.arange(n_episodes_for_fraction(data_fraction, settings.n_train_demos)))
+    demos = train.subset(np.arange(n_episodes_for_fraction(data_fraction, settings.data.n_train_demos)))
     obs, actions = demos.padded()                                  # (E, 50, 28), (E, 50, 3)
     mask = np.ones(obs.shape[:2], dtype=bool)
     config.set_seed(seed)
@@ -338,15 +359,15 @@ def run_fetchpush_job(job: sweep.Job) -> dict:
     validation_mse = validation_action_error(trainer, validation)
 
     started = time.perf_counter()
-    curve = fetchpush.evaluate_noise_curve(trainer.policy(), settings.noise_levels,
-                                           settings.n_test_episodes, fetchpush.DEFAULT_TEST_SEED)
+    curve = fetchpush.evaluate_noise_curve(trainer.policy(), settings.evaluation.noise_levels,
+                                           settings.evaluation.n_test_episodes, fetchpush.DEFAULT_TEST_SEED)
     eval_wall_time_s = time.perf_counter() - started
     per_level = [result.success_percent for result in curve]
     history = trainer.history
     return {
         "success_percent": per_level[0],
-        "robustness_auc": metrics.robustness_auc(settings.noise_levels, per_level),
-        "noise_levels": list(settings.noise_levels),
+        "robustness_auc": metrics.robustness_auc(settings.evaluation.noise_levels, per_level),
+        "noise_levels": list(settings.evaluation.noise_levels),
         "success_percent_per_level": per_level,
         "clean_success": curve[0].success.tolist(),
         "clean_final_distance_m": np.round(curve[0].final_distance, 5).tolist(),
@@ -394,14 +415,14 @@ def check_fetchpush_result(fields: dict, result: dict) -> list[str]:
         return problems
     params = dict((name, value) for name, value in fields["params"])
     levels, per_level = result["noise_levels"], result["success_percent_per_level"]
-    if levels != list(params["noise_levels"]):
-        problems.append(f"result.noise_levels {levels} differ from the job's {list(params['noise_levels'])}")
+    if levels != list(params["evaluation.noise_levels"]):
+        problems.append(f"result.noise_levels {levels} differ from the job's {list(params['evaluation.noise_levels'])}")
     if len(per_level) != len(levels):
         problems.append(f"{len(per_level)} success rates for {len(levels)} noise levels")
     n_episodes = len(result["clean_success"])
-    if n_episodes != params["n_test_episodes"] or len(result["clean_final_distance_m"]) != n_episodes:
+    if n_episodes != params["evaluation.n_test_episodes"] or len(result["clean_final_distance_m"]) != n_episodes:
         problems.append(f"{n_episodes} clean episodes and {len(result['clean_final_distance_m'])} distances; "
-                        f"the job runs {params['n_test_episodes']}")
+                        f"the job runs {params['evaluation.n_test_episodes']}")
     elif abs(result["success_percent"] - 100 * sum(result["clean_success"]) / n_episodes) > 1e-6 or (
             per_level and per_level[0] != result["success_percent"]):
         problems.append(f"result.success_percent {result['success_percent']} is not the clean episodes' "

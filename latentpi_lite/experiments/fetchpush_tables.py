@@ -37,7 +37,7 @@ import numpy as np
 from latentpi_lite.core import metrics
 from latentpi_lite.experiments import methods
 from latentpi_lite.experiments.fetchpush_job import (  # noqa: F401  (re-exported: one place to import from)
-    DEMOS_FOLDER, INPUT_NAMES, OVERRIDES, RESULT_SCHEMA, FetchPushSettings,
+    DEMOS_FOLDER, INPUT_NAMES, OVERRIDES, FetchPushData, FetchPushEvaluation, RESULT_SCHEMA, FetchPushSettings,
     check_fetchpush_result, check_job_inputs, demonstration_hash, demonstrations_path, ensure_demonstrations,
     job_inputs, load_job_demonstrations, model_config, n_episodes_for_fraction, run_fetchpush_job,
     sweep_settings, train_config, train_model, validation_action_error)
@@ -218,12 +218,12 @@ def render_markdown(table: TableData, settings: FetchPushSettings) -> str:
             cells.append(f"**{ours}** ({paper_mean:.2f} ± {paper_std:.2f})")
         lines.append(f"| {row} | " + " | ".join(cells) + " |")
     n_seeds = len(next(iter(table.values.values())))
-    lines += ["", f"Ours: {n_seeds} seeds per cell, {settings.n_test_episodes} test episodes per model "
-              f"(env seeds from {fetchpush.DEFAULT_TEST_SEED}), {settings.n_train_demos} expert "
-              f"demonstrations = 100 %, {settings.max_epochs} epochs max."]
+    lines += ["", f"Ours: {n_seeds} seeds per cell, {settings.evaluation.n_test_episodes} test episodes per model "
+              f"(env seeds from {fetchpush.DEFAULT_TEST_SEED}), {settings.data.n_train_demos} expert "
+              f"demonstrations = 100 %, {settings.train.max_epochs} epochs max."]
     if table.metric == "robustness_auc":
         lines.append(f"Robustness: normalised area under success vs observation-noise std over "
-                     f"{list(settings.noise_levels)} (raw units, added to all 28 observed numbers).")
+                     f"{list(settings.evaluation.noise_levels)} (raw units, added to all 28 observed numbers).")
     return "\n".join(lines) + "\n"
 
 
@@ -311,7 +311,7 @@ def noise_curves(records: Iterable[dict], settings: FetchPushSettings
             if key not in by_key:
                 raise ValueError(f"noise curves: no result for {label} seed {seed}; run the sweep first")
             rows.append(by_key[key]["result"]["success_percent_per_level"])
-        curves[label] = {"levels": np.array(settings.noise_levels), "success": np.array(rows)}
+        curves[label] = {"levels": np.array(settings.evaluation.noise_levels), "success": np.array(rows)}
     return curves
 
 

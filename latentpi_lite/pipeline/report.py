@@ -243,17 +243,17 @@ def _setup_section(fp, letters) -> list[str]:
     """What the numbers come from: the settings that differ from, or are missing in, the paper
     (``fp``: FetchPush's settings, ``letters``: Fig. 2's)."""
     return ["## What our numbers come from", "",
-            f"* FetchPush: {fp.n_train_demos} scripted-expert demonstrations = 100 % (the paper's were never "
-            f"published), {fp.n_seeds} model seeds per cell, {fp.max_epochs} epochs in minibatches of "
-            f"{fp.batch_size}, latent dim {fp.latent_dim}, integral window W = {fp.integral_window}, "
-            f"{fp.n_test_episodes} test episodes per model and noise level, observation-noise grid "
-            f"{list(fp.noise_levels)} (raw units, on all 28 observed numbers), Adam learning rate "
-            f"{fp.learning_rate:g} for every method. Latent P / PI: the paper's ELBO with its action "
-            f"likelihood weighted {fp.action_weight:g}"
-            f"{' (a deviation: the paper weights every term 1)' if fp.action_weight != 1 else ''}, latent-KL "
-            f"weight {fp.kl_latent_weight:g}; PI restarts its integrator window at skill switches "
-            f"in training as at deployment ({fp.window_reset_in_training}); kept epoch by validation "
-            f"{'action term' if fp.select_by == 'action' else '-ELBO'}.",
+            f"* FetchPush: {fp.data.n_train_demos} scripted-expert demonstrations = 100 % (the paper's were never "
+            f"published), {fp.n_seeds} model seeds per cell, {fp.train.max_epochs} epochs in minibatches of "
+            f"{fp.train.batch_size}, latent dim {fp.model.latent_dim}, integral window W = {fp.model.integral_window}, "
+            f"{fp.evaluation.n_test_episodes} test episodes per model and noise level, observation-noise grid "
+            f"{list(fp.evaluation.noise_levels)} (raw units, on all 28 observed numbers), Adam learning rate "
+            f"{fp.train.learning_rate:g} for every method. Latent P / PI: the paper's ELBO with its action "
+            f"likelihood weighted {fp.model.action_weight:g}"
+            f"{' (a deviation: the paper weights every term 1)' if fp.model.action_weight != 1 else ''}, latent-KL "
+            f"weight {fp.model.kl_latent_weight:g}; PI restarts its integrator window at skill switches "
+            f"in training as at deployment ({fp.model.window_reset_in_training}); kept epoch by validation "
+            f"{'action term' if fp.train.select_by == 'action' else '-ELBO'}.",
             f"* Letters: one model for {', '.join(letters.letters)} conditioned on the letter, "
             f"{len(letters.seeds)} seeds per head, {letters.max_epochs} epochs, C = {letters.n_skills}, "
             f"W = {letters.integral_window}, latent dim {letters.latent_dim}; latent-KL weight "
