@@ -226,13 +226,14 @@ def test_frechet_curves_are_nan_beyond_the_data_and_check_shapes(model, sequence
 
 # ------------------------------------------------------------------------ the job and Fig. 2
 
-TINY = dict(letters=("a", "o"), observation_levels=(0.05, 0.2), plant_levels=(0.1, 0.4),
-            n_rollouts=4, seeds=(0, 1), latent_dim=3, n_skills=2, integral_window=2,
-            encoder_hidden=(8,), lstm_hidden=8, decoder_hidden=(8,), max_epochs=1, patience=1)
+TINY = {"letters": ("a", "o"), "observation_levels": (0.05, 0.2), "plant_levels": (0.1, 0.4), "n_rollouts": 4,
+        "seeds": (0, 1), "model.latent_dim": 3, "model.n_skills": 2, "model.integral_window": 2,
+        "model.encoder_hidden": (8,), "model.lstm_hidden": 8, "model.decoder_hidden": (8,),
+        "train.max_epochs": 1, "train.patience": 1}
 
 
 def test_settings_validate_and_levels_start_at_zero():
-    settings = exl.fig2_settings("quick", **TINY)
+    settings = exl.fig2_settings("quick", TINY)
     assert settings.levels("plant") == (0.0, 0.1, 0.4)
     with pytest.raises(ValueError, match="strictly increasing"):
         exl.Fig2Settings(observation_levels=(0.2, 0.1))
@@ -242,16 +243,18 @@ def test_settings_validate_and_levels_start_at_zero():
         exl.Fig2Settings(n_rollouts=1)
     with pytest.raises(ValueError, match="noise kind"):
         settings.levels("sensor")
-    with pytest.raises(ValueError, match="kl_latent_weight.*-1"):
-        exl.Fig2Settings(kl_latent_weight=-1.0)
+    with pytest.raises(ValueError, match="kl_latent_weight"):
+        exl.fig2_settings("quick", {"model.kl_latent_weight": -1.0})
     with pytest.raises(ValueError, match="decoder_std_floor"):
-        exl.Fig2Settings(decoder_std_floor=0.0)
+        exl.fig2_settings("quick", {"model.decoder_std_floor": 0.0})
+    with pytest.raises(ValueError, match="use_lstm"):
+        exl.fig2_settings("quick", {"model.use_lstm": False})
     with pytest.raises(ValueError, match="reset_window_on_switch"):
         exl.Fig2Settings(reset_window_on_switch=1)
     with pytest.raises(ValueError, match="plant_stress_level must be a finite float above the grid's largest"):
         exl.Fig2Settings(plant_levels=(0.1, 0.5), plant_stress_level=0.5)
     assert settings.stress_level("observation") == 1.0 and settings.stress_level("plant") == 1.0
-    changed = exl.fig2_settings("quick", **{**TINY, "kl_latent_weight": 0.5})
+    changed = exl.fig2_settings("quick", {**TINY, "model.kl_latent_weight": 0.5})
     assert sweep.job_key(exl.fig2_jobs(changed)[0]) != sweep.job_key(exl.fig2_jobs(settings)[0])
     jobs = exl.fig2_jobs(settings)
     assert [(job.method, job.seed) for job in jobs] == [("latent_p", 0), ("latent_p", 1),
@@ -260,13 +263,13 @@ def test_settings_validate_and_levels_start_at_zero():
 
 
 def test_job_function_through_the_sweep_runner_and_the_written_files(tmp_path, monkeypatch):
-    settings = exl.fig2_settings("quick", **TINY)
+    settings = exl.fig2_settings("quick", TINY)
     records = exl.run_fig2_jobs(settings, results_dir=tmp_path / "results", progress=False)
     assert records.n_computed == 4
     # The letter settings reach the model: categorical letter code, KL weight, decoder floor.
     trained = records[0]["result"]["training"]["model_config"]
     assert (trained["categorical_obs_dims"], trained["kl_latent_weight"], trained["decoder_std_floor"]) == (
-        2, settings.kl_latent_weight, settings.decoder_std_floor)
+        2, settings.model.kl_latent_weight, settings.model.decoder_std_floor)
     again = exl.run_fig2_jobs(settings, results_dir=tmp_path / "results", progress=False)
     assert again.n_computed == 0 and again.n_cached == 4
     assert [r["result"] for r in again] == [r["result"] for r in records]

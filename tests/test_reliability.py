@@ -238,8 +238,8 @@ def letter_result(n_steps=4, letters_=("a",), sha="0" * 64, levels=(0.01,)):
 
 def test_letter_results_are_checked_against_their_job():
     """Row 2: Fig. 2 records: letters, levels, data hash and array shapes must fit the job."""
-    settings = exl.fig2_settings("quick", letters=("a",), observation_levels=(0.01,), plant_levels=(0.01,),
-                                 observation_stress_level=1.0, plant_stress_level=1.0)
+    settings = exl.fig2_settings("quick", {"letters": ("a",), "observation_levels": (0.01,), "plant_levels": (0.01,),
+                                           "observation_stress_level": 1.0, "plant_stress_level": 1.0})
     job = sweep.Job(experiment=exl.EXPERIMENT, task="letters", method="latent_pi", n_skills=10,
                     data_fraction=1.0, seed=0, profile="quick", params=settings.job_params(),
                     inputs={"letters_data": "0" * 64})
@@ -297,7 +297,7 @@ def test_unreadable_checkpoints_raise_naming_the_path(tmp_path, content):
 
 def test_a_truncated_letter_model_is_named_and_trained_again(tmp_path, caplog):
     """Row 3: a truncated Fig. 2 model (which the UR5 pages load) is reported with its path and retrained."""
-    settings = exl.fig2_settings("quick", max_epochs=1, patience=1)
+    settings = exl.fig2_settings("quick", {"train.max_epochs": 1, "train.patience": 1})
     sequences = experiments_ur5.letter_sequences()
     first = experiments_ur5.trained_letter_models(settings, sequences, heads=("p",), results_dir=tmp_path)["p"]
     path = exl.letter_model_path(experiments_ur5.fig2_job(settings, "p", 0), tmp_path)

@@ -15,23 +15,23 @@ docs/decisions.md, 'Experiments').
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from latentpi_lite.core import schema
+from latentpi_lite.core.model import ModelConfig
+from latentpi_lite.core.train import TrainConfig
 from latentpi_lite.experiments import methods
 from latentpi_lite.experiments.profiles import PROFILES, replace_fields, resolve
 from latentpi_lite.pipeline import sweep
 from latentpi_lite.tasks import letters
 
-if TYPE_CHECKING:  # imported where used: torch stays out of a plain import of this module
-    from latentpi_lite.core.model import ModelConfig
-    from latentpi_lite.core.train import TrainConfig
 
 EXPERIMENT = "fig2_letters"
 #: The compared methods (:data:`latentpi_lite.experiments.methods.METHODS`), in the figures' and
@@ -40,6 +40,30 @@ COMPARED_METHODS = ("latent_pi", "latent_p")
 NOISE_KINDS = ("observation", "plant")
 SPACES = ("latent", "position")
 N_EXAMPLE_ROLLOUTS = 3                                        # rollouts kept per level for drawing
+
+
+def _letter_model() -> ModelConfig:
+    """The full profile's letter model (MLP + LSTM encoder); each job sets the head and the data's
+    dimensions (:func:`letter_model_configs`)."""
+    n_letters = len(letters.PAPER_LETTERS)
+    return ModelConfig(obs_dim=3 + n_letters, act_dim=3, head="pi",
+                       latent_dim=16,              # d; the predecessor's 128 exceeds the 57-83 samples per letter
+                       n_skills=10,                # C, the predecessor's letter model
+                       integral_window=10,         # W (unpublished): 50 ms at 200 Hz, ~1/20 of a letter
+                       encoder_hidden=(64, 64),    # MLP widths (predecessor: 256, 256)
+                       decoder_hidden=(64,), use_lstm=True, lstm_hidden=64,
+                       decoder_std_floor=0.01,     # floor on the decoder's position std (normalised units)
+                       kl_latent_weight=0.1,       # beta on KL(q(z|o) || N(0, I)); 1 = the paper (a deviation)
+                       categorical_obs_dims=n_letters)
+
+
+def _letter_train() -> TrainConfig:
+    """The full profile's optimiser and budget; each job sets its seed."""
+    return TrainConfig(learning_rate=3e-3, batch_size=16, max_epochs=80, patience=20, device="auto")
+
+
+#: Fields each job sets itself (or derives from the data): left out of a job's params.
+_PER_JOB = {"model": ("head", "obs_dim", "act_dim", "categorical_obs_dims"), "train": ("seed", "device")}
 
 
 @dataclass(frozen=True)
@@ -69,19 +93,8 @@ class Fig2Settings:
     plant_levels: tuple[float, ...] = (0.02, 0.05, 0.1)          # sigma_plant > 0, ~x2 apart
     n_rollouts: int = 64                      # N rollouts per letter and level (one batch per letter)
     seeds: tuple[int, ...] = (0, 1, 2, 3, 4)  # model seeds per head (also seed the rollout noise)
-    latent_dim: int = 16                      # d; the predecessor's 128 exceeds the 57-83 samples per
-                                              # letter, so the data's covariance would be singular
-    n_skills: int = 10                        # C, the predecessor's letter model
-    integral_window: int = 10                 # W (unpublished): 50 ms at 200 Hz, ~1/20 of a letter
-    encoder_hidden: tuple[int, ...] = (64, 64)  # MLP widths (predecessor: 256, 256)
-    lstm_hidden: int = 64                     # LSTM state size after the MLP
-    decoder_hidden: tuple[int, ...] = (64,)   # decoder MLP widths
-    max_epochs: int = 80                      # full passes over the data (early stopping may end sooner)
-    patience: int = 20                        # epochs without validation gain before stopping
-    learning_rate: float = 3e-3               # Adam
-    batch_size: int = 16                      # sequences per minibatch (predecessor: 32)
-    kl_latent_weight: float = 0.1             # beta on KL(q(z|o) || N(0, I)); 1 = the paper (deviation)
-    decoder_std_floor: float = 0.01           # floor on the decoder's position std (normalised units)
+    model: ModelConfig = dataclasses.field(default_factory=_letter_model)   # head, obs dims: set per job
+    train: TrainConfig = dataclasses.field(default_factory=_letter_train)   # seed: set per job
     letter_as_categorical: bool = True        # decode the letter one-hot as a categorical (predecessor)
     reset_window_on_switch: bool = False      # deployment: keep the training convention (Sec. III-C)
     observation_stress_level: float = 1.0     # one more level per kind, off the figure: 10x the grid's
@@ -99,28 +112,17 @@ class Fig2Settings:
         unknown = [letter for letter in self.letters if not isinstance(letter, str) or len(letter) != 1]
         if not self.letters or unknown:
             raise ValueError(f"letters must be single letters, got {self.letters!r}")
-        for name in ("n_rollouts", "latent_dim", "n_skills", "integral_window", "lstm_hidden",
-                     "max_epochs", "patience", "batch_size"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-                raise ValueError(f"{name} must be an int >= 1, got {value!r}")
-        if self.n_rollouts < 2:
-            raise ValueError(f"n_rollouts must be >= 2 (a covariance needs 2 samples), got {self.n_rollouts}")
+        if isinstance(self.n_rollouts, bool) or not isinstance(self.n_rollouts, (int, np.integer)) or self.n_rollouts < 2:
+            raise ValueError(f"n_rollouts must be an int >= 2 (a covariance needs 2 samples), got {self.n_rollouts!r}")
         if not self.seeds or len(set(self.seeds)) != len(self.seeds) or any(
                 isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 0 for s in self.seeds):
             raise ValueError(f"seeds must be distinct ints >= 0, got {self.seeds!r}")
         object.__setattr__(self, "letters", tuple(self.letters))
         object.__setattr__(self, "seeds", tuple(int(s) for s in self.seeds))
-        object.__setattr__(self, "encoder_hidden", tuple(int(w) for w in self.encoder_hidden))
-        object.__setattr__(self, "decoder_hidden", tuple(int(w) for w in self.decoder_hidden))
-        if not (isinstance(self.learning_rate, (int, float)) and self.learning_rate > 0):
-            raise ValueError(f"learning_rate must be > 0, got {self.learning_rate!r}")
-        if not (isinstance(self.kl_latent_weight, (int, float)) and math.isfinite(self.kl_latent_weight)
-                and self.kl_latent_weight >= 0):
-            raise ValueError(f"kl_latent_weight must be a finite float >= 0, got {self.kl_latent_weight!r}")
-        if not (isinstance(self.decoder_std_floor, (int, float)) and math.isfinite(self.decoder_std_floor)
-                and self.decoder_std_floor > 0):
-            raise ValueError(f"decoder_std_floor must be a positive float, got {self.decoder_std_floor!r}")
+        if not isinstance(self.model, ModelConfig) or not self.model.use_lstm:
+            raise ValueError(f"model must be a ModelConfig with use_lstm=True (the letter encoder), got {self.model!r}")
+        if not isinstance(self.train, TrainConfig):
+            raise ValueError(f"train must be a TrainConfig, got {self.train!r}")
         for name in ("letter_as_categorical", "reset_window_on_switch"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be a bool, got {getattr(self, name)!r}")
@@ -140,13 +142,22 @@ class Fig2Settings:
         return (0.0, *(self.observation_levels if kind == "observation" else self.plant_levels))
 
     def job_params(self) -> dict[str, Any]:
-        """What a job needs besides head and seed (all of it enters the cache key)."""
-        return {name: getattr(self, name) for name in (
-            "letters", "observation_levels", "plant_levels", "n_rollouts", "latent_dim",
-            "integral_window", "encoder_hidden", "lstm_hidden", "decoder_hidden", "max_epochs",
-            "patience", "learning_rate", "batch_size", "kl_latent_weight", "decoder_std_floor",
-            "letter_as_categorical", "reset_window_on_switch", "observation_stress_level",
-            "plant_stress_level")}
+        """What a job needs besides head and seed (all of it enters the cache key): this class's own
+        fields and the model and training parts as dotted names (``"model.integral_window"``), less
+        what each job sets itself (head, seed, the data's dimensions, the device)."""
+        own = {name: getattr(self, name) for name in (
+            "letters", "observation_levels", "plant_levels", "n_rollouts", "letter_as_categorical",
+            "reset_window_on_switch", "observation_stress_level", "plant_stress_level")}
+        parts = {"model": self.model.to_dict(), "train": self.train.to_dict()}
+        for part, names in _PER_JOB.items():
+            for name in names:
+                parts[part].pop(name)
+        return own | {f"{part}.{name}": value for part, fields in parts.items() for name, value in fields.items()}
+
+    @classmethod
+    def from_job(cls, job: sweep.Job) -> "Fig2Settings":
+        """The settings one job was made with (its seed only)."""
+        return replace_fields(cls(seeds=(job.seed,), profile=job.profile), dict(job.params))
 
     def stress_level(self, kind: str) -> float:
         """The off-figure stress level of one noise kind."""
@@ -160,15 +171,16 @@ class Fig2Settings:
 #: networks, 3 epochs, 2 seeds, 24 rollouts; the noise levels, model settings and every code path
 #: are the same.
 OVERRIDES = {
-    "quick": {"profile": "quick", "n_rollouts": 24, "seeds": (0, 1), "encoder_hidden": (16, 16), "lstm_hidden": 16,
-              "decoder_hidden": (16,), "max_epochs": 3, "patience": 3},
+    "quick": {"profile": "quick", "n_rollouts": 24, "seeds": (0, 1), "model.encoder_hidden": (16, 16),
+              "model.lstm_hidden": 16, "model.decoder_hidden": (16,), "train.max_epochs": 3, "train.patience": 3},
     "full": {},
 }
 
 
-def fig2_settings(profile: str, **overrides: Any) -> Fig2Settings:
-    """The settings of ``profile`` ("quick" or "full"); ``overrides`` replace single fields (e.g. for tests)."""
-    return replace_fields(resolve(Fig2Settings(), OVERRIDES, profile), overrides)
+def fig2_settings(profile: str, overrides: dict[str, Any] | None = None) -> Fig2Settings:
+    """The settings of ``profile`` ("quick" or "full"); ``overrides`` replace single fields, dotted
+    names for the parts (``{"train.max_epochs": 200}``)."""
+    return replace_fields(resolve(Fig2Settings(), OVERRIDES, profile), overrides or {})
 
 
 # --------------------------------------------------------------------------------- the job
@@ -195,24 +207,15 @@ def positional_spread(positions: np.ndarray) -> float:
 
 
 def letter_model_configs(settings: "Fig2Settings", sequences: letters.LetterSequences, head: str,
-                         seed: int) -> tuple["ModelConfig", "TrainConfig"]:
+                         seed: int) -> tuple[ModelConfig, TrainConfig]:
     """The letter model (MLP + LSTM encoder) and optimiser of Fig. 2 for ``head`` and ``seed``.
 
     The one place these are built: Fig. 2's jobs and the UR5 pages train the same models.
     """
-    from latentpi_lite.core.model import ModelConfig
-    from latentpi_lite.core.train import TrainConfig
-
-    model_config = ModelConfig(
-        obs_dim=sequences.obs_dim, act_dim=3, head=head,
-        latent_dim=settings.latent_dim, n_skills=settings.n_skills,
-        integral_window=settings.integral_window, encoder_hidden=settings.encoder_hidden,
-        decoder_hidden=settings.decoder_hidden, use_lstm=True, lstm_hidden=settings.lstm_hidden,
-        decoder_std_floor=settings.decoder_std_floor, kl_latent_weight=settings.kl_latent_weight,
+    model_config = dataclasses.replace(
+        settings.model, obs_dim=sequences.obs_dim, head=head,
         categorical_obs_dims=len(sequences.letter_key) if settings.letter_as_categorical else 0)
-    train_config = TrainConfig(learning_rate=settings.learning_rate, batch_size=settings.batch_size,
-                               max_epochs=settings.max_epochs, patience=settings.patience,
-                               seed=seed, device="auto")      # CUDA when available
+    train_config = dataclasses.replace(settings.train, seed=seed)
     return model_config, train_config
 
 
@@ -257,8 +260,7 @@ def letter_job(job: sweep.Job) -> dict[str, Any]:
 
     if job.method not in COMPARED_METHODS:
         raise ValueError(f"job.method must be one of {sorted(COMPARED_METHODS)}, got {job.method!r}")
-    params = dict(job.params)
-    settings = Fig2Settings(n_skills=job.n_skills, seeds=(job.seed,), **params)
+    settings = Fig2Settings.from_job(job)
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:

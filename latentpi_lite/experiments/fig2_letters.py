@@ -69,7 +69,7 @@ def fig2_jobs(settings: Fig2Settings) -> list[sweep.Job]:
     """
     inputs = {"letters_data": letters_data_sha256()}
     return [
-        sweep.Job(experiment=EXPERIMENT, task="letters", method=method, n_skills=settings.n_skills,
+        sweep.Job(experiment=EXPERIMENT, task="letters", method=method, n_skills=settings.model.n_skills,
                   data_fraction=1.0, seed=seed, profile=settings.profile, params=settings.job_params(), inputs=inputs,
                   code_version=CODE_VERSION)
         for method in ("latent_p", "latent_pi") for seed in settings.seeds

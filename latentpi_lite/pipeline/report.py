@@ -255,9 +255,9 @@ def _setup_section(fp, letters) -> list[str]:
             f"in training as at deployment ({fp.model.window_reset_in_training}); kept epoch by validation "
             f"{'action term' if fp.train.select_by == 'action' else '-ELBO'}.",
             f"* Letters: one model for {', '.join(letters.letters)} conditioned on the letter, "
-            f"{len(letters.seeds)} seeds per head, {letters.max_epochs} epochs, C = {letters.n_skills}, "
-            f"W = {letters.integral_window}, latent dim {letters.latent_dim}; latent-KL weight "
-            f"{letters.kl_latent_weight:g} and the letter decoded as a categorical (a deviation from the "
+            f"{len(letters.seeds)} seeds per head, {letters.train.max_epochs} epochs, C = {letters.model.n_skills}, "
+            f"W = {letters.model.integral_window}, latent dim {letters.model.latent_dim}; latent-KL weight "
+            f"{letters.model.kl_latent_weight:g} and the letter decoded as a categorical (a deviation from the "
             f"paper's ELBO); observation-noise levels {list(letters.observation_levels)}, plant-noise "
             f"levels {list(letters.plant_levels)} (normalised units), {letters.n_rollouts} rollouts per "
             "letter and level.",
