@@ -108,7 +108,7 @@ def test_only_a_full_profile_reproduce_writes_the_committed_figures(tmp_path, mo
     monkeypatch.setenv(config.QUICK_ENV_VAR, "0")
     assert config.figures_dir() == tmp_path / "figures" / "full"      # notebooks, library calls
     args = reproduce.build_parser().parse_args(["reproduce"])
-    reproduce._prepare_outputs(args, reproduce.build_parser())
+    reproduce._prepare_outputs(args, reproduce.build_parser(), "full")
     assert config.figures_dir() == tmp_path / "figures"               # reproduce --profile full
 
 

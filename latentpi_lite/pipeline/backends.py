@@ -140,7 +140,7 @@ def sweep_options(n_jobs: int | None = None, backend: str | None = None,
     Ctrl-C stop the local workers (:func:`stop_workers_on_interrupt`)::
 
         with sweep_options(n_jobs=2, backend="dask") as log:
-            experiments_fetchpush.table_1a()
+            fetchpush_tables.table_1a("full")
         print(sum(results.n_computed for results in log))
     """
     current = _ACTIVE_OPTIONS.get()

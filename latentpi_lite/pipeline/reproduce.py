@@ -209,7 +209,7 @@ def _run_stage(stage: Callable[[], Any]) -> tuple[Any, list[str], str | None]:
     return output, caught, None
 
 
-def _prepare_outputs(args: argparse.Namespace, parser: argparse.ArgumentParser) -> None:
+def _prepare_outputs(args: argparse.Namespace, parser: argparse.ArgumentParser, profile: str) -> None:
     """Resolve and probe every output folder before any work: one clear error, then exit 2."""
     try:
         if args.results is not None:
@@ -217,7 +217,7 @@ def _prepare_outputs(args: argparse.Namespace, parser: argparse.ArgumentParser) 
                 raise ValueError("--results: an empty path is not a folder (omit it for results/<profile>/)")
             results = config.check_writable(Path(args.results).expanduser(), "--results")
             os.environ[config.RESULTS_ENV_VAR] = str(results.resolve())   # workers inherit it
-        if config.profile_name() == "full" and config.FIGURES_ENV_VAR not in os.environ:
+        if profile == "full" and config.FIGURES_ENV_VAR not in os.environ:
             os.environ[config.FIGURES_ENV_VAR] = str(config.COMMITTED_FIGURES_DIR)
         config.check_writable(config.figures_dir(), f"the figures folder (${config.FIGURES_ENV_VAR})")
         config.check_writable(config.results_dir(), f"the results cache (${config.RESULTS_ENV_VAR})")
@@ -245,7 +245,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         selected = parse_only(args.only, list(stages))
     except ValueError as error:
         parser.error(str(error))
-    _prepare_outputs(args, parser)
+    _prepare_outputs(args, parser, profile)
     command = "python -m latentpi_lite " + " ".join(argv if argv is not None else sys.argv[1:])
     print(f"latentpi reproduce: profile={profile}, stages={selected}, "
           f"backend={args.backend}, jobs={args.jobs}, output={config.figures_dir()}, "
