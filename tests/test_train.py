@@ -256,3 +256,39 @@ def test_precision_setting_resolves_and_is_recorded():
     trainer = Trainer(model_config, TrainConfig(max_epochs=2, patience=2, precision="bf16", device="cpu"))
     history = trainer.fit(obs, actions, mask)
     assert history.precision == "bf16" and np.all(np.isfinite(history.train_loss))
+
+
+def test_learning_rate_schedule_warms_up_then_decays_to_zero():
+    from latentpi_lite.core.train import learning_rate_factor
+
+    assert [learning_rate_factor("constant", step, 10) for step in range(10)] == [1.0] * 10
+    factors = [learning_rate_factor("cosine", step, 10, warmup_fraction=0.2) for step in range(10)]
+    assert factors[:2] == [0.5, 1.0]                                  # linear warm-up over 2 updates
+    assert factors[2] == 1.0 and factors[-1] == pytest.approx(0.0, abs=1e-12)
+    assert all(a >= b for a, b in zip(factors[2:], factors[3:]))     # then a monotone cosine decay
+    assert learning_rate_factor("cosine", 0, 1) == 1.0                # a single update: the base rate
+    with pytest.raises(ValueError, match="schedule"):
+        learning_rate_factor("step", 0, 10)
+    with pytest.raises(ValueError, match="update"):
+        learning_rate_factor("cosine", 10, 10)
+    with pytest.raises(ValueError, match="warmup_fraction"):
+        TrainConfig(warmup_fraction=1.0)
+    with pytest.raises(ValueError, match="schedule"):
+        TrainConfig(schedule="linear")
+
+
+def test_a_cosine_schedule_is_applied_and_recorded_and_constant_is_untouched():
+    obs = np.random.default_rng(0).normal(size=(12, 5, 4))
+    actions = np.tanh(obs[..., :2])
+    mask = np.ones((12, 5), dtype=bool)
+    model_config = ModelConfig(obs_dim=4, act_dim=2, head="p", latent_dim=2, n_skills=2, encoder_hidden=(8,),
+                               decoder_hidden=(8,))
+    base = dict(learning_rate=1e-2, batch_size=4, max_epochs=4, patience=4, device="cpu", val_fraction=0.25)
+    cosine = Trainer(model_config, TrainConfig(**base, schedule="cosine", warmup_fraction=0.25)).fit(obs, actions, mask)
+    constant = Trainer(model_config, TrainConfig(**base)).fit(obs, actions, mask)
+    assert constant.learning_rates == [1e-2] * 4
+    # 9 training sequences in batches of 4: 3 updates per epoch, 12 planned, 3 of warm-up
+    assert cosine.learning_rates[0] == pytest.approx(1e-2)          # the warm-up's last update
+    assert cosine.learning_rates[-1] == pytest.approx(0.0, abs=1e-12)
+    assert cosine.learning_rates == sorted(cosine.learning_rates, reverse=True)
+    assert cosine.train_loss != constant.train_loss

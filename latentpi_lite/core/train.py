@@ -59,6 +59,10 @@ class TrainConfig:
     # bfloat16, the controller heads, likelihoods, KLs and reductions in fp32); "auto" = bf16 where
     # the device has native bfloat16 (CUDA with bf16, a CPU with AMX or AVX512-BF16), else fp32.
     precision: str = "fp32"
+    # Learning-rate schedule over the planned updates (max_epochs x minibatches per epoch):
+    # "constant", or "cosine": a linear warm-up over warmup_fraction of them, then a cosine decay to 0.
+    schedule: str = "constant"
+    warmup_fraction: float = 0.0
 
     def __post_init__(self) -> None:
         def number(value: Any) -> bool:
@@ -79,6 +83,8 @@ class TrainConfig:
             "seed": count(self.seed) and self.seed >= 0,
             "select_by": isinstance(self.select_by, str) and self.select_by in SELECT_BY,
             "precision": isinstance(self.precision, str) and self.precision in PRECISIONS,
+            "schedule": isinstance(self.schedule, str) and self.schedule in SCHEDULES,
+            "warmup_fraction": number(self.warmup_fraction) and 0 <= self.warmup_fraction < 1,
         }
         for name, ok in checks.items():
             if not ok:
@@ -112,6 +118,25 @@ class TrainConfig:
 
 
 PRECISIONS = ("fp32", "bf16", "auto")
+SCHEDULES = ("constant", "cosine")
+
+
+def learning_rate_factor(schedule: str, update: int, n_updates: int, warmup_fraction: float = 0.0) -> float:
+    """The multiple of the base learning rate at ``update`` (0-based) of ``n_updates`` planned ones:
+    1 for "constant"; for "cosine" ``(update + 1) / n_warmup`` during the warm-up, then
+    ``0.5 (1 + cos(pi p))`` with ``p`` the share of the remaining updates done (1 at its start,
+    0 at the last planned update)."""
+    if schedule not in SCHEDULES:
+        raise ValueError(f"schedule must be one of {SCHEDULES}, got {schedule!r}")
+    if schedule == "constant":
+        return 1.0
+    if n_updates < 1 or not 0 <= update < n_updates:
+        raise ValueError(f"update must be in [0, n_updates = {n_updates}), got {update}")
+    n_warmup = int(round(warmup_fraction * n_updates))
+    if update < n_warmup:
+        return (update + 1) / n_warmup
+    remaining = max(n_updates - n_warmup - 1, 1)
+    return 0.5 * (1.0 + math.cos(math.pi * (update - n_warmup) / remaining))
 
 
 def native_bf16(device: torch.device) -> bool:
@@ -177,6 +202,7 @@ class TrainHistory:
     wall_time_s: float = 0.0
     samples_per_s: float = 0.0                                   # training sequences per second
     precision: str = "fp32"                                      # the training steps' arithmetic
+    learning_rates: list[float] = field(default_factory=list)   # the last update's learning rate, per epoch
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -221,6 +247,8 @@ class Trainer:
         noise_generator = torch.Generator(device=self.device).manual_seed(int(tc.seed) + 1)
 
         use_bf16 = tc.resolved_precision(self.device) == "bf16"     # validation stays fp32
+        n_updates = tc.max_epochs * math.ceil(len(train_index) / tc.batch_size)   # planned (the schedule's span)
+        n_updates_done = 0
         history = TrainHistory(n_train=len(train_index), n_val=n_val, val_indices=val_index.tolist(),
                                precision="bf16" if use_bf16 else "fp32")
         best_state = copy.deepcopy(self.model.state_dict())
@@ -244,8 +272,14 @@ class Trainer:
                 optimiser.zero_grad(set_to_none=True)
                 loss.backward()
                 torch.nn.utils.clip_grad_norm_(self.model.parameters(), tc.grad_clip_norm)
+                if tc.schedule != "constant":
+                    for group in optimiser.param_groups:
+                        group["lr"] = tc.learning_rate * learning_rate_factor(
+                            tc.schedule, min(n_updates_done, n_updates - 1), n_updates, tc.warmup_fraction)
                 optimiser.step()
+                n_updates_done += 1
                 epoch_terms.append((int(batch_mask.sum()), terms))
+            history.learning_rates.append(float(optimiser.param_groups[0]["lr"]))
             history.train_terms.append(_weighted_mean(epoch_terms))
             history.train_loss.append(-history.train_terms[-1]["elbo"])
 
