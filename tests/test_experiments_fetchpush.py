@@ -8,7 +8,6 @@ import csv
 import dataclasses
 import io
 import json
-from pathlib import Path
 import os
 import subprocess
 import sys
@@ -27,15 +26,7 @@ from latentpi_lite.experiments import methods
 from latentpi_lite.experiments.profiles import replace_fields
 from latentpi_lite.experiments.stage import StageOutput
 
-TINY = ef.FetchPushSettings(
-    model=dataclasses.replace(ef.FetchPushSettings().model, latent_dim=4, integral_window=2, encoder_hidden=(16,),
-                              decoder_hidden=(16,), action_weight=1.0),
-    train=dataclasses.replace(ef.FetchPushSettings().train, max_epochs=1, patience=1, learning_rate=1e-3,
-                              batch_size=32),
-    data=ef.FetchPushData(n_train_demos=3, n_validation_demos=1),
-    evaluation=ef.FetchPushEvaluation(n_test_episodes=2, noise_levels=(0.0, 0.01)),
-    n_seeds=2, profile="quick",
-)
+from fetchpush_tiny import TINY  # noqa: E402  (tests/ is on sys.path under pytest)
 
 
 @pytest.fixture(scope="module")

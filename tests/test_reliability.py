@@ -9,7 +9,6 @@ return well-formed results instantly: what is under test is the cache, not the t
 from __future__ import annotations
 
 import io
-import dataclasses
 import json
 import logging
 import os
@@ -39,15 +38,7 @@ from latentpi_lite.experiments import ur5_pages as experiments_ur5
 from latentpi_lite.core.model import ModelConfig, SkillPolicy, SwitchingSkillModel
 from latentpi_lite.core.train import TrainConfig, Trainer
 
-TINY = ef.FetchPushSettings(
-    model=dataclasses.replace(ef.FetchPushSettings().model, latent_dim=4, integral_window=2, encoder_hidden=(16,),
-                              decoder_hidden=(16,), action_weight=1.0),
-    train=dataclasses.replace(ef.FetchPushSettings().train, max_epochs=1, patience=1, learning_rate=1e-3,
-                              batch_size=32),
-    data=ef.FetchPushData(n_train_demos=3, n_validation_demos=1),
-    evaluation=ef.FetchPushEvaluation(n_test_episodes=2, noise_levels=(0.0, 0.01)),
-    n_seeds=2, profile="quick",
-)
+from fetchpush_tiny import TINY  # noqa: E402  (tests/ is on sys.path under pytest)
 
 
 _REAL_LETTERS = letters.find_letters_file()      # the data file found before any test points elsewhere
