@@ -9,6 +9,7 @@ import os
 import tempfile
 
 os.environ["LATENTPI_QUICK"] = "1"
+os.environ.pop("LATENTPI_PROFILE", None)          # a shell's LATENTPI_PROFILE would override the quick profile
 os.environ["MPLBACKEND"] = "Agg"
 os.environ.setdefault("LATENTPI_FIGURES_DIR", tempfile.mkdtemp(prefix="latentpi_test_figures_"))
 os.environ.setdefault("LATENTPI_RESULTS_DIR", tempfile.mkdtemp(prefix="latentpi_test_results_"))

@@ -1,7 +1,7 @@
-"""The quick/full profile switch, seeding, and where things are written (the package's foundation).
+"""The profile switch (quick / full / paper), seeding, and where things are written (the package's foundation).
 
-The profile is one environment variable, ``LATENTPI_QUICK``, read here (:func:`profile_name`) by
-the entry points only: ``reproduce`` and each notebook's first cell. They pass the name down as a
+The profile is read from the environment here (:func:`profile_name`: ``LATENTPI_PROFILE`` if set,
+else ``LATENTPI_QUICK``) by the entry points only: ``reproduce`` and each notebook's first cell. They pass the name down as a
 value; each experiment turns it into its settings once (``<experiment>_settings(profile)``, the
 profile's overrides on the full-profile defaults: :mod:`latentpi_lite.experiments.profiles`).
 Quick mode shrinks sizes (episodes, epochs, seeds); it never skips a code path.
@@ -17,6 +17,10 @@ from pathlib import Path
 import numpy as np
 
 QUICK_ENV_VAR = "LATENTPI_QUICK"
+PROFILE_ENV_VAR = "LATENTPI_PROFILE"
+#: quick: CI-sized, every code path; full: the committed results, sized for about an hour on a
+#: 2-core machine; paper: the training study's plateau budget (longer; resumable).
+PROFILE_NAMES = ("quick", "full", "paper")
 FIGURES_ENV_VAR = "LATENTPI_FIGURES_DIR"
 RESULTS_ENV_VAR = "LATENTPI_RESULTS_DIR"
 
@@ -24,11 +28,13 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 
 
 def is_quick() -> bool:
-    """True unless ``LATENTPI_QUICK`` is ``0``, ``false`` or ``no``: unset (or ``""``) means quick,
-    so the full profile (tens of minutes) is always a deliberate choice.
+    """True when the profile (:func:`profile_name`) is quick."""
+    return profile_name() == "quick"
 
-    Read at call time (not import time) so ``reproduce --profile`` and notebooks can switch it.
-    """
+
+def _quick_from_env() -> bool:
+    """True unless ``LATENTPI_QUICK`` is ``0``, ``false`` or ``no``: unset (or ``""``) means quick,
+    so a long profile is always a deliberate choice."""
     value = os.environ.get(QUICK_ENV_VAR, "").strip().lower()
     if value in ("", "1", "true", "yes"):
         return True
@@ -38,15 +44,28 @@ def is_quick() -> bool:
 
 
 def profile_name() -> str:
-    """``"quick"`` or ``"full"``."""
-    return "quick" if is_quick() else "full"
+    """One of :data:`PROFILE_NAMES`: ``$LATENTPI_PROFILE`` if set, else ``"quick"`` or ``"full"``
+    from ``$LATENTPI_QUICK`` (unset: quick). Read at call time (not import time) so ``reproduce
+    --profile`` and notebooks can switch it."""
+    named = os.environ.get(PROFILE_ENV_VAR, "").strip().lower()
+    if named:
+        if named not in PROFILE_NAMES:
+            raise ValueError(f"{PROFILE_ENV_VAR}={named!r}: use one of {', '.join(PROFILE_NAMES)}")
+        return named
+    return "quick" if _quick_from_env() else "full"
 
 
 def set_profile(name: str) -> None:
-    """Switch the profile for this process and the processes it starts (e.g. joblib workers)."""
-    if name not in ("quick", "full"):
-        raise ValueError(f"profile {name!r}: expected 'quick' or 'full'")
+    """Switch the profile for this process and the processes it starts (e.g. joblib workers):
+    ``$LATENTPI_QUICK`` says quick or not; ``$LATENTPI_PROFILE`` is set for "paper" only (and
+    removed otherwise, so the two never disagree)."""
+    if name not in PROFILE_NAMES:
+        raise ValueError(f"profile {name!r}: expected one of {', '.join(PROFILE_NAMES)}")
     os.environ[QUICK_ENV_VAR] = "1" if name == "quick" else "0"
+    if name == "paper":
+        os.environ[PROFILE_ENV_VAR] = name
+    else:
+        os.environ.pop(PROFILE_ENV_VAR, None)
 
 
 def set_seed(seed: int) -> None:
@@ -62,7 +81,8 @@ def set_seed(seed: int) -> None:
 
 COMMITTED_FIGURES_DIR = REPO_ROOT / "figures"
 """The committed full-profile results: only ``reproduce --profile full`` writes here (it sets
-``$LATENTPI_FIGURES_DIR`` to this folder for itself and its workers)."""
+``$LATENTPI_FIGURES_DIR`` to this folder for itself and its workers); ``reproduce --profile
+paper`` writes its committed results to ``figures/paper/``."""
 
 
 def _dir_from_env(name: str, default: Path) -> Path:
@@ -104,8 +124,8 @@ def check_writable(path: str | os.PathLike, what: str) -> Path:
 def figures_dir() -> Path:
     """Where figures and tables go (created).
 
-    ``$LATENTPI_FIGURES_DIR`` if set; otherwise ``figures/quick/`` for the quick profile and
-    ``figures/full/`` for the full one (both git-ignored), so that notebooks and library calls
+    ``$LATENTPI_FIGURES_DIR`` if set; otherwise ``figures/<profile>/`` (``figures/quick/`` and
+    ``figures/full/`` are git-ignored), so that notebooks and library calls
     never overwrite the committed results in ``figures/``, which only ``reproduce --profile full``
     writes (:data:`COMMITTED_FIGURES_DIR`).
     """

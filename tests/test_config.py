@@ -1,4 +1,5 @@
 import json
+import os
 
 import numpy as np
 import pytest
@@ -8,6 +9,7 @@ from latentpi_lite import config, provenance
 
 
 def test_is_quick_reads_the_variable(monkeypatch):
+    monkeypatch.delenv("LATENTPI_PROFILE", raising=False)
     monkeypatch.setenv("LATENTPI_QUICK", "0")
     assert not config.is_quick() and config.profile_name() == "full"
     monkeypatch.setenv("LATENTPI_QUICK", "1")
@@ -22,6 +24,23 @@ def test_is_quick_reads_the_variable(monkeypatch):
 def test_set_profile_rejects_unknown_names():
     with pytest.raises(ValueError, match="medium"):
         config.set_profile("medium")
+
+
+def test_the_paper_profile_is_named_by_its_own_variable_and_set_profile_keeps_both_consistent(monkeypatch, tmp_path):
+    monkeypatch.setenv("LATENTPI_QUICK", "1")
+    monkeypatch.setenv("LATENTPI_PROFILE", "paper")
+    monkeypatch.delenv(config.RESULTS_ENV_VAR)
+    monkeypatch.setattr(config, "REPO_ROOT", tmp_path)
+    assert config.profile_name() == "paper" and not config.is_quick()
+    assert config.results_dir() == tmp_path / "results" / "paper"
+    monkeypatch.setenv("LATENTPI_PROFILE", "huge")
+    with pytest.raises(ValueError, match="LATENTPI_PROFILE='huge'"):
+        config.profile_name()
+    for name in config.PROFILE_NAMES:
+        config.set_profile(name)
+        assert config.profile_name() == name
+    config.set_profile("quick")
+    assert "LATENTPI_PROFILE" not in os.environ
 
 
 def test_set_seed_repeats_every_generator():

@@ -292,3 +292,47 @@ def test_a_cosine_schedule_is_applied_and_recorded_and_constant_is_untouched():
     assert cosine.learning_rates[-1] == pytest.approx(0.0, abs=1e-12)
     assert cosine.learning_rates == sorted(cosine.learning_rates, reverse=True)
     assert cosine.train_loss != constant.train_loss
+
+
+def test_snapshots_hold_the_parameters_after_each_listed_update_count():
+    """n = 10 sequences, 1 held out, batch 4: 3 updates an epoch; snapshots at 2, 3 and 7 of 9."""
+    obs, actions, mask = padded_data()
+    trainer = tiny_trainer(epochs=3)
+    trainer.fit(obs, actions, mask, snapshots=(2, 3, 7, 50))
+    assert sorted(trainer.snapshots) == [2, 3, 7]                  # 50 is never reached
+    # A run stopped after 1 epoch (3 updates) ends with the parameters of the snapshot at 3.
+    short = tiny_trainer(epochs=1)
+    short.fit(obs, actions, mask)
+    final = {name: tensor for name, tensor in short.model.state_dict().items()}
+    for name, tensor in trainer.snapshots[3].items():
+        assert torch.equal(tensor, final[name].cpu()), name
+    assert not all(torch.equal(trainer.snapshots[2][name], trainer.snapshots[7][name])
+                   for name in trainer.snapshots[2])
+    # Snapshots are copies: training on does not change them.
+    before = {name: tensor.clone() for name, tensor in trainer.snapshots[2].items()}
+    trainer.fit(obs, actions, mask)
+    assert trainer.snapshots == {}
+    assert all(torch.equal(before[name], tensor) for name, tensor in before.items())
+    for bad in ((0,), (1.5,), ("2",), 3, "12"):
+        with pytest.raises(ValueError, match="snapshots"):
+            tiny_trainer().fit(obs, actions, mask, snapshots=bad)
+
+
+def test_normaliser_std_floor_raises_small_stds_only():
+    from latentpi_lite.core.networks import ObservationNormalizer
+
+    obs = torch.zeros(2, 50, 3)
+    obs[..., 0] = torch.linspace(0, 1, 100).reshape(2, 50)         # std ~0.29
+    obs[..., 1] = torch.linspace(0, 1e-4, 100).reshape(2, 50)      # std ~2.9e-5: below the floor
+    mask = torch.ones(2, 50, dtype=torch.bool)                     # channel 2 constant
+    plain, floored = ObservationNormalizer(3), ObservationNormalizer(3, std_floor=0.003)
+    plain.fit(obs, mask)
+    floored.fit(obs, mask)
+    assert torch.allclose(plain.std[0], floored.std[0]) and float(plain.std[1]) < 1e-4
+    assert float(floored.std[1]) == pytest.approx(0.003) and float(floored.std[2]) == 1.0 == float(plain.std[2])
+    assert float(floored(obs)[..., 1].abs().max()) < 0.05            # sub-floor jitter stays near 0
+    cfg = ModelConfig(obs_dim=3, act_dim=2, normalizer_std_floor=0.003, **TINY)
+    assert SwitchingSkillModel(cfg).normalizer.std_floor == 0.003
+    for bad in (-1.0, float("nan"), True, "0.1"):
+        with pytest.raises(ValueError, match="normalizer_std_floor"):
+            ModelConfig(obs_dim=3, act_dim=2, normalizer_std_floor=bad)

@@ -104,6 +104,8 @@ class ModelConfig:
     latent_std_floor: float = 1e-4                # floor on the encoder std (the predecessor's +1e-4)
     n_latent_samples: int = 1                     # S, reparameterised samples of z per step in the ELBO
     decoder_std_floor: float = 1e-3               # floor on the decoder's std s (normalised obs units)
+    normalizer_std_floor: float = 0.0             # floor on the observation normaliser's std (raw units);
+                                                  # 0: none (see ObservationNormalizer)
     categorical_obs_dims: int = 0                 # k: the last k obs dims are a one-hot, decoded as a
                                                   # categorical (the predecessor's "predicts the letter")
     kl_latent_weight: float = 1.0                 # beta on KL(q(z|o) || p(z)); 1 = the paper's ELBO
@@ -137,6 +139,9 @@ class ModelConfig:
             if isinstance(value, bool) or not (isinstance(value, (int, float)) and math.isfinite(value)
                                                and value > 0):
                 raise ValueError(f"{name} must be a positive float, got {value!r}")
+        floor = self.normalizer_std_floor
+        if isinstance(floor, bool) or not (isinstance(floor, (int, float)) and math.isfinite(floor) and floor >= 0):
+            raise ValueError(f"normalizer_std_floor must be a float >= 0, got {floor!r}")
         k = self.categorical_obs_dims
         if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 0 <= k <= self.obs_dim:
             raise ValueError(f"categorical_obs_dims must be an int in 0..obs_dim={self.obs_dim}, got {k!r}")
@@ -175,7 +180,7 @@ class SwitchingSkillModel(nn.Module):
     def __init__(self, cfg: ModelConfig) -> None:
         super().__init__()
         self.cfg = cfg
-        self.normalizer = ObservationNormalizer(cfg.obs_dim)
+        self.normalizer = ObservationNormalizer(cfg.obs_dim, cfg.normalizer_std_floor)
         self.encoder = GaussianEncoder(cfg)
         self.decoder = GaussianDecoder(cfg) if cfg.head in _LATENT_HEADS else None
         if cfg.head in _MIXTURE_HEADS:

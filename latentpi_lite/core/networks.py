@@ -32,10 +32,16 @@ def full_precision(tensor: torch.Tensor):
     return torch.autocast(device_type=tensor.device.type, enabled=False)
 
 class ObservationNormalizer(nn.Module):
-    """``(obs - mean) / std`` with statistics of the training data (buffers: saved with the model)."""
+    """``(obs - mean) / std`` with statistics of the training data (buffers: saved with the model).
 
-    def __init__(self, obs_dim: int) -> None:
+    ``std_floor`` (raw units): a channel whose std is below it is divided by ``std_floor`` instead,
+    so a near-constant channel (a locked gripper's fingers, a table height) stays near 0 rather
+    than turning sub-millimetre jitter into unit-variance signal; 0 = no floor.
+    """
+
+    def __init__(self, obs_dim: int, std_floor: float = 0.0) -> None:
         super().__init__()
+        self.std_floor = float(std_floor)
         self.register_buffer("mean", torch.zeros(obs_dim))
         self.register_buffer("std", torch.ones(obs_dim))
         self.register_buffer("fitted", torch.tensor(False))
@@ -46,9 +52,9 @@ class ObservationNormalizer(nn.Module):
         flat = obs[mask]                                                   # (n_valid, obs_dim)
         mean = flat.mean(dim=0)
         std = flat.std(dim=0, unbiased=False)
-        # A constant feature keeps std 1: centred, not blown up.
+        # A constant feature keeps std 1: centred, not blown up; others are floored at std_floor.
         self.mean.copy_(mean)
-        self.std.copy_(torch.where(std > 1e-6, std, torch.ones_like(std)))
+        self.std.copy_(torch.where(std > 1e-6, std.clamp(min=self.std_floor), torch.ones_like(std)))
         self.fitted.fill_(True)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:

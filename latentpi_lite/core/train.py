@@ -26,6 +26,7 @@ import time
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
+from collections.abc import Iterable, Sequence
 from typing import Any
 
 import numpy as np
@@ -220,10 +221,16 @@ class Trainer:
         config.set_seed(int(self.train_config.seed))          # parameter init is seeded
         self.model = SwitchingSkillModel(model_config).to(self.device)
         self.history = TrainHistory()
+        self.snapshots: dict[int, dict[str, torch.Tensor]] = {}     # see fit(snapshots=...)
 
     # ------------------------------------------------------------------ training
-    def fit(self, obs: Any, actions: Any, mask: Any, progress: bool = False) -> TrainHistory:
+    def fit(self, obs: Any, actions: Any, mask: Any, progress: bool = False,
+            snapshots: Sequence[int] = ()) -> TrainHistory:
         """Train on padded sequences; returns (and keeps) the :class:`TrainHistory`.
+
+        ``snapshots``: Adam update counts (>= 1) after which the parameters are copied to the CPU
+        into ``self.snapshots[count]`` (a state dict), e.g. for success-against-updates curves;
+        counts the run never reaches are absent.
 
         ======= ==================== ===================================
         obs     ``(N, T, obs_dim)``  numpy or tensor
@@ -232,6 +239,8 @@ class Trainer:
         ======= ==================== ===================================
         """
         cfg, tc = self.model_config, self.train_config
+        wanted = _check_snapshots(snapshots)
+        self.snapshots = {}
         obs, actions, mask = check_sequences(obs, actions, mask, cfg.obs_dim, cfg.act_dim, self.device)
         n_sequences = obs.shape[0]
         rng = np.random.default_rng(int(tc.seed))
@@ -278,6 +287,9 @@ class Trainer:
                             tc.schedule, min(n_updates_done, n_updates - 1), n_updates, tc.warmup_fraction)
                 optimiser.step()
                 n_updates_done += 1
+                if n_updates_done in wanted:
+                    self.snapshots[n_updates_done] = {name: tensor.detach().cpu().clone()
+                                                      for name, tensor in self.model.state_dict().items()}
                 epoch_terms.append((int(batch_mask.sum()), terms))
             history.learning_rates.append(float(optimiser.param_groups[0]["lr"]))
             history.train_terms.append(_weighted_mean(epoch_terms))
@@ -382,6 +394,17 @@ class Trainer:
         trainer.model.eval()
         trainer.history = history
         return trainer
+
+
+def _check_snapshots(snapshots: Sequence[int]) -> set[int]:
+    """The snapshot update counts as a set; ValueError unless each is an int >= 1."""
+    if isinstance(snapshots, (str, bytes)) or not isinstance(snapshots, Iterable):
+        raise ValueError(f"snapshots must be a sequence of update counts, got {snapshots!r}")
+    counts = list(snapshots)
+    for count in counts:
+        if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 1:
+            raise ValueError(f"snapshots must be update counts >= 1, got {count!r} in {counts!r}")
+    return {int(count) for count in counts}
 
 
 def _selection_score(terms: dict[str, float], select_by: str) -> float:

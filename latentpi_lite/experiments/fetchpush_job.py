@@ -310,9 +310,11 @@ def train_config(seed: int, settings: FetchPushSettings) -> TrainConfig:
 
 
 def train_model(method: str, n_skills: int | None, data_fraction: float, seed: int,
-                settings: FetchPushSettings, train: fetchpush.Demonstrations | None = None):
+                settings: FetchPushSettings, train: fetchpush.Demonstrations | None = None,
+                snapshots: tuple[int, ...] = ()):
     """Train one model on the cached demonstrations (``train``: already loaded ones); returns the
-    fitted :class:`Trainer`."""
+    fitted :class:`Trainer` (with ``snapshots``: its parameters after those numbers of updates,
+    :meth:`Trainer.fit`)."""
     from latentpi_lite.core.train import Trainer
 
     train = load_job_demonstrations("train", settings) if train is None else train
@@ -321,7 +323,7 @@ def train_model(method: str, n_skills: int | None, data_fraction: float, seed: i
     mask = np.ones(obs.shape[:2], dtype=bool)
     config.set_seed(seed)
     trainer = Trainer(model_config(method, n_skills, settings), train_config(seed, settings))
-    trainer.fit(obs, actions, mask)
+    trainer.fit(obs, actions, mask, snapshots=snapshots)
     return trainer
 
 

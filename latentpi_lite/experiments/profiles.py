@@ -12,7 +12,7 @@ import dataclasses
 from collections.abc import Mapping
 from typing import Any, TypeVar
 
-PROFILES = ("quick", "full")
+PROFILES = ("quick", "full", "paper")   # config.PROFILE_NAMES; "paper" = full unless it overrides
 
 C = TypeVar("C")
 

@@ -43,12 +43,16 @@ RUN_PROVENANCE = "reproduce_run.provenance.json"
 def _stages() -> dict[str, Callable[..., Any] | None]:
     """Stage name -> ``function(profile, command=..., n_jobs=...) -> StageOutput``, in run order
     (``report`` is run by :func:`_run_report`: it receives the other stages' records)."""
-    from latentpi_lite.experiments import fetchpush_tables, fig2_letters, notebook01, notebook02, ur5_pages
+    from latentpi_lite.experiments import (fetchpush_tables, fig2_letters, notebook01, notebook02,
+                                           training_study_report, ur5_pages)
 
     return {
         "notebook01": notebook01.notebook01_figures,
         # notebook 02's point mass: a latent P and a latent PI model trained, figures/02_*.png
         "notebook02": notebook02.notebook02_figures,
+        # FetchPush training study: data size by BC, the action weight, success against updates;
+        # figures/convergence.{csv,png,md}
+        "convergence": training_study_report.convergence,
         # FetchPush: the four tables share one results cache (a shared cell is one job);
         # table_2b also writes fetchpush_noise_curves.png
         "table_1a": fetchpush_tables.table_1a,
@@ -115,9 +119,11 @@ def build_parser() -> argparse.ArgumentParser:
                "`python -m latentpi_lite reproduce --profile full --jobs 2` (the committed results); "
                "`python -m latentpi_lite reproduce --profile full --backend dask "
                "--scheduler-address tcp://head:8786 --jobs -1` (a Dask cluster).")
-    rep.add_argument("--profile", choices=("quick", "full"), default=None,
+    rep.add_argument("--profile", choices=config.PROFILE_NAMES, default=None,
                      help="quick: minutes, small sizes (writes figures/quick/); full: the committed "
-                          "results (writes figures/). Default: $LATENTPI_QUICK (1 quick, 0 full), else quick.")
+                          "results, about an hour on 2 cores (writes figures/); paper: the training "
+                          "study's plateau budget, hours (writes figures/paper/). Default: "
+                          "$LATENTPI_PROFILE, else $LATENTPI_QUICK (1 quick, 0 full), else quick.")
     rep.add_argument("--only", default=None, metavar="NAMES",
                      help=f"comma-separated stages to run; valid: {', '.join(_stages())}")
     rep.add_argument("--jobs", type=int, default=1, metavar="N",
@@ -217,8 +223,9 @@ def _prepare_outputs(args: argparse.Namespace, parser: argparse.ArgumentParser, 
                 raise ValueError("--results: an empty path is not a folder (omit it for results/<profile>/)")
             results = config.check_writable(Path(args.results).expanduser(), "--results")
             os.environ[config.RESULTS_ENV_VAR] = str(results.resolve())   # workers inherit it
-        if profile == "full" and config.FIGURES_ENV_VAR not in os.environ:
-            os.environ[config.FIGURES_ENV_VAR] = str(config.COMMITTED_FIGURES_DIR)
+        if profile in ("full", "paper") and config.FIGURES_ENV_VAR not in os.environ:
+            committed = config.COMMITTED_FIGURES_DIR
+            os.environ[config.FIGURES_ENV_VAR] = str(committed if profile == "full" else committed / "paper")
         config.check_writable(config.figures_dir(), f"the figures folder (${config.FIGURES_ENV_VAR})")
         config.check_writable(config.results_dir(), f"the results cache (${config.RESULTS_ENV_VAR})")
     except ValueError as error:
@@ -232,7 +239,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     parser = build_parser()
     args = parser.parse_args(argv)
-    # The one place the profile is resolved: --profile, else $LATENTPI_QUICK, else quick. It is
+    # The one place the profile is resolved: --profile, else $LATENTPI_PROFILE / $LATENTPI_QUICK,
+    # else quick. It is
     # passed to every stage; the environment carries it to the workers (and their provenance).
     profile = args.profile if args.profile is not None else config.profile_name()
     config.set_profile(profile)

@@ -55,20 +55,22 @@ def _job_environment(job: Any):
     so that a job that forgets to seed still gives the same numbers in whichever worker, backend
     and order it runs. ``job_fn`` should still seed what it uses.
     """
-    saved = os.environ.get(config.QUICK_ENV_VAR)
+    names = (config.QUICK_ENV_VAR, config.PROFILE_ENV_VAR)
+    saved = {name: os.environ.get(name) for name in names}
     profile = getattr(job, "profile", None)
     try:
-        if profile in ("quick", "full"):
+        if profile in config.PROFILE_NAMES:
             config.set_profile(profile)
         seed = getattr(job, "seed", None)
         if _is_int(seed) and seed >= 0:
             config.set_seed(int(seed))
         yield
     finally:
-        if saved is None:
-            os.environ.pop(config.QUICK_ENV_VAR, None)
-        else:
-            os.environ[config.QUICK_ENV_VAR] = saved
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
 
 
 def _callable_name(fn: Callable) -> str:

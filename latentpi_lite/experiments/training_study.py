@@ -1,0 +1,477 @@
+"""The FetchPush training study: how much data, which action weight, how many updates.
+
+Three parts, run in this order by :func:`run_study` (each part's choice is made by a rule stated
+here, in code, before the next part trains anything):
+
+1. ``size`` -- BC alone (the paper reused [1]'s BC and MDN rows, so the unpublished data size is
+   calibrated on a baseline, before any latent model is trained): BC trained on nested subsets of
+   the first ``size_pool`` demonstrations; its plateau at each size (:func:`plateau`: the test
+   success of the parameters early stopping keeps, by validation loss, over a long run) gives, for
+   each candidate N, a BC row at 25 / 50 / 75 / 100 % of N. :func:`choose_n_demos` picks the N
+   whose row is closest (root mean square) to the paper's Table Ib BC row.
+2. ``weight`` -- latent P and latent PI (C = 20) at that N for each action weight lambda of
+   ``action_weights``; :func:`choose_action_weight` picks the lambda with the highest mean success
+   on *validation* rollouts (env seeds disjoint from the test episodes) over both heads and all
+   seeds. Each job also measures how strongly each ELBO term pulls on the encoder
+   (:func:`encoder_gradient_norms`), which is what the action weight rebalances.
+3. ``curve`` -- BC, MDN (10), latent P (20), latent PI (20) at that N and lambda, success against
+   Adam updates.
+
+Every job trains one model for ``max(checkpoints)`` updates (no early stopping) and evaluates the
+parameters after each checkpoint's number of updates on the test episodes (clean, the tables'
+episodes) and on validation rollouts, with the held-out action error; it also evaluates the
+parameters the trainer keeps (``TrainConfig.select_by``), so the selection rules can be compared
+(:mod:`.training_study_report`). Records are ordinary sweep records (cached, resumable, small JSON).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from latentpi_lite import config
+from latentpi_lite.core import schema
+from latentpi_lite.experiments import fetchpush_job as fj
+from latentpi_lite.experiments import methods
+from latentpi_lite.experiments.paper import table_values as paper_table_values
+from latentpi_lite.experiments.profiles import PROFILES, replace_fields, resolve
+from latentpi_lite.pipeline import sweep
+from latentpi_lite.tasks import fetchpush
+
+EXPERIMENT = "training_study"
+TASK = "fetchpush"
+CODE_VERSION = 1
+"""Part of every study job's key; bump by hand when :func:`run_study_job` changes what it computes."""
+
+PARTS = ("size", "weight", "curve", "variant")
+#: The variant part: BC and latent PI trained as in the curve part but for one change each, to
+#: compare a schedule and a batch size with the constant-rate, batch-16 curves. ``cosine`` runs
+#: ``max(checkpoints)`` planned updates and is evaluated at the end only (its intermediate
+#: parameters are mid-decay); ``batch64_bf16`` takes 4x the sequences per update, evaluated after
+#: the same numbers of training sequences as the curve checkpoints up to the last.
+VARIANTS = {"cosine": {"train.schedule": "cosine", "train.warmup_fraction": 0.05},
+            "batch64_bf16": {"train.batch_size": 64, "train.precision": "bf16"}}
+VARIANT_METHODS = (("bc", None), ("latent_pi", 20))
+#: Validation rollouts start here: inside VALIDATION_SEEDS, past the validation demonstrations'
+#: first seeds, disjoint from the test episodes (TEST_SEEDS).
+VALIDATION_ROLLOUT_SEED = fetchpush.VALIDATION_SEEDS.start + 50_000
+#: The paper's Table Ib BC row (25, 50, 75, 100 % of the data), in %; the size rule's target.
+PAPER_BC_ROW = tuple(mean for mean, _ in paper_table_values("table_1b")[("BC", "bc")].values())
+DATA_FRACTIONS = (0.25, 0.50, 0.75, 1.00)
+#: The curve part's methods and C (the paper's reported C).
+CURVE_METHODS = tuple((name, method.reported_n_skills) for name, method in methods.METHODS.items())
+WEIGHT_METHODS = (("latent_p", 20), ("latent_pi", 20))
+_STUDY_PREFIX = "study."
+
+
+#: What the study's recipe changes in the profile's FetchPush settings: the learning rate the issue's
+#: 1600-demonstration pilots used (BC 70 % at 1e-3 against 63 % at 3e-3), and a floor on the
+#: observation normaliser's std of sqrt(1e-5) = 3.16 mm, the predecessor's BatchNorm variance eps:
+#: six channels are below it (block and goal heights, the locked fingers and their velocities).
+RECIPE_CHANGES = {"train.learning_rate": 1e-3, "model.normalizer_std_floor": 0.00316}
+#: The weight part's second arm (the cause test): latent P at these lambdas without the floor.
+CAUSE_CHANGES = {"model.normalizer_std_floor": 0.0}
+CAUSE_METHODS = (("latent_p", 20),)
+
+
+def _counts(values: Any, what: str, minimum: int = 1) -> tuple[int, ...]:
+    values = tuple(values)
+    if not values or any(isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < minimum
+                         for v in values) or list(values) != sorted(set(values)):
+        raise ValueError(f"{what} must be increasing ints >= {minimum}, got {values!r}")
+    return tuple(int(v) for v in values)
+
+
+@dataclass(frozen=True)
+class StudySettings:
+    """What the study trains and how it evaluates (the full profile's values; why: docs/decisions.md,
+    'Training study').
+
+    ``recipe``: the FetchPush settings every model starts from (model, optimiser, evaluation); the
+    study sets ``data.n_train_demos`` (``size_pool`` in the size part, the chosen N after it),
+    ``model.action_weight`` (the weight part's grid, then the chosen one) and the epochs (enough
+    for ``max(checkpoints)`` updates, no early stopping).
+    """
+
+    recipe: fj.FetchPushSettings = dataclasses.field(
+        default_factory=lambda: fj.sweep_settings("full", RECIPE_CHANGES))
+    checkpoints: tuple[int, ...] = (1000, 2000, 4000, 8000, 12000, 16000, 24000)
+    size_checkpoints: tuple[int, ...] = (1000, 2000, 4000, 8000, 12000, 16000)
+    weight_checkpoints: tuple[int, ...] = (2000, 4000, 8000)
+    variant_updates: int = 16000                          # the variants' budget, in batch-16 updates
+    n_seeds: int = 3
+    n_validation_rollouts: int = 50
+    size_pool: int = 3200                                  # BC's sizes are nested subsets of these
+    size_seeds: int = 2
+    n_demos_candidates: tuple[int, ...] = (1600, 3200)
+    action_weights: tuple[float, ...] = (1.0, 10.0, 30.0, 100.0, 300.0)
+    cause_action_weights: tuple[float, ...] = (1.0, 10.0, 100.0)   # CAUSE_CHANGES arm
+    profile: str = "full"
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.recipe, fj.FetchPushSettings):
+            raise ValueError(f"StudySettings.recipe must be FetchPushSettings, got {self.recipe!r}")
+        object.__setattr__(self, "checkpoints", _counts(self.checkpoints, "checkpoints"))
+        object.__setattr__(self, "weight_checkpoints", _counts(self.weight_checkpoints, "weight_checkpoints"))
+        object.__setattr__(self, "size_checkpoints", _counts(self.size_checkpoints, "size_checkpoints"))
+        object.__setattr__(self, "n_demos_candidates", _counts(self.n_demos_candidates, "n_demos_candidates"))
+        for name in ("n_seeds", "size_seeds", "n_validation_rollouts", "size_pool", "variant_updates"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise ValueError(f"StudySettings.{name} must be an int >= 1, got {value!r}")
+        if max(self.n_demos_candidates) > self.size_pool:
+            raise ValueError(f"n_demos_candidates {self.n_demos_candidates} exceed size_pool={self.size_pool}")
+        for name in ("action_weights", "cause_action_weights"):
+            weights = tuple(float(w) for w in getattr(self, name))
+            if any(not math.isfinite(w) or w <= 0 for w in weights) or (not weights and name == "action_weights"):
+                raise ValueError(f"{name} must be positive numbers, got {getattr(self, name)!r}")
+            object.__setattr__(self, name, weights)
+        if self.cause_action_weights and all(getattr(self.recipe.model, name.split(".", 1)[1]) == value
+                                             for name, value in CAUSE_CHANGES.items()):
+            raise ValueError(f"the recipe already has {CAUSE_CHANGES}: the cause arm would repeat it "
+                             "(set cause_action_weights=())")
+        if self.profile not in PROFILES:
+            raise ValueError(f"StudySettings.profile must be one of {PROFILES}, got {self.profile!r}")
+
+    def sizes(self) -> tuple[int, ...]:
+        """BC's training-set sizes: every candidate N at every data fraction, increasing."""
+        return tuple(sorted({fj.n_episodes_for_fraction(f, n) for n in self.n_demos_candidates
+                             for f in DATA_FRACTIONS}))
+
+    def part_recipe(self, part: str, n_demos: int | None = None, action_weight: float | None = None,
+                    variant: str | None = None, cause: bool = False) -> fj.FetchPushSettings:
+        """The FetchPush settings of one part's jobs (``n_demos`` / ``action_weight``: the choices;
+        ``variant``: a key of :data:`VARIANTS`, variant part only)."""
+        if part not in PARTS:
+            raise ValueError(f"part must be one of {PARTS}, got {part!r}")
+        changes: dict[str, Any] = {"data.n_train_demos": self.size_pool if part == "size" else int(n_demos)}
+        if action_weight is not None:
+            changes["model.action_weight"] = float(action_weight)
+        if (part == "variant") != (variant is not None):
+            raise ValueError(f"a variant ({sorted(VARIANTS)}) is needed by, and only by, the variant part")
+        if variant is not None:
+            changes |= VARIANTS[variant]
+        if cause:
+            changes |= CAUSE_CHANGES
+        return replace_fields(self.recipe, changes)
+
+    def checkpoints_of(self, part: str, variant: str | None = None) -> tuple[int, ...]:
+        """The update counts a part's jobs are evaluated after (in their own batch size's updates)."""
+        if part == "variant":
+            if variant == "cosine":
+                return (self.variant_updates,)
+            scale = VARIANTS[variant]["train.batch_size"] // self.recipe.train.batch_size
+            return tuple(sorted({max(1, c // scale) for c in self.checkpoints if c <= self.variant_updates}))
+        return {"weight": self.weight_checkpoints, "size": self.size_checkpoints}.get(part, self.checkpoints)
+
+
+#: Per profile, the fields that differ from the full profile. Quick: a few updates on the quick
+#: recipe's 8 demonstrations, every part and rule exercised.
+OVERRIDES = {
+    "quick": {"profile": "quick", "checkpoints": (1, 2, 4), "weight_checkpoints": (1, 2), "n_seeds": 2,
+              "size_checkpoints": (1, 2), "size_seeds": 2, "variant_updates": 4,
+              "n_validation_rollouts": 2, "size_pool": 8, "n_demos_candidates": (4, 8),
+              "action_weights": (10.0, 100.0), "cause_action_weights": (10.0,)},
+    "full": {},
+}
+
+
+def study_settings(profile: str, overrides: dict[str, Any] | None = None) -> StudySettings:
+    """The study's settings for ``profile``: its recipe is the profile's FetchPush settings with
+    :data:`RECIPE_CHANGES`."""
+    base = StudySettings(recipe=fj.sweep_settings(profile, RECIPE_CHANGES))
+    return replace_fields(resolve(base, OVERRIDES, profile), overrides or {})
+
+
+# --------------------------------------------------------------------------------------------
+# Jobs
+# --------------------------------------------------------------------------------------------
+
+def make_job(part: str, method: str, n_skills: int | None, data_fraction: float, seed: int,
+             recipe: fj.FetchPushSettings, study: StudySettings, inputs: dict | None = None,
+             variant: str | None = None) -> sweep.Job:
+    """One study job: ``recipe``'s job params plus the study's (``study.part``, checkpoints, rollouts)."""
+    params = recipe.job_params(method) | {
+        f"{_STUDY_PREFIX}part": part, f"{_STUDY_PREFIX}checkpoints": study.checkpoints_of(part, variant),
+        f"{_STUDY_PREFIX}n_validation_rollouts": study.n_validation_rollouts}
+    return sweep.Job(experiment=EXPERIMENT, task=TASK, method=method, n_skills=n_skills,
+                     data_fraction=float(data_fraction), seed=seed, profile=study.profile, params=params,
+                     inputs=fj.job_inputs(recipe) if inputs is None else inputs, code_version=CODE_VERSION)
+
+
+def size_jobs(study: StudySettings) -> list[sweep.Job]:
+    recipe = study.part_recipe("size")
+    inputs = fj.job_inputs(recipe)
+    return [make_job("size", "bc", None, size / study.size_pool, seed, recipe, study, inputs)
+            for size in study.sizes() for seed in range(study.size_seeds)]
+
+
+def weight_jobs(study: StudySettings, n_demos: int) -> list[sweep.Job]:
+    jobs = []
+    for weight in study.action_weights:
+        recipe = study.part_recipe("weight", n_demos, weight)
+        inputs = fj.job_inputs(recipe)
+        jobs += [make_job("weight", method, c, 1.0, seed, recipe, study, inputs)
+                 for method, c in WEIGHT_METHODS for seed in range(study.n_seeds)]
+    for weight in study.cause_action_weights:
+        recipe = study.part_recipe("weight", n_demos, weight, cause=True)
+        jobs += [make_job("weight", method, c, 1.0, seed, recipe, study, fj.job_inputs(recipe))
+                 for method, c in CAUSE_METHODS for seed in range(study.n_seeds)]
+    return jobs
+
+
+def curve_jobs(study: StudySettings, n_demos: int, action_weight: float) -> list[sweep.Job]:
+    recipe = study.part_recipe("curve", n_demos, action_weight)
+    inputs = fj.job_inputs(recipe)
+    return [make_job("curve", method, c, 1.0, seed, recipe, study, inputs)
+            for method, c in CURVE_METHODS for seed in range(study.n_seeds)]
+
+
+def variant_jobs(study: StudySettings, n_demos: int, action_weight: float) -> list[sweep.Job]:
+    jobs = []
+    for variant in VARIANTS:
+        recipe = study.part_recipe("variant", n_demos, action_weight, variant)
+        inputs = fj.job_inputs(recipe)
+        jobs += [make_job("variant", method, c, 1.0, seed, recipe, study, inputs, variant)
+                 for method, c in VARIANT_METHODS for seed in range(study.n_seeds)]
+    return jobs
+
+
+def split_job(job: sweep.Job) -> tuple[fj.FetchPushSettings, dict[str, Any]]:
+    """A study job's FetchPush settings and its study params (without the prefix)."""
+    params = dict(job.params)
+    study = {name[len(_STUDY_PREFIX):]: value for name, value in params.items() if name.startswith(_STUDY_PREFIX)}
+    if set(study) != {"part", "checkpoints", "n_validation_rollouts"}:
+        raise ValueError(f"job {job!r} is not a training-study job (study params {sorted(study)})")
+    rest = tuple((n, v) for n, v in job.params if not n.startswith(_STUDY_PREFIX))
+    return fj.FetchPushSettings.from_job(dataclasses.replace(job, params=rest)), study
+
+
+def encoder_gradient_norms(model, obs, actions, mask) -> dict[str, float]:
+    """L2 norm of the gradient of each unweighted ELBO term (mean per valid step) with respect to
+    the encoder's parameters, at the model's current parameters: ``{"reconstruction", "action",
+    "kl_latent", "kl_skill"}`` (latent heads only). The action weight multiplies the action
+    term's pull; their ratio says which term shapes the latent. Fixed noise seed 0."""
+    import torch
+
+    model.train()
+    obs_t, actions_t, mask_t = (torch.as_tensor(a) for a in (obs, actions, mask))
+    terms = model.elbo_terms(obs_t.float(), actions_t.float(), mask_t, generator=torch.Generator().manual_seed(0))
+    n_valid = mask_t.sum().clamp(min=1)
+    parameters = [p for p in model.encoder.parameters() if p.requires_grad]
+    norms = {}
+    for name in ("reconstruction", "action", "kl_latent", "kl_skill"):
+        grads = torch.autograd.grad(terms[name].sum() / n_valid, parameters, retain_graph=True, allow_unused=True)
+        norms[name] = float(torch.sqrt(sum((g.float() ** 2).sum() for g in grads if g is not None)))
+    model.eval()
+    return norms
+
+
+def _evaluate(trainer, n_test: int, n_rollouts: int, validation) -> dict[str, float]:
+    policy = trainer.policy()
+    return {"test": fetchpush.evaluate(policy, n_test, fetchpush.DEFAULT_TEST_SEED).success_percent,
+            "rollout": fetchpush.evaluate(policy, n_rollouts, VALIDATION_ROLLOUT_SEED).success_percent,
+            "mse": fj.validation_action_error(trainer, validation)}
+
+
+def run_study_job(job: sweep.Job) -> dict:
+    """Train one model for ``max(checkpoints)`` updates and evaluate it at each checkpoint and at
+    the trainer's kept epoch. Returns (JSON-able) per checkpoint ``test_success_percent``,
+    ``validation_rollout_success_percent``, ``validation_action_mse``; the same three as
+    ``kept_*`` with ``kept_update``; ``encoder_gradient_norms`` (``{"initial": ..., "final": ...}``,
+    latent heads; empty otherwise); sizes and timings."""
+    import torch
+
+    from latentpi_lite.core.train import Trainer
+
+    settings, study = split_job(job)
+    checkpoints = list(study["checkpoints"])
+    torch.set_num_threads(1)
+    train = fj.load_job_demonstrations("train", settings)
+    validation = fj.load_job_demonstrations("validation", settings)
+    fj.check_job_inputs(job, train, validation)
+    n_episodes = fj.n_episodes_for_fraction(job.data_fraction, settings.data.n_train_demos)
+    n_fit = n_episodes - (max(1, round(settings.train.val_fraction * n_episodes)) if n_episodes >= 2 else 0)
+    per_epoch = math.ceil(n_fit / settings.train.batch_size)
+    epochs = math.ceil(checkpoints[-1] / per_epoch)
+    settings = replace_fields(settings, {"train.max_epochs": epochs, "train.patience": epochs})
+
+    gradient_norms: dict[str, dict[str, float]] = {}
+    latent = methods.get(job.method).head in ("p", "pi")
+    demos = train.subset(np.arange(n_episodes))
+    probe = validation.subset(np.arange(min(32, validation.n_episodes))).padded()
+    probe_mask = np.ones(probe[0].shape[:2], dtype=bool)
+    if latent:                  # the same initial parameters train_model starts from
+        config.set_seed(job.seed)
+        initial = Trainer(fj.model_config(job.method, job.n_skills, settings), fj.train_config(job.seed, settings))
+        demo_obs = torch.as_tensor(demos.padded()[0]).float()
+        initial.model.normalizer.fit(demo_obs, torch.ones(demo_obs.shape[:2], dtype=torch.bool))
+        gradient_norms["initial"] = encoder_gradient_norms(initial.model, *probe, probe_mask)
+
+    started = time.perf_counter()
+    trainer = fj.train_model(job.method, job.n_skills, job.data_fraction, job.seed, settings, train,
+                             snapshots=checkpoints)
+    train_wall_time_s = time.perf_counter() - started
+    trainer.model.cpu()
+    n_test, n_rollouts = settings.evaluation.n_test_episodes, int(study["n_validation_rollouts"])
+
+    started = time.perf_counter()
+    kept_state = {name: tensor.clone() for name, tensor in trainer.model.state_dict().items()}
+    kept = _evaluate(trainer, n_test, n_rollouts, validation)
+    per_checkpoint = []
+    for count in checkpoints:
+        trainer.model.load_state_dict(trainer.snapshots[count])
+        trainer.model.eval()
+        per_checkpoint.append(_evaluate(trainer, n_test, n_rollouts, validation))
+    if latent:
+        gradient_norms["final"] = encoder_gradient_norms(trainer.model, *probe, probe_mask)
+    trainer.model.load_state_dict(kept_state)
+    history = trainer.history
+    return {
+        "part": study["part"],
+        "checkpoints": checkpoints,
+        "test_success_percent": [p["test"] for p in per_checkpoint],
+        "validation_rollout_success_percent": [p["rollout"] for p in per_checkpoint],
+        "validation_action_mse": [p["mse"] for p in per_checkpoint],
+        "kept_update": (history.best_epoch + 1) * per_epoch,
+        "kept_test_success_percent": kept["test"],
+        "kept_validation_rollout_success_percent": kept["rollout"],
+        "kept_validation_action_mse": kept["mse"],
+        "encoder_gradient_norms": gradient_norms,
+        "n_train_episodes": n_episodes,
+        "updates_per_epoch": per_epoch,
+        "n_epochs": len(history.train_loss),
+        "train_wall_time_s": train_wall_time_s,
+        "seconds_per_update": train_wall_time_s / max(checkpoints[-1], 1),
+        "eval_wall_time_s": time.perf_counter() - started,
+        "precision": history.precision,
+        "device": str(trainer.device),
+    }
+
+
+_PERCENTS = schema.Array(1, 0, 100)
+RESULT_SCHEMA = {
+    "part": str, "checkpoints": schema.Array(1, low=1), "test_success_percent": _PERCENTS,
+    "validation_rollout_success_percent": _PERCENTS, "validation_action_mse": schema.Array(1, low=0),
+    "kept_update": schema.Number(0, integer=True), "kept_test_success_percent": schema.Number(0, 100),
+    "kept_validation_rollout_success_percent": schema.Number(0, 100),
+    "kept_validation_action_mse": schema.Number(0),
+    "encoder_gradient_norms": schema.MapOf(schema.MapOf(schema.Number(0))),
+    "n_train_episodes": schema.Number(1, integer=True), "updates_per_epoch": schema.Number(1, integer=True),
+    "n_epochs": schema.Number(1, integer=True), "train_wall_time_s": schema.Number(0),
+    "seconds_per_update": schema.Number(0), "eval_wall_time_s": schema.Number(0), "precision": str,
+    "device": str,
+}
+
+
+def check_study_result(fields: dict, result: dict) -> list[str]:
+    """Problems of one study result: the schema, then one value per checkpoint the job lists."""
+    problems = schema.problems(result, RESULT_SCHEMA)
+    if problems:
+        return problems
+    params = dict(fields["params"])
+    wanted = list(params[f"{_STUDY_PREFIX}checkpoints"])
+    if result["checkpoints"] != wanted:
+        problems.append(f"result.checkpoints {result['checkpoints']} differ from the job's {wanted}")
+    for name in ("test_success_percent", "validation_rollout_success_percent", "validation_action_mse"):
+        if len(result[name]) != len(wanted):
+            problems.append(f"result.{name} has {len(result[name])} values for {len(wanted)} checkpoints")
+    if result["part"] != params[f"{_STUDY_PREFIX}part"]:
+        problems.append(f"result.part {result['part']!r} is not the job's {params[f'{_STUDY_PREFIX}part']!r}")
+    return problems
+
+
+# --------------------------------------------------------------------------------------------
+# The rules
+# --------------------------------------------------------------------------------------------
+
+def _result(records: list[dict], job: sweep.Job) -> dict:
+    by_key = {record["key"]: record for record in records}
+    key = sweep.job_key(job)
+    if key not in by_key:
+        raise ValueError(f"training study: no result for {job.method} seed {job.seed} "
+                         f"({dict(job.params)[_STUDY_PREFIX + 'part']} part); run it first")
+    return by_key[key]["result"]
+
+
+def plateau(result: dict) -> float:
+    """A size-part run's plateau: the test success of the parameters the trainer keeps (the epoch
+    of best validation loss over the whole run). Not the last checkpoints: at small sizes BC
+    overfits, and its success falls again after a few thousand updates."""
+    return float(result["kept_test_success_percent"])
+
+
+def bc_sizes(study: StudySettings, records: list[dict]) -> dict[int, list[float]]:
+    """``{size: [plateau per seed]}`` of the size part."""
+    out: dict[int, list[float]] = {}
+    for job in size_jobs(study):
+        size = fj.n_episodes_for_fraction(job.data_fraction, study.size_pool)
+        out.setdefault(size, []).append(plateau(_result(records, job)))
+    return out
+
+
+def choose_n_demos(study: StudySettings, records: list[dict]) -> tuple[int, dict[int, float]]:
+    """The candidate N whose BC row (plateaus at 25 / 50 / 75 / 100 % of N, seed means) is closest
+    to :data:`PAPER_BC_ROW` by root mean square; ties go to the smaller N. Returns N and
+    ``{candidate: rms}``."""
+    means = {size: float(np.mean(values)) for size, values in bc_sizes(study, records).items()}
+    distances = {}
+    for n in study.n_demos_candidates:
+        row = [means[fj.n_episodes_for_fraction(f, n)] for f in DATA_FRACTIONS]
+        distances[n] = float(np.sqrt(np.mean((np.array(row) - np.array(PAPER_BC_ROW)) ** 2)))
+    return min(distances, key=lambda n: (distances[n], n)), distances
+
+
+def choose_action_weight(study: StudySettings, records: list[dict], n_demos: int
+                         ) -> tuple[float, dict[float, float]]:
+    """The lambda with the highest mean validation-rollout success at the last weight checkpoint,
+    over latent P and latent PI and every seed; ties go to the smaller lambda. Returns it and
+    ``{lambda: mean validation success}``."""
+    scores: dict[float, list[float]] = {}
+    floor = study.recipe.model.normalizer_std_floor
+    for job in weight_jobs(study, n_demos):
+        if dict(job.params)["model.normalizer_std_floor"] != floor:
+            continue                                         # the cause arm does not choose
+        weight = float(dict(job.params)["model.action_weight"])
+        scores.setdefault(weight, []).append(_result(records, job)["validation_rollout_success_percent"][-1])
+    means = {weight: float(np.mean(values)) for weight, values in scores.items()}
+    return max(means, key=lambda w: (means[w], -w)), means
+
+
+@dataclass
+class StudyResults:
+    """What :func:`run_study` found: the choices and every record, by part."""
+
+    n_demos: int
+    n_demos_distances: dict[int, float]
+    action_weight: float
+    action_weight_scores: dict[float, float]
+    records: dict[str, list[dict]]
+
+    def all_records(self) -> list[dict]:
+        return [record for part in PARTS for record in self.records.get(part, [])]
+
+
+def run_study(study: StudySettings, n_jobs: int | None = None, progress: bool = True,
+              with_variants: bool = True) -> StudyResults:
+    """The parts in order, each rule applied to the part before (cached, resumable)."""
+    def run(recipe: fj.FetchPushSettings, make_jobs) -> list[dict]:
+        fj.ensure_demonstrations(recipe)              # first: the jobs' keys name the files' hashes
+        return list(sweep.run_jobs(make_jobs(), run_study_job, n_jobs=n_jobs, progress=progress,
+                                   check_result=check_study_result))
+
+    records = {"size": run(study.part_recipe("size"), lambda: size_jobs(study))}
+    n_demos, distances = choose_n_demos(study, records["size"])
+    records["weight"] = run(study.part_recipe("weight", n_demos), lambda: weight_jobs(study, n_demos))
+    weight, scores = choose_action_weight(study, records["weight"], n_demos)
+    records["curve"] = run(study.part_recipe("curve", n_demos, weight),
+                           lambda: curve_jobs(study, n_demos, weight))
+    if with_variants:
+        records["variant"] = run(study.part_recipe("curve", n_demos, weight),
+                                 lambda: variant_jobs(study, n_demos, weight))
+    return StudyResults(n_demos, distances, weight, scores, records)

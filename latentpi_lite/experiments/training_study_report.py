@@ -1,0 +1,317 @@
+"""The training study's outputs: ``convergence.csv``, ``convergence.png``, ``convergence.md``, and
+the ``convergence`` stage of ``reproduce``.
+
+:func:`curve_rows` flattens every study record to one row per model and checkpoint;
+:func:`selection_rules` compares ways of picking the kept parameters by the test success they
+give; :func:`plateau_budgets` says, per method, the fewest updates within ``tolerance`` points of
+its plateau (what the profiles are sized from). The runs themselves: :mod:`.training_study`.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import time
+from typing import Any
+
+import numpy as np
+
+from latentpi_lite import config, provenance
+from latentpi_lite.experiments import methods
+from latentpi_lite.experiments import training_study as ts
+from latentpi_lite.experiments.paper import table_values as paper_table_values
+from latentpi_lite.experiments.stage import StageOutput
+
+CSV_COLUMNS = ("part", "variant", "method", "label", "n_skills", "seed", "n_train_episodes", "action_weight",
+               "batch_size", "precision", "schedule", "updates", "sequences_seen", "test_success_percent",
+               "validation_rollout_success_percent", "validation_action_mse")
+#: Paper Table Ib at 100 % of the data, per method (the curves' reference lines).
+PAPER_FULL_DATA = {method: columns[1.0][0] for (_, method), columns in paper_table_values("table_1b").items()}
+
+
+def _variant(params: dict[str, Any]) -> str:
+    for name, changes in ts.VARIANTS.items():
+        if params["study.part"] == "variant" and all(params.get(k) == v for k, v in changes.items()):
+            return name
+    return ""
+
+
+def curve_rows(records: list[dict]) -> list[dict[str, Any]]:
+    """One row per record and checkpoint (:data:`CSV_COLUMNS`), in the records' order."""
+    rows = []
+    for record in records:
+        job, result = record["job"], record["result"]
+        params = dict(job["params"])
+        batch = int(params["train.batch_size"])
+        for index, updates in enumerate(result["checkpoints"]):
+            rows.append({
+                "part": result["part"], "variant": _variant(params), "method": job["method"],
+                "label": methods.LABELS[job["method"]], "n_skills": job["n_skills"] or "", "seed": job["seed"],
+                "n_train_episodes": result["n_train_episodes"],
+                "action_weight": params.get("model.action_weight", ""), "batch_size": batch,
+                "precision": params["train.precision"], "schedule": params["train.schedule"],
+                "updates": updates, "sequences_seen": updates * batch,
+                "test_success_percent": result["test_success_percent"][index],
+                "validation_rollout_success_percent": result["validation_rollout_success_percent"][index],
+                "validation_action_mse": round(result["validation_action_mse"][index], 6)})
+    return rows
+
+
+def render_csv(rows: list[dict[str, Any]]) -> str:
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=CSV_COLUMNS, lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    return buffer.getvalue()
+
+
+def _by_method(records: list[dict]) -> dict[str, list[dict]]:
+    out: dict[str, list[dict]] = {}
+    for record in records:
+        out.setdefault(record["job"]["method"], []).append(record["result"])
+    return out
+
+
+def mean_curves(records: list[dict]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """``{method: (checkpoints, success (n_seeds, K))}`` of the curve part."""
+    return {method: (np.array(results[0]["checkpoints"]),
+                     np.array([r["test_success_percent"] for r in results], dtype=float))
+            for method, results in _by_method(records).items()}
+
+
+def selection_rules(records: list[dict]) -> dict[str, dict[str, float]]:
+    """Mean test success per method (curve part) of four ways to pick the kept parameters:
+    ``final`` (after the last checkpoint), ``kept`` (the trainer's ``select_by`` epoch),
+    ``validation_rollouts`` (the checkpoint with the most validation-rollout successes; ties: the
+    later one) and, for reference only, ``best_test`` (an oracle that peeks at the test episodes)."""
+    table: dict[str, dict[str, float]] = {}
+    for method, results in _by_method(records).items():
+        picks: dict[str, list[float]] = {"final": [], "kept": [], "validation_rollouts": [], "best_test": []}
+        for r in results:
+            rollouts = np.array(r["validation_rollout_success_percent"])
+            chosen = int(np.flatnonzero(rollouts == rollouts.max())[-1])
+            picks["final"].append(r["test_success_percent"][-1])
+            picks["kept"].append(r["kept_test_success_percent"])
+            picks["validation_rollouts"].append(r["test_success_percent"][chosen])
+            picks["best_test"].append(max(r["test_success_percent"]))
+        table[method] = {rule: float(np.mean(values)) for rule, values in picks.items()}
+    return table
+
+
+def plateau_budgets(records: list[dict], tolerance: float = 3.0) -> dict[str, dict[str, float]]:
+    """Per method: ``plateau`` (the highest seed-mean test success over the checkpoints; with 3
+    seeds of 100 episodes this maximum is biased up by about one standard error) and ``updates``,
+    the first checkpoint whose seed mean is within ``tolerance`` points of it."""
+    out = {}
+    for method, (checkpoints, success) in mean_curves(records).items():
+        means = success.mean(axis=0)
+        level = float(means.max())
+        first = int(np.flatnonzero(means >= level - tolerance)[0])
+        out[method] = {"plateau": level, "updates": int(checkpoints[first]),
+                       "final_std": float(success[:, -1].std(ddof=1)) if len(success) > 1 else float("nan")}
+    return out
+
+
+def _weight_key(record: dict) -> tuple[str, float, float]:
+    params = dict(record["job"]["params"])
+    return record["job"]["method"], float(params["model.action_weight"]), float(params["model.normalizer_std_floor"])
+
+
+def gradient_ratios(records: list[dict]) -> dict[tuple[str, float, float], dict[str, float]]:
+    """``{(method, lambda, normaliser floor): {"initial": r, "final": r}}``: the seed-mean ratio of
+    the encoder gradient norms of the reconstruction and the (unweighted) action term, weight part."""
+    out: dict[tuple[str, float, float], dict[str, list[float]]] = {}
+    for record in records:
+        norms = record["result"]["encoder_gradient_norms"]
+        key = _weight_key(record)
+        for when in ("initial", "final"):
+            if when in norms:
+                ratio = norms[when]["reconstruction"] / max(norms[when]["action"], 1e-12)
+                out.setdefault(key, {}).setdefault(when, []).append(ratio)
+    return {key: {when: float(np.mean(values)) for when, values in ratios.items()} for key, ratios in out.items()}
+
+
+def weight_table(records: list[dict]) -> dict[tuple[str, float, float], dict[str, float]]:
+    """``{(method, lambda, normaliser floor): {"validation": mean, "test": mean}}`` at the last
+    weight checkpoint (seed means)."""
+    out: dict[tuple[str, float, float], dict[str, list[float]]] = {}
+    for record in records:
+        key = _weight_key(record)
+        cell = out.setdefault(key, {"validation": [], "test": []})
+        cell["validation"].append(record["result"]["validation_rollout_success_percent"][-1])
+        cell["test"].append(record["result"]["test_success_percent"][-1])
+    return {key: {name: float(np.mean(values)) for name, values in cell.items()} for key, cell in out.items()}
+
+
+def plot_study(study: ts.StudySettings, results: ts.StudyResults):
+    """Three panels: success against updates (curve part, variants as markers), BC's plateau
+    against the number of demonstrations (size part, the paper's BC row at the chosen N), and
+    validation success against the action weight (weight part)."""
+    import matplotlib.pyplot as plt
+
+    figure, axes = plt.subplots(1, 3, figsize=(16, 4.8), constrained_layout=True)
+    colours = dict(zip(methods.METHODS, ("tab:gray", "tab:green", "tab:orange", "tab:blue")))
+    ax = axes[0]
+    for method, (checkpoints, success) in mean_curves(results.records["curve"]).items():
+        for row in success:
+            ax.plot(checkpoints, row, color=colours[method], alpha=0.25, lw=0.8)
+        ax.plot(checkpoints, success.mean(0), color=colours[method], marker="o", lw=2, label=methods.LABELS[method])
+        ax.axhline(PAPER_FULL_DATA[method], color=colours[method], ls=":", lw=1)
+    for record in results.records.get("variant", []):
+        result, job = record["result"], record["job"]
+        batch = int(dict(job["params"])["train.batch_size"])
+        scale = batch / study.recipe.train.batch_size
+        marker = "s" if _variant(dict(job["params"])) == "cosine" else "^"
+        ax.scatter(np.array(result["checkpoints"]) * scale, result["test_success_percent"],
+                   color=colours[job["method"]], marker=marker, s=18, alpha=0.7)
+    ax.set_xscale("log")
+    ax.set_xlabel(f"Adam updates (batch {study.recipe.train.batch_size}; variants in batch-"
+                  f"{study.recipe.train.batch_size} equivalents)")
+    ax.set_ylabel("clean test success (%)")
+    ax.set_title(f"(a) success vs updates, N = {results.n_demos}, lambda = {results.action_weight:g}\n"
+                 "lines: seeds and mean; dotted: paper (100 %); squares: cosine, triangles: batch 64 bf16",
+                 fontsize=9)
+    ax.set_ylim(0, 100)
+    ax.legend(fontsize=8, loc="lower right")
+
+    ax = axes[1]
+    sizes = ts.bc_sizes(study, results.records["size"])
+    xs = np.array(sorted(sizes))
+    ax.plot(xs, [np.mean(sizes[x]) for x in xs], color=colours["bc"], marker="o", label="BC plateau (ours)")
+    for x in xs:
+        ax.scatter([x] * len(sizes[x]), sizes[x], color=colours["bc"], s=10, alpha=0.5)
+    paper_x = [round(f * results.n_demos) for f in ts.DATA_FRACTIONS]
+    ax.plot(paper_x, ts.PAPER_BC_ROW, color="black", ls="--", marker="x", label=f"paper BC row at N = {results.n_demos}")
+    ax.set_xlabel("training demonstrations")
+    ax.set_ylabel("clean test success (%)")
+    ax.set_ylim(0, 100)
+    ax.set_title("(b) BC at its plateau vs data size (the rule that picks N)", fontsize=9)
+    ax.legend(fontsize=8)
+
+    ax = axes[2]
+    table = weight_table(results.records["weight"])
+    floor = study.recipe.model.normalizer_std_floor
+    arms = [(method, floor, "-", "") for method, _ in ts.WEIGHT_METHODS]
+    arms += [(method, ts.CAUSE_CHANGES["model.normalizer_std_floor"], "--", ", no normaliser floor")
+             for method, _ in ts.CAUSE_METHODS]
+    for method, arm_floor, style, suffix in arms:
+        weights = sorted(w for m, w, f in table if m == method and f == arm_floor)
+        if not weights:
+            continue
+        ax.plot(weights, [table[(method, w, arm_floor)]["validation"] for w in weights], color=colours[method],
+                ls=style, marker="o", label=f"{methods.LABELS[method]}{suffix} (validation)")
+        ax.plot(weights, [table[(method, w, arm_floor)]["test"] for w in weights], color=colours[method], ls=style,
+                marker=".", alpha=0.4, label=f"{methods.LABELS[method]}{suffix} (test)")
+    ax.set_xscale("log")
+    ax.set_xlabel("action weight lambda")
+    ax.set_ylabel("success (%)")
+    ax.set_ylim(0, 100)
+    ax.set_title(f"(c) latent models vs lambda after {study.weight_checkpoints[-1]} updates (seed means)",
+                 fontsize=9)
+    ax.legend(fontsize=8)
+    return figure
+
+
+def render_markdown(study: ts.StudySettings, results: ts.StudyResults, tolerance: float = 3.0) -> str:
+    """The study's findings as Markdown: the two choices with their evidence, the selection rules,
+    the plateau budgets and the seconds per update."""
+    lines = ["# FetchPush training study", "",
+             f"Recipe: {study.recipe.train.batch_size} sequences a batch, learning rate "
+             f"{study.recipe.train.learning_rate:g} ({study.recipe.train.schedule}), "
+             f"{study.recipe.evaluation.n_test_episodes} clean test episodes and "
+             f"{study.n_validation_rollouts} validation rollouts per checkpoint.", "",
+             "## Data size (BC alone)", "",
+             f"BC plateau = test success of the parameters early stopping keeps (best validation loss) "
+             f"over {study.size_checkpoints[-1]} updates, {study.size_seeds} seeds.", "",
+             "| demonstrations | BC plateau per seed | mean |", "|---|---|---|"]
+    sizes = ts.bc_sizes(study, results.records["size"])
+    for size in sorted(sizes):
+        lines.append(f"| {size} | {', '.join(f'{v:.1f}' for v in sizes[size])} | {np.mean(sizes[size]):.1f} |")
+    lines += ["", "Root-mean-square distance of BC's row (25 / 50 / 75 / 100 % of N) from the paper's "
+              f"{list(ts.PAPER_BC_ROW)}: " + ", ".join(f"N = {n}: {d:.1f}" for n, d in results.n_demos_distances.items())
+              + f". **Chosen N = {results.n_demos}.**", "",
+              "## Action weight (latent P and PI, C = 20)", "",
+              "Success at the last weight checkpoint, seed means (validation rollouts / test); the encoder "
+              "gradient ratio is ||d reconstruction / d encoder|| : ||d action / d encoder|| (unweighted "
+              "terms, seed means, at initialisation / after training).", "",
+              "| method | normaliser floor | lambda | validation / test | gradient ratio initial / final |",
+              "|---|---|---|---|---|"]
+    table, ratios = weight_table(results.records["weight"]), gradient_ratios(results.records["weight"])
+    for (method, weight, floor), cell in sorted(table.items(), key=lambda item: (item[0][2] == 0, item[0])):
+        ratio = ratios.get((method, weight, floor), {})
+        lines.append(f"| {methods.LABELS[method]} | {floor:g} | {weight:g} | {cell['validation']:.1f} / "
+                     f"{cell['test']:.1f} | {ratio.get('initial', float('nan')):.1f} / "
+                     f"{ratio.get('final', float('nan')):.1f} |")
+    lines += ["", f"Rule: highest mean validation success over both heads and {study.n_seeds} seeds, at the "
+              f"recipe's normaliser floor ({study.recipe.model.normalizer_std_floor:g}). "
+              f"**Chosen lambda = {results.action_weight:g}.**", "",
+              "## Success against updates", "", "| method | " + " | ".join(str(c) for c in study.checkpoints)
+              + " | paper (100 %) |", "|---|" + "---|" * (len(study.checkpoints) + 1)]
+    for method, (checkpoints, success) in mean_curves(results.records["curve"]).items():
+        lines.append(f"| {methods.LABELS[method]} | " + " | ".join(
+            f"{m:.1f} ± {s:.1f}" for m, s in zip(success.mean(0), success.std(0, ddof=1)))
+            + f" | {PAPER_FULL_DATA[method]:.1f} |")
+    budgets = plateau_budgets(results.records["curve"], tolerance)
+    lines += ["", f"Budget: the first checkpoint within {tolerance:g} points of the plateau (the best "
+              "seed mean over the checkpoints): " + ", ".join(
+                  f"{methods.LABELS[m]} {b['updates']} ({b['plateau']:.1f} %)" for m, b in budgets.items()) + ".", "",
+              "## Selection rules (mean test success)", "",
+              "| method | final | kept (select_by) | best validation rollouts | best test (oracle) |",
+              "|---|---|---|---|---|"]
+    for method, rules in selection_rules(results.records["curve"]).items():
+        lines.append(f"| {methods.LABELS[method]} | {rules['final']:.1f} | {rules['kept']:.1f} | "
+                     f"{rules['validation_rollouts']:.1f} | {rules['best_test']:.1f} |")
+    if results.records.get("variant"):
+        lines += ["", "## Variants (test success, seed means)", "",
+                  "| method | variant | sequences seen | test | constant batch-16 at the same sequences |",
+                  "|---|---|---|---|---|"]
+        curves = mean_curves(results.records["curve"])
+        groups: dict[tuple[str, str], list[dict]] = {}
+        for record in results.records["variant"]:
+            groups.setdefault((record["job"]["method"], _variant(dict(record["job"]["params"]))), []).append(record)
+        for (method, variant), group in groups.items():
+            batch = int(dict(group[0]["job"]["params"])["train.batch_size"])
+            checkpoints, success = curves[method]
+            last = group[0]["result"]["checkpoints"][-1]
+            seen = last * batch
+            reference = success.mean(0)[list(checkpoints * study.recipe.train.batch_size).index(seen)] \
+                if seen in list(checkpoints * study.recipe.train.batch_size) else float("nan")
+            lines.append(f"| {methods.LABELS[method]} | {variant} | {seen} | "
+                         f"{np.mean([r['result']['test_success_percent'][-1] for r in group]):.1f} | {reference:.1f} |")
+    seconds = {}
+    for record in results.all_records():
+        key = (record["job"]["method"], int(dict(record["job"]["params"])["train.batch_size"]),
+               dict(record["job"]["params"])["train.precision"])
+        seconds.setdefault(key, []).append(record["result"]["seconds_per_update"])
+    lines += ["", "## Seconds per update (one thread)", "", "| method | batch | precision | ms per update |",
+              "|---|---|---|---|"]
+    for (method, batch, precision), values in sorted(seconds.items()):
+        lines.append(f"| {methods.LABELS[method]} | {batch} | {precision} | {1000 * np.median(values):.1f} |")
+    return "\n".join(lines) + "\n"
+
+
+def convergence(profile: str, command: str | None = None, n_jobs: int | None = None,
+                study: ts.StudySettings | None = None, progress: bool = True) -> StageOutput:
+    """The ``convergence`` stage: run (or read) the study, write ``convergence.csv``, ``.png``
+    and ``.md`` into ``figures_dir()`` with provenance."""
+    import matplotlib.pyplot as plt
+
+    started = time.perf_counter()
+    study = ts.study_settings(profile) if study is None else study
+    results = ts.run_study(study, n_jobs=n_jobs, progress=progress)
+    settings = study.recipe.as_params() | {
+        "checkpoints": list(study.checkpoints), "n_seeds": study.n_seeds, "size_pool": study.size_pool,
+        "n_demos_candidates": list(study.n_demos_candidates), "action_weights": list(study.action_weights),
+        "chosen_n_demos": results.n_demos, "chosen_action_weight": results.action_weight}
+    wall = time.perf_counter() - started
+    files = []
+    for name, text in (("convergence.csv", render_csv(curve_rows(results.all_records()))),
+                       ("convergence.md", render_markdown(study, results))):
+        path = provenance.atomic_write_text(config.figures_dir() / name, text)
+        provenance.write_provenance(path, command=command, wall_time_s=wall, settings=settings)
+        files.append(path)
+    figure = plot_study(study, results)
+    files.append(provenance.save_figure(figure, "convergence.png", command=command, wall_time_s=wall,
+                                        settings=settings))
+    plt.close(figure)
+    return StageOutput(files, {ts.EXPERIMENT: results.all_records()})

@@ -1,0 +1,136 @@
+"""The FetchPush training study (latentpi_lite.experiments.training_study and its report)."""
+
+import csv
+import io
+
+import numpy as np
+import pytest
+
+from latentpi_lite import config
+from latentpi_lite.experiments import training_study as ts
+from latentpi_lite.experiments import training_study_report as tr
+from latentpi_lite.pipeline import sweep
+from tests.fetchpush_tiny import TINY
+
+#: The study on tiny FetchPush settings: every part, rule and output, in seconds.
+STUDY = ts.StudySettings(recipe=ts.replace_fields(TINY, ts.RECIPE_CHANGES), checkpoints=(1, 2), weight_checkpoints=(1, 2), size_checkpoints=(1, 2),
+                         n_seeds=2, size_seeds=1, n_validation_rollouts=2, size_pool=4, n_demos_candidates=(2, 4),
+                         action_weights=(1.0, 10.0), cause_action_weights=(1.0,), variant_updates=2,
+                         profile="quick")
+
+
+def fake_records(jobs, success_of):
+    """Records as the sweep writes them, ``success_of(job) -> [test success per checkpoint]``."""
+    records = []
+    for job in jobs:
+        checkpoints = list(dict(job.params)["study.checkpoints"])
+        success = success_of(job)
+        records.append({"key": sweep.job_key(job), "job": sweep.job_fields(job), "result": {
+            "part": dict(job.params)["study.part"], "checkpoints": checkpoints, "test_success_percent": success,
+            "validation_rollout_success_percent": success, "validation_action_mse": [0.1] * len(checkpoints),
+            "kept_test_success_percent": success[-1], "encoder_gradient_norms": {}}})
+    return records
+
+
+def test_settings_are_checked_and_the_sizes_cover_every_candidate_row():
+    assert STUDY.sizes() == (1, 2, 3, 4)                     # 25..100 % of 2 and of 4
+    full = ts.study_settings("full")
+    assert full.sizes() == (400, 800, 1200, 1600, 2400, 3200)
+    assert full.recipe.train.learning_rate == 1e-3 and full.recipe.model.normalizer_std_floor == 0.00316
+    assert ts.study_settings("quick").profile == "quick"
+    assert full.checkpoints_of("variant", "batch64_bf16") == (250, 500, 1000, 2000, 3000, 4000)
+    assert full.checkpoints_of("variant", "cosine") == (16000,)
+    for bad in ({"checkpoints": (2, 1)}, {"checkpoints": ()}, {"n_seeds": 0}, {"action_weights": (0.0,)},
+                {"n_demos_candidates": (6400,)}, {"size_seeds": 0}, {"profile": "huge"},
+                {"recipe": TINY}):                                  # TINY has no floor: the cause arm repeats it
+        with pytest.raises(ValueError):
+            ts.replace_fields(STUDY, bad)
+    with pytest.raises(ValueError, match="variant"):
+        STUDY.part_recipe("curve", 4, 1.0, variant="cosine")
+
+
+def test_the_size_rule_picks_the_n_whose_bc_row_is_closest_to_the_paper():
+    # BC's plateau rises with the data: 55, 70, 78, 84 % at 1, 2, 3, 4 demonstrations. N = 4's row
+    # (1, 2, 3, 4 demos) is near the paper's (59, 74, 79, 83); N = 2's (1, 1, 2, 2) is not.
+    plateau = {1: 55.0, 2: 70.0, 3: 78.0, 4: 84.0}
+    records = fake_records(ts.size_jobs(STUDY), lambda job: [plateau[round(job.data_fraction * 4)]] * 2)
+    n, distances = ts.choose_n_demos(STUDY, records)
+    assert n == 4 and distances[4] < distances[2]
+    assert distances[4] == pytest.approx(np.sqrt(np.mean((np.array([55, 70, 78, 84]) - ts.PAPER_BC_ROW) ** 2)))
+    # Equal distances: the smaller N.
+    flat = fake_records(ts.size_jobs(STUDY), lambda job: [50.0, 50.0])
+    assert ts.choose_n_demos(STUDY, flat)[0] == 2
+    with pytest.raises(ValueError, match="no result"):
+        ts.choose_n_demos(STUDY, records[1:])
+
+
+def test_the_weight_rule_uses_validation_success_and_ignores_the_cause_arm():
+    jobs = ts.weight_jobs(STUDY, 4)
+    assert {dict(job.params)["model.normalizer_std_floor"] for job in jobs} == {0.0, 0.00316}
+
+    def success(job):
+        params = dict(job.params)
+        if params["model.normalizer_std_floor"] == 0.0:
+            return [100.0, 100.0]                             # the cause arm would win: it must not choose
+        return [0.0, 60.0] if params["model.action_weight"] == 10.0 else [0.0, 40.0]
+
+    weight, scores = ts.choose_action_weight(STUDY, fake_records(jobs, success), 4)
+    assert weight == 10.0 and scores == {1.0: 40.0, 10.0: 60.0}
+    tie, _ = ts.choose_action_weight(STUDY, fake_records(jobs, lambda job: [5.0, 5.0]), 4)
+    assert tie == 1.0                                           # ties: the smaller lambda
+
+
+def test_selection_rules_and_plateau_budgets_from_curves():
+    jobs = ts.curve_jobs(STUDY, 4, 10.0)
+    records = fake_records(jobs, lambda job: [40.0 + job.seed, 80.0 + job.seed])
+    for record in records:                                     # validation prefers the first checkpoint
+        record["result"]["validation_rollout_success_percent"] = [90.0, 10.0]
+        record["result"]["kept_test_success_percent"] = 60.0
+    rules = tr.selection_rules(records)
+    assert rules["bc"] == {"final": 80.5, "kept": 60.0, "validation_rollouts": 40.5, "best_test": 80.5}
+    budgets = tr.plateau_budgets(records, tolerance=3.0)
+    assert budgets["latent_pi"]["updates"] == 2 and budgets["latent_pi"]["plateau"] == 80.5
+    assert tr.plateau_budgets(records, tolerance=40.0)["bc"]["updates"] == 1      # 40.5 is within 40 of 80.5
+
+
+def test_a_result_that_disagrees_with_its_job_is_rejected():
+    job = ts.curve_jobs(STUDY, 4, 10.0)[0]
+    good = {"part": "curve", "checkpoints": [1, 2], "test_success_percent": [0.0, 50.0],
+            "validation_rollout_success_percent": [0.0, 50.0], "validation_action_mse": [0.2, 0.1],
+            "kept_update": 2, "kept_test_success_percent": 50.0, "kept_validation_rollout_success_percent": 50.0,
+            "kept_validation_action_mse": 0.1, "encoder_gradient_norms": {}, "n_train_episodes": 4,
+            "updates_per_epoch": 1, "n_epochs": 2, "train_wall_time_s": 1.0, "seconds_per_update": 0.5,
+            "eval_wall_time_s": 1.0, "precision": "fp32", "device": "cpu"}
+    fields = sweep.job_fields(job)
+    assert ts.check_study_result(fields, good) == []
+    assert ts.check_study_result(fields, good | {"checkpoints": [1, 3]})
+    assert ts.check_study_result(fields, good | {"test_success_percent": [50.0]})
+    assert ts.check_study_result(fields, good | {"part": "size"})
+    assert ts.check_study_result(fields, good | {"test_success_percent": [0.0, 150.0]})
+    with pytest.raises(ValueError, match="training-study"):
+        ts.split_job(sweep.Job(experiment="x", task="fetchpush", method="bc", n_skills=None, data_fraction=1.0,
+                               seed=0, profile="quick", params=dict(job.params) | {"study.extra": 1}))
+
+
+def test_the_stage_runs_every_part_writes_its_files_and_rereads_the_cache(tmp_path, monkeypatch):
+    monkeypatch.setenv(config.RESULTS_ENV_VAR, str(tmp_path / "results"))
+    monkeypatch.setenv(config.FIGURES_ENV_VAR, str(tmp_path / "figures"))
+    output = tr.convergence("quick", command="test", n_jobs=1, study=STUDY, progress=False)
+    assert sorted(path.name for path in output.files) == ["convergence.csv", "convergence.md", "convergence.png"]
+    records = output.records[ts.EXPERIMENT]
+    parts = [record["result"]["part"] for record in records]
+    assert parts.count("size") == 4 and parts.count("weight") == 2 * 2 * 2 + 2 and parts.count("curve") == 8
+    assert parts.count("variant") == 2 * 2 * 2
+    latent = [r for r in records if r["job"]["method"] in ("latent_p", "latent_pi") and r["result"]["part"] == "weight"]
+    assert all(set(r["result"]["encoder_gradient_norms"]) == {"initial", "final"} for r in latent)
+    rows = list(csv.DictReader(io.StringIO((tmp_path / "figures" / "convergence.csv").read_text())))
+    assert len(rows) == sum(len(record["result"]["checkpoints"]) for record in records)
+    assert set(rows[0]) == set(tr.CSV_COLUMNS)
+    assert {row["variant"] for row in rows if row["part"] == "variant"} == set(ts.VARIANTS)
+    text = (tmp_path / "figures" / "convergence.md").read_text()
+    assert "Chosen N =" in text and "Chosen lambda =" in text and (tmp_path / "figures" / "convergence.png.provenance.json").exists()
+    first_csv = (tmp_path / "figures" / "convergence.csv").read_text()
+    again = ts.run_study(STUDY, n_jobs=1, progress=False)          # everything from the cache, same numbers
+    assert again.all_records() == records
+    tr.convergence("quick", command="test", n_jobs=1, study=STUDY, progress=False)
+    assert (tmp_path / "figures" / "convergence.csv").read_text() == first_csv
