@@ -286,15 +286,16 @@ def test_bootstrap_difference_equals_independent_resampling_loop():
     assert got["mean_diff"] == pytest.approx(a.mean() - b.mean())
     assert got["ci_low"] == pytest.approx(np.quantile(diffs, 0.025))
     assert got["ci_high"] == pytest.approx(np.quantile(diffs, 0.975))
-    assert got["prob_improvement"] == pytest.approx(np.mean(diffs > 0))
+    assert got["bootstrap_share_a_greater"] == pytest.approx(np.mean(diffs > 0))
+    assert "prob_improvement" not in got        # that name is the Mann-Whitney quantity (test_statistics.py)
     # Swapping the groups mirrors the interval; equal groups have no improvement on average.
     swapped = metrics.bootstrap_difference(b, a, n_resamples=2000, seed=0)
     assert swapped["mean_diff"] == pytest.approx(-got["mean_diff"])
-    assert swapped["ci_high"] < 0 and swapped["prob_improvement"] < 0.05
+    assert swapped["ci_high"] < 0 and swapped["bootstrap_share_a_greater"] < 0.05
     rng = np.random.default_rng(8)
     same = rng.normal(size=50)
     tie = metrics.bootstrap_difference(same, same.copy(), n_resamples=4000, seed=1)
-    assert 0.4 < tie["prob_improvement"] < 0.6 and tie["ci_low"] < 0 < tie["ci_high"]
+    assert 0.4 < tie["bootstrap_share_a_greater"] < 0.6 and tie["ci_low"] < 0 < tie["ci_high"]
 
 
 @pytest.mark.parametrize("low, high, direction, margin, verdict", [

@@ -1,24 +1,29 @@
 """The report: verdict rules, each claim's comparisons on made-up per-seed values, rendering."""
 
 import json
+import os
 
 import numpy as np
 import pytest
 
-from latentpi_lite.pipeline import report
+from latentpi_lite.core import statistics
+from latentpi_lite.pipeline import report, verdicts
 from latentpi_lite.experiments import fetchpush_tables as ef
 from latentpi_lite.experiments import fig2_letters as exl
 
 
-def test_claim_texts_are_the_papers():
-    assert len(report.CLAIM_TEXTS) == 5
+def test_claim_texts_are_the_papers_and_the_abstracts():
+    assert len(report.CLAIM_TEXTS) == 6
     assert report.CLAIM_TEXTS[0] == "Latent PI attains the best success rate at C=20 and C=100 (Table Ia)."
     assert "Fig. 2" in report.CLAIM_TEXTS[4] and "plant noise" in report.CLAIM_TEXTS[4]
+    assert report.CLAIM_TEXTS[5].startswith("Latent PI rejects slowly varying disturbances better than latent P")
 
 
 def test_combine_verdicts():
     assert report.combine_verdicts(["reproduced"] * 3) == "reproduced"
     assert report.combine_verdicts(["reproduced", "inconclusive"]) == "inconclusive"
+    assert report.combine_verdicts(["reproduced", "inconclusive", "underpowered"]) == "underpowered"
+    assert report.combine_verdicts(["reproduced", "underpowered", "not reproduced"]) == "not reproduced"
     assert report.combine_verdicts(["reproduced", "inconclusive", "not reproduced"]) == "not reproduced"
     with pytest.raises(ValueError, match="non-empty"):
         report.combine_verdicts([])
@@ -42,8 +47,51 @@ def test_a_comparison_judges_the_bootstrap_interval(a, b, direction, verdict):
         assert comparison.mean_diff == pytest.approx(np.mean(a) - np.mean(b))
         assert comparison.ci_low <= comparison.mean_diff <= comparison.ci_high
         assert 0.0 <= comparison.prob_improvement <= 1.0
+        assert comparison.interval_verdict == comparison.verdict      # no paper number: no power override
     else:
         assert np.isnan(comparison.mean_diff)
+
+
+def test_a_gap_smaller_than_our_seeds_detect_is_underpowered_not_not_reproduced():
+    noisy_pi, noisy_p = [20.0, 45.0, 30.0, 50.0, 31.0], [40.0, 62.0, 45.0, 58.0, 39.0]     # PI 13.6 below P
+    reversed_ = report.Comparison("Table Ia, C = 20", "latent PI", "latent P", "greater", 0.0,
+                                  noisy_pi, noisy_p, paper_diff=2.8).judge()
+    assert reversed_.interval_verdict == reversed_.verdict == "not reproduced"   # a detected reversal stays
+    noisy_pi = [38.0, 60.0, 30.0, 50.0, 44.0]                                     # PI 4.4 below P: straddles 0
+    comparison = report.Comparison("Table Ia, C = 20", "latent PI", "latent P", "greater", 0.0,
+                                   noisy_pi, noisy_p, paper_diff=2.8).judge()
+    assert comparison.interval_verdict == "inconclusive"
+    assert comparison.verdict == "underpowered"
+    assert comparison.claim_gap == pytest.approx(2.8)
+    assert comparison.pooled_std == pytest.approx(statistics.pooled_std(noisy_pi, noisy_p))
+    assert comparison.detectable_diff == pytest.approx(statistics.detectable_difference(5, 5, comparison.pooled_std))
+    assert comparison.detectable_diff > 2.8
+    assert comparison.seeds_to_resolve == statistics.seeds_to_detect(2.8, comparison.pooled_std) > 100
+    assert comparison.prob_improvement == pytest.approx(statistics.probability_of_improvement(noisy_pi, noisy_p))
+    # A gap our seeds can detect keeps the interval's verdict; so does a paper whose own means miss the claim.
+    detectable = report.Comparison("Table Ia, C = 20", "latent PI", "latent P", "greater", 0.0,
+                                   noisy_pi, noisy_p, paper_diff=40.0).judge()
+    assert detectable.verdict == "inconclusive" and detectable.seeds_to_resolve < 5
+    outside = report.Comparison("Table Ia, C = 5", "latent PI", "latent P", "equal_or_less", 2.0,
+                                noisy_p, noisy_pi, paper_diff=2.6).judge()
+    assert outside.claim_gap == pytest.approx(-0.6) and outside.seeds_to_resolve is None
+    assert outside.verdict == outside.interval_verdict == "inconclusive"          # not "underpowered"
+    claim = report.ClaimResult(1, "text", report.combine_verdicts([comparison.verdict, reversed_.verdict]),
+                               [comparison, reversed_])
+    assert claim.verdict == "not reproduced" and claim.counts()["underpowered"] == 1
+    assert claim.seeds_to_resolve() == (comparison.seeds_to_resolve, False)
+
+
+def test_statements_are_plain_words():
+    def statement(direction, margin):
+        return report.Comparison("Table Ia, C = 5", "latent PI", "latent P", direction, margin, [1, 2], [1, 2]).statement
+    assert statement("equal_or_less", 2.0) == \
+        "Table Ia, C = 5: latent PI on par with or lower than latent P (at most 2 points higher)"
+    assert statement("equal_or_greater", 2.0) == \
+        "Table Ia, C = 5: latent PI on par with or higher than latent P (at most 2 points lower)"
+    assert statement("greater", 0.0) == "Table Ia, C = 5: latent PI higher than latent P"
+    assert statement("less", 1.0) == "Table Ia, C = 5: latent PI lower than latent P by more than 1 points"
+    assert statement("equal", 2.0) == "Table Ia, C = 5: latent PI on par with latent P (within 2 points)"
 
 
 def paper_like_values(shift_pi: float = 0.0, seed: int = 0) -> report.TableValues:
@@ -72,9 +120,27 @@ def test_the_papers_own_means_reproduce_claim_1_and_a_lower_pi_does_not():
     # Claim 3: 9 comparisons per table at 50-100 % and "P > PI" at 25 %, on Ib and IIb.
     assert len(lowered[2].comparisons) == 20
     statements = [c.statement for c in lowered[2].comparisons]
-    assert "Table Ib, 25 % data: latent P > latent PI" in statements
-    assert "Table IIb, 100 % data: latent PI > BC" in statements
+    assert "Table Ib, 25 % data: latent P higher than latent PI" in statements
+    assert "Table IIb, 100 % data: latent PI higher than BC" in statements
     assert len(lowered[3].comparisons) == 8
+    # Every FetchPush comparison carries the paper's own difference in its cell.
+    first = claims[0].comparisons[0]
+    assert first.statement == "Table Ia, C = 20: latent PI higher than latent P"
+    assert first.paper_diff == pytest.approx(87.2 - 84.4)
+    assert all(c.paper_diff is not None for claim in claims for c in claim.comparisons)
+
+
+def test_noisy_seeds_turn_the_papers_small_gaps_into_underpowered_comparisons():
+    rng = np.random.default_rng(1)
+    values = paper_like_values()
+    for table in values:
+        for cell in values[table]:
+            values[table][cell] = values[table][cell] + 15.0 * rng.standard_normal(5)   # seed std ~15 points
+    claim1 = report.fetchpush_claims(values)[0]
+    pi_vs_p = claim1.comparisons[0]                       # the paper's gap: 2.8 points
+    assert pi_vs_p.detectable_diff > 15.0 > pi_vs_p.claim_gap
+    assert pi_vs_p.verdict == "underpowered" and pi_vs_p.seeds_to_resolve > 50
+    assert claim1.verdict in ("underpowered", "not reproduced")
 
 
 def fake_fig2_results(pi_offset: float) -> "exl.Fig2Results":
@@ -100,23 +166,152 @@ def test_letter_claim_compares_every_noisy_level_in_latent_space_with_a_position
     assert report.letter_claim(fake_fig2_results(pi_offset=+0.5)).verdict == "not reproduced"
 
 
-def test_rendered_report_holds_every_cell_every_claim_and_the_stage_times():
-    values = paper_like_values(shift_pi=-20.0)
-    claims = report.fetchpush_claims(values) + [report.letter_claim(fake_fig2_results(-0.5))]
+def disturbance_records(pi_shift: float = 10.0, seeds=range(5)) -> list[dict]:
+    """Fake FetchPush records of latent PI and P at C = 20, 100 % data, with a disturbance evaluation."""
+    rng = np.random.default_rng(4)
+    records = []
+    for method, shift in (("latent_pi", pi_shift), ("latent_p", 0.0)):
+        for seed in seeds:
+            rates = {kind: np.clip(50 + shift + 3 * rng.standard_normal(3), 0, 100).tolist()
+                     for kind in verdicts.DISTURBANCE_KINDS}
+            records.append({"key": f"{method}-{seed}", "job": {"method": method, "n_skills": 20, "data_fraction": 1.0,
+                                                                "seed": seed},
+                            "result": {"success_percent": 50.0, "disturbance_success_percent": rates,
+                                       "disturbance_levels": {kind: [0.0, 0.5, 1.0] for kind in rates}}})
+    return records
+
+
+def test_the_disturbance_claim_is_not_evaluated_without_table_iii_records():
+    plain = [{"key": "k", "job": {"method": "latent_pi", "n_skills": 20, "data_fraction": 1.0, "seed": 0},
+              "result": {"success_percent": 40.0}}]
+    empty = [{**r, "result": {"disturbance_levels": {}, "disturbance_success_percent": {}}} for r in disturbance_records()]
+    for records in ([], plain, empty, disturbance_records()[:5]):      # nothing, no keys, no grid ({}), PI only
+        claim = report.disturbance_claim(records)
+        assert claim.number == 6 and claim.verdict == report.NOT_EVALUATED and claim.comparisons == []
+        assert claim.note.startswith("no Table III records")
+
+
+def test_the_disturbance_claim_compares_the_mean_over_kinds_and_levels_per_seed():
+    records = disturbance_records(pi_shift=10.0)
+    other = [{"key": f"x{i}", "job": job, "result": records[0]["result"]} for i, job in enumerate([
+        {"method": "latent_pi", "n_skills": 5, "data_fraction": 1.0, "seed": 9},      # another C
+        {"method": "latent_p", "n_skills": 20, "data_fraction": 0.5, "seed": 9},      # another data fraction
+        {"method": "mdn", "n_skills": 20, "data_fraction": 1.0, "seed": 9}])]          # another method
+    claim = report.disturbance_claim(records + other + records[:2])                   # a record listed twice counts once
+    assert claim.verdict == "reproduced" and len(claim.comparisons) == 1 and len(claim.checks) == 3
+    main = claim.comparisons[0]
+    expected_pi = [np.mean([rate for rates in r["result"]["disturbance_success_percent"].values() for rate in rates])
+                   for r in records[:5]]
+    np.testing.assert_allclose(main.a_values, expected_pi, rtol=1e-12)
+    assert len(main.b_values) == 5 and main.paper_diff is None and main.verdict == main.interval_verdict
+    assert main.statement.endswith("latent PI higher than latent P")
+    assert report.disturbance_claim(disturbance_records(pi_shift=-10.0)).verdict == "not reproduced"
+
+
+def test_the_disturbance_claim_rejects_inconsistent_records():
+    twice = disturbance_records()
+    twice.append(dict(twice[0], key="another-key"))
+    with pytest.raises(ValueError, match="two disturbance records for latent_pi seed 0"):
+        report.disturbance_claim(twice)
+    short = disturbance_records()
+    short[1] = {**short[1], "result": {"disturbance_success_percent": {"actuation_bias": [50.0]}}}
+    with pytest.raises(ValueError, match="differ from"):
+        report.disturbance_claim(short)
+    bad = disturbance_records()
+    bad[0]["result"]["disturbance_success_percent"]["sensor_offset"] = [50.0, 120.0, 40.0]
+    with pytest.raises(ValueError, match=r"latent_pi-0.*\[0, 100\]"):
+        report.disturbance_claim(bad)
+    mismatched = disturbance_records()
+    mismatched[0]["result"]["disturbance_levels"]["sensor_offset"] = [0.0, 1.0]
+    with pytest.raises(ValueError, match="3 success rates for 2"):
+        report.disturbance_claim(mismatched)
+
+
+def render(claims, values):
     records = [{"job": {"method": "latent_pi"}, "result": {"train_wall_time_s": 30.0, "eval_wall_time_s": 90.0}}]
     stages = {"table_1a": {"wall_time_s": 600.0, "jobs_computed": 60, "jobs_cached": 0, "profile": "full",
                            "finished_utc": "2026-12-13T00:00:00", "git_commit": "abcdef1234567"}}
     header = {"profile": "full", "commit": "abcdef123456", "date_utc": "2026-12-13", "command": "cmd"}
     setup = report._setup_section(ef.sweep_settings("full"), exl.fig2_settings("full"))
-    text = report.render_report(claims, values, stages, records, header, setup)
+    return report.render_report(claims, values, stages, records, header, setup)
+
+
+def test_rendered_report_holds_every_cell_every_claim_and_the_stage_times():
+    values = paper_like_values(shift_pi=-20.0)
+    claims = (report.fetchpush_claims(values) + [report.letter_claim(fake_fig2_results(-0.5))]
+              + [report.disturbance_claim([])])
+    text = render(claims, values)
     assert "400 scripted-expert demonstrations" in text and "W = 3" in text
     for number, claim in enumerate(claims, start=1):
         assert f"### Claim {number}: {claim.verdict}" in text
+    assert "### Claim 6: not evaluated" in text and "Not evaluated: no Table III records" in text
     for table in ef.TABLES:
         for cell in ef.table_cells(table):
             paper_mean, paper_std = ef.PAPER_VALUES[table][(cell.row, cell.method)][cell.column]
             assert f"| {cell.row} |" in text and f"{paper_mean:.2f} ± {paper_std:.2f}" in text
     assert "| table_1a | 600 s (10.0 min) | 60 | 0 | full |" in text
     assert "Training 0.5 min, evaluation 1.5 min in all (75 % evaluation" in text
+    assert "<=" not in text and "(on par or below)" not in text                    # plain words only
+    assert "Mann–Whitney U / (n·m)" in text
     as_json = report.claims_to_json(claims)
     assert json.loads(json.dumps(as_json, allow_nan=False)) == as_json
+    assert [c["number"] for c in as_json] == [1, 2, 3, 4, 5]                       # claim 6 has no verdict yet
+    assert all(c["verdict"] in report.VERDICTS for c in as_json)
+    assert {"prob_improvement", "bootstrap_share_a_greater", "detectable_diff", "paper_diff",
+            "seeds_to_resolve", "interval_verdict"} <= set(as_json[0]["comparisons"][0])
+
+
+def test_the_report_opens_with_a_summary_generated_from_the_verdicts():
+    values = paper_like_values(shift_pi=-20.0)
+    claims = (report.fetchpush_claims(values) + [report.letter_claim(fake_fig2_results(-0.5))]
+              + [report.disturbance_claim(disturbance_records())])
+    text = render(claims, values)
+    summary = text[text.index("## Summary"):text.index("## The claims")]
+    assert text.index("## Summary") < text.index("## The claims") < text.index("### Claim 1")
+    # Shifted 20 points down, PI loses claim 1; it wins claim 2 ("on par or below"), 5 and 6.
+    assert "- **Not reproduced**: 1 (Latent PI attains the best success rate at C=20 and C=100)" in summary
+    reproduced = next(line for line in summary.splitlines() if line.startswith("- **Reproduced**"))
+    assert all(f"{n} (" in reproduced for n in (2, 5, 6))
+    # Each method at 100 % data beside the paper: latent PI 20 points below on success and AUC.
+    pi_success = float(np.mean(values["table_1b"][("latent_pi", 1.0)]))
+    pi_auc = float(np.mean(values["table_2b"][("latent_pi", 1.0)]))
+    assert (f"| Latent PI controllers (20) | {pi_success:.1f} | 87.2 | {pi_success - 87.2:+.1f} | "
+            f"{pi_auc:.1f} | 65.2 | {pi_auc - 65.24:+.1f} |") in summary
+    as_json = report.claims_to_json(claims)
+    assert [c["number"] for c in as_json] == [1, 2, 3, 4, 5, 6]
+
+
+def test_an_underpowered_summary_says_how_many_seeds_would_resolve_it():
+    rng = np.random.default_rng(1)
+    values = {table: {cell: v + 15.0 * rng.standard_normal(5) for cell, v in cells.items()}
+              for table, cells in paper_like_values().items()}
+    claims = report.fetchpush_claims(values) + [report.letter_claim(fake_fig2_results(-0.5))]
+    summary = render(claims, values).split("## The claims")[0]
+    parts = [c for claim in claims for c in claim.comparisons if c.verdict == "underpowered"]
+    assert parts
+    most = max(c.seeds_to_resolve for c in parts)
+    assert f"Resolving them would take up to {most:,} seeds per arm" in summary
+    assert f"In {len(parts)} comparisons the paper's own gaps" in summary
+
+
+def test_write_report_passes_disturbance_records_to_claim_6(tmp_path, monkeypatch):
+    monkeypatch.setenv("LATENTPI_FIGURES_DIR", str(tmp_path))
+    values = paper_like_values()
+    seen = {}
+
+    def fake_judge_all(fetchpush_records, letter_records, settings, disturbance_records=()):
+        seen["disturbance_records"] = list(disturbance_records)
+        return (report.fetchpush_claims(values) + [report.letter_claim(fake_fig2_results(-0.5))]
+                + [report.disturbance_claim([*fetchpush_records, *disturbance_records])]), values
+
+    monkeypatch.setattr(report, "judge_all", fake_judge_all)
+    settings, letters = ef.sweep_settings("quick"), exl.fig2_settings("quick")
+    written = report.write_report([], [], settings, letters, {}, "quick", command="test")     # today's call
+    assert [path.name for path in written] == ["report.md", "report_claims.json"]
+    assert "Not evaluated: no Table III records" in written[0].read_text() and seen["disturbance_records"] == []
+    written = report.write_report([], [], settings, letters, {}, "quick", command="test",
+                                  disturbance_records=disturbance_records())
+    assert "### Claim 6: reproduced" in written[0].read_text()
+    assert [c["number"] for c in json.loads(written[1].read_text())] == [1, 2, 3, 4, 5, 6]
+    provenance = json.loads((tmp_path / "report.md.provenance.json").read_text())
+    assert provenance["power"] == report.POWER and provenance["alpha"] == report.ALPHA

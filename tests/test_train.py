@@ -336,3 +336,19 @@ def test_normaliser_std_floor_raises_small_stds_only():
     for bad in (-1.0, float("nan"), True, "0.1"):
         with pytest.raises(ValueError, match="normalizer_std_floor"):
             ModelConfig(obs_dim=3, act_dim=2, normalizer_std_floor=bad)
+
+
+def test_max_updates_caps_the_run_at_whole_epochs_and_sets_the_schedule_span():
+    """9 training sequences in batches of 4: 3 updates an epoch; 5 updates -> 2 epochs."""
+    obs, actions, mask = padded_data()
+    cfg = ModelConfig(obs_dim=4, act_dim=2, head="p", **TINY)
+    trainer = Trainer(cfg, TrainConfig(max_epochs=50, patience=50, batch_size=4, max_updates=5,
+                                       schedule="cosine"))
+    history = trainer.fit(obs, actions, mask)
+    assert len(history.train_loss) == 2
+    assert history.learning_rates[-1] == pytest.approx(0.0, abs=1e-12)    # the decay spans the 6 updates
+    unlimited = Trainer(cfg, TrainConfig(max_epochs=3, patience=3, batch_size=4)).fit(obs, actions, mask)
+    assert len(unlimited.train_loss) == 3
+    for bad in (-1, 2.5, True):
+        with pytest.raises(ValueError, match="max_updates"):
+            TrainConfig(max_updates=bad)

@@ -1,8 +1,17 @@
-"""Statistics over trained models (seeds): mean +- std, percentile bootstrap intervals, claim verdicts.
+"""Statistics over trained models (seeds): mean +- std, bootstrap intervals, power, claim verdicts.
 
 * :func:`mean_std`, :func:`format_mean_std` -- the tables' "mean +- std" over trained models.
-* :func:`bootstrap_ci`, :func:`bootstrap_difference`, :func:`claim_verdict` -- percentile bootstrap
-  intervals and the rule that turns one into "reproduced" / "not reproduced" / "inconclusive".
+* :func:`bootstrap_ci`, :func:`bootstrap_difference` -- percentile bootstrap intervals, the same as
+  ``scipy.stats.bootstrap(method="percentile")`` on the same resamples
+  (:func:`bootstrap_resample_indices` exposes ours, :func:`percentile_interval` is the last step).
+* :func:`probability_of_improvement` -- P(a seed of A scores above a seed of B), the Mann-Whitney
+  U / (n m) that rliable and imitation report.
+* :func:`pooled_std`, :func:`two_sample_power`, :func:`detectable_difference`,
+  :func:`seeds_to_detect` -- what a two-sample t-test over our seeds can detect (80 % power,
+  two-sided alpha = 0.05), from the noncentral t distribution.
+* :func:`claim_verdict`, :func:`claim_gap`, :func:`powered_verdict` -- the rules that turn an
+  interval into "reproduced" / "not reproduced" / "inconclusive", and into "underpowered" where
+  the paper's own gap is smaller than our seeds can detect.
 
 Every function checks its input where it enters and raises ``ValueError`` naming the offending
 value or shape (:func:`as_finite_array` is that check for arrays, shared with
@@ -11,16 +20,23 @@ value or shape (:func:`as_finite_array` is that check for arrays, shared with
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from typing import Callable
 
 import numpy as np
+import scipy.optimize
+import scipy.stats
 
 VERDICTS = ("reproduced", "not reproduced", "inconclusive")
+UNDERPOWERED = "underpowered"
 CLAIM_DIRECTIONS = ("greater", "less", "equal_or_greater", "equal_or_less", "equal")
 
 # Bootstrap resamples are drawn in chunks of at most this many indices, so 10_000 resamples of a
 # large sample do not allocate one huge index array.
 _BOOTSTRAP_CHUNK_ELEMENTS = 4_000_000
+
+MAX_SEEDS_SEARCHED = 1_000_000
+""":func:`seeds_to_detect` gives up (returns None) beyond this many seeds per arm."""
 
 
 # --------------------------------------------------------------------------- input checks
@@ -38,17 +54,24 @@ def as_finite_array(values, name: str, ndim: int | None = None) -> np.ndarray:
     return array
 
 
+def _check_probability(value: float, name: str) -> float:
+    if isinstance(value, bool) or not (isinstance(value, (float, int)) and 0.0 < float(value) < 1.0):
+        raise ValueError(f"{name} must be in (0, 1), got {value!r}")
+    return float(value)
+
+
 def _check_confidence(confidence: float) -> float:
-    if not (isinstance(confidence, (float, int)) and 0.0 < float(confidence) < 1.0):
-        raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")
-    return float(confidence)
+    return _check_probability(confidence, "confidence")
+
+
+def _check_count(value: int, name: str, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise ValueError(f"{name} must be an int >= {minimum}, got {value!r}")
+    return int(value)
 
 
 def _check_n_resamples(n_resamples: int) -> int:
-    if isinstance(n_resamples, bool) or not isinstance(n_resamples, (int, np.integer)) or n_resamples < 1:
-        raise ValueError(f"n_resamples must be an int >= 1, got {n_resamples!r}")
-    return int(n_resamples)
-
+    return _check_count(n_resamples, "n_resamples", 1)
 
 
 # --------------------------------------------------------------------------- over seeds
@@ -74,25 +97,61 @@ def format_mean_std(values, digits: int = 2) -> str:
     return f"{mean:.{digits}f} ± {std:.{digits}f}"
 
 
-def _resampled_statistic(values: np.ndarray, statistic: Callable, n_resamples: int,
-                         rng: np.random.Generator) -> np.ndarray:
-    """``statistic`` of ``n_resamples`` with-replacement resamples of ``values`` ``(n,)`` -> ``(n_resamples,)``."""
-    n = values.shape[0]
+# --------------------------------------------------------------------------- bootstrap
+
+
+def _index_chunks(n: int, n_resamples: int, rng: np.random.Generator) -> Iterator[np.ndarray]:
+    """Resample indices ``(k, n)`` in chunks of k rows, drawn with ``rng.integers(0, n, (k, n))``."""
     chunk = max(1, _BOOTSTRAP_CHUNK_ELEMENTS // n)
-    out = []
     for start in range(0, n_resamples, chunk):
-        size = min(chunk, n_resamples - start)
-        resamples = values[rng.integers(0, n, size=(size, n))]         # (size, n)
+        yield rng.integers(0, n, size=(min(chunk, n_resamples - start), n))
+
+
+def bootstrap_resample_indices(n: int, n_resamples: int, rng: np.random.Generator) -> np.ndarray:
+    """``(n_resamples, n)`` with-replacement resample indices into a sample of size ``n``.
+
+    The exact indices :func:`bootstrap_ci` (and :func:`bootstrap_difference`, for ``a`` then
+    ``b``) draws from ``rng = np.random.default_rng(seed)``; pass them back as
+    ``resample_indices`` to bootstrap on chosen resamples (e.g. the ones scipy drew).
+    """
+    n = _check_count(n, "n", 1)
+    n_resamples = _check_n_resamples(n_resamples)
+    if not isinstance(rng, np.random.Generator):
+        raise ValueError(f"rng must be a np.random.Generator, got {type(rng).__name__}")
+    return np.concatenate(list(_index_chunks(n, n_resamples, rng)))
+
+
+def _check_indices(indices, n: int, name: str) -> np.ndarray:
+    array = np.asarray(indices)
+    if array.ndim != 2 or array.shape[0] < 1 or array.shape[1] != n:
+        raise ValueError(f"{name} must have shape (n_resamples, {n}), got {array.shape}")
+    if not np.issubdtype(array.dtype, np.integer) or array.min() < 0 or array.max() >= n:
+        raise ValueError(f"{name} must hold integer indices in [0, {n}), got dtype {array.dtype}, "
+                         f"range [{array.min()}, {array.max()}]")
+    return array
+
+
+def _resampled_statistic(values: np.ndarray, statistic: Callable, index_chunks) -> np.ndarray:
+    """``statistic`` of each resample ``values[indices]``, over chunks of indices ``(k, n)`` -> ``(n_resamples,)``."""
+    out = []
+    for indices in index_chunks:
+        resamples = values[indices]                                    # (k, n)
         try:
             stats = np.asarray(statistic(resamples, axis=-1), dtype=float)
         except TypeError as exc:
             raise ValueError(
                 f"statistic {statistic!r} must accept an axis= argument like np.mean ({exc})"
             ) from exc
-        if stats.shape != (size,):
+        if stats.shape != (indices.shape[0],):
             raise ValueError(f"statistic(resamples (k, n), axis=-1) must return shape (k,), got {stats.shape}")
         out.append(stats)
     return np.concatenate(out)
+
+
+def _given_chunks(indices: np.ndarray) -> Iterator[np.ndarray]:
+    chunk = max(1, _BOOTSTRAP_CHUNK_ELEMENTS // indices.shape[1])
+    for start in range(0, indices.shape[0], chunk):
+        yield indices[start:start + chunk]
 
 
 def _check_bootstrap_values(values, name: str) -> np.ndarray:
@@ -102,74 +161,202 @@ def _check_bootstrap_values(values, name: str) -> np.ndarray:
     return array
 
 
+def percentile_interval(replicates, confidence: float = 0.95) -> tuple[float, float]:
+    """The ``(1 - confidence)/2`` and ``(1 + confidence)/2`` quantiles (linear interpolation,
+    numpy's and scipy's default) of bootstrap replicate statistics ``(n_resamples,)``."""
+    array = as_finite_array(replicates, "replicates", ndim=1)
+    confidence = _check_confidence(confidence)
+    low, high = np.quantile(array, [(1 - confidence) / 2, (1 + confidence) / 2])
+    return float(low), float(high)
+
+
 def bootstrap_ci(values, statistic: Callable = np.mean, n_resamples: int = 10_000,
-                 confidence: float = 0.95, seed: int = 0) -> dict:
+                 confidence: float = 0.95, seed: int = 0, resample_indices=None) -> dict:
     """Percentile bootstrap confidence interval of ``statistic(values)``.
 
-    ============ ========= ===========================================================
-    argument     shape     meaning
-    ============ ========= ===========================================================
-    values       ``(n,)``  e.g. one success rate per trained model, ``n >= 2``
-    statistic    callable  a reduction accepting ``axis=`` (``np.mean``, ``np.median``)
-    returns      dict      ``estimate`` (statistic of ``values``), ``ci_low``, ``ci_high``,
-                           ``confidence``, ``n_resamples``
-    ============ ========= ===========================================================
+    ================ ================== ======================================================
+    argument         shape              meaning
+    ================ ================== ======================================================
+    values           ``(n,)``           e.g. one success rate per trained model, ``n >= 2``
+    statistic        callable           a reduction accepting ``axis=`` (``np.mean``, ``np.median``)
+    resample_indices ``(k, n)`` or None resamples to use instead of drawing ``n_resamples``
+                                        from ``np.random.default_rng(seed)``
+    returns          dict               ``estimate`` (statistic of ``values``), ``ci_low``,
+                                        ``ci_high``, ``confidence``, ``n_resamples``
+    ================ ================== ======================================================
 
-    ``n_resamples`` resamples of size ``n`` are drawn with replacement from a
-    ``np.random.default_rng(seed)`` (vectorised), and the interval is the
-    ``(1 - confidence)/2`` and ``(1 + confidence)/2`` quantiles of their statistics. With the
-    five models per setting of the paper, the percentile interval is narrower than the true one
-    (it cannot see variation beyond the five values): read it as a screen, not a guarantee.
+    Resamples of size ``n`` are drawn with replacement (:func:`bootstrap_resample_indices`), and
+    the interval is :func:`percentile_interval` of their statistics: on the same resamples it
+    equals ``scipy.stats.bootstrap(..., method="percentile")``. With the five models per setting
+    of the paper, the percentile interval is narrower than the true one (it cannot see variation
+    beyond the five values): read it as a screen, not a guarantee.
     """
     array = _check_bootstrap_values(values, "values")
     confidence = _check_confidence(confidence)
-    n_resamples = _check_n_resamples(n_resamples)
-    rng = np.random.default_rng(seed)
-    stats = _resampled_statistic(array, statistic, n_resamples, rng)
-    low, high = np.quantile(stats, [(1 - confidence) / 2, (1 + confidence) / 2])
-    return {
-        "estimate": float(statistic(array)),
-        "ci_low": float(low),
-        "ci_high": float(high),
-        "confidence": confidence,
-        "n_resamples": n_resamples,
-    }
+    if resample_indices is None:
+        n_resamples = _check_n_resamples(n_resamples)
+        chunks = _index_chunks(array.shape[0], n_resamples, np.random.default_rng(seed))
+    else:
+        indices = _check_indices(resample_indices, array.shape[0], "resample_indices")
+        n_resamples, chunks = indices.shape[0], _given_chunks(indices)
+    stats = _resampled_statistic(array, statistic, chunks)
+    low, high = percentile_interval(stats, confidence)
+    return {"estimate": float(statistic(array)), "ci_low": low, "ci_high": high,
+            "confidence": confidence, "n_resamples": n_resamples}
 
 
-def bootstrap_difference(a, b, n_resamples: int = 10_000, confidence: float = 0.95, seed: int = 0) -> dict:
+def bootstrap_difference(a, b, n_resamples: int = 10_000, confidence: float = 0.95, seed: int = 0,
+                         resample_indices=None) -> dict:
     """Bootstrap the difference of means ``mean(a) - mean(b)`` of two methods' per-seed values.
 
-    ========== ========= ==========================================================
-    argument   shape     meaning
-    ========== ========= ==========================================================
-    a          ``(na,)`` per-seed values of method A, ``na >= 2``
-    b          ``(nb,)`` per-seed values of method B, ``nb >= 2`` (need not equal na)
-    returns    dict      ``mean_diff`` = mean(a) - mean(b) of the data; ``ci_low``,
-                         ``ci_high``: percentile interval of the replicate differences;
-                         ``prob_improvement``: fraction of replicates with
-                         mean(a*) > mean(b*); ``confidence``; ``n_resamples``
-    ========== ========= ==========================================================
+    ================ ========= ==========================================================
+    argument         shape     meaning
+    ================ ========= ==========================================================
+    a                ``(na,)`` per-seed values of method A, ``na >= 2``
+    b                ``(nb,)`` per-seed values of method B, ``nb >= 2`` (need not equal na)
+    resample_indices pair      ``(indices_a (k, na), indices_b (k, nb))`` to use instead of
+                               drawing from ``np.random.default_rng(seed)``, or None
+    returns          dict      ``mean_diff`` = mean(a) - mean(b) of the data; ``ci_low``,
+                               ``ci_high``: percentile interval of the replicate differences;
+                               ``bootstrap_share_a_greater``: the share of replicates with
+                               mean(a*) > mean(b*) (not the probability of improvement:
+                               see :func:`probability_of_improvement`); ``confidence``;
+                               ``n_resamples``
+    ================ ========= ==========================================================
 
     The two groups are resampled independently (different seeds train different models, so
-    there is no pairing), both from one ``np.random.default_rng(seed)``.
+    there is no pairing): all of a's resamples, then all of b's, from one generator, as
+    ``scipy.stats.bootstrap((a, b), ...)`` does.
     """
     a = _check_bootstrap_values(a, "a")
     b = _check_bootstrap_values(b, "b")
     confidence = _check_confidence(confidence)
-    n_resamples = _check_n_resamples(n_resamples)
-    rng = np.random.default_rng(seed)
-    means_a = _resampled_statistic(a, np.mean, n_resamples, rng)
-    means_b = _resampled_statistic(b, np.mean, n_resamples, rng)
-    diffs = means_a - means_b
-    low, high = np.quantile(diffs, [(1 - confidence) / 2, (1 + confidence) / 2])
-    return {
-        "mean_diff": float(a.mean() - b.mean()),
-        "ci_low": float(low),
-        "ci_high": float(high),
-        "prob_improvement": float(np.mean(means_a > means_b)),
-        "confidence": confidence,
-        "n_resamples": n_resamples,
-    }
+    if resample_indices is None:
+        n_resamples = _check_n_resamples(n_resamples)
+        rng = np.random.default_rng(seed)
+        chunks_a = _index_chunks(a.shape[0], n_resamples, rng)
+        means_a = _resampled_statistic(a, np.mean, chunks_a)           # a's draws first, then b's
+        means_b = _resampled_statistic(b, np.mean, _index_chunks(b.shape[0], n_resamples, rng))
+    else:
+        if not (isinstance(resample_indices, (tuple, list)) and len(resample_indices) == 2):
+            raise ValueError("resample_indices must be a pair (indices_a, indices_b), "
+                             f"got {type(resample_indices).__name__}")
+        indices_a = _check_indices(resample_indices[0], a.shape[0], "resample_indices[0]")
+        indices_b = _check_indices(resample_indices[1], b.shape[0], "resample_indices[1]")
+        if indices_a.shape[0] != indices_b.shape[0]:
+            raise ValueError(f"resample_indices hold {indices_a.shape[0]} and {indices_b.shape[0]} resamples; "
+                             "they must be equal")
+        n_resamples = indices_a.shape[0]
+        means_a = _resampled_statistic(a, np.mean, _given_chunks(indices_a))
+        means_b = _resampled_statistic(b, np.mean, _given_chunks(indices_b))
+    low, high = percentile_interval(means_a - means_b, confidence)
+    return {"mean_diff": float(a.mean() - b.mean()), "ci_low": low, "ci_high": high,
+            "bootstrap_share_a_greater": float(np.mean(means_a > means_b)),
+            "confidence": confidence, "n_resamples": n_resamples}
+
+
+# --------------------------------------------------------------------------- improvement and power
+
+
+def probability_of_improvement(a, b) -> float:
+    """P(A > B): the chance that a seed of A scores above a seed of B, ties counting 1/2.
+
+    ``a (na,)``, ``b (nb,)`` -> ``U / (na nb)`` in ``[0, 1]``, with ``U`` the Mann-Whitney
+    statistic of ``a`` (``scipy.stats.mannwhitneyu``): the probability of improvement as rliable
+    and imitation define it. 0.5 means no difference; it says how often, not by how much.
+    """
+    a = as_finite_array(a, "a", ndim=1)
+    b = as_finite_array(b, "b", ndim=1)
+    u_statistic = scipy.stats.mannwhitneyu(a, b, method="asymptotic").statistic
+    return float(u_statistic / (a.shape[0] * b.shape[0]))
+
+
+def pooled_std(a, b) -> float:
+    """Pooled sample std ``sqrt(((na-1) sa^2 + (nb-1) sb^2) / (na + nb - 2))`` of ``a (na,)`` and ``b (nb,)``
+    (both >= 2): the std a two-sample t-test assumes both arms share."""
+    a = _check_bootstrap_values(a, "a")
+    b = _check_bootstrap_values(b, "b")
+    pooled_var = ((a.shape[0] - 1) * a.var(ddof=1) + (b.shape[0] - 1) * b.var(ddof=1)) / (a.shape[0] + b.shape[0] - 2)
+    return float(np.sqrt(pooled_var))
+
+
+def two_sample_power(effect_size: float, n_a: int, n_b: int, alpha: float = 0.05) -> float:
+    """Power of the two-sided two-sample t-test (equal variances) at ``effect_size`` = difference / std.
+
+    The statistic is noncentral t with ``n_a + n_b - 2`` degrees of freedom and noncentrality
+    ``effect_size / sqrt(1/n_a + 1/n_b)``; power = P(|T| > t_{1 - alpha/2}). Where scipy's
+    noncentral t returns no finite number (huge samples) the normal approximation is used.
+    """
+    if not (isinstance(effect_size, (int, float, np.floating)) and np.isfinite(effect_size)):
+        raise ValueError(f"effect_size must be a finite number, got {effect_size!r}")
+    n_a, n_b = _check_count(n_a, "n_a", 2), _check_count(n_b, "n_b", 2)
+    alpha = _check_probability(alpha, "alpha")
+    df = n_a + n_b - 2
+    noncentrality = abs(float(effect_size)) / np.sqrt(1 / n_a + 1 / n_b)
+    critical = scipy.stats.t.ppf(1 - alpha / 2, df)
+    power = scipy.stats.nct.sf(critical, df, noncentrality) + scipy.stats.nct.cdf(-critical, df, noncentrality)
+    if not np.isfinite(power):
+        z = scipy.stats.norm.ppf(1 - alpha / 2)
+        power = scipy.stats.norm.sf(z - noncentrality) + scipy.stats.norm.cdf(-z - noncentrality)
+    return float(power)
+
+
+def detectable_difference(n_a: int, n_b: int, std: float, power: float = 0.8, alpha: float = 0.05) -> float:
+    """The smallest true difference of means that ``n_a`` and ``n_b`` seeds detect with ``power``.
+
+    Two-sided two-sample t-test at ``alpha`` (:func:`two_sample_power`), ``std`` the seeds'
+    (pooled) std, in its units; 0 when ``std`` is 0.
+    """
+    if not (isinstance(std, (int, float, np.floating)) and np.isfinite(std) and std >= 0):
+        raise ValueError(f"std must be a finite number >= 0, got {std!r}")
+    power = _check_probability(power, "power")
+    alpha = _check_probability(alpha, "alpha")
+    if power <= alpha:
+        raise ValueError(f"power must exceed alpha, got power={power!r}, alpha={alpha!r}")
+    if std == 0:
+        return 0.0
+    high = 1.0
+    while two_sample_power(high, n_a, n_b, alpha) < power:
+        high *= 2
+    effect = scipy.optimize.brentq(lambda d: two_sample_power(d, n_a, n_b, alpha) - power, 0.0, high, xtol=1e-12)
+    return float(effect * std)
+
+
+def seeds_to_detect(difference: float, std: float, power: float = 0.8, alpha: float = 0.05,
+                    max_seeds: int = MAX_SEEDS_SEARCHED) -> int | None:
+    """The fewest seeds per arm (equal arms, >= 2) at which a true ``difference`` is detected with ``power``.
+
+    Same test as :func:`detectable_difference`; ``None`` when ``difference`` is 0 (no number of
+    seeds detects it) or more than ``max_seeds`` would be needed.
+    """
+    for name, value in (("difference", difference), ("std", std)):
+        if not (isinstance(value, (int, float, np.floating)) and np.isfinite(value)):
+            raise ValueError(f"{name} must be a finite number, got {value!r}")
+    if std < 0:
+        raise ValueError(f"std must be >= 0, got {std!r}")
+    power = _check_probability(power, "power")
+    max_seeds = _check_count(max_seeds, "max_seeds", 2)
+    if difference == 0:
+        return None
+    if std == 0:
+        return 2
+    effect = abs(float(difference)) / float(std)
+
+    def enough(n: int) -> bool:
+        return two_sample_power(effect, n, n, alpha) >= power
+
+    low, high = 1, 2                          # invariant: not enough at low (or low < 2), enough at high
+    while not enough(high):
+        if high >= max_seeds:
+            return None
+        low, high = high, min(2 * high, max_seeds)
+    while high - low > 1:
+        middle = (low + high) // 2
+        low, high = (low, middle) if enough(middle) else (middle, high)
+    return high
+
+
+# --------------------------------------------------------------------------- claims
 
 
 def _claimed_region(direction: str, margin: float) -> tuple[float, bool, float, bool]:
@@ -182,6 +369,14 @@ def _claimed_region(direction: str, margin: float) -> tuple[float, bool, float, 
         "equal_or_less": (-inf, False, margin, True),      # a - b <= margin
         "equal": (-margin, True, margin, True),            # |a - b| <= margin
     }[direction]
+
+
+def _check_claim(direction: str, margin: float) -> float:
+    if direction not in CLAIM_DIRECTIONS:
+        raise ValueError(f"direction must be one of {CLAIM_DIRECTIONS}, got {direction!r}")
+    if isinstance(margin, bool) or not (isinstance(margin, (int, float)) and np.isfinite(margin) and margin >= 0):
+        raise ValueError(f"margin must be a finite number >= 0, got {margin!r}")
+    return float(margin)
 
 
 def claim_verdict(diff_result: dict, direction: str = "greater", margin: float = 0.0) -> str:
@@ -206,16 +401,13 @@ def claim_verdict(diff_result: dict, direction: str = "greater", margin: float =
     it (on the other side) -> ``"not reproduced"``; an interval that straddles a boundary ->
     ``"inconclusive"``.
     """
-    if direction not in CLAIM_DIRECTIONS:
-        raise ValueError(f"direction must be one of {CLAIM_DIRECTIONS}, got {direction!r}")
-    if not (isinstance(margin, (int, float)) and np.isfinite(margin) and margin >= 0):
-        raise ValueError(f"margin must be a finite number >= 0, got {margin!r}")
+    margin = _check_claim(direction, margin)
     if not isinstance(diff_result, dict) or "ci_low" not in diff_result or "ci_high" not in diff_result:
         raise ValueError(f"diff_result must be a dict with 'ci_low' and 'ci_high', got {diff_result!r}")
     ci_low, ci_high = float(diff_result["ci_low"]), float(diff_result["ci_high"])
     if not (np.isfinite(ci_low) and np.isfinite(ci_high)) or ci_low > ci_high:
         raise ValueError(f"interval [{ci_low}, {ci_high}] is not a finite interval with low <= high")
-    low, low_closed, high, high_closed = _claimed_region(direction, float(margin))
+    low, low_closed, high, high_closed = _claimed_region(direction, margin)
 
     def inside(value: float) -> bool:
         above = value >= low if low_closed else value > low
@@ -229,3 +421,40 @@ def claim_verdict(diff_result: dict, direction: str = "greater", margin: float =
     if entirely_below or entirely_above:
         return "not reproduced"
     return "inconclusive"
+
+
+def claim_gap(claimed_difference: float, direction: str = "greater", margin: float = 0.0) -> float:
+    """How far a difference ``a - b`` (e.g. the paper's own) lies inside the claimed region, to its nearest boundary.
+
+    ``greater``: ``d - margin``; ``less``: ``-margin - d``; ``equal_or_greater``: ``d + margin``;
+    ``equal_or_less``: ``margin - d``; ``equal``: ``margin - |d|``. Positive: inside, and the
+    size of the true effect a test of the claim has to detect; zero or negative: the difference
+    does not support the claim.
+    """
+    margin = _check_claim(direction, margin)
+    if not (isinstance(claimed_difference, (int, float, np.floating)) and np.isfinite(claimed_difference)):
+        raise ValueError(f"claimed_difference must be a finite number, got {claimed_difference!r}")
+    d = float(claimed_difference)
+    return {"greater": d - margin, "less": -margin - d, "equal_or_greater": d + margin,
+            "equal_or_less": margin - d, "equal": margin - abs(d)}[direction]
+
+
+def powered_verdict(interval_verdict: str, gap: float | None, detectable: float) -> str:
+    """``"underpowered"`` where a claim the interval did not confirm has a gap below what the seeds detect.
+
+    ``interval_verdict``: :func:`claim_verdict`'s; ``gap``: :func:`claim_gap` of the paper's own
+    difference (None where the paper gives no number); ``detectable``:
+    :func:`detectable_difference` of our seeds. Only an inconclusive interval can become
+    underpowered: a reproduced one stays reproduced (the seeds did resolve it), and a "not
+    reproduced" one stays so (its interval lies wholly on the wrong side: our seeds detected a
+    difference against the claim, whatever the paper's gap). So does every verdict where ``gap``
+    is None or <= 0 (the paper's own means do not support the claim there, so no number of seeds
+    would).
+    """
+    if interval_verdict not in VERDICTS:
+        raise ValueError(f"interval_verdict must be one of {VERDICTS}, got {interval_verdict!r}")
+    if not (isinstance(detectable, (int, float, np.floating)) and detectable >= 0):
+        raise ValueError(f"detectable must be a number >= 0, got {detectable!r}")
+    if interval_verdict != "inconclusive" or gap is None or not np.isfinite(gap) or gap <= 0:
+        return interval_verdict
+    return UNDERPOWERED if gap < detectable else interval_verdict

@@ -47,6 +47,9 @@ class TrainConfig:
     learning_rate: float = 1e-3                         # Adam step (predecessor: 1e-4; why: docs/decisions.md, 'Core')
     batch_size: int = 32                                # sequences per minibatch (predecessor: 32)
     max_epochs: int = 1000             # the predecessor's; experiments set their own (their profiles)
+    # Adam updates at most (0: no limit but max_epochs): a budget that does not depend on the data
+    # size; the run stops after the epoch in which it is reached.
+    max_updates: int = 0
     patience: int = 100                # early stopping: epochs without validation gain
     val_fraction: float = 0.1                           # share of sequences held out (at least 1 if N >= 2)
     grad_clip_norm: float = 100.0                       # global gradient-norm clip (predecessor's letters: 100)
@@ -77,6 +80,7 @@ class TrainConfig:
             "learning_rate": number(self.learning_rate) and self.learning_rate > 0,
             "batch_size": count(self.batch_size) and self.batch_size >= 1,
             "max_epochs": count(self.max_epochs) and self.max_epochs >= 1,
+            "max_updates": count(self.max_updates) and self.max_updates >= 0,
             "patience": count(self.patience) and self.patience >= 1,
             "val_fraction": number(self.val_fraction) and 0 <= self.val_fraction < 1,
             "grad_clip_norm": number(self.grad_clip_norm) and self.grad_clip_norm > 0,
@@ -256,14 +260,16 @@ class Trainer:
         noise_generator = torch.Generator(device=self.device).manual_seed(int(tc.seed) + 1)
 
         use_bf16 = tc.resolved_precision(self.device) == "bf16"     # validation stays fp32
-        n_updates = tc.max_epochs * math.ceil(len(train_index) / tc.batch_size)   # planned (the schedule's span)
+        per_epoch = math.ceil(len(train_index) / tc.batch_size)
+        n_epochs = tc.max_epochs if not tc.max_updates else min(tc.max_epochs, math.ceil(tc.max_updates / per_epoch))
+        n_updates = n_epochs * per_epoch                    # planned (the schedule's span)
         n_updates_done = 0
         history = TrainHistory(n_train=len(train_index), n_val=n_val, val_indices=val_index.tolist(),
                                precision="bf16" if use_bf16 else "fp32")
         best_state = copy.deepcopy(self.model.state_dict())
         start = time.perf_counter()
         epochs_without_gain = 0
-        iterator = range(tc.max_epochs)
+        iterator = range(n_epochs)
         if progress:
             from tqdm.auto import tqdm
             iterator = tqdm(iterator, desc=f"train {cfg.head}")

@@ -1,218 +1,154 @@
-"""``figures/report.md``: every table cell beside the paper's, and the paper's five claims judged.
+"""``figures/report.md``: a plain summary, the paper's claims judged, every table cell beside the paper's.
 
-A claim is judged from the per-seed results the other stages cached (the FetchPush sweep for
-Tables I-II, the letter sweep for Fig. 2). Each claim is a list of *comparisons*: one method
-against another in one cell, e.g. "Table Ia, C = 20: latent PI > latent P". A comparison
-bootstraps the difference of the two methods' means over seeds
-(:func:`latentpi_lite.core.metrics.bootstrap_difference`: 95 % percentile interval, 10 000
-resamples, seeds resampled independently per method, since different seeds train different
-models) and turns its interval into a verdict (:func:`latentpi_lite.core.metrics.claim_verdict`):
-
-* ``reproduced``: the whole interval lies where the claim says;
-* ``not reproduced``: the whole interval lies on the other side;
-* ``inconclusive``: the interval straddles the boundary (too few seeds or too small a gap).
-
-A claim is reproduced when all of its comparisons are, not reproduced when any one of them is,
-and inconclusive otherwise. "On par" in a claim means a difference within
-:data:`ON_PAR_MARGIN_POINTS` percentage points (about the paper's own std over seeds). Each
-comparison also reports the probability of improvement: the share of bootstrap replicates in
-which the first method's mean beats the second's.
-
-Fig. 2's claim is judged where the paper measured it, in each model's latent space, at every
-noise level above zero (the mean over time of the per-step Fréchet distance, one value per
-model seed). The same comparisons in the shared 3-D position space are reported beside it as a
-check that the verdict is not an artefact of latent scaling; they do not enter the verdict.
+The claims are judged in :mod:`latentpi_lite.pipeline.verdicts` (comparisons of two methods in
+one cell, a bootstrap interval of the difference, the verdict rules, the power of our seeds);
+this module renders them. The report opens with a summary generated from the verdicts (what
+reproduced, what did not, what our seeds are too few to tell, and how far each method is from
+the paper at 100 % data), then each claim's comparisons, the setup, every cell, and where the
+time went.
 
 :func:`write_report` is the ``reproduce`` stage; it also writes ``report_claims.json`` (the
-verdicts and every comparison, for notebooks and the README).
+judged claims and every comparison, for notebooks and the README).
 """
 
 from __future__ import annotations
 
+import re
 import time
-from collections.abc import Iterable, Sequence
-from dataclasses import asdict, dataclass, field
+from collections.abc import Sequence
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from latentpi_lite import config, provenance
-from latentpi_lite.core import metrics
-from latentpi_lite.experiments.paper import claims as paper_claims
+from latentpi_lite.core import statistics
 from latentpi_lite.experiments import fetchpush_tables as ef
-
 from latentpi_lite.experiments.methods import LABELS as METHOD_LABELS  # "latent_pi" -> "latent PI", ...
+from latentpi_lite.pipeline.verdicts import (  # re-exported: notebooks and tests read them from here
+    ALPHA, CLAIM_TEXTS, NOT_EVALUATED, ON_PAR_MARGIN_POINTS, POWER, TABLE_LABELS, VERDICTS, ClaimResult,
+    Comparison, TableValues, combine_verdicts, disturbance_claim, fetchpush_claims, fetchpush_table_values,
+    judge_all, letter_claim, letter_comparisons, paper_mean)
 
-ON_PAR_MARGIN_POINTS = 2.0
-"""Percentage points within which two methods count as on par (the paper's stds are 1-6 points)."""
-
-VERDICTS = ("reproduced", "not reproduced", "inconclusive")
-TABLE_LABELS = {"table_1a": "Table Ia", "table_1b": "Table Ib", "table_2a": "Table IIa", "table_2b": "Table IIb"}
-
-#: The paper's five claims, in its order (package data, :mod:`latentpi_lite.experiments.paper`).
-CLAIM_TEXTS = paper_claims()
-
-_DIRECTION_WORDS = {"greater": ">", "less": "<", "equal_or_greater": ">= (on par or better)",
-                    "equal_or_less": "<= (on par or below)", "equal": "on par with"}
-
-
-@dataclass
-class Comparison:
-    """``a`` against ``b`` in one cell: what the claim says of ``mean(a) - mean(b)``, and the verdict."""
-
-    source: str                        # e.g. "Table Ia, C = 20"
-    a_label: str
-    b_label: str
-    direction: str                     # a metrics.claim_verdict direction
-    margin: float
-    a_values: list[float]              # per seed
-    b_values: list[float]
-    mean_diff: float = float("nan")
-    ci_low: float = float("nan")
-    ci_high: float = float("nan")
-    prob_improvement: float = float("nan")
-    verdict: str = "inconclusive"
-
-    def judge(self) -> "Comparison":
-        if len(self.a_values) < 2 or len(self.b_values) < 2:
-            self.verdict = "inconclusive"          # a bootstrap over one seed says nothing
-            return self
-        diff = metrics.bootstrap_difference(self.a_values, self.b_values)
-        self.mean_diff, self.ci_low, self.ci_high = diff["mean_diff"], diff["ci_low"], diff["ci_high"]
-        self.prob_improvement = diff["prob_improvement"]
-        self.verdict = metrics.claim_verdict(diff, direction=self.direction, margin=self.margin)
-        return self
-
-    @property
-    def statement(self) -> str:
-        margin = f" ± {self.margin:g}" if self.margin and self.direction.startswith("equal") else ""
-        return f"{self.source}: {self.a_label} {_DIRECTION_WORDS[self.direction]}{margin} {self.b_label}"
-
-
-@dataclass
-class ClaimResult:
-    number: int
-    text: str
-    verdict: str
-    comparisons: list[Comparison]
-    checks: list[Comparison] = field(default_factory=list)     # reported, not part of the verdict
-    note: str = ""
-
-    def counts(self) -> dict[str, int]:
-        return {verdict: sum(c.verdict == verdict for c in self.comparisons) for verdict in VERDICTS}
-
-
-def combine_verdicts(verdicts: Iterable[str]) -> str:
-    """All reproduced -> reproduced; any not reproduced -> not reproduced; else inconclusive."""
-    verdicts = list(verdicts)
-    unknown = [v for v in verdicts if v not in VERDICTS]
-    if unknown or not verdicts:
-        raise ValueError(f"verdicts must be a non-empty list of {VERDICTS}, got {verdicts!r}")
-    if all(v == "reproduced" for v in verdicts):
-        return "reproduced"
-    if any(v == "not reproduced" for v in verdicts):
-        return "not reproduced"
-    return "inconclusive"
-
-
-# ------------------------------------------------------------------------------ FetchPush claims
-
-TableValues = dict[str, dict[tuple[str, float], np.ndarray]]
-"""table -> (method, column) -> per-seed values (column: C, or the data fraction)."""
-
-
-def fetchpush_table_values(records: Sequence[dict], settings) -> TableValues:
-    """Per-seed values of every cell of the four tables from the FetchPush sweep's records
-    (``settings``: the :class:`~latentpi_lite.experiments.fetchpush_tables.FetchPushSettings` behind them)."""
-    values: TableValues = {}
-    for table in ef.TABLES:
-        data = ef.build_table(table, records, settings)
-        methods = {cell.row: cell.method for cell in ef.table_cells(table)}
-        values[table] = {(methods[row], column): np.array([per_seed[s] for s in sorted(per_seed)])
-                         for (row, column), per_seed in data.values.items()}
-    return values
-
-
-def _compare(values: TableValues, table: str, column: float, a: str, b: str, direction: str,
-             margin: float = 0.0) -> Comparison:
-    label = ef.column_label(table, column) + ("" if ef.TABLE_SPECS[table]["axis"] == "n_skills" else " data")
-    return Comparison(f"{TABLE_LABELS[table]}, {label}", METHOD_LABELS[a], METHOD_LABELS[b], direction,
-                      margin, values[table][(a, column)].tolist(), values[table][(b, column)].tolist()).judge()
-
-
-def fetchpush_claims(values: TableValues) -> list[ClaimResult]:
-    """Claims 1-4 (Tables Ia, Ib, IIa, IIb), each as its comparisons, judged."""
-    margin = ON_PAR_MARGIN_POINTS
-    claim1 = [_compare(values, "table_1a", c, "latent_pi", other, "greater")
-              for c in (20, 100) for other in ("latent_p", "mdn")]
-    claim2 = [_compare(values, "table_1a", c, "latent_pi", other, "equal_or_less", margin)
-              for c in (5, 10) for other in ("latent_p", "mdn")]
-    claim3 = []
-    for table in ("table_1b", "table_2b"):
-        claim3 += [_compare(values, table, fraction, "latent_pi", other, "greater")
-                   for fraction in (0.5, 0.75, 1.0) for other in ("latent_p", "mdn", "bc")]
-        claim3.append(_compare(values, table, 0.25, "latent_p", "latent_pi", "greater"))
-    claim4 = [_compare(values, "table_2a", c, "latent_pi", other, "greater")
-              for c in (20, 100) for other in ("latent_p", "mdn", "bc")]
-    claim4 += [_compare(values, "table_2a", c, "latent_p", "latent_pi", "equal_or_greater", margin)
-               for c in (5, 10)]
-    notes = {
-        3: "Each method at the C the paper reports (MDN 10, latent P and PI 20), on success (Ib) and AUC (IIb).",
-        4: "BC (no skills) is IIa's constant row and is compared at every C.",
-    }
-    return [ClaimResult(number, CLAIM_TEXTS[number - 1], combine_verdicts(c.verdict for c in parts), parts,
-                        note=notes.get(number, ""))
-            for number, parts in enumerate((claim1, claim2, claim3, claim4), start=1)]
-
-
-# ------------------------------------------------------------------------------ the letter claim
-
-def letter_comparisons(results, space: str) -> list[Comparison]:
-    """P's distance > PI's distance (PI closer to the data) per letter, noise kind and level > 0.
-
-    ``results`` is a :class:`latentpi_lite.experiments.fig2_letters.Fig2Results`; values are each model
-    seed's Fréchet distance averaged over the letter's steps.
-    """
-    from latentpi_lite.experiments import fig2_letters as exl
-
-    comparisons = []
-    for letter in results.letters:
-        for kind in exl.NOISE_KINDS:
-            p_values = exl.mean_over_time(results, space, letter, kind, "latent_p")     # (S, L)
-            pi_values = exl.mean_over_time(results, space, letter, kind, "latent_pi")
-            for index, level in enumerate(results.levels[kind]):
-                if level == 0:
-                    continue
-                comparisons.append(Comparison(
-                    f"Fig. 2 ({space}), letter {letter}, {kind} noise {level:g}",
-                    "latent P distance", "latent PI distance", "greater", 0.0,
-                    p_values[:, index].tolist(), pi_values[:, index].tolist()).judge())
-    return comparisons
-
-
-def letter_claim(results) -> ClaimResult:
-    """Claim 5, judged in latent space; the position-space comparisons ride along as checks."""
-    parts = letter_comparisons(results, "latent")
-    return ClaimResult(5, CLAIM_TEXTS[4], combine_verdicts(c.verdict for c in parts), parts,
-                       checks=letter_comparisons(results, "position"),
-                       note="Judged in each model's latent space (the paper's Fig. 2); the position-space "
-                            "check uses the shared 3-D pen positions.")
+__all__ = ["ALPHA", "CLAIM_TEXTS", "NOT_EVALUATED", "ON_PAR_MARGIN_POINTS", "POWER", "TABLE_LABELS", "VERDICTS",
+           "ClaimResult", "Comparison", "TableValues", "combine_verdicts", "disturbance_claim", "fetchpush_claims",
+           "fetchpush_table_values", "judge_all", "letter_claim", "letter_comparisons", "paper_mean",
+           "render_report", "claims_to_json", "write_report"]
 
 
 # ------------------------------------------------------------------------------ rendering
 
-def _fmt(value: float, digits: int = 2) -> str:
-    return "n/a" if value is None or not np.isfinite(value) else f"{value:.{digits}f}"
+def _fmt(value: float | None, digits: int = 2, sign: bool = False) -> str:
+    if value is None or not np.isfinite(value):
+        return "n/a"
+    return f"{value:+.{digits}f}" if sign else f"{value:.{digits}f}"
+
+
+def _seeds_cell(c: Comparison) -> str:
+    """Seeds per arm that would detect the paper's gap, or why there is no such number."""
+    if c.paper_diff is None:
+        return "n/a (no paper number)"
+    if c.claim_gap is None:
+        return "n/a"                                   # fewer than 2 seeds: not judged
+    if c.claim_gap <= 0:
+        return "none (paper's own means outside the claim)"
+    if c.seeds_to_resolve is None:
+        return f"> {statistics.MAX_SEEDS_SEARCHED:,}"
+    return f"{c.seeds_to_resolve:,}"
+
+
+def _verdict_cell(c: Comparison) -> str:
+    if c.verdict != c.interval_verdict:
+        return f"{c.verdict} (interval: {c.interval_verdict})"
+    return c.verdict
 
 
 def _comparison_table(comparisons: Sequence[Comparison], digits: int = 2) -> list[str]:
-    lines = ["| comparison | mean A | mean B | A − B | 95 % CI | P(A > B) | verdict |",
-             "|---|---|---|---|---|---|---|"]
+    lines = ["| comparison | mean A | mean B | A − B [95 % CI] | paper's A − B | smallest detectable A − B "
+             "| seeds per arm for the paper's gap | P(A > B) | verdict |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for c in comparisons:
         lines.append(f"| {c.statement} | {_fmt(np.mean(c.a_values), digits)} | {_fmt(np.mean(c.b_values), digits)} "
-                     f"| {_fmt(c.mean_diff, digits)} | [{_fmt(c.ci_low, digits)}, {_fmt(c.ci_high, digits)}] "
-                     f"| {_fmt(c.prob_improvement)} | {c.verdict} |")
+                     f"| {_fmt(c.mean_diff, digits, sign=True)} [{_fmt(c.ci_low, digits)}, {_fmt(c.ci_high, digits)}] "
+                     f"| {_fmt(c.paper_diff, digits, sign=True)} | ± {_fmt(c.detectable_diff, digits)} "
+                     f"| {_seeds_cell(c)} | {_fmt(c.prob_improvement)} | {_verdict_cell(c)} |")
+    return lines
+
+
+def _short(text: str) -> str:
+    """A claim without its closing "(Table Ia)." reference: ``"Latent PI attains ... C=100"``."""
+    return re.sub(r"\s*\([^()]*\)\.?$", "", text).rstrip(".")
+
+
+def _claim_list(claims: Sequence[ClaimResult]) -> str:
+    return "; ".join(f"{c.number} ({_short(c.text)})" for c in claims)
+
+
+def _range(values: Sequence[float], digits: int = 1) -> str:
+    low, high = min(values), max(values)
+    return f"{low:.{digits}f}" if round(low, digits) == round(high, digits) else f"{low:.{digits}f}–{high:.{digits}f}"
+
+
+def _underpowered_sentence(claims: Sequence[ClaimResult]) -> str:
+    """What the underpowered comparisons (of every claim) have in common, in one paragraph; "" if none."""
+    parts = [c for claim in claims for c in claim.comparisons if c.verdict == statistics.UNDERPOWERED]
+    if not parts:
+        return ""
+    seeds = sorted({len(c.a_values) for c in parts} | {len(c.b_values) for c in parts})
+    known = [c.seeds_to_resolve for c in parts if c.seeds_to_resolve is not None]
+    needed = f"up to {max(known):,} seeds per arm" if known else ""
+    if len(known) < len(parts):
+        needed = ((needed + ", and more than " if needed else "more than ")
+                  + f"{statistics.MAX_SEEDS_SEARCHED:,} for the smallest gaps")
+    wrong_side = sum(c.interval_verdict == "not reproduced" for c in parts)
+    opposite = (f" In {wrong_side} of them our 95 % interval lies wholly on the other side of the claim (with "
+                "our seeds the ordering is reversed); they read \"underpowered\" because the paper's gap is too "
+                "small for our seeds to test, not because our data agree with it." if wrong_side else "")
+    return (f"In {len(parts)} comparisons the paper's own gaps ({_range([c.claim_gap for c in parts])} points) are "
+            f"below the smallest difference our {'/'.join(map(str, seeds))} seeds per arm can detect "
+            f"({_range([c.detectable_diff for c in parts])} points at {100 * POWER:.0f} % power, two-sided "
+            f"alpha = {ALPHA:g}; our pooled seed std {_range([c.pooled_std for c in parts])} points). Resolving "
+            f"them would take {needed}.{opposite}")
+
+
+def _distance_table(values: TableValues) -> list[str]:
+    """Each method at 100 % data (Tables Ib, IIb: at the C the paper reports) beside the paper."""
+    lines = ["| method | success %: ours | paper | ours − paper | robustness AUC %: ours | paper | ours − paper |",
+             "|---|---|---|---|---|---|---|"]
+    for cell in ef.table_cells("table_1b"):
+        if cell.column != 1.0:
+            continue
+        row = [f"{cell.row}"]
+        for table in ("table_1b", "table_2b"):
+            ours = float(np.mean(values[table][(cell.method, 1.0)]))
+            paper = paper_mean(table, cell.method, 1.0)
+            row += [f"{ours:.1f}", f"{paper:.1f}", f"{ours - paper:+.1f}"]
+        lines.append("| " + " | ".join(row) + " |")
+    return lines
+
+
+def _summary_section(claims: Sequence[ClaimResult], values: TableValues) -> list[str]:
+    """The plain summary: which claims reproduced and which did not, and the distance to the paper."""
+    groups = {verdict: [c for c in claims if c.verdict == verdict] for verdict in (*VERDICTS, NOT_EVALUATED)}
+    power = _underpowered_sentence(claims)
+    lines = ["## Summary", "",
+             f"Of the {len(claims)} claims (the paper's five and its abstract's disturbance claim):", "",
+             f"- **Reproduced**: {_claim_list(groups['reproduced']) or 'none'}.",
+             f"- **Not reproduced**: {_claim_list(groups['not reproduced']) or 'none'}."]
+    if groups[statistics.UNDERPOWERED]:
+        lines.append(f"- **Underpowered** (too few seeds to tell): "
+                     f"{_claim_list(groups[statistics.UNDERPOWERED])}. {power}")
+    elif power:
+        lines.append(f"- **Underpowered comparisons**: {power}")
+    if groups["inconclusive"]:
+        lines.append(f"- **Inconclusive** (our interval straddles the claim's boundary): "
+                     f"{_claim_list(groups['inconclusive'])}.")
+    for claim in groups[NOT_EVALUATED]:
+        lines.append(f"- **Not evaluated**: {claim.number} ({_short(claim.text)}): {claim.note}")
+    lines += ["", "How far each method is from the paper at 100 % of the data (Tables Ib and IIb, each method "
+              "at the C the paper reports; our mean over seeds, in points):", ""]
+    lines += _distance_table(values) + [""]
     return lines
 
 
@@ -225,16 +161,16 @@ def _cells_section(values: TableValues) -> list[str]:
                   "| method | column | paper | ours | ours − paper | our 95 % CI | in CI |", "|---|---|---|---|---|---|---|"]
         for cell in ef.table_cells(table):
             ours = values[table][(cell.method, cell.column)]
-            paper_mean, paper_std = ef.PAPER_VALUES[table][(cell.row, cell.method)][cell.column]
+            paper_value, paper_std = ef.PAPER_VALUES[table][(cell.row, cell.method)][cell.column]
             label = ef.column_label(table, cell.column)
             if len(ours) >= 2:
-                ci = metrics.bootstrap_ci(ours)
+                ci = statistics.bootstrap_ci(ours)
                 interval = f"[{ci['ci_low']:.2f}, {ci['ci_high']:.2f}]"
-                inside = "yes" if ci["ci_low"] <= paper_mean <= ci["ci_high"] else "no"
+                inside = "yes" if ci["ci_low"] <= paper_value <= ci["ci_high"] else "no"
             else:
                 interval, inside = "n/a", "n/a"
-            lines.append(f"| {cell.row} | {label} | {paper_mean:.2f} ± {paper_std:.2f} | "
-                         f"{metrics.format_mean_std(ours)} | {ours.mean() - paper_mean:+.2f} | {interval} | {inside} |")
+            lines.append(f"| {cell.row} | {label} | {paper_value:.2f} ± {paper_std:.2f} | "
+                         f"{statistics.format_mean_std(ours)} | {ours.mean() - paper_value:+.2f} | {interval} | {inside} |")
         lines.append("")
     return lines
 
@@ -304,32 +240,55 @@ def _time_section(stage_runs: dict[str, dict], fetchpush_records: Sequence[dict]
     return lines
 
 
+def _how_to_read() -> list[str]:
+    return ["How to read a comparison: A − B is the difference of the two methods' means over model seeds, "
+            "with its 95 % percentile bootstrap interval (10 000 resamples, each method's seeds resampled "
+            "independently). The verdict is **reproduced** when the whole interval lies where the claim says, "
+            "**not reproduced** when it lies wholly on the other side, **inconclusive** when it straddles the "
+            "boundary, and **underpowered** when the interval did not confirm the claim and the paper's own gap "
+            "in that cell is smaller than the smallest difference our seeds could detect (two-sided two-sample "
+            f"t-test, {100 * POWER:.0f} % power, alpha = {ALPHA:g}, from the pooled seed std): \"seeds per arm\" is "
+            "how many seeds of each method would detect the paper's gap. For an \"on par\" claim the gap is how far "
+            "the paper's difference lies inside the on-par band. A claim is reproduced only when every comparison "
+            "is; one not reproduced makes it not reproduced; else one underpowered makes it underpowered. "
+            f"\"On par\": within {ON_PAR_MARGIN_POINTS:g} points. P(A > B): the probability of improvement, the "
+            "chance that a seed of A scores above a seed of B (Mann–Whitney U / (n·m), ties count ½; rliable's "
+            "definition).", ""]
+
+
 def render_report(claims: Sequence[ClaimResult], values: TableValues, stage_runs: dict[str, dict],
                   fetchpush_records: Sequence[dict], header: dict[str, Any], setup: Sequence[str] = ()) -> str:
     """The Markdown report; ``setup``: the lines of the "what our numbers come from" section."""
     lines = ["# latentpi reproduction report", "",
              f"Profile **{header['profile']}**, commit `{header['commit']}`, generated {header['date_utc']} "
              f"by `{header['command']}`. Every number below was measured by this repository's code; "
-             "the paper's are from its tables.", "",
-             "## The paper's claims", "",
-             "| # | claim | verdict | comparisons reproduced / not / inconclusive |", "|---|---|---|---|"]
+             "the paper's are from its tables.", ""]
+    lines += _summary_section(claims, values)
+    lines += ["## The claims", "",
+              "| # | claim | verdict | comparisons: reproduced / not reproduced / underpowered / inconclusive |",
+              "|---|---|---|---|"]
     for claim in claims:
         counts = claim.counts()
-        lines.append(f"| {claim.number} | {claim.text} | **{claim.verdict}** | "
-                     f"{counts['reproduced']} / {counts['not reproduced']} / {counts['inconclusive']} |")
-    lines += ["", "A claim is reproduced only when every comparison it makes is; one comparison whose 95 % "
-              "bootstrap interval lies on the wrong side makes it not reproduced; anything else is "
-              f"inconclusive. \"On par\": within {ON_PAR_MARGIN_POINTS:g} points. "
-              "P(A > B): the share of bootstrap replicates in which A's mean beats B's.", ""]
+        tally = ("–" if claim.verdict == NOT_EVALUATED else
+                 " / ".join(str(counts[v]) for v in ("reproduced", "not reproduced", "underpowered", "inconclusive")))
+        lines.append(f"| {claim.number} | {claim.text} | **{claim.verdict}** | {tally} |")
+    lines += [""] + _how_to_read()
     for claim in claims:
         lines += [f"### Claim {claim.number}: {claim.verdict}", "", f"> {claim.text}", ""]
+        if claim.verdict == NOT_EVALUATED:
+            lines += [f"Not evaluated: {claim.note}", ""]
+            continue
         if claim.note:
             lines += [claim.note, ""]
+        most, unbounded = claim.seeds_to_resolve()
+        if most is not None or unbounded:
+            lines += [f"Seeds per arm that would resolve every underpowered comparison: "
+                      f"{f'more than {statistics.MAX_SEEDS_SEARCHED:,}' if unbounded else f'{most:,}'}.", ""]
         digits = 3 if claim.number == 5 else 2
         lines += _comparison_table(claim.comparisons, digits) + [""]
         if claim.checks:
             check = combine_verdicts(c.verdict for c in claim.checks)
-            lines += [f"Check in position space (not part of the verdict): **{check}** "
+            lines += [f"{claim.checks_title or 'Checks'} (not part of the verdict): **{check}** "
                       f"({sum(c.verdict == 'reproduced' for c in claim.checks)} of {len(claim.checks)} "
                       "comparisons reproduced).", ""]
             lines += _comparison_table(claim.checks, digits) + [""]
@@ -346,32 +305,27 @@ def _comparison_json(comparison: Comparison) -> dict[str, Any]:
 
 
 def claims_to_json(claims: Sequence[ClaimResult]) -> list[dict[str, Any]]:
-    """The verdicts and every comparison, JSON-able (``report_claims.json``)."""
+    """The judged claims and every comparison, JSON-able (``report_claims.json``).
+
+    A claim :data:`NOT_EVALUATED` (no records) is left out: it has no verdict; ``report.md`` names it.
+    """
     return [{"number": c.number, "text": c.text, "verdict": c.verdict, "counts": c.counts(), "note": c.note,
              "comparisons": [_comparison_json(x) for x in c.comparisons],
-             "checks": [_comparison_json(x) for x in c.checks]} for c in claims]
-
-
-def judge_all(fetchpush_records: Sequence[dict], letter_records: Sequence[dict], fetchpush_settings
-              ) -> tuple[list[ClaimResult], TableValues]:
-    """The five claims judged from the two sweeps' records (nothing is run), and the table values."""
-    from latentpi_lite.experiments import fig2_letters as exl
-
-    values = fetchpush_table_values(fetchpush_records, fetchpush_settings)
-    letter_results = exl.collect_fig2(list(letter_records))
-    return fetchpush_claims(values) + [letter_claim(letter_results)], values
+             "checks": [_comparison_json(x) for x in c.checks]} for c in claims if c.verdict != NOT_EVALUATED]
 
 
 def write_report(fetchpush_records: Sequence[dict], letter_records: Sequence[dict], fetchpush_settings,
-                 letter_settings, stage_runs: dict[str, dict], profile: str, command: str | None = None
-                 ) -> list[Path]:
+                 letter_settings, stage_runs: dict[str, dict], profile: str, command: str | None = None,
+                 disturbance_records: Sequence[dict] = ()) -> list[Path]:
     """The ``report`` stage: ``report.md`` and ``report_claims.json`` (with provenance) in figures/.
 
     Receives what the other stages produced (their sweep records, the settings behind them, and
-    ``stage_runs``: the last run of each stage, in run order) and runs nothing itself.
+    ``stage_runs``: the last run of each stage, in run order) and runs nothing itself. Claim 6
+    reads the records (in ``fetchpush_records`` or ``disturbance_records``) that carry a
+    disturbance evaluation; without any it is reported as not evaluated.
     """
     started = time.perf_counter()
-    claims, values = judge_all(fetchpush_records, letter_records, fetchpush_settings)
+    claims, values = judge_all(fetchpush_records, letter_records, fetchpush_settings, disturbance_records)
     stage_runs = {name: entry for name, entry in stage_runs.items() if name != "report"}
     record = provenance.provenance_record(command=command)
     header = {"profile": profile, "commit": (record["git"].get("commit") or "unknown")[:12],
@@ -387,6 +341,7 @@ def write_report(fetchpush_records: Sequence[dict], letter_records: Sequence[dic
         else:
             provenance.atomic_write_text(path, content)
         provenance.write_provenance(path, command=command, wall_time_s=wall_time_s,
-                                    stages=stage_runs, on_par_margin_points=ON_PAR_MARGIN_POINTS)
+                                    stages=stage_runs, on_par_margin_points=ON_PAR_MARGIN_POINTS,
+                                    power=POWER, alpha=ALPHA)
         written.append(path)
     return written
