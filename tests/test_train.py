@@ -352,3 +352,30 @@ def test_max_updates_caps_the_run_at_whole_epochs_and_sets_the_schedule_span():
     for bad in (-1, 2.5, True):
         with pytest.raises(ValueError, match="max_updates"):
             TrainConfig(max_updates=bad)
+
+
+@pytest.mark.parametrize("head", ["pi", "bc"])
+def test_a_parameter_average_is_validated_kept_and_snapshotted(head):
+    """ema_decay: the kept parameters are the average's at the best epoch (not the raw ones), the
+    snapshots hold both, and the average lags the raw parameters by the decay."""
+    obs, actions, mask = padded_data()
+    cfg = ModelConfig(obs_dim=4, act_dim=2, head=head, **TINY)
+    trainer = Trainer(cfg, TrainConfig(max_epochs=4, patience=4, batch_size=4, learning_rate=3e-3, ema_decay=0.9))
+    trainer.fit(obs, actions, mask, snapshots=(3, 12))
+    assert sorted(trainer.ema_snapshots) == sorted(trainer.snapshots) == [3, 12]
+    raw, average = trainer.snapshots[12], trainer.ema_snapshots[12]
+    weights = [name for name in raw if raw[name].is_floating_point() and raw[name].ndim == 2]
+    assert all(not torch.equal(raw[name], average[name]) for name in weights)
+    assert all(torch.equal(raw[name], average[name]) for name in raw if "normalizer" in name)  # fixed buffers
+    kept = trainer.model.state_dict()
+    if trainer.history.best_epoch == 3:                                   # the last epoch = update 12
+        assert all(torch.equal(kept[name].cpu(), average[name]) for name in weights)
+    # The kept epoch's validation score is the average's, re-evaluated on the kept model.
+    val = trainer.history.val_indices
+    again = trainer.evaluate(obs[val], actions[val], mask[val])
+    assert -again["elbo"] == pytest.approx(trainer.history.val_loss[trainer.history.best_epoch], rel=1e-5)
+    plain = Trainer(cfg, TrainConfig(max_epochs=4, patience=4, batch_size=4, learning_rate=3e-3))
+    plain.fit(obs, actions, mask, snapshots=(12,))
+    assert plain.ema_snapshots == {} and all(torch.equal(plain.snapshots[12][n], raw[n]) for n in raw)
+    with pytest.raises(ValueError, match="ema_decay"):
+        TrainConfig(ema_decay=1.0)

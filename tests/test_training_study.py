@@ -28,7 +28,9 @@ def fake_records(jobs, success_of):
         records.append({"key": sweep.job_key(job), "job": sweep.job_fields(job), "result": {
             "part": dict(job.params)["study.part"], "checkpoints": checkpoints, "test_success_percent": success,
             "validation_rollout_success_percent": success, "validation_action_mse": [0.1] * len(checkpoints),
-            "kept_test_success_percent": success[-1], "encoder_gradient_norms": {}}})
+            "kept_test_success_percent": success[-1], "encoder_gradient_norms": {},
+            "ema_test_success_percent": [value + 1 for value in success],
+            "ema_validation_rollout_success_percent": list(success)}})
     return records
 
 
@@ -87,16 +89,20 @@ def test_selection_rules_and_plateau_budgets_from_curves():
         record["result"]["validation_rollout_success_percent"] = [90.0, 10.0]
         record["result"]["kept_test_success_percent"] = 60.0
     rules = tr.selection_rules(records)
-    assert rules["bc"] == {"final": 80.5, "kept": 60.0, "validation_rollouts": 40.5, "best_test": 80.5}
-    budgets = tr.plateau_budgets(records, tolerance=3.0)
-    assert budgets["latent_pi"]["updates"] == 2 and budgets["latent_pi"]["plateau"] == 80.5
-    assert tr.plateau_budgets(records, tolerance=40.0)["bc"]["updates"] == 1      # 40.5 is within 40 of 80.5
+    assert rules["bc"] == {"final": 80.5, "kept": 60.0, "validation_rollouts": 40.5, "best_test": 81.5,
+                           "average_validation_rollouts": 81.5, "final_average": 81.5}
+    budgets = tr.plateau_budgets(records, tolerance=3.0)                       # of the average's curve
+    assert budgets["latent_pi"]["updates"] == 2 and budgets["latent_pi"]["plateau"] == 81.5
+    assert tr.plateau_budgets(records, tolerance=3.0, average=False)["latent_pi"]["plateau"] == 80.5
+    assert tr.plateau_budgets(records, tolerance=40.0)["bc"]["updates"] == 1      # 41.5 is within 40 of 81.5
 
 
 def test_a_result_that_disagrees_with_its_job_is_rejected():
     job = ts.curve_jobs(STUDY, 4, 10.0)[0]
     good = {"part": "curve", "checkpoints": [1, 2], "test_success_percent": [0.0, 50.0],
             "validation_rollout_success_percent": [0.0, 50.0], "validation_action_mse": [0.2, 0.1],
+            "ema_test_success_percent": [0.0, 40.0], "ema_validation_rollout_success_percent": [0.0, 40.0],
+            "ema_validation_action_mse": [0.2, 0.1],
             "kept_update": 2, "kept_test_success_percent": 50.0, "kept_validation_rollout_success_percent": 50.0,
             "kept_validation_action_mse": 0.1, "encoder_gradient_norms": {}, "n_train_episodes": 4,
             "updates_per_epoch": 1, "n_epochs": 2, "train_wall_time_s": 1.0, "seconds_per_update": 0.5,
@@ -107,6 +113,7 @@ def test_a_result_that_disagrees_with_its_job_is_rejected():
     assert ts.check_study_result(fields, good | {"test_success_percent": [50.0]})
     assert ts.check_study_result(fields, good | {"part": "size"})
     assert ts.check_study_result(fields, good | {"test_success_percent": [0.0, 150.0]})
+    assert ts.check_study_result(fields, good | {"ema_test_success_percent": []})   # the job keeps an average
     with pytest.raises(ValueError, match="training-study"):
         ts.split_job(sweep.Job(experiment="x", task="fetchpush", method="bc", n_skills=None, data_fraction=1.0,
                                seed=0, profile="quick", params=dict(job.params) | {"study.extra": 1}))
@@ -125,7 +132,7 @@ def test_the_stage_runs_every_part_writes_its_files_and_rereads_the_cache(tmp_pa
     assert all(set(r["result"]["encoder_gradient_norms"]) == {"initial", "final"} for r in latent)
     rows = list(csv.DictReader(io.StringIO((tmp_path / "figures" / "convergence.csv").read_text())))
     assert len(rows) == sum(len(record["result"]["checkpoints"]) for record in records)
-    assert set(rows[0]) == set(tr.CSV_COLUMNS)
+    assert set(rows[0]) == set(tr.CSV_COLUMNS) and all(row["ema_test_success_percent"] != "" for row in rows)
     assert {row["variant"] for row in rows if row["part"] == "variant"} == set(ts.VARIANTS)
     text = (tmp_path / "figures" / "convergence.md").read_text()
     assert "Chosen N =" in text and "Chosen lambda =" in text and (tmp_path / "figures" / "convergence.png.provenance.json").exists()

@@ -67,6 +67,9 @@ class TrainConfig:
     # "constant", or "cosine": a linear warm-up over warmup_fraction of them, then a cosine decay to 0.
     schedule: str = "constant"
     warmup_fraction: float = 0.0
+    # An exponential moving average of the parameters (torch.optim.swa_utils, decay per update;
+    # 0 = none). With it, validation, early stopping and the kept parameters use the average.
+    ema_decay: float = 0.0
 
     def __post_init__(self) -> None:
         def number(value: Any) -> bool:
@@ -90,6 +93,7 @@ class TrainConfig:
             "precision": isinstance(self.precision, str) and self.precision in PRECISIONS,
             "schedule": isinstance(self.schedule, str) and self.schedule in SCHEDULES,
             "warmup_fraction": number(self.warmup_fraction) and 0 <= self.warmup_fraction < 1,
+            "ema_decay": number(self.ema_decay) and 0 <= self.ema_decay < 1,
         }
         for name, ok in checks.items():
             if not ok:
@@ -226,6 +230,7 @@ class Trainer:
         self.model = SwitchingSkillModel(model_config).to(self.device)
         self.history = TrainHistory()
         self.snapshots: dict[int, dict[str, torch.Tensor]] = {}     # see fit(snapshots=...)
+        self.ema_snapshots: dict[int, dict[str, torch.Tensor]] = {}
 
     # ------------------------------------------------------------------ training
     def fit(self, obs: Any, actions: Any, mask: Any, progress: bool = False,
@@ -233,8 +238,9 @@ class Trainer:
         """Train on padded sequences; returns (and keeps) the :class:`TrainHistory`.
 
         ``snapshots``: Adam update counts (>= 1) after which the parameters are copied to the CPU
-        into ``self.snapshots[count]`` (a state dict), e.g. for success-against-updates curves;
-        counts the run never reaches are absent.
+        into ``self.snapshots[count]`` (a state dict), e.g. for success-against-updates curves,
+        and with ``ema_decay`` their average into ``self.ema_snapshots[count]``; counts the run
+        never reaches are absent.
 
         ======= ==================== ===================================
         obs     ``(N, T, obs_dim)``  numpy or tensor
@@ -244,7 +250,7 @@ class Trainer:
         """
         cfg, tc = self.model_config, self.train_config
         wanted = _check_snapshots(snapshots)
-        self.snapshots = {}
+        self.snapshots, self.ema_snapshots = {}, {}
         obs, actions, mask = check_sequences(obs, actions, mask, cfg.obs_dim, cfg.act_dim, self.device)
         n_sequences = obs.shape[0]
         rng = np.random.default_rng(int(tc.seed))
@@ -266,7 +272,13 @@ class Trainer:
         n_updates_done = 0
         history = TrainHistory(n_train=len(train_index), n_val=n_val, val_indices=val_index.tolist(),
                                precision="bf16" if use_bf16 else "fp32")
-        best_state = copy.deepcopy(self.model.state_dict())
+        average = None
+        if tc.ema_decay:
+            from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
+
+            average = AveragedModel(self.model, multi_avg_fn=get_ema_multi_avg_fn(tc.ema_decay), use_buffers=True)
+        kept_model = self.model if average is None else average.module     # validated and kept
+        best_state = copy.deepcopy(kept_model.state_dict())
         start = time.perf_counter()
         epochs_without_gain = 0
         iterator = range(n_epochs)
@@ -292,17 +304,20 @@ class Trainer:
                         group["lr"] = tc.learning_rate * learning_rate_factor(
                             tc.schedule, min(n_updates_done, n_updates - 1), n_updates, tc.warmup_fraction)
                 optimiser.step()
+                if average is not None:
+                    average.update_parameters(self.model)
                 n_updates_done += 1
                 if n_updates_done in wanted:
-                    self.snapshots[n_updates_done] = {name: tensor.detach().cpu().clone()
-                                                      for name, tensor in self.model.state_dict().items()}
+                    self.snapshots[n_updates_done] = _cpu_state(self.model)
+                    if average is not None:
+                        self.ema_snapshots[n_updates_done] = _cpu_state(average.module)
                 epoch_terms.append((int(batch_mask.sum()), terms))
             history.learning_rates.append(float(optimiser.param_groups[0]["lr"]))
             history.train_terms.append(_weighted_mean(epoch_terms))
             history.train_loss.append(-history.train_terms[-1]["elbo"])
 
             monitor = val_index if n_val else train_index
-            val_terms = self.evaluate(obs[monitor], actions[monitor], mask[monitor])
+            val_terms = self.evaluate(obs[monitor], actions[monitor], mask[monitor], model=kept_model)
             history.val_terms.append(val_terms)
             history.val_loss.append(-val_terms["elbo"])
             if progress:
@@ -310,7 +325,7 @@ class Trainer:
             score = _selection_score(val_terms, tc.select_by)
             if score < history.best_val_loss:
                 history.best_val_loss, history.best_epoch = score, epoch
-                best_state = copy.deepcopy(self.model.state_dict())
+                best_state = copy.deepcopy(kept_model.state_dict())
                 epochs_without_gain = 0
             else:
                 epochs_without_gain += 1
@@ -326,18 +341,23 @@ class Trainer:
         return history
 
     @torch.no_grad()
-    def evaluate(self, obs: Any, actions: Any, mask: Any, batch_size: int = 256) -> dict[str, float]:
+    def evaluate(self, obs: Any, actions: Any, mask: Any, batch_size: int = 256,
+                 model: SwitchingSkillModel | None = None) -> dict[str, float]:
         """Each term of the objective per valid step on the given sequences (a fixed noise seed,
-        so evaluations of the same parameters are equal). ``elbo`` is the negative loss."""
-        self.model.eval()
+        so evaluations of the same parameters are equal). ``elbo`` is the negative loss.
+        ``model``: another model of the same config (the parameter average); default ours."""
+        model = self.model if model is None else model
+        was_training = model.training
+        model.eval()
         generator = torch.Generator(device=self.device).manual_seed(int(self.train_config.seed) + 2)
         obs, actions, mask = check_sequences(obs, actions, mask, self.model_config.obs_dim,
                                              self.model_config.act_dim, self.device)
         parts = []
         for index in torch.arange(obs.shape[0], device=self.device).split(batch_size):
             batch = _crop(obs[index], actions[index], mask[index])
-            _, terms = self.model.loss(*batch, generator=generator)
+            _, terms = model.loss(*batch, generator=generator)
             parts.append((int(batch[2].sum()), terms))
+        model.train(was_training)
         return _weighted_mean(parts)
 
     def policy(self, reset_window_on_switch: bool = True) -> SkillPolicy:
@@ -400,6 +420,10 @@ class Trainer:
         trainer.model.eval()
         trainer.history = history
         return trainer
+
+
+def _cpu_state(model: torch.nn.Module) -> dict[str, torch.Tensor]:
+    return {name: tensor.detach().cpu().clone() for name, tensor in model.state_dict().items()}
 
 
 def _check_snapshots(snapshots: Sequence[int]) -> set[int]:

@@ -73,7 +73,10 @@ _STUDY_PREFIX = "study."
 #: 1600-demonstration pilots used (BC 70 % at 1e-3 against 63 % at 3e-3), and a floor on the
 #: observation normaliser's std of sqrt(1e-5) = 3.16 mm, the predecessor's BatchNorm variance eps:
 #: six channels are below it (block and goal heights, the locked fingers and their velocities).
-RECIPE_CHANGES = {"train.learning_rate": 1e-3, "model.normalizer_std_floor": 0.00316}
+#: And an average of the parameters (EMA, decay 0.999 per update: about the last 1000 updates),
+#: because at a constant rate BC's success swung by up to 18 points between checkpoints 4000
+#: updates apart (first size-part runs; see docs/decisions.md).
+RECIPE_CHANGES = {"train.learning_rate": 1e-3, "model.normalizer_std_floor": 0.00316, "train.ema_decay": 0.999}
 #: The weight part's second arm (the cause test): latent P at these lambdas without the floor.
 CAUSE_CHANGES = {"model.normalizer_std_floor": 0.0}
 CAUSE_METHODS = (("latent_p", 20),)
@@ -323,11 +326,13 @@ def run_study_job(job: sweep.Job) -> dict:
     started = time.perf_counter()
     kept_state = {name: tensor.clone() for name, tensor in trainer.model.state_dict().items()}
     kept = _evaluate(trainer, n_test, n_rollouts, validation)
-    per_checkpoint = []
+    per_checkpoint, per_average = [], []
     for count in checkpoints:
-        trainer.model.load_state_dict(trainer.snapshots[count])
-        trainer.model.eval()
-        per_checkpoint.append(_evaluate(trainer, n_test, n_rollouts, validation))
+        for states, out in ((trainer.snapshots, per_checkpoint), (trainer.ema_snapshots, per_average)):
+            if count in states:
+                trainer.model.load_state_dict(states[count])
+                trainer.model.eval()
+                out.append(_evaluate(trainer, n_test, n_rollouts, validation))
     if latent:
         gradient_norms["final"] = encoder_gradient_norms(trainer.model, *probe, probe_mask)
     trainer.model.load_state_dict(kept_state)
@@ -338,6 +343,10 @@ def run_study_job(job: sweep.Job) -> dict:
         "test_success_percent": [p["test"] for p in per_checkpoint],
         "validation_rollout_success_percent": [p["rollout"] for p in per_checkpoint],
         "validation_action_mse": [p["mse"] for p in per_checkpoint],
+        # the parameter average's at each checkpoint (empty without train.ema_decay)
+        "ema_test_success_percent": [p["test"] for p in per_average],
+        "ema_validation_rollout_success_percent": [p["rollout"] for p in per_average],
+        "ema_validation_action_mse": [p["mse"] for p in per_average],
         "kept_update": (history.best_epoch + 1) * per_epoch,
         "kept_test_success_percent": kept["test"],
         "kept_validation_rollout_success_percent": kept["rollout"],
@@ -358,6 +367,8 @@ _PERCENTS = schema.Array(1, 0, 100)
 RESULT_SCHEMA = {
     "part": str, "checkpoints": schema.Array(1, low=1), "test_success_percent": _PERCENTS,
     "validation_rollout_success_percent": _PERCENTS, "validation_action_mse": schema.Array(1, low=0),
+    "ema_test_success_percent": schema.Array(1, 0, 100), "ema_validation_rollout_success_percent": schema.Array(1, 0, 100),
+    "ema_validation_action_mse": schema.Array(1, low=0),
     "kept_update": schema.Number(0, integer=True), "kept_test_success_percent": schema.Number(0, 100),
     "kept_validation_rollout_success_percent": schema.Number(0, 100),
     "kept_validation_action_mse": schema.Number(0),
@@ -381,6 +392,10 @@ def check_study_result(fields: dict, result: dict) -> list[str]:
     for name in ("test_success_percent", "validation_rollout_success_percent", "validation_action_mse"):
         if len(result[name]) != len(wanted):
             problems.append(f"result.{name} has {len(result[name])} values for {len(wanted)} checkpoints")
+    n_average = len(wanted) if params.get("train.ema_decay") else 0
+    for name in ("ema_test_success_percent", "ema_validation_rollout_success_percent", "ema_validation_action_mse"):
+        if len(result[name]) != n_average:
+            problems.append(f"result.{name} has {len(result[name])} values; the job's average gives {n_average}")
     if result["part"] != params[f"{_STUDY_PREFIX}part"]:
         problems.append(f"result.part {result['part']!r} is not the job's {params[f'{_STUDY_PREFIX}part']!r}")
     return problems

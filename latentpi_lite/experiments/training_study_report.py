@@ -23,8 +23,9 @@ from latentpi_lite.experiments.paper import table_values as paper_table_values
 from latentpi_lite.experiments.stage import StageOutput
 
 CSV_COLUMNS = ("part", "variant", "method", "label", "n_skills", "seed", "n_train_episodes", "action_weight",
-               "batch_size", "precision", "schedule", "updates", "sequences_seen", "test_success_percent",
-               "validation_rollout_success_percent", "validation_action_mse")
+               "normalizer_std_floor", "batch_size", "precision", "schedule", "updates", "sequences_seen",
+               "test_success_percent", "validation_rollout_success_percent", "validation_action_mse",
+               "ema_test_success_percent", "ema_validation_rollout_success_percent", "ema_validation_action_mse")
 #: Paper Table Ib at 100 % of the data, per method (the curves' reference lines).
 PAPER_FULL_DATA = {method: columns[1.0][0] for (_, method), columns in paper_table_values("table_1b").items()}
 
@@ -44,11 +45,16 @@ def curve_rows(records: list[dict]) -> list[dict[str, Any]]:
         params = dict(job["params"])
         batch = int(params["train.batch_size"])
         for index, updates in enumerate(result["checkpoints"]):
-            rows.append({
+            average = {name: (result[name][index] if result[name] else "") for name in
+                       ("ema_test_success_percent", "ema_validation_rollout_success_percent")}
+            if result["ema_validation_action_mse"]:
+                average["ema_validation_action_mse"] = round(result["ema_validation_action_mse"][index], 6)
+            rows.append(average | {
                 "part": result["part"], "variant": _variant(params), "method": job["method"],
                 "label": methods.LABELS[job["method"]], "n_skills": job["n_skills"] or "", "seed": job["seed"],
                 "n_train_episodes": result["n_train_episodes"],
-                "action_weight": params.get("model.action_weight", ""), "batch_size": batch,
+                "action_weight": params.get("model.action_weight", ""),
+                "normalizer_std_floor": params["model.normalizer_std_floor"], "batch_size": batch,
                 "precision": params["train.precision"], "schedule": params["train.schedule"],
                 "updates": updates, "sequences_seen": updates * batch,
                 "test_success_percent": result["test_success_percent"][index],
@@ -72,38 +78,49 @@ def _by_method(records: list[dict]) -> dict[str, list[dict]]:
     return out
 
 
-def mean_curves(records: list[dict]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """``{method: (checkpoints, success (n_seeds, K))}`` of the curve part."""
-    return {method: (np.array(results[0]["checkpoints"]),
-                     np.array([r["test_success_percent"] for r in results], dtype=float))
-            for method, results in _by_method(records).items()}
+def mean_curves(records: list[dict], average: bool = False) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """``{method: (checkpoints, success (n_seeds, K))}`` of the curve part: the raw parameters'
+    test success, or (``average``) the parameter average's where the runs kept one."""
+    name = "ema_test_success_percent" if average else "test_success_percent"
+    return {method: (np.array(results[0]["checkpoints"]), np.array([r[name] for r in results], dtype=float))
+            for method, results in _by_method(records).items() if all(r[name] for r in results)}
 
 
 def selection_rules(records: list[dict]) -> dict[str, dict[str, float]]:
-    """Mean test success per method (curve part) of four ways to pick the kept parameters:
-    ``final`` (after the last checkpoint), ``kept`` (the trainer's ``select_by`` epoch),
-    ``validation_rollouts`` (the checkpoint with the most validation-rollout successes; ties: the
-    later one) and, for reference only, ``best_test`` (an oracle that peeks at the test episodes)."""
+    """Mean test success per method (curve part) of ways to pick the kept parameters: ``final``
+    (the raw parameters after the last checkpoint), ``final_average`` (the parameter average's
+    there), ``kept`` (the trainer's: its ``select_by`` epoch, of the average where it keeps one),
+    ``validation_rollouts`` and ``average_validation_rollouts`` (the checkpoint with the most
+    validation-rollout successes, raw or averaged; ties: the later one) and, for reference only,
+    ``best_test`` (an oracle that peeks at the test episodes). Rules a run cannot give are absent."""
     table: dict[str, dict[str, float]] = {}
     for method, results in _by_method(records).items():
-        picks: dict[str, list[float]] = {"final": [], "kept": [], "validation_rollouts": [], "best_test": []}
+        picks: dict[str, list[float]] = {}
         for r in results:
-            rollouts = np.array(r["validation_rollout_success_percent"])
-            chosen = int(np.flatnonzero(rollouts == rollouts.max())[-1])
-            picks["final"].append(r["test_success_percent"][-1])
-            picks["kept"].append(r["kept_test_success_percent"])
-            picks["validation_rollouts"].append(r["test_success_percent"][chosen])
-            picks["best_test"].append(max(r["test_success_percent"]))
-        table[method] = {rule: float(np.mean(values)) for rule, values in picks.items()}
+            rules = {"final": r["test_success_percent"][-1], "kept": r["kept_test_success_percent"],
+                     "best_test": max(r["test_success_percent"] + r["ema_test_success_percent"])}
+            for prefix, test, rollout in (("", "test_success_percent", "validation_rollout_success_percent"),
+                                          ("average_", "ema_test_success_percent",
+                                           "ema_validation_rollout_success_percent")):
+                if r[rollout]:
+                    rollouts = np.array(r[rollout])
+                    rules[f"{prefix}validation_rollouts"] = r[test][int(np.flatnonzero(rollouts == rollouts.max())[-1])]
+            if r["ema_test_success_percent"]:
+                rules["final_average"] = r["ema_test_success_percent"][-1]
+            for rule, value in rules.items():
+                picks.setdefault(rule, []).append(value)
+        table[method] = {rule: float(np.mean(values)) for rule, values in picks.items() if len(values) == len(results)}
     return table
 
 
-def plateau_budgets(records: list[dict], tolerance: float = 3.0) -> dict[str, dict[str, float]]:
+def plateau_budgets(records: list[dict], tolerance: float = 3.0, average: bool = True) -> dict[str, dict[str, float]]:
     """Per method: ``plateau`` (the highest seed-mean test success over the checkpoints; with 3
     seeds of 100 episodes this maximum is biased up by about one standard error) and ``updates``,
-    the first checkpoint whose seed mean is within ``tolerance`` points of it."""
+    the first checkpoint whose seed mean is within ``tolerance`` points of it. ``average``: of
+    the parameter average's curve where the runs kept one (the raw curve otherwise)."""
     out = {}
-    for method, (checkpoints, success) in mean_curves(records).items():
+    curves = mean_curves(records, average=True) if average else {}
+    for method, (checkpoints, success) in (curves or mean_curves(records)).items():
         means = success.mean(axis=0)
         level = float(means.max())
         first = int(np.flatnonzero(means >= level - tolerance)[0])
@@ -152,24 +169,30 @@ def plot_study(study: ts.StudySettings, results: ts.StudyResults):
     figure, axes = plt.subplots(1, 3, figsize=(16, 4.8), constrained_layout=True)
     colours = dict(zip(methods.METHODS, ("tab:gray", "tab:green", "tab:orange", "tab:blue")))
     ax = axes[0]
+    averaged = mean_curves(results.records["curve"], average=True)
     for method, (checkpoints, success) in mean_curves(results.records["curve"]).items():
-        for row in success:
+        main = averaged.get(method, (checkpoints, success))[1]
+        for row in main:
             ax.plot(checkpoints, row, color=colours[method], alpha=0.25, lw=0.8)
-        ax.plot(checkpoints, success.mean(0), color=colours[method], marker="o", lw=2, label=methods.LABELS[method])
+        ax.plot(checkpoints, main.mean(0), color=colours[method], marker="o", lw=2, label=methods.LABELS[method])
+        if method in averaged:
+            ax.plot(checkpoints, success.mean(0), color=colours[method], ls="--", lw=1)
         ax.axhline(PAPER_FULL_DATA[method], color=colours[method], ls=":", lw=1)
     for record in results.records.get("variant", []):
         result, job = record["result"], record["job"]
         batch = int(dict(job["params"])["train.batch_size"])
         scale = batch / study.recipe.train.batch_size
         marker = "s" if _variant(dict(job["params"])) == "cosine" else "^"
-        ax.scatter(np.array(result["checkpoints"]) * scale, result["test_success_percent"],
+        ax.scatter(np.array(result["checkpoints"]) * scale,
+                   result["ema_test_success_percent"] or result["test_success_percent"],
                    color=colours[job["method"]], marker=marker, s=18, alpha=0.7)
     ax.set_xscale("log")
     ax.set_xlabel(f"Adam updates (batch {study.recipe.train.batch_size}; variants in batch-"
                   f"{study.recipe.train.batch_size} equivalents)")
     ax.set_ylabel("clean test success (%)")
     ax.set_title(f"(a) success vs updates, N = {results.n_demos}, lambda = {results.action_weight:g}\n"
-                 "lines: seeds and mean; dotted: paper (100 %); squares: cosine, triangles: batch 64 bf16",
+                 "parameter average: seeds and mean; dashed: raw parameters (mean); dotted: paper (100 %);\n"
+                 "squares: cosine, triangles: batch 64 bf16 (averaged where kept)",
                  fontsize=9)
     ax.set_ylim(0, 100)
     ax.legend(fontsize=8, loc="lower right")
@@ -247,25 +270,30 @@ def render_markdown(study: ts.StudySettings, results: ts.StudyResults, tolerance
               f"**Chosen lambda = {results.action_weight:g}.**", "",
               "## Success against updates", "", "| method | " + " | ".join(str(c) for c in study.checkpoints)
               + " | paper (100 %) |", "|---|" + "---|" * (len(study.checkpoints) + 1)]
-    for method, (checkpoints, success) in mean_curves(results.records["curve"]).items():
-        lines.append(f"| {methods.LABELS[method]} | " + " | ".join(
-            f"{m:.1f} ± {s:.1f}" for m, s in zip(success.mean(0), success.std(0, ddof=1)))
-            + f" | {PAPER_FULL_DATA[method]:.1f} |")
+    for average in (True, False):
+        for method, (checkpoints, success) in mean_curves(results.records["curve"], average).items():
+            lines.append(f"| {methods.LABELS[method]} ({'average' if average else 'raw'}) | " + " | ".join(
+                f"{m:.1f} ± {s:.1f}" for m, s in zip(success.mean(0), success.std(0, ddof=1)))
+                + f" | {PAPER_FULL_DATA[method]:.1f} |")
     budgets = plateau_budgets(results.records["curve"], tolerance)
     lines += ["", f"Budget: the first checkpoint within {tolerance:g} points of the plateau (the best "
               "seed mean over the checkpoints): " + ", ".join(
                   f"{methods.LABELS[m]} {b['updates']} ({b['plateau']:.1f} %)" for m, b in budgets.items()) + ".", "",
-              "## Selection rules (mean test success)", "",
-              "| method | final | kept (select_by) | best validation rollouts | best test (oracle) |",
-              "|---|---|---|---|---|"]
-    for method, rules in selection_rules(results.records["curve"]).items():
-        lines.append(f"| {methods.LABELS[method]} | {rules['final']:.1f} | {rules['kept']:.1f} | "
-                     f"{rules['validation_rollouts']:.1f} | {rules['best_test']:.1f} |")
+              "## Selection rules (mean test success)", ""]
+    rules_table = selection_rules(results.records["curve"])
+    names = [name for name in ("final", "final_average", "kept", "validation_rollouts",
+                               "average_validation_rollouts", "best_test")
+             if all(name in rules for rules in rules_table.values())]
+    lines += ["| method | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
+    for method, rules in rules_table.items():
+        lines.append(f"| {methods.LABELS[method]} | " + " | ".join(f"{rules[name]:.1f}" for name in names) + " |")
+    lines += ["", "kept = the trainer's parameters (best validation loss; of the average where the run keeps "
+              "one); best_test peeks at the test episodes (a reference, not a rule)."]
     if results.records.get("variant"):
         lines += ["", "## Variants (test success, seed means)", "",
                   "| method | variant | sequences seen | test | constant batch-16 at the same sequences |",
                   "|---|---|---|---|---|"]
-        curves = mean_curves(results.records["curve"])
+        curves = mean_curves(results.records["curve"], average=True) or mean_curves(results.records["curve"])
         groups: dict[tuple[str, str], list[dict]] = {}
         for record in results.records["variant"]:
             groups.setdefault((record["job"]["method"], _variant(dict(record["job"]["params"]))), []).append(record)
@@ -276,8 +304,8 @@ def render_markdown(study: ts.StudySettings, results: ts.StudyResults, tolerance
             seen = last * batch
             reference = success.mean(0)[list(checkpoints * study.recipe.train.batch_size).index(seen)] \
                 if seen in list(checkpoints * study.recipe.train.batch_size) else float("nan")
-            lines.append(f"| {methods.LABELS[method]} | {variant} | {seen} | "
-                         f"{np.mean([r['result']['test_success_percent'][-1] for r in group]):.1f} | {reference:.1f} |")
+            final = [(r["result"]["ema_test_success_percent"] or r["result"]["test_success_percent"])[-1] for r in group]
+            lines.append(f"| {methods.LABELS[method]} | {variant} | {seen} | {np.mean(final):.1f} | {reference:.1f} |")
     seconds = {}
     for record in results.all_records():
         key = (record["job"]["method"], int(dict(record["job"]["params"])["train.batch_size"]),
