@@ -1,5 +1,6 @@
 """FetchPush experiments: the job function at tiny sizes, resume after a killed job, the noise grid
-and AUC against hand-computed values, table rendering beside the paper, shared cells, data errors.
+and AUC against hand-computed values, table rendering beside the paper, shared cells, data errors,
+the noise protocol's and Table III's entries of a result, the noise curves' CSV.
 
 Every test builds its own tiny settings and results folder, so nothing depends on the profile's sizes.
 """
@@ -85,6 +86,17 @@ def test_job_trains_evaluates_and_is_deterministic(in_results):
     assert result["robustness_auc"] == pytest.approx(area / (levels[-1] - levels[0]))
     assert result["n_train_episodes"] == 3 and result["n_epochs"] == 1 and result["device"] == "cpu"
     assert result["validation_action_mse"] > 0
+    # the noise protocol: units of each channel's std over all the training demonstrations, on the
+    # channels above the floor (the blocked fingers, the block's and goal's height are left out)
+    train = fetchpush.load_demonstrations(in_results[1]["train"])
+    np.testing.assert_allclose(result["noise_channel_std"], train.observations.astype(np.float64).std(axis=0))
+    assert result["noise_units"] == "training_std" and result["noise_channel_floor"] == fetchpush.NOISE_CHANNEL_FLOOR
+    assert result["noise_channels"] == [i for i, std in enumerate(result["noise_channel_std"]) if std > 0.00316]
+    assert not {5, 9, 10, 23, 24, 27} & set(result["noise_channels"])
+    assert {0, 1, 3, 4, 6, 7, 25, 26} <= set(result["noise_channels"])
+    # not a Table III cell (C = 3): no disturbances run, the entries are empty
+    assert result["disturbance_levels"] == {} and result["disturbance_success_percent"] == {}
+    assert ef.check_fetchpush_result(sweep.job_fields(job), json.loads(json.dumps(result))) == []
 
 
 def test_data_fraction_takes_the_first_episodes():
@@ -163,10 +175,10 @@ KILLED_SWEEP = textwrap.dedent("""
     settings = __import__("dataclasses").replace(ef.FetchPushSettings.from_job(
         sweep.Job.from_fields(__import__("json").loads(sys.argv[1]))), n_seeds=2)
     real_curve = fetchpush.evaluate_noise_curve
-    def dies_in_evaluation(policy, levels, n_episodes, seed):
+    def dies_in_evaluation(policy, levels, n_episodes, seed, **options):
         if os.environ.get("KILL_DURING") == str(len([n for n in os.listdir(sys.argv[2]) if n.endswith(".json")])):
             os.kill(os.getpid(), signal.SIGKILL)         # mid-job: trained, not yet evaluated
-        return real_curve(policy, levels, n_episodes, seed)
+        return real_curve(policy, levels, n_episodes, seed, **options)
     fetchpush.evaluate_noise_curve = dies_in_evaluation
     jobs = [ef.make_job("latent_p", 2, 1.0, seed, settings) for seed in (0, 1)]
     sweep.run_jobs(jobs, ef.run_fetchpush_job, n_jobs=1, progress=False)
@@ -212,8 +224,8 @@ def test_shared_cells_are_one_job():
     assert len(all_jobs) == (12 + 16 - 3) * settings.n_seeds
     assert set(ef.table_jobs(settings, ["table_2a", "table_2b"])) == set(all_jobs)
     per_table = {table: {sweep.job_key(job) for job in ef.table_jobs(settings, table)} for table in ef.TABLES}
-    pi_20 = {sweep.job_key(ef.make_job("latent_pi", 20, 1.0, seed, settings)) for seed in range(settings.n_seeds)}
-    bc_100 = {sweep.job_key(ef.make_job("bc", None, 1.0, seed, settings)) for seed in range(settings.n_seeds)}
+    pi_20 = {sweep.job_key(ef.table_job("latent_pi", 20, 1.0, seed, settings)) for seed in range(settings.n_seeds)}
+    bc_100 = {sweep.job_key(ef.table_job("bc", None, 1.0, seed, settings)) for seed in range(settings.n_seeds)}
     assert all(pi_20 <= keys for keys in per_table.values())
     assert bc_100 <= per_table["table_1b"] and bc_100 <= per_table["table_2a"] and bc_100 <= per_table["table_2b"]
     assert per_table["table_2a"] == per_table["table_1a"] | bc_100
@@ -225,7 +237,7 @@ def hand_made_records(table, settings, value):
     records = []
     for cell in ef.table_cells(table):
         for seed in range(settings.n_seeds):
-            job = ef.make_job(cell.method, cell.n_skills, cell.data_fraction, seed, settings)
+            job = ef.table_job(cell.method, cell.n_skills, cell.data_fraction, seed, settings)
             v = value(cell, seed)
             records.append({"key": sweep.job_key(job), "job": sweep.job_fields(job),
                             "result": {"success_percent": v, "robustness_auc": v / 2,
@@ -332,7 +344,7 @@ def test_reproduce_knows_the_table_stages_and_passes_jobs(monkeypatch):
     from latentpi_lite.pipeline import reproduce
 
     stages = reproduce._stages()
-    assert [name for name in stages if name.startswith("table_")] == list(ef.TABLES)
+    assert [name for name in stages if name.startswith("table_")] in (list(ef.TABLES), [*ef.TABLES, "table_3"])
     assert reproduce.parse_only("table_2b,table_1a", list(stages)) == ["table_1a", "table_2b"]
     args = reproduce.build_parser().parse_args(["reproduce", "--only", "table_1a", "--jobs", "2"])
     assert (args.only, args.jobs) == ("table_1a", 2)
@@ -383,3 +395,108 @@ def test_job_params_leave_out_what_a_method_does_not_use():
         replace_fields(TINY, {"train.select_by": "accuracy"})
     with pytest.raises(ValueError, match="action_weight"):
         replace_fields(TINY, {"model.action_weight": 0.0})
+
+
+# ----------------------------------------------------------------------------- Table III's cells
+
+def test_only_table_3_cells_carry_the_disturbance_grid():
+    """Table Ib's 100 % cells (Table III) carry the grid; every other cell's job is make_job's."""
+    settings = TINY
+    jobs = ef.table_jobs(settings, ef.TABLES)
+    with_grid = {(job.method, job.n_skills) for job in jobs if ef.DISTURBANCE_PARAM in dict(job.params)}
+    assert with_grid == set(ef.DATA_FRACTION_SKILLS.items())
+    for job in jobs:
+        grid = dict(job.params).get(ef.DISTURBANCE_PARAM)
+        if grid is None:
+            assert job == ef.make_job(job.method, job.n_skills, job.data_fraction, job.seed, settings)
+        else:
+            assert job.data_fraction == 1.0 and dict(grid) == fetchpush.DISTURBANCE_LEVELS
+            rest, levels = ef.split_disturbances(job)
+            assert levels == fetchpush.DISTURBANCE_LEVELS and ef.DISTURBANCE_PARAM not in dict(rest.params)
+            params = dict(rest.params)
+            assert {name: ef.FetchPushSettings.from_job(rest).as_params()[name] for name in params} == params
+    assert ef.is_disturbance_cell("latent_pi", 20, 1.0) and not ef.is_disturbance_cell("latent_pi", 20, 0.75)
+    assert not ef.is_disturbance_cell("latent_pi", 10, 1.0) and ef.is_disturbance_cell("bc", None, 1.0)
+    # another grid is another key, for those cells only
+    other = ef.make_job("bc", None, 1.0, 0, settings, disturbances={"sensor_offset": (0.01,)})
+    assert sweep.job_key(other) != sweep.job_key(ef.table_job("bc", None, 1.0, 0, settings))
+    with pytest.raises(ValueError, match="unknown disturbance kinds"):
+        ef.make_job("bc", None, 1.0, 0, settings, disturbances={"wind": (0.1,)})
+
+
+def test_a_table_3_job_evaluates_every_kind_and_level(in_results):
+    job = ef.table_job("mdn", 10, 1.0, seed=0, settings=TINY)
+    result = ef.run_fetchpush_job(job)
+    kinds = ["actuation_bias", "actuation_drift", "sensor_offset"]
+    assert list(result["disturbance_levels"]) == kinds == list(result["disturbance_success_percent"])
+    for kind in kinds:
+        assert result["disturbance_levels"][kind] == list(fetchpush.DISTURBANCE_LEVELS[kind])
+        assert len(result["disturbance_success_percent"][kind]) == 3
+        assert all(value in (0.0, 50.0, 100.0) for value in result["disturbance_success_percent"][kind])
+    assert ef.check_fetchpush_result(sweep.job_fields(job), json.loads(json.dumps(result))) == []
+
+
+def protocol_result(job):
+    """A well-formed result for ``job`` with the protocol's and Table III's entries."""
+    params = dict(job.params)
+    levels = list(params["evaluation.noise_levels"])
+    grid = {kind: list(kind_levels) for kind, kind_levels in params.get(ef.DISTURBANCE_PARAM, ())}
+    std = [0.05] * 28
+    std[5] = 0.0005
+    return {"success_percent": 50.0, "robustness_auc": 25.0, "noise_levels": levels,
+            "success_percent_per_level": [50.0] + [0.0] * (len(levels) - 1), "clean_success": [True, False],
+            "clean_final_distance_m": [0.01, 0.2], "test_seed": 0, "validation_action_mse": 0.5, "best_epoch": 0,
+            "n_epochs": 1, "best_val_loss": 1.0, "n_train_episodes": 3, "train_wall_time_s": 0.1,
+            "eval_wall_time_s": 0.1, "device": "cpu", "torch_threads": 1, "noise_units": "training_std",
+            "noise_channel_floor": 0.00316, "noise_channel_std": std, "noise_channels": [i for i in range(28) if i != 5],
+            "disturbance_levels": grid, "disturbance_success_percent": {kind: [0.0] * len(v) for kind, v in grid.items()}}
+
+
+def test_results_are_checked_against_the_protocol_and_the_grid():
+    inputs = {name: None for name in ef.INPUT_NAMES}
+    grid_job = ef.table_job("latent_pi", 20, 1.0, 0, TINY, inputs)
+    plain_job = ef.table_job("latent_pi", 5, 1.0, 0, TINY, inputs)
+    for job in (grid_job, plain_job):
+        assert ef.check_fetchpush_result(sweep.job_fields(job), protocol_result(job)) == []
+    good = protocol_result(grid_job)
+    fields = sweep.job_fields(grid_job)
+    bad = {
+        "lacks disturbance": {key: value for key, value in good.items() if key != "disturbance_success_percent"},
+        "kinds": {**good, "disturbance_levels": {"actuation_bias": [0.1, 0.2, 0.4]}},
+        "levels": {**good, "disturbance_levels": {**good["disturbance_levels"], "sensor_offset": [0.005, 0.01, 0.03]}},
+        "success rates for": {**good, "disturbance_success_percent": {**good["disturbance_success_percent"],
+                                                                      "actuation_drift": [0.0, 0.0]}},
+        "outside": {**good, "disturbance_success_percent": {**good["disturbance_success_percent"],
+                                                            "actuation_bias": [0.0, 0.0, 101.0]}},
+        "exceeds": {**good, "noise_channels": list(range(28))},
+        "expected a list": {**good, "noise_channels": 3},
+    }
+    for problem, result in bad.items():
+        problems = ef.check_fetchpush_result(fields, result)
+        assert problems and any(problem in text for text in problems), (problem, problems)
+    # a job without a grid may not report disturbances
+    assert ef.check_fetchpush_result(sweep.job_fields(plain_job), {**protocol_result(plain_job),
+                                                                   "disturbance_levels": good["disturbance_levels"]})
+
+
+def test_noise_curves_csv_and_the_random_policy_line():
+    records = hand_made_records("table_1a", TINY, lambda cell, seed: 10.0 * (seed + 1))
+    records += hand_made_records("table_1b", TINY, lambda cell, seed: 10.0 * (seed + 1))
+    curves = ef.noise_curves(records, TINY)
+    random_curve = {"levels": np.array(TINY.evaluation.noise_levels), "success": np.array([[4.0, 4.0], [6.0, 6.0]])}
+    rows = list(csv.DictReader(io.StringIO(ef.noise_curves_csv(curves | {ef.RANDOM_POLICY_LABEL: random_curve}))))
+    assert len(rows) == (len(curves) + 1) * 2
+    row = next(r for r in rows if r["method"] == "latent PI (C=20)" and float(r["noise_level"]) == 0.01)
+    assert (float(row["mean"]), float(row["seed_0"]), float(row["seed_1"]), int(row["n_seeds"])) == (7.5, 5.0, 10.0, 2)
+    assert float(row["std"]) == pytest.approx(np.std([5, 10], ddof=1), abs=1e-4)
+    assert [float(r["mean"]) for r in rows if r["method"] == "random policy"] == [5.0, 5.0]
+    figure = ef.plot_noise_curves(curves, random_curve)
+    assert [len(axis.lines) for axis in figure.axes] == [5, 5]
+    assert figure.axes[0].lines[-1].get_label() == "random policy"
+
+
+def test_random_policy_curve_is_flat_and_seeded():
+    curve = ef.random_policy_curve((0.0, 0.05, 0.1), n_episodes=2, n_seeds=2)
+    assert curve["success"].shape == (2, 3) and np.all(curve["success"] == curve["success"][:, :1])
+    again = ef.random_policy_curve((0.0, 0.05, 0.1), n_episodes=2, n_seeds=2)
+    np.testing.assert_array_equal(curve["success"], again["success"])

@@ -306,3 +306,131 @@ def test_noise_grid_is_documented_shape():
     levels = np.array(fp.NOISE_LEVELS)
     assert levels[0] == 0.0 and np.all(np.diff(levels) > 0)
     assert fp.N_TEST_EPISODES == 100           # the paper's granularity, when a caller gives none
+
+
+# ------------------------------------------------------------------ the noise protocol's channels
+
+def test_noise_channel_scale_is_the_training_std_above_the_floor():
+    rng = np.random.default_rng(0)
+    stds = np.full(fp.OBS_DIM, 0.05)
+    stds[[5, 9, 27]] = [0.001, 0.0, 0.00316]            # below, constant, exactly at the floor: no noise
+    observations = rng.normal(size=(4000, fp.OBS_DIM)) * stds
+    scale = fp.noise_channel_scale(observations)
+    np.testing.assert_array_equal(np.flatnonzero(scale == 0), [5, 9, 27])
+    np.testing.assert_allclose(scale[scale > 0], observations.std(axis=0)[scale > 0])
+    no_floor = fp.noise_channel_scale(observations, floor=0.0)
+    assert no_floor[27] > 0 and no_floor[5] > 0 and no_floor[9] == 0.0     # a constant channel never gets noise
+    with pytest.raises(ValueError, match="shape"):
+        fp.noise_channel_scale(observations[:, :25])
+    with pytest.raises(ValueError, match="floor"):
+        fp.noise_channel_scale(observations, floor=-1.0)
+
+
+def test_noise_scale_sets_each_channels_std_and_spares_the_others():
+    policy = OpenLoopPolicy()
+    scale = np.zeros(fp.OBS_DIM)
+    scale[[0, 3, 25]] = [1.0, 2.0, 0.5]
+    noisy = fp.evaluate(policy, 2, seed=fp.TEST_SEEDS.start, obs_noise_std=0.01, batch_size=2, record=True,
+                        noise_scale=scale)
+    added = noisy.policy_observations - noisy.observations[:, :-1].astype(np.float32)
+    np.testing.assert_array_equal(added[..., scale == 0], 0.0)           # untouched channels: exactly clean
+    # the same standard normals as the unscaled noise, times each channel's scale
+    expected = fp.episode_noise(fp.TEST_SEEDS.start, 2, 0.01) * scale
+    np.testing.assert_allclose(noisy.policy_observations,
+                               (noisy.observations[:, :-1] + expected).astype(np.float32), atol=1e-7)
+    with pytest.raises(ValueError, match="noise_scale"):
+        fp.evaluate(policy, 2, noise_scale=np.ones(5))
+
+
+# ---------------------------------------------------------------------------------- disturbances
+
+class ConstantPolicy:
+    """Sends a fixed per-episode command (B, 3), scaled by ``schedule(t)``."""
+
+    def __init__(self, commands, schedule=lambda t: 1.0):
+        self.commands, self.schedule = np.asarray(commands), schedule
+
+    def reset(self, batch_size):
+        self.t = 0
+
+    def act(self, obs):
+        action = self.commands[: len(obs)] * self.schedule(self.t)
+        self.t += 1
+        return action
+
+
+def test_episode_directions_are_unit_and_fixed_per_seed():
+    seeds = fp.TEST_SEEDS.start + np.arange(100)
+    directions = fp.episode_directions(seeds)
+    np.testing.assert_allclose(np.linalg.norm(directions, axis=1), 1.0)
+    np.testing.assert_array_equal(directions[7], fp.episode_directions([seeds[7]])[0])
+    angles = np.arctan2(directions[:, 1], directions[:, 0])
+    assert np.histogram(angles, bins=4, range=(-np.pi, np.pi))[0].min() >= 20     # every quadrant, evenly
+
+
+def test_disturbance_levels_are_checked():
+    assert set(fp.DISTURBANCE_LEVELS) == set(fp.DISTURBANCE_KINDS) == {"actuation_bias", "actuation_drift",
+                                                                        "sensor_offset"}
+    assert all(len(levels) >= 3 for levels in fp.DISTURBANCE_LEVELS.values())
+    assert fp.check_disturbance_levels({"sensor_offset": [0.01, 0.02], "actuation_bias": (1,)}) == {
+        "actuation_bias": (1.0,), "sensor_offset": (0.01, 0.02)}          # the kinds' order, floats
+    for bad in ({"wind": (0.1,)}, {"actuation_bias": ()}, {"actuation_bias": (0.2, 0.1)},
+                {"sensor_offset": (0.0, 0.1)}, {"sensor_offset": (float("nan"),)}, [("actuation_bias", (0.1,))]):
+        with pytest.raises(ValueError):
+            fp.check_disturbance_levels(bad)
+    with pytest.raises(ValueError, match="kind"):
+        fp.Disturbance("wind", 0.1)
+    with pytest.raises(ValueError, match="level"):
+        fp.Disturbance("actuation_bias", -0.1)
+
+
+def test_actuation_bias_and_drift_reach_the_simulator_as_commands():
+    """Zero commands under a bias (drift) drive the robot exactly as commanding the bias (drift) would."""
+    seed, n = fp.TEST_SEEDS.start + 3, 3
+    commands = np.zeros((n, 3))
+    commands[:, :2] = fp.episode_directions(seed + np.arange(n))
+    for kind, schedule in (("actuation_bias", lambda t: 0.3), ("actuation_drift", lambda t: 0.3 * t / 49)):
+        disturbed = fp.evaluate(fp.ZeroPolicy(), n, seed=seed, batch_size=2, record=True,
+                                disturbance=fp.Disturbance(kind, 0.3))
+        commanded = fp.evaluate(ConstantPolicy(commands, schedule), n, seed=seed, batch_size=3, record=True)
+        np.testing.assert_array_equal(disturbed.observations, commanded.observations, err_msg=kind)
+        np.testing.assert_array_equal(disturbed.actions, 0.0)             # recorded: the policy's own actions
+        # the policy saw the clean observations: the disturbance is not in what it reads
+        np.testing.assert_array_equal(disturbed.policy_observations, disturbed.observations[:, :-1].astype(np.float32))
+        assert disturbed.disturbance == fp.Disturbance(kind, 0.3)
+    moved = np.linalg.norm(disturbed.observations[:, -1, 0:2] - disturbed.observations[:, 0, 0:2], axis=1)
+    assert np.all(moved > 0.05)                                  # the gripper drifted several cm
+
+
+def test_sensor_offset_shifts_the_block_and_goal_the_policy_sees():
+    seed, n, level = fp.TEST_SEEDS.start, 2, 0.02
+    policy = OpenLoopPolicy()
+    clean = fp.evaluate(policy, n, seed=seed, batch_size=2, record=True)
+    shifted = fp.evaluate(policy, n, seed=seed, batch_size=2, record=True,
+                          disturbance=fp.Disturbance("sensor_offset", level))
+    np.testing.assert_array_equal(clean.observations, shifted.observations)      # the simulator never saw it
+    added = shifted.policy_observations.astype(np.float64) - shifted.observations[:, :-1]
+    directions = fp.episode_directions(seed + np.arange(n))
+    for axis, channels in enumerate(fp.SENSOR_OFFSET_CHANNELS):
+        np.testing.assert_allclose(added[..., list(channels)],
+                                   np.broadcast_to(level * directions[:, None, axis:axis + 1], (n, 50, 3)), atol=1e-6)
+    assert fp.SENSOR_OFFSET_CHANNELS == ((3, 6, 25), (4, 7, 26))    # block, block - gripper, goal: x then y
+    others = np.setdiff1d(np.arange(fp.OBS_DIM), np.ravel(fp.SENSOR_OFFSET_CHANNELS))
+    np.testing.assert_allclose(added[..., others], 0.0, atol=1e-6)   # gripper, heights, velocities untouched
+    # a policy that reads the block moves differently when it sees the block elsewhere
+    expert = fp.evaluate(fp.ExpertPolicy(), n, seed=seed, batch_size=2, record=True,
+                         disturbance=fp.Disturbance("sensor_offset", 0.05))
+    assert not np.allclose(expert.observations, fp.evaluate(fp.ExpertPolicy(), n, seed=seed, batch_size=2,
+                                                             record=True).observations)
+
+
+def test_evaluate_disturbances_runs_each_kind_and_level_batch_independently():
+    levels = {"actuation_bias": (0.2,), "sensor_offset": (0.01, 0.03)}
+    results = fp.evaluate_disturbances(fp.ExpertPolicy(), levels, n_episodes=3, seed=fp.TEST_SEEDS.start, batch_size=3)
+    assert list(results) == ["actuation_bias", "sensor_offset"] and [len(r) for r in results.values()] == [1, 2]
+    assert [r.disturbance.level for r in results["sensor_offset"]] == [0.01, 0.03]
+    one_by_one = fp.evaluate(fp.ExpertPolicy(), 3, seed=fp.TEST_SEEDS.start, batch_size=1,
+                             disturbance=fp.Disturbance("sensor_offset", 0.03))
+    np.testing.assert_array_equal(one_by_one.final_distance, results["sensor_offset"][1].final_distance)
+    with pytest.raises(ValueError, match="disturbance"):
+        fp.evaluate(fp.ZeroPolicy(), 2, disturbance=("actuation_bias", 0.1))

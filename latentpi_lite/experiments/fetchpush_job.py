@@ -26,9 +26,10 @@ from typing import Any
 
 import numpy as np
 
-from latentpi_lite.core import metrics, schema
+from latentpi_lite.core import schema
 from latentpi_lite.core.model import ModelConfig
 from latentpi_lite.core.train import TrainConfig
+from latentpi_lite.experiments import fetchpush_protocol as protocol
 from latentpi_lite.experiments import methods
 from latentpi_lite.experiments.profiles import PROFILES, replace_fields, resolve
 from latentpi_lite import config
@@ -67,10 +68,18 @@ class FetchPushData:
 
 @dataclass(frozen=True)
 class FetchPushEvaluation:
-    """How a trained model is evaluated: test episodes at every level of an observation-noise grid."""
+    """How a trained model is evaluated: test episodes at every level of an observation-noise grid.
+
+    The noise at level ``s`` has std ``s x`` (the channel's std over the training demonstrations)
+    on each channel whose training std exceeds :data:`fetchpush.NOISE_CHANNEL_FLOOR`, and none on
+    the others (:func:`fetchpush.noise_channel_scale`; why: docs/decisions.md, 'FetchPush: the
+    noise protocol'). Table III's cells also run a disturbance grid, which
+    :func:`~.fetchpush_tables.table_job` puts in their params
+    (:data:`.fetchpush_protocol.DISTURBANCE_PARAM`), not here, so the other cells' keys do not carry it.
+    """
 
     n_test_episodes: int = 100                                  # per model and level (the paper's granularity)
-    noise_levels: tuple[float, ...] = fetchpush.NOISE_LEVELS     # observation-noise stds, raw units, from 0
+    noise_levels: tuple[float, ...] = fetchpush.NOISE_LEVELS     # noise stds in training-std units, from 0
 
     def __post_init__(self) -> None:
         if not _count(self.n_test_episodes):
@@ -339,17 +348,20 @@ def validation_action_error(trainer, validation: fetchpush.Demonstrations) -> fl
 def run_fetchpush_job(job: sweep.Job) -> dict:
     """Train, check and evaluate one model; the sweep runner caches what this returns.
 
-    Returns (JSON-able): ``success_percent`` (clean, Table I), ``robustness_auc`` (Table II),
-    ``noise_levels`` and ``success_percent_per_level``, ``clean_success`` (per-episode bools of the
-    clean run) and ``clean_final_distance_m``, ``validation_action_mse``, ``best_epoch``,
-    ``n_epochs``, ``best_val_loss``, ``n_train_episodes``, ``train_wall_time_s``,
-    ``eval_wall_time_s``, ``device`` and ``torch_threads``.
+    Returns (JSON-able): what :func:`.fetchpush_protocol.evaluate_policy` measures
+    (``success_percent``, clean, Table I; ``robustness_auc``, Table II; the noise grid, its
+    per-level success and the noise protocol's channels; ``disturbance_levels`` and
+    ``disturbance_success_percent``, Table III, empty unless the job carries
+    :data:`.fetchpush_protocol.DISTURBANCE_PARAM`; the clean episodes' outcomes), and
+    ``validation_action_mse``, ``best_epoch``, ``n_epochs``, ``best_val_loss``,
+    ``n_train_episodes``, ``train_wall_time_s``, ``eval_wall_time_s``, ``device`` and ``torch_threads``.
     """
     import torch
 
     if job.method not in methods.METHODS:
         raise ValueError(f"job.method must be one of {sorted(methods.METHODS)}, got {job.method!r}")
-    settings = FetchPushSettings.from_job(job)
+    settings_job, disturbance_grid = protocol.split_disturbances(job)
+    settings = FetchPushSettings.from_job(settings_job)
     torch.set_num_threads(1)        # jobs run one per core (--jobs N); threads would oversubscribe
     train = load_job_demonstrations("train", settings)
     validation = load_job_demonstrations("validation", settings)
@@ -361,19 +373,12 @@ def run_fetchpush_job(job: sweep.Job) -> dict:
     validation_mse = validation_action_error(trainer, validation)
 
     started = time.perf_counter()
-    curve = fetchpush.evaluate_noise_curve(trainer.policy(), settings.evaluation.noise_levels,
-                                           settings.evaluation.n_test_episodes, fetchpush.DEFAULT_TEST_SEED)
+    # the noise unit comes from all the training demonstrations: the same for every fraction
+    evaluated = protocol.evaluate_policy(trainer.policy(), train.observations, settings.evaluation.noise_levels,
+                                         settings.evaluation.n_test_episodes, disturbance_grid)
     eval_wall_time_s = time.perf_counter() - started
-    per_level = [result.success_percent for result in curve]
     history = trainer.history
-    return {
-        "success_percent": per_level[0],
-        "robustness_auc": metrics.robustness_auc(settings.evaluation.noise_levels, per_level),
-        "noise_levels": list(settings.evaluation.noise_levels),
-        "success_percent_per_level": per_level,
-        "clean_success": curve[0].success.tolist(),
-        "clean_final_distance_m": np.round(curve[0].final_distance, 5).tolist(),
-        "test_seed": fetchpush.DEFAULT_TEST_SEED,
+    return evaluated | {
         "validation_action_mse": validation_mse,
         "best_epoch": history.best_epoch,
         "n_epochs": len(history.train_loss),
@@ -411,7 +416,8 @@ RESULT_SCHEMA = {
 def check_fetchpush_result(fields: dict, result: dict) -> list[str]:
     """Problems of one job's result (a ``sweep.ResultCheck``): :data:`RESULT_SCHEMA`, then agreement
     with the job (its noise grid and test-episode count) and within itself (the clean success is
-    the first level's and the per-episode outcomes' rate)."""
+    the first level's and the per-episode outcomes' rate), then the noise protocol's and Table
+    III's entries (:func:`.fetchpush_protocol.protocol_problems`)."""
     problems = schema.problems(result, RESULT_SCHEMA)
     if problems:
         return problems
@@ -429,4 +435,4 @@ def check_fetchpush_result(fields: dict, result: dict) -> list[str]:
             per_level and per_level[0] != result["success_percent"]):
         problems.append(f"result.success_percent {result['success_percent']} is not the clean episodes' "
                         f"rate ({sum(result['clean_success'])} of {n_episodes}) or the first level's")
-    return problems
+    return problems + protocol.protocol_problems(params, result)

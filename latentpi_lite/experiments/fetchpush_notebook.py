@@ -2,10 +2,11 @@
 
 :func:`demonstration_statistics`, :func:`plot_demonstration_paths` and
 :func:`plot_demonstration_actions` describe the expert demonstrations (notebook 03);
-:class:`RandomPolicy` is the floor a trained policy must beat (notebook 04);
-:func:`plot_noise_curves` draws the success-vs-noise curves that
-:func:`latentpi_lite.experiments.fetchpush_tables.noise_curves` collects (the ``table_2b`` stage
-writes it as ``fetchpush_noise_curves.png``). Matplotlib is imported where a figure is drawn.
+:class:`RandomPolicy` is the floor a trained policy must beat (notebook 04), and
+:func:`random_policy_curve` its success on the test episodes; :func:`plot_noise_curves` draws the
+success-vs-noise curves that :func:`latentpi_lite.experiments.fetchpush_tables.noise_curves`
+collects, with the random policy's line (the ``table_2b`` stage writes it as
+``fetchpush_noise_curves.png``). Matplotlib is imported where a figure is drawn.
 """
 
 from __future__ import annotations
@@ -18,9 +19,22 @@ from latentpi_lite.experiments import methods
 from latentpi_lite.tasks import fetchpush
 
 
-def plot_noise_curves(curves: dict[str, dict[str, np.ndarray]]):
+def random_policy_curve(noise_levels, n_episodes: int, n_seeds: int) -> dict[str, np.ndarray]:
+    """:class:`RandomPolicy` (seeds ``0 .. n_seeds - 1``) on the test episodes:
+    ``{"levels": (L,), "success": (n_seeds, L)}``. It never reads its observation, so observation
+    noise cannot change its outcome: each seed is rolled out once, clean, and its success holds at
+    every level."""
+    levels = fetchpush._check_noise_levels(noise_levels)
+    success = [fetchpush.evaluate(RandomPolicy(seed), n_episodes, fetchpush.DEFAULT_TEST_SEED).success_percent
+               for seed in range(int(n_seeds))]
+    return {"levels": levels, "success": np.repeat(np.array(success)[:, None], len(levels), axis=1)}
+
+
+def plot_noise_curves(curves: dict[str, dict[str, np.ndarray]], random_policy: dict[str, np.ndarray] | None = None):
     """Two panels: the four methods (Table Ib's C, 100 % data), and latent PI at every C; mean over
-    seeds with a band of one std. Returns the matplotlib figure."""
+    seeds with a band of one std; ``random_policy`` (:func:`random_policy_curve`), if given, as a
+    dashed grey line on both. Levels in units of each noised channel's training std. Returns the
+    matplotlib figure."""
     import matplotlib.pyplot as plt
 
     figure, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
@@ -34,10 +48,13 @@ def plot_noise_curves(curves: dict[str, dict[str, np.ndarray]]):
             levels, success = curves[label]["levels"], curves[label]["success"]
             mean = success.mean(axis=0)
             std = success.std(axis=0, ddof=1) if len(success) > 1 else np.zeros_like(mean)
-            axis.plot(1000 * levels, mean, marker="o", label=label)
-            axis.fill_between(1000 * levels, mean - std, mean + std, alpha=0.15)
+            axis.plot(levels, mean, marker="o", label=label)
+            axis.fill_between(levels, mean - std, mean + std, alpha=0.15)
+        if random_policy is not None:
+            axis.plot(random_policy["levels"], random_policy["success"].mean(axis=0), "--", color="0.5",
+                      label="random policy")
         axis.set_title(title)
-        axis.set_xlabel("observation noise std (mm, raw units on all 28 numbers)")
+        axis.set_xlabel("observation noise std (x each noised channel's training std)")
         axis.grid(alpha=0.3)
         axis.legend()
     axes[0].set_ylabel("success rate (%)")

@@ -2,7 +2,8 @@
 
 One function per table/figure (:func:`table_1a`, :func:`table_1b`, :func:`table_2a`,
 :func:`table_2b`, :func:`noise_curves_figure`); ``python -m latentpi_lite reproduce --only table_1a``
-calls them, notebook 04 calls them cell by cell. Each one
+calls them, notebook 04 calls them cell by cell (Table III: :mod:`.fetchpush_table3`; the noise
+grid's calibration: :mod:`.fetchpush_noise_grid`). Each one
 
 1. makes sure the demonstration files exist (:func:`ensure_demonstrations`: collected once per
    profile under ``config.results_dir() / "fetchpush_demos"``, written atomically);
@@ -12,15 +13,18 @@ calls them, notebook 04 calls them cell by cell. Each one
 3. writes ``figures/<table>.md`` and ``.csv`` (ours ``mean ± std`` over seeds beside the paper's, the
    per-seed values in the CSV) with provenance beside each.
 
-All four tables share one experiment folder (:data:`EXPERIMENT`), so a cell that appears in
-several tables (latent PI with C = 20 on 100 % of the data is in all four; BC on 100 % in Ib, IIa
-and IIb) is one job, trained and evaluated once. A job's cache key holds its settings, the content
-hashes of both demonstration files and of the robot model (:func:`job_inputs`) and
-:data:`CODE_VERSION`; a cached result is used only if it passes :func:`check_fetchpush_result`.
+All the tables share one experiment folder (:data:`EXPERIMENT`), so a cell that appears in
+several tables (latent PI with C = 20 on 100 % of the data is in all five; BC on 100 % in Ib, IIa,
+IIb and III) is one job, trained and evaluated once: :func:`table_job` is the job of a cell, and
+gives Table III's cells (Table Ib's at 100 % of the data) the disturbance grid as well. A job's
+cache key holds its settings, the content hashes of both demonstration files and of the robot
+model (:func:`job_inputs`) and :data:`CODE_VERSION`; a cached result is used only if it passes
+:func:`check_fetchpush_result`.
 
-What one job does, its settings and the demonstration cache: :mod:`.fetchpush_job`; the notebooks'
-plots and statistics: :mod:`.fetchpush_notebook`; the methods: :mod:`.methods`. Their public names
-are importable from here too.
+What one job does, its settings and the demonstration cache: :mod:`.fetchpush_job`; what it
+measures besides clean success (the noise protocol, the disturbances): :mod:`.fetchpush_protocol`;
+the notebooks' plots and statistics: :mod:`.fetchpush_notebook`; the methods: :mod:`.methods`.
+Their public names are importable from here too.
 """
 
 from __future__ import annotations
@@ -30,7 +34,7 @@ import io
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable
+from typing import Iterable, Mapping
 
 import numpy as np
 
@@ -43,17 +47,20 @@ from latentpi_lite.experiments.fetchpush_job import (  # noqa: F401  (re-exporte
     sweep_settings, train_config, train_model, validation_action_error)
 from latentpi_lite.experiments.fetchpush_notebook import (  # noqa: F401  (re-exported)
     RandomPolicy, demonstration_statistics, plot_demonstration_actions, plot_demonstration_paths,
-    plot_noise_curves)
+    plot_noise_curves, random_policy_curve)
+from latentpi_lite.experiments.fetchpush_protocol import (  # noqa: F401  (re-exported)
+    DISTURBANCE_PARAM, NOISE_UNITS, PROTOCOL_SCHEMA, disturbance_param, evaluate_policy, protocol_problems,
+    split_disturbances)
 from latentpi_lite import config, provenance
 from latentpi_lite.pipeline import sweep
 from latentpi_lite.experiments.paper import table_values as paper_table_values
 from latentpi_lite.experiments.stage import StageOutput
 from latentpi_lite.tasks import fetchpush
 
-EXPERIMENT = "fetchpush"      # results sub-folder shared by all four tables (shared cells = one job)
+EXPERIMENT = "fetchpush"      # results sub-folder shared by all the tables (shared cells = one job)
 TASK = "fetchpush"
 
-CODE_VERSION = 1
+CODE_VERSION = 2
 """Part of every job's key (:func:`make_job`): bump it by hand when :func:`run_fetchpush_job` (or
 what it calls: training, the policy, the evaluation) changes what it computes, so cached results
 are recomputed."""
@@ -93,20 +100,39 @@ TABLE_SPECS = {
 # --------------------------------------------------------------------------------------------
 
 def make_job(method: str, n_skills: int | None, data_fraction: float, seed: int,
-             settings: FetchPushSettings, inputs: dict[str, str | None] | None = None
-             ) -> sweep.Job:
+             settings: FetchPushSettings, inputs: dict[str, str | None] | None = None,
+             disturbances: Mapping[str, tuple[float, ...]] | None = None) -> sweep.Job:
     """The :class:`sweep.Job` of one trained model (``n_skills`` is None for BC).
 
     ``inputs``: the content hashes of the files it reads, default :func:`job_inputs` (pass them
-    when listing many jobs, so they are looked up once).
+    when listing many jobs, so they are looked up once). ``disturbances``: ``{kind: levels}`` the
+    job also evaluates (the param :data:`DISTURBANCE_PARAM`); None or empty: none. The tables
+    list their cells with :func:`table_job`, which sets it for Table III's cells.
     """
     if methods.get(method).has_skills == (n_skills is None):
         raise ValueError(f"method {method!r} with n_skills={n_skills!r}: BC has no skills (None), "
                          "the others need an int")
     inputs = job_inputs(settings) if inputs is None else inputs
+    params = settings.job_params(method)
+    if disturbances:
+        params[DISTURBANCE_PARAM] = disturbance_param(disturbances)
     return sweep.Job(experiment=EXPERIMENT, task=TASK, method=method, n_skills=n_skills,
                      data_fraction=float(data_fraction), seed=seed, profile=settings.profile,
-                     params=settings.job_params(method), inputs=inputs, code_version=CODE_VERSION)
+                     params=params, inputs=inputs, code_version=CODE_VERSION)
+
+
+def is_disturbance_cell(method: str, n_skills: int | None, data_fraction: float) -> bool:
+    """Whether a cell is in Table III: a Table Ib method at its reported C, on 100 % of the data."""
+    return float(data_fraction) == 1.0 and DATA_FRACTION_SKILLS.get(method, -1) == n_skills
+
+
+def table_job(method: str, n_skills: int | None, data_fraction: float, seed: int,
+              settings: FetchPushSettings, inputs: dict[str, str | None] | None = None) -> sweep.Job:
+    """The job every table lists for this cell: :func:`make_job`, with the disturbance grid
+    :data:`fetchpush.DISTURBANCE_LEVELS` for Table III's cells (:func:`is_disturbance_cell`), so
+    those models are trained once for Tables I, II and III and no other job runs the grid."""
+    disturbances = fetchpush.DISTURBANCE_LEVELS if is_disturbance_cell(method, n_skills, data_fraction) else None
+    return make_job(method, n_skills, data_fraction, seed, settings, inputs, disturbances)
 
 
 # --------------------------------------------------------------------------------------------
@@ -149,7 +175,7 @@ def table_jobs(settings: FetchPushSettings, tables: Iterable[str] = TABLES) -> l
     for table in tables:
         for cell in table_cells(table):
             for seed in range(settings.n_seeds):
-                job = make_job(cell.method, cell.n_skills, cell.data_fraction, seed, settings, inputs)
+                job = table_job(cell.method, cell.n_skills, cell.data_fraction, seed, settings, inputs)
                 jobs.setdefault(sweep.job_key(job), job)
     return list(jobs.values())
 
@@ -187,7 +213,7 @@ def build_table(table: str, records: Iterable[dict], settings: FetchPushSettings
     for cell in table_cells(table):
         per_seed = {}
         for seed in range(settings.n_seeds):
-            key = sweep.job_key(make_job(cell.method, cell.n_skills, cell.data_fraction, seed, settings, inputs))
+            key = sweep.job_key(table_job(cell.method, cell.n_skills, cell.data_fraction, seed, settings, inputs))
             if key not in by_key:
                 raise ValueError(f"{table}: no result for {cell.row} at {cell.column} (seed {seed}); "
                                  "run the sweep (run_tables) first")
@@ -222,8 +248,10 @@ def render_markdown(table: TableData, settings: FetchPushSettings) -> str:
               f"(env seeds from {fetchpush.DEFAULT_TEST_SEED}), {settings.data.n_train_demos} expert "
               f"demonstrations = 100 %, {settings.train.max_epochs} epochs max."]
     if table.metric == "robustness_auc":
-        lines.append(f"Robustness: normalised area under success vs observation-noise std over "
-                     f"{list(settings.evaluation.noise_levels)} (raw units, added to all 28 observed numbers).")
+        lines.append(f"Robustness: normalised area under success vs observation-noise level over "
+                     f"{list(settings.evaluation.noise_levels)} (the noise std in units of each channel's std over "
+                     f"the training demonstrations, on the channels whose training std exceeds "
+                     f"{fetchpush.NOISE_CHANNEL_FLOOR} raw units; none on the others).")
     return "\n".join(lines) + "\n"
 
 
@@ -282,12 +310,12 @@ def table_2a(profile: str, command: str | None = None, n_jobs: int | None = None
 
 
 def table_2b(profile: str, command: str | None = None, n_jobs: int | None = None) -> StageOutput:
-    """Table IIb: robustness AUC vs data fraction; also writes ``fetchpush_noise_curves.png``
-    (whose right panel needs Table Ia's latent PI models: computed here if not cached yet)."""
+    """Table IIb: robustness AUC vs data fraction; also writes ``fetchpush_noise_curves.png`` and
+    ``.csv`` (whose right panel needs Table Ia's latent PI models: computed here if not cached yet)."""
     output = _table_stage("table_2b", profile, command, n_jobs)
-    figure_path, curve_records = noise_curves_figure(sweep_settings(profile), command=command, n_jobs=n_jobs)
+    curve_files, curve_records = noise_curves_figure(sweep_settings(profile), command=command, n_jobs=n_jobs)
     merged = {record["key"]: record for record in output.records[EXPERIMENT] + curve_records}
-    return StageOutput(output.files + [figure_path], {EXPERIMENT: list(merged.values())})
+    return StageOutput(output.files + curve_files, {EXPERIMENT: list(merged.values())})
 
 
 # --------------------------------------------------------------------------------------------
@@ -307,7 +335,7 @@ def noise_curves(records: Iterable[dict], settings: FetchPushSettings
     for label, method, n_skills in wanted:
         rows = []
         for seed in range(settings.n_seeds):
-            key = sweep.job_key(make_job(method, n_skills, 1.0, seed, settings, inputs))
+            key = sweep.job_key(table_job(method, n_skills, 1.0, seed, settings, inputs))
             if key not in by_key:
                 raise ValueError(f"noise curves: no result for {label} seed {seed}; run the sweep first")
             rows.append(by_key[key]["result"]["success_percent_per_level"])
@@ -315,17 +343,45 @@ def noise_curves(records: Iterable[dict], settings: FetchPushSettings
     return curves
 
 
+RANDOM_POLICY_LABEL = "random policy"
+
+
+def noise_curves_csv(curves: dict[str, dict[str, np.ndarray]]) -> str:
+    """One line per (curve, noise level): label, level (training-std units), mean and sample std
+    over seeds, the number of seeds and every seed's success (%)."""
+    n_seeds = max(len(curve["success"]) for curve in curves.values())
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(["method", "noise_level", "mean", "std", "n_seeds", *(f"seed_{seed}" for seed in range(n_seeds))])
+    for label, curve in curves.items():
+        for index, level in enumerate(curve["levels"]):
+            per_seed = [float(value) for value in curve["success"][:, index]]
+            mean, std = metrics.mean_std(per_seed)
+            writer.writerow([label, f"{level:g}", f"{mean:.4f}", "" if np.isnan(std) else f"{std:.4f}", len(per_seed),
+                             *(f"{value:.4f}" for value in per_seed), *([""] * (n_seeds - len(per_seed)))])
+    return buffer.getvalue()
+
+
 def noise_curves_figure(settings: FetchPushSettings, command: str | None = None, n_jobs: int | None = None
-                        ) -> tuple[Path, list[dict]]:
-    """Run (or read) the jobs behind the curves, write ``fetchpush_noise_curves.png``; returns the
-    path and those jobs' records."""
+                        ) -> tuple[list[Path], list[dict]]:
+    """Run (or read) the jobs behind the curves, and roll out :class:`RandomPolicy` (one per seed,
+    on the same test episodes); write ``fetchpush_noise_curves.png`` (with the random policy's
+    line) and ``fetchpush_noise_curves.csv`` (every curve, the random policy's too). Returns the
+    two paths and the jobs' records."""
     import matplotlib.pyplot as plt
 
     started = time.perf_counter()
     records = run_tables(settings, ("table_1a", "table_1b"), n_jobs=n_jobs, progress=False)
-    figure = plot_noise_curves(noise_curves(records, settings))
+    curves = noise_curves(records, settings)
+    random_curve = random_policy_curve(settings.evaluation.noise_levels, settings.evaluation.n_test_episodes,
+                                       settings.n_seeds)
+    figure = plot_noise_curves(curves, random_curve)
+    details = {"settings": settings.as_params() | {"n_seeds": settings.n_seeds},
+               "noise_units": NOISE_UNITS, "noise_channel_floor": fetchpush.NOISE_CHANNEL_FLOOR}
     path = provenance.save_figure(figure, "fetchpush_noise_curves.png", command=command,
-                                  wall_time_s=time.perf_counter() - started,
-                                  settings=settings.as_params() | {"n_seeds": settings.n_seeds})
+                                  wall_time_s=time.perf_counter() - started, **details)
     plt.close(figure)
-    return path, list(records)
+    table_path = provenance.atomic_write_text(config.figures_dir() / "fetchpush_noise_curves.csv",
+                                              noise_curves_csv(curves | {RANDOM_POLICY_LABEL: random_curve}))
+    provenance.write_provenance(table_path, command=command, wall_time_s=time.perf_counter() - started, **details)
+    return [path, table_path], list(records)

@@ -83,7 +83,7 @@ class Job:
     n_skills       int or None   number of skills C (``None`` for methods without skills)
     data_fraction  float         fraction of the demonstrations trained on, in ``(0, 1]``
     seed           int >= 0      the training/evaluation seed
-    profile        str           ``"quick"`` or ``"full"``, the profile its settings were resolved for;
+    profile        str           ``"quick"``, ``"full"`` or ``"paper"``, the profile its settings were resolved for;
                                  :func:`run_jobs` runs ``job_fn`` under it
     params         tuple         every other setting that changes the result, as sorted
                                  ``(name, value)`` pairs; a dict is accepted and sorted
@@ -120,8 +120,8 @@ class Job:
             raise ValueError(f"Job.data_fraction must be in (0, 1], got {self.data_fraction!r}")
         if not (_is_int(self.seed) and self.seed >= 0):
             raise ValueError(f"Job.seed must be an int >= 0, got {self.seed!r}")
-        if self.profile not in ("quick", "full"):
-            raise ValueError(f"Job.profile must be 'quick' or 'full', got {self.profile!r}")
+        if self.profile not in config.PROFILE_NAMES:
+            raise ValueError(f"Job.profile must be one of {config.PROFILE_NAMES}, got {self.profile!r}")
         if not (_is_int(self.code_version) and self.code_version >= 0):
             raise ValueError(f"Job.code_version must be an int >= 0, got {self.code_version!r}")
         # Normalise so that equal settings give equal keys: 1 and 1.0 are the same data fraction,

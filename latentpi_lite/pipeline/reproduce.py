@@ -43,8 +43,8 @@ RUN_PROVENANCE = "reproduce_run.provenance.json"
 def _stages() -> dict[str, Callable[..., Any] | None]:
     """Stage name -> ``function(profile, command=..., n_jobs=...) -> StageOutput``, in run order
     (``report`` is run by :func:`_run_report`: it receives the other stages' records)."""
-    from latentpi_lite.experiments import (fetchpush_tables, fig2_letters, notebook01, notebook02,
-                                           training_study_report, ur5_pages)
+    from latentpi_lite.experiments import (fetchpush_noise_grid, fetchpush_table3, fetchpush_tables, fig2_letters,
+                                           notebook01, notebook02, training_study_report, ur5_pages)
 
     return {
         "notebook01": notebook01.notebook01_figures,
@@ -53,12 +53,18 @@ def _stages() -> dict[str, Callable[..., Any] | None]:
         # FetchPush training study: data size by BC, the action weight, success against updates;
         # figures/convergence.{csv,png,md}
         "convergence": training_study_report.convergence,
+        # the observation-noise grid calibrated on BC alone (figures/fetchpush_noise_grid.{md,csv});
+        # the grid the tables use is fetchpush.NOISE_LEVELS, set from it by hand
+        "noise_grid": fetchpush_noise_grid.noise_grid,
         # FetchPush: the four tables share one results cache (a shared cell is one job);
         # table_2b also writes fetchpush_noise_curves.png
         "table_1a": fetchpush_tables.table_1a,
         "table_1b": fetchpush_tables.table_1b,
         "table_2a": fetchpush_tables.table_2a,
         "table_2b": fetchpush_tables.table_2b,
+        # beyond the paper: success under actuation bias, its drift and a sensor offset (Table Ib's
+        # 100 % models, evaluated by the same jobs)
+        "table_3": fetchpush_table3.table_3,
         # Fig. 2 (and notebook 05's figures 05_*.png); its jobs keep the models the UR5 stage deploys
         "fig2": fig2_letters.fig2,
         # UR5e writes a, m, o, q (PI and P arms, one page each): figures/06_ur5_<letter>.html/.png

@@ -1,12 +1,16 @@
-"""Batched FetchPush evaluation under observation noise.
+"""Batched FetchPush evaluation under observation noise and disturbances.
 
 :func:`evaluate` rolls ``B`` environments in lockstep, one batched policy call per step, episode
 ``k`` on env seed ``seed + k``. Observation noise for robustness is zero-mean Gaussian, added to
 the 28-D vector the policy sees and never to the simulator; it is drawn per episode from
 ``(seed + k, noise stream)`` so it does not depend on the batch size, and the same
 standard-normal draws are scaled for every noise level (common random numbers make the curve
-smooth). :func:`evaluate_noise_curve` runs it at each level of :data:`NOISE_LEVELS`. Policies
-follow :class:`BatchPolicy`; :class:`ExpertPolicy` and :class:`ZeroPolicy` are two reference ones.
+smooth). ``noise_scale`` sets the per-channel unit of the noise: the robustness protocol
+(:func:`noise_channel_scale`) puts it on the channels whose training std exceeds
+:data:`NOISE_CHANNEL_FLOOR`, in units of that std, and :data:`NOISE_LEVELS` is its grid.
+:func:`evaluate_noise_curve` runs :func:`evaluate` at each level, :func:`evaluate_disturbances` at
+each level of each disturbance kind (:mod:`.disturbances`). Policies follow :class:`BatchPolicy`;
+:class:`ExpertPolicy` and :class:`ZeroPolicy` are two reference ones.
 """
 
 from __future__ import annotations
@@ -16,17 +20,28 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from latentpi_lite.tasks.fetchpush.disturbances import (
+    DISTURBANCE_LEVELS, Disturbance, check_disturbance_levels, episode_directions,
+)
 from latentpi_lite.tasks.fetchpush.env import (
     ACTION_DIM, DEFAULT_TEST_SEED, EPISODE_STEPS, OBS_DIM, FetchPushBatch, _check_count, _check_seed,
     N_TEST_EPISODES, shared_batch,
 )
 from latentpi_lite.tasks.fetchpush.expert import ExpertSettings, _stack_settings, expert_actions
 
-#: Observation-noise grid of the robustness tables (std of the Gaussian added to all 28 numbers the
-#: policy sees, raw observation units: metres, metres per step, radians), the same for every method.
-#: It spans the trained BC's fall from its clean success to near zero (how it was chosen, and why
-#: learnt policies are so sensitive to it: docs/decisions.md, 'Tasks').
+#: Observation-noise grid of the robustness tables, the same for every method: the std of the
+#: Gaussian added to each channel of :func:`noise_channel_scale`, in units of that channel's
+#: training std. Set from the calibration on BC alone (the ``noise_grid`` stage,
+#: :mod:`latentpi_lite.experiments.fetchpush_noise_grid`); until it has run on the full profile, a
+#: placeholder holding the previous grid's numbers (the rule: docs/decisions.md, 'FetchPush: the
+#: noise protocol').
 NOISE_LEVELS: tuple[float, ...] = (0.0, 0.0005, 0.001, 0.002)
+
+#: Channels whose std over the training demonstrations is at most this (raw units: metres,
+#: metres per step, radians) get no observation noise: they carry no information to perturb
+#: (the blocked fingers, the block's and the goal's height). sqrt(1e-5): the predecessor's
+#: BatchNorm eps as a std, and the FetchPush recipe's ``ModelConfig.normalizer_std_floor``.
+NOISE_CHANNEL_FLOOR = 0.00316
 
 _NOISE_STREAM = 0x0B5E           # second word of the per-episode noise seed: (env seed, stream)
 
@@ -76,10 +91,12 @@ class EvaluationResult:
     seeds                  ``(n,)``            env seed of each episode (``seed + k``)
     success                ``(n,)`` bool       ``is_success`` at the last (50th) step
     final_distance         ``(n,)``            block-goal distance at the last step, m
-    obs_noise_std          float               std of the observation noise, raw units
+    obs_noise_std          float               the noise level (times ``noise_scale``: the std)
+    disturbance            ``Disturbance``     the disturbance applied, or None
     observations           ``(n, 51, 28)``     clean observations (only if recorded)
     policy_observations    ``(n, 50, 28)``     what the policy saw (only if recorded)
-    actions                ``(n, 50, 3)``      the policy's actions (only if recorded)
+    actions                ``(n, 50, 3)``      the policy's actions, before any actuation
+                                               disturbance (only if recorded)
     ====================== =================== ===============================================
     """
 
@@ -88,6 +105,7 @@ class EvaluationResult:
     final_distance: np.ndarray
     obs_noise_std: float
     wall_time_s: float = 0.0
+    disturbance: Disturbance | None = None
     observations: np.ndarray | None = field(default=None, repr=False)
     policy_observations: np.ndarray | None = field(default=None, repr=False)
     actions: np.ndarray | None = field(default=None, repr=False)
@@ -120,17 +138,45 @@ def episode_noise(seed: int, n_episodes: int, obs_noise_std: float) -> np.ndarra
     return noise * obs_noise_std
 
 
+def noise_channel_scale(train_observations: np.ndarray, floor: float = NOISE_CHANNEL_FLOOR) -> np.ndarray:
+    """The robustness protocol's per-channel noise unit ``(28,)``: each channel's std over
+    ``train_observations`` (``(N, 28)``, every step of the training demonstrations) where it
+    exceeds ``floor``, else 0 (no noise). Times a level of :data:`NOISE_LEVELS`, the std of the
+    noise on that channel."""
+    observations = np.asarray(train_observations, dtype=np.float64)
+    if observations.ndim != 2 or observations.shape[1] != OBS_DIM or len(observations) < 2:
+        raise ValueError(f"train_observations must have shape (N >= 2, {OBS_DIM}), got {observations.shape}")
+    floor = float(floor)
+    if not np.isfinite(floor) or floor < 0:
+        raise ValueError(f"floor must be a finite number >= 0, got {floor!r}")
+    std = observations.std(axis=0)
+    return np.where(std > floor, std, 0.0)
+
+
+def _check_noise_scale(noise_scale) -> np.ndarray | None:
+    if noise_scale is None:
+        return None
+    scale = np.asarray(noise_scale, dtype=np.float64)
+    if scale.shape != (OBS_DIM,) or not np.all(np.isfinite(scale)) or np.any(scale < 0):
+        raise ValueError(f"noise_scale must be {OBS_DIM} finite numbers >= 0, got {noise_scale!r}")
+    return scale
+
+
 def evaluate(policy: BatchPolicy, n_episodes: int | None = None, seed: int = DEFAULT_TEST_SEED,
              obs_noise_std: float = 0.0, batch_size: int = 25, record: bool = False,
-             envs: FetchPushBatch | None = None) -> EvaluationResult:
+             envs: FetchPushBatch | None = None, noise_scale=None,
+             disturbance: Disturbance | None = None) -> EvaluationResult:
     """Success of ``policy`` over ``n_episodes`` FetchPush episodes (env seeds ``seed + k``).
 
     ``n_episodes`` defaults to :data:`N_TEST_EPISODES` (100). Episodes run
     ``batch_size`` at a time in lockstep, one ``policy.reset(B)`` per batch and one
     ``policy.act(obs (B, 28) float32)`` per step; ``obs`` is the clean observation plus Gaussian
-    noise of std ``obs_noise_std`` (the simulator never sees it). ``record=True`` keeps the
-    trajectories (see :class:`EvaluationResult`). ``envs`` reuses a :class:`FetchPushBatch`
-    (default: :func:`shared_batch`).
+    noise of std ``obs_noise_std x noise_scale`` per channel (``noise_scale (28,)``: default 1 on
+    every channel, i.e. raw units; the protocol's is :func:`noise_channel_scale`), plus a sensor
+    offset if ``disturbance`` is one; an actuation ``disturbance`` is added to the policy's action
+    before the simulator steps. The simulator never sees the noise or a sensor offset.
+    ``record=True`` keeps the trajectories (see :class:`EvaluationResult`). ``envs`` reuses a
+    :class:`FetchPushBatch` (default: :func:`shared_batch`).
     """
     import time
 
@@ -142,6 +188,9 @@ def evaluate(policy: BatchPolicy, n_episodes: int | None = None, seed: int = DEF
     obs_noise_std = float(obs_noise_std)
     if not np.isfinite(obs_noise_std) or obs_noise_std < 0:
         raise ValueError(f"obs_noise_std must be a finite number >= 0, got {obs_noise_std!r}")
+    scale = _check_noise_scale(noise_scale)
+    if disturbance is not None and not isinstance(disturbance, Disturbance):
+        raise ValueError(f"disturbance must be a Disturbance or None, got {disturbance!r}")
     batch_size = min(batch_size, n_episodes)
     if envs is None:
         envs = shared_batch(batch_size)
@@ -161,10 +210,16 @@ def evaluate(policy: BatchPolicy, n_episodes: int | None = None, seed: int = DEF
         batch_seeds = seeds[rows]
         n_batch = len(batch_seeds)
         noise = episode_noise(int(batch_seeds[0]), n_batch, obs_noise_std) if obs_noise_std > 0 else None
+        if noise is not None and scale is not None:
+            noise = noise * scale
+        directions = episode_directions(batch_seeds) if disturbance is not None else None
+        obs_offset = disturbance.observation_offset(directions) if disturbance is not None else None
         obs = envs.reset(batch_seeds)
         policy.reset(n_batch)
         for t in range(EPISODE_STEPS):
             seen = (obs + noise[:, t]) if noise is not None else obs
+            if obs_offset is not None:
+                seen = seen + obs_offset
             seen = seen.astype(np.float32)
             actions = np.asarray(policy.act(seen))
             if actions.shape != (n_batch, ACTION_DIM) or not np.all(np.isfinite(actions)):
@@ -176,14 +231,18 @@ def evaluate(policy: BatchPolicy, n_episodes: int | None = None, seed: int = DEF
                 observations[rows, t] = obs
                 policy_observations[rows, t] = seen
                 actions_taken[rows, t] = actions
-            obs = envs.step(actions.astype(np.float64))
+            command = actions.astype(np.float64)
+            action_offset = disturbance.action_offset(directions, t) if disturbance is not None else None
+            if action_offset is not None:
+                command = command + action_offset
+            obs = envs.step(command)
         if record:
             observations[rows, EPISODE_STEPS] = obs
         success[rows] = envs.success()
         final_distance[rows] = envs.goal_distance()
     return EvaluationResult(
         seeds=seeds, success=success, final_distance=final_distance, obs_noise_std=obs_noise_std,
-        wall_time_s=time.perf_counter() - start_time,
+        wall_time_s=time.perf_counter() - start_time, disturbance=disturbance,
         observations=observations if record else None,
         policy_observations=policy_observations if record else None,
         actions=actions_taken if record else None,
@@ -191,12 +250,29 @@ def evaluate(policy: BatchPolicy, n_episodes: int | None = None, seed: int = DEF
 
 
 def evaluate_noise_curve(policy: BatchPolicy, noise_levels=NOISE_LEVELS, n_episodes: int | None = None,
-                         seed: int = DEFAULT_TEST_SEED, batch_size: int = 25) -> list[EvaluationResult]:
-    """:func:`evaluate` at each noise std of ``noise_levels`` (same episodes for every level)."""
+                         seed: int = DEFAULT_TEST_SEED, batch_size: int = 25,
+                         noise_scale=None) -> list[EvaluationResult]:
+    """:func:`evaluate` at each noise level of ``noise_levels`` (same episodes for every level;
+    ``noise_scale``: the per-channel unit, as in :func:`evaluate`)."""
     levels = _check_noise_levels(noise_levels)
     n_episodes = N_TEST_EPISODES if n_episodes is None else _check_count(n_episodes, "n_episodes")
     envs = shared_batch(min(_check_count(batch_size, "batch_size"), n_episodes))
-    return [evaluate(policy, n_episodes, seed, float(std), batch_size, envs=envs) for std in levels]
+    return [evaluate(policy, n_episodes, seed, float(std), batch_size, envs=envs, noise_scale=noise_scale)
+            for std in levels]
+
+
+def evaluate_disturbances(policy: BatchPolicy, levels=DISTURBANCE_LEVELS, n_episodes: int | None = None,
+                          seed: int = DEFAULT_TEST_SEED, batch_size: int = 25
+                          ) -> dict[str, list[EvaluationResult]]:
+    """:func:`evaluate` under each disturbance kind at each of its levels, no observation noise:
+    ``{kind: [result per level]}`` (``levels``: ``{kind: (level, ...)}``, default
+    :data:`DISTURBANCE_LEVELS`; the same episodes and directions for every kind and level)."""
+    levels = check_disturbance_levels(levels)
+    n_episodes = N_TEST_EPISODES if n_episodes is None else _check_count(n_episodes, "n_episodes")
+    envs = shared_batch(min(_check_count(batch_size, "batch_size"), n_episodes))
+    return {kind: [evaluate(policy, n_episodes, seed, 0.0, batch_size, envs=envs,
+                            disturbance=Disturbance(kind, level)) for level in kind_levels]
+            for kind, kind_levels in levels.items()}
 
 
 def _check_noise_levels(noise_levels) -> np.ndarray:
