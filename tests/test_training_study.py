@@ -41,6 +41,7 @@ def test_settings_are_checked_and_the_sizes_cover_every_candidate_row():
     assert full.recipe.train.learning_rate == 1e-3 and full.recipe.model.normalizer_std_floor == 0.00316
     assert ts.study_settings("quick").profile == "quick"
     assert full.checkpoints_of("variant", "batch64_bf16") == (250, 500, 1000, 2000, 3000, 4000)
+    assert full.checkpoints[-1] >= 12000 and len(full.checkpoints) >= 5         # the minimum
     assert full.checkpoints_of("variant", "cosine") == (16000,)
     for bad in ({"checkpoints": (2, 1)}, {"checkpoints": ()}, {"n_seeds": 0}, {"action_weights": (0.0,)},
                 {"n_demos_candidates": (6400,)}, {"size_seeds": 0}, {"profile": "huge"},
@@ -127,7 +128,7 @@ def test_the_stage_runs_every_part_writes_its_files_and_rereads_the_cache(tmp_pa
     records = output.records[ts.EXPERIMENT]
     parts = [record["result"]["part"] for record in records]
     assert parts.count("size") == 4 and parts.count("weight") == 2 * 2 * 2 + 2 and parts.count("curve") == 8
-    assert parts.count("variant") == 2 * 2 * 2
+    assert parts.count("variant") == len(ts.VARIANTS) * len(ts.VARIANT_METHODS) * 2
     latent = [r for r in records if r["job"]["method"] in ("latent_p", "latent_pi") and r["result"]["part"] == "weight"]
     assert all(set(r["result"]["encoder_gradient_norms"]) == {"initial", "final"} for r in latent)
     rows = list(csv.DictReader(io.StringIO((tmp_path / "figures" / "convergence.csv").read_text())))

@@ -49,14 +49,14 @@ CODE_VERSION = 1
 """Part of every study job's key; bump by hand when :func:`run_study_job` changes what it computes."""
 
 PARTS = ("size", "weight", "curve", "variant")
-#: The variant part: BC and latent PI trained as in the curve part but for one change each, to
+#: The variant part: latent PI trained as in the curve part but for one change each, to
 #: compare a schedule and a batch size with the constant-rate, batch-16 curves. ``cosine`` runs
 #: ``max(checkpoints)`` planned updates and is evaluated at the end only (its intermediate
 #: parameters are mid-decay); ``batch64_bf16`` takes 4x the sequences per update, evaluated after
 #: the same numbers of training sequences as the curve checkpoints up to the last.
 VARIANTS = {"cosine": {"train.schedule": "cosine", "train.warmup_fraction": 0.05},
             "batch64_bf16": {"train.batch_size": 64, "train.precision": "bf16"}}
-VARIANT_METHODS = (("bc", None), ("latent_pi", 20))
+VARIANT_METHODS = (("latent_pi", 20),)
 #: Validation rollouts start here: inside VALIDATION_SEEDS, past the validation demonstrations'
 #: first seeds, disjoint from the test episodes (TEST_SEEDS).
 VALIDATION_ROLLOUT_SEED = fetchpush.VALIDATION_SEEDS.start + 50_000
@@ -76,7 +76,10 @@ _STUDY_PREFIX = "study."
 #: And an average of the parameters (EMA, decay 0.999 per update: about the last 1000 updates),
 #: because at a constant rate BC's success swung by up to 18 points between checkpoints 4000
 #: updates apart (first size-part runs; see docs/decisions.md).
-RECIPE_CHANGES = {"train.learning_rate": 1e-3, "model.normalizer_std_floor": 0.00316, "train.ema_decay": 0.999}
+#: The study evaluates clean episodes only, so the noise grid is pinned (it is in the jobs' params
+#: through the recipe): recalibrating the tables' grid must not re-key the study's cached jobs.
+RECIPE_CHANGES = {"train.learning_rate": 1e-3, "model.normalizer_std_floor": 0.00316, "train.ema_decay": 0.999,
+                  "evaluation.noise_levels": (0.0, 0.025, 0.05, 0.075, 0.1)}
 #: The weight part's second arm (the cause test): latent P at these lambdas without the floor.
 CAUSE_CHANGES = {"model.normalizer_std_floor": 0.0}
 CAUSE_METHODS = (("latent_p", 20),)
@@ -103,7 +106,7 @@ class StudySettings:
 
     recipe: fj.FetchPushSettings = dataclasses.field(
         default_factory=lambda: fj.sweep_settings("full", RECIPE_CHANGES))
-    checkpoints: tuple[int, ...] = (1000, 2000, 4000, 8000, 12000, 16000, 24000)
+    checkpoints: tuple[int, ...] = (1000, 2000, 4000, 8000, 12000, 16000)
     size_checkpoints: tuple[int, ...] = (1000, 2000, 4000, 8000, 12000, 16000)
     weight_checkpoints: tuple[int, ...] = (2000, 4000, 8000)
     variant_updates: int = 16000                          # the variants' budget, in batch-16 updates
@@ -112,8 +115,8 @@ class StudySettings:
     size_pool: int = 3200                                  # BC's sizes are nested subsets of these
     size_seeds: int = 2
     n_demos_candidates: tuple[int, ...] = (1600, 3200)
-    action_weights: tuple[float, ...] = (1.0, 10.0, 30.0, 100.0, 300.0)
-    cause_action_weights: tuple[float, ...] = (1.0, 10.0, 100.0)   # CAUSE_CHANGES arm
+    action_weights: tuple[float, ...] = (1.0, 10.0, 100.0)
+    cause_action_weights: tuple[float, ...] = (1.0, 10.0)          # CAUSE_CHANGES arm
     profile: str = "full"
 
     def __post_init__(self) -> None:
