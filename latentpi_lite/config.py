@@ -9,6 +9,7 @@ Quick mode shrinks sizes (episodes, epochs, seeds); it never skips a code path.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import random
 import tempfile
@@ -66,6 +67,21 @@ def set_profile(name: str) -> None:
         os.environ[PROFILE_ENV_VAR] = name
     else:
         os.environ.pop(PROFILE_ENV_VAR, None)
+
+
+@contextlib.contextmanager
+def profile_scope(name: str):
+    """Run a block under profile ``name`` (:func:`set_profile`), then restore the environment as it was."""
+    saved = {var: os.environ.get(var) for var in (QUICK_ENV_VAR, PROFILE_ENV_VAR)}
+    try:
+        set_profile(name)
+        yield
+    finally:
+        for var, value in saved.items():
+            if value is None:
+                os.environ.pop(var, None)
+            else:
+                os.environ[var] = value
 
 
 def set_seed(seed: int) -> None:

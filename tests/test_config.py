@@ -41,6 +41,12 @@ def test_the_paper_profile_is_named_by_its_own_variable_and_set_profile_keeps_bo
         assert config.profile_name() == name
     config.set_profile("quick")
     assert "LATENTPI_PROFILE" not in os.environ
+    with config.profile_scope("paper"):
+        assert config.profile_name() == "paper"
+    assert config.profile_name() == "quick" and "LATENTPI_PROFILE" not in os.environ
+    with pytest.raises(RuntimeError), config.profile_scope("full"):
+        raise RuntimeError("restored on errors too")
+    assert config.profile_name() == "quick"
 
 
 def test_set_seed_repeats_every_generator():

@@ -276,10 +276,19 @@ def test_job_function_through_the_sweep_runner_and_the_written_files(tmp_path, m
 
     results = exl.collect_fig2(list(records))
     length_a = int(letters.load_character_trajectories().select("a").lengths.max())
+    length_o = int(letters.load_character_trajectories().select("o").lengths.max())
     curve = results.curves[("latent", "a", "plant", "latent_pi")]
     assert curve.shape == (2, 3, length_a)
     assert np.all(np.isfinite(curve))
     assert results.examples[("o", "observation", "latent_p")].shape[:2] == (3, exl.N_EXAMPLE_ROLLOUTS)
+    # The squared-bias term is part of each distance (the covariance term is >= 0): at sigma = 0 it
+    # is what says how far the one deterministic path is.
+    for space in exl.SPACES:
+        bias = results.bias[(space, "a", "plant", "latent_pi")]
+        assert bias.shape == curve.shape and np.all(bias <= results.curves[(space, "a", "plant", "latent_pi")] + 1e-6)
+    # The kept parameters and the validation curves are recorded with each job.
+    training = records[0]["result"]["training"]
+    assert training["selection"]["rule"] == "rollout" and len(training["val_terms"]["elbo"]) == training["n_epochs"]
     # Noise-free rollouts are identical (spread 0); noisy ones are not; the data's spread is theirs.
     spread = results.spreads[("a", "plant", "latent_pi")]
     assert spread.shape == (2, 3) and np.all(spread[:, 0] < 1e-12) and np.all(spread[:, 1:] > 0)
@@ -311,7 +320,26 @@ def test_job_function_through_the_sweep_runner_and_the_written_files(tmp_path, m
     names = sorted(path.name for path in written)
     assert names == sorted(["fig2_frechet.png", "fig2_frechet.csv", "fig2_frechet_position.png",
                             "fig2_frechet_position.csv", "fig2_frechet_summary.csv",
-                            "fig2_writing_extent.csv", "05_data_letters.png", "05_letter_examples.png"])
+                            "fig2_frechet_difference.png", "fig2_frechet_position_difference.png",
+                            "fig2_writing_extent.csv", "fig2_legibility.csv", "fig2_legibility.md",
+                            "fig2_generated.npz", "fig2_validation.png", "05_data_letters.png",
+                            "05_letter_examples.png"])
+    # What was written, saved: one noise-free letter per head x letter x seed, x-y, NaN after its end.
+    generated = np.load([p for p in written if p.name == "fig2_generated.npz"][0])
+    assert generated["positions"].shape == (2 * 2 * 2, max(length_a, length_o), 2)
+    assert sorted(set(generated["head"])) == ["latent_p", "latent_pi"] and set(generated["seed"]) == {0, 1}
+    row_o = np.flatnonzero((generated["letter"] == "o") & (generated["head"] == "latent_pi"))[0]
+    np.testing.assert_allclose(generated["positions"][row_o, :length_o],
+                               results.noise_free_paths[("o", "latent_pi")][0, :, :2])
+    assert np.all(np.isnan(generated["positions"][row_o, length_o:]))
+    with open([p for p in written if p.name == "fig2_legibility.csv"][0]) as handle:
+        legibility = list(csv.DictReader(handle))
+    deployed = [r for r in legibility if r["variant"] == "deployed"]
+    assert len(deployed) == 8 and all(float(r["shape_error"]) >= 0 for r in deployed)
+    # The PI head's letters under the other window convention are rows of their own, labelled.
+    ablation = [r for r in legibility if r["variant"] != "deployed"]
+    assert len(ablation) == 4 and {r["method"] for r in ablation} == {"latent_pi"}
+    assert ablation[0]["variant"] == "ablation: window not reset"
     for path in written:
         assert path.is_file() and path.with_name(path.name + ".provenance.json").is_file()
     with open([p for p in written if p.name == "fig2_frechet.csv"][0]) as handle:

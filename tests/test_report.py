@@ -241,7 +241,9 @@ def test_rendered_report_holds_every_cell_every_claim_and_the_stage_times():
     claims = (report.fetchpush_claims(values) + [report.letter_claim(fake_fig2_results(-0.5))]
               + [report.disturbance_claim([])])
     text = render(claims, values)
-    assert "400 scripted-expert demonstrations" in text and "W = 3" in text
+    full = ef.sweep_settings("full")
+    assert f"{full.data.n_train_demos} scripted-expert demonstrations" in text and "W = 3" in text
+    assert f"{full.train.max_updates} Adam updates" in text
     for number, claim in enumerate(claims, start=1):
         assert f"### Claim {number}: {claim.verdict}" in text
     assert "### Claim 6: not evaluated" in text and "Not evaluated: no Table III records" in text

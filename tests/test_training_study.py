@@ -40,9 +40,11 @@ def test_settings_are_checked_and_the_sizes_cover_every_candidate_row():
     assert full.sizes() == (400, 800, 1200, 1600, 2400, 3200)
     assert full.recipe.train.learning_rate == 1e-3 and full.recipe.model.normalizer_std_floor == 0.00316
     assert ts.study_settings("quick").profile == "quick"
-    assert full.checkpoints_of("variant", "batch64_bf16") == (250, 500, 1000, 2000, 3000, 4000)
+    assert ts.study_settings("paper") == full                        # one study sizes both long profiles
+    assert ts.study_settings("quick").recipe.evaluation.n_test_episodes == 2   # the pins are not quick's
+    assert full.checkpoints_of("variant", "batch64_bf16") == (250, 500, 1000, 1500, 2000, 3000)
     assert full.checkpoints[-1] >= 12000 and len(full.checkpoints) >= 5         # the minimum
-    assert full.checkpoints_of("variant", "cosine") == (16000,)
+    assert full.checkpoints_of("variant", "cosine") == (12000,)
     for bad in ({"checkpoints": (2, 1)}, {"checkpoints": ()}, {"n_seeds": 0}, {"action_weights": (0.0,)},
                 {"n_demos_candidates": (6400,)}, {"size_seeds": 0}, {"profile": "huge"},
                 {"recipe": TINY}):                                  # TINY has no floor: the cause arm repeats it

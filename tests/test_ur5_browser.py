@@ -73,7 +73,7 @@ def test_ur5_pages_write_each_letter_page_and_its_still(chromium, tmp_path, monk
     from latentpi_lite.experiments import ur5_pages as experiments_ur5
 
     monkeypatch.setenv("LATENTPI_FIGURES_DIR", str(tmp_path))
-    settings = experiments_ur5.ur5_settings("quick", n_steps=20)                # quick: the letter a
+    settings = experiments_ur5.ur5_settings("quick", n_steps=100)               # quick: the letter a
     paths = experiments_ur5.ur5_pages("quick", command="pytest", settings=settings).files
     assert [p.name for p in paths] == ["06_ur5_a.html", "06_ur5_a.png"]
     for path in paths:
@@ -81,9 +81,21 @@ def test_ur5_pages_write_each_letter_page_and_its_still(chromium, tmp_path, monk
         assert record["command"] == "pytest" and record["letter"] == "a"
         assert set(record["summary"]) == {"pi", "p"}
     assert paths[0].stat().st_size < 5e6
+    # The still: one 600 x 600 panel per head under a 70-pixel title strip, PI left, P right,
+    # seen from above, zoomed so the letters (grey training letter + trail) fill >= 30 % of it.
     still = ur5.read_png(paths[1])
-    assert still.shape == (600, 800, 3)
-    assert _neutral_fraction(still[30:]) > 0.05                    # two grey arms in the still
+    assert still.shape == (670, 1200, 3)
+    record = json.loads(paths[1].with_name(paths[1].name + ".provenance.json").read_text())
+    for head in ("pi", "p"):
+        assert record["summary"][head]["letter_height_mm"] > 0
+        assert record["summary"][head]["mean_distance_over_letter_size"] >= 0
+    for panel in (still[70:, :600], still[70:, 600:]):
+        inked = (panel.max(axis=-1) - panel.min(axis=-1) < 0.06) & (panel.max(axis=-1) < 0.8)   # grey dots
+        inked |= (panel[..., 2] > panel[..., 0] + 0.3) | (panel[..., 0] > panel[..., 2] + 0.5)  # blue / orange
+        rows, columns = np.flatnonzero(inked.any(axis=1)), np.flatnonzero(inked.any(axis=0))
+        extent = max(rows[-1] - rows[0], columns[-1] - columns[0]) / 600
+        assert extent >= 0.3, extent
+        assert (panel[:30].max(axis=-1) < 0.2).mean() < 0.01         # no Meshcat control bar
     # the committed page itself (animated) renders the arms too, mid-animation
     animated = ur5.read_png(ur5.render_page_png(paths[0], tmp_path / "animated.png",
                                                 virtual_time_budget_ms=None, wait_ms=8000))

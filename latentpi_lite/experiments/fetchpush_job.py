@@ -57,7 +57,7 @@ def _count(value: Any) -> bool:
 class FetchPushData:
     """The demonstrations a job trains on (successful scripted-expert episodes)."""
 
-    n_train_demos: int = 400               # episodes from TRAIN_SEEDS for training (= 100 % of the data)
+    n_train_demos: int = 3200              # episodes from TRAIN_SEEDS for training (= 100 % of the data)
     n_validation_demos: int = 50           # episodes from VALIDATION_SEEDS, for the held-out action error
 
     def __post_init__(self) -> None:
@@ -95,14 +95,20 @@ def _full_model() -> ModelConfig:
     """The full profile's model: the head and C are set per job (:func:`model_config`)."""
     return ModelConfig(obs_dim=fetchpush.OBS_DIM, act_dim=fetchpush.ACTION_DIM, head="pi", n_skills=20,
                        latent_dim=16, integral_window=3, encoder_hidden=(256, 256), decoder_hidden=(256,),
-                       action_std_floor=0.2, n_latent_samples=1, kl_latent_weight=1.0, action_weight=10.0,
-                       window_reset_in_training=True)
+                       action_std_floor=0.2, n_latent_samples=1, kl_latent_weight=1.0, action_weight=100.0,
+                       window_reset_in_training=True, normalizer_std_floor=0.00316)
 
 
 def _full_train() -> TrainConfig:
     """The full profile's optimiser and budget: the seed is set per job (:func:`train_config`)."""
-    return TrainConfig(learning_rate=3e-3, batch_size=16, max_epochs=40, patience=40, select_by="action",
-                       device="auto")
+    return TrainConfig(learning_rate=1e-3, batch_size=16, max_epochs=100_000, max_updates=FULL_UPDATES,
+                       patience=100_000, select_by="action", ema_decay=0.999, device="auto")
+
+
+#: Adam updates per model (training study: docs/decisions.md, 'Training study'): the full profile's
+#: is what fits about an hour on 2 cores with 3 seeds; the paper profile's is the studied plateau.
+FULL_UPDATES = 6000
+PAPER_UPDATES = 12000
 
 
 #: Model and training fields that are properties of a job, not of the settings (its method, C, seed)
@@ -127,7 +133,7 @@ class FetchPushSettings:
     train: TrainConfig = dataclasses.field(default_factory=_full_train)
     data: FetchPushData = dataclasses.field(default_factory=FetchPushData)
     evaluation: FetchPushEvaluation = dataclasses.field(default_factory=FetchPushEvaluation)
-    n_seeds: int = 5                       # trained models per cell (seeds 0 .. n_seeds - 1), as the paper
+    n_seeds: int = 3                       # trained models per cell (seeds 0 .. n_seeds - 1); paper profile: 5
     profile: str = "full"                  # the profile these settings were resolved for (names the jobs)
 
     def __post_init__(self) -> None:
@@ -183,15 +189,18 @@ OVERRIDES = {
               "train.max_epochs": 1, "train.patience": 1, "evaluation.n_test_episodes": 2,
               "evaluation.noise_levels": (0.0, 0.002)},
     "full": {},
+    "paper": {"profile": "paper", "n_seeds": 5, "train.max_updates": PAPER_UPDATES},
 }
 
 
 def sweep_settings(profile: str, overrides: dict[str, Any] | None = None) -> FetchPushSettings:
-    """The settings of ``profile`` ("quick" or "full"), with ``overrides`` (dotted names, e.g.
-    ``{"model.integral_window": 5}``) on top.
+    """The settings of ``profile`` ("quick", "full" or "paper"), with ``overrides`` (dotted names,
+    e.g. ``{"model.integral_window": 5}``) on top.
 
-    ``full`` is the paper's 5 seeds per cell, 125 jobs, sized for the project's 2-core machine with
-    ``--jobs 2``; why each value: docs/decisions.md, 'Experiments'.
+    ``full``: 3 seeds per cell (75 jobs) at :data:`FULL_UPDATES`, sized for about an hour on the
+    project's 2-core machine with ``--jobs 2``; ``paper``: the paper's 5 seeds (125 jobs) at the
+    training study's plateau, :data:`PAPER_UPDATES`. Why each value: docs/decisions.md,
+    'Experiments' and 'Training study'.
     """
     return replace_fields(resolve(FetchPushSettings(), OVERRIDES, profile), overrides or {})
 

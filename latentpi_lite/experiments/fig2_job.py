@@ -3,10 +3,13 @@
 :func:`letter_job` trains one model (MLP + LSTM encoder shared by all heads; head ``pi`` or
 ``p``) on all demonstrations of the four letters, one model for all of them conditioned on the
 letter's one-hot (the predecessor's setup: the skills are shared across letters and every skill
-sees ~270 sequences instead of 57-83), then, per letter, rolls out ``n_rollouts`` closed-loop
-letters at every noise level in one policy batch (:func:`latentpi_lite.tasks.letters.rollout_letter`)
-and computes the per-step Frechet curves in the model's latent space and in the 3-D position
-space (:func:`latentpi_lite.tasks.letters.frechet_curves`). :func:`check_letter_result` checks a
+sees ~270 sequences instead of 57-83), keeping the parameters that write closest to its
+validation letters (:mod:`.letters_training`), then, per letter, rolls out ``n_rollouts``
+closed-loop letters at every noise level in one policy batch
+(:func:`latentpi_lite.tasks.letters.rollout_letter`) and computes the per-step Frechet curves in
+the model's latent space, whitened by its own training latents so that two models' numbers
+compare (:func:`latentpi_lite.tasks.letters.latent_whitening`), and in the 3-D position space
+(:func:`latentpi_lite.tasks.letters.frechet_curves`). :func:`check_letter_result` checks a
 cached result. Which jobs Fig. 2 lists, and their keys: :mod:`.fig2_letters`.
 
 Settings: :class:`Fig2Settings`, sizes per profile from :func:`fig2_settings` (why each value:
@@ -27,7 +30,7 @@ import numpy as np
 from latentpi_lite.core import schema
 from latentpi_lite.core.model import ModelConfig
 from latentpi_lite.core.train import TrainConfig
-from latentpi_lite.experiments import methods
+from latentpi_lite.experiments import letters_training, methods
 from latentpi_lite.experiments.profiles import PROFILES, replace_fields, resolve
 from latentpi_lite.pipeline import sweep
 from latentpi_lite.tasks import letters
@@ -54,12 +57,19 @@ def _letter_model() -> ModelConfig:
                        decoder_hidden=(64,), use_lstm=True, lstm_hidden=64,
                        decoder_std_floor=0.01,     # floor on the decoder's position std (normalised units)
                        kl_latent_weight=0.1,       # beta on KL(q(z|o) || N(0, I)); 1 = the paper (a deviation)
+                       window_reset_in_training=True,  # the window restarts at skill switches in the ELBO,
+                                                       # as at deployment (a deviation from Sec. III-C)
                        categorical_obs_dims=n_letters)
 
 
 def _letter_train() -> TrainConfig:
-    """The full profile's optimiser and budget; each job sets its seed."""
-    return TrainConfig(learning_rate=3e-3, batch_size=16, max_epochs=80, patience=20, device="auto")
+    """The full profile's optimiser and budget; each job sets its seed (why these: docs/decisions.md,
+    'Letters: training and legibility')."""
+    return TrainConfig(learning_rate=3e-3, batch_size=16,
+                       max_epochs=200, patience=200,    # 3200 Adam updates, the whole cosine (no early stop)
+                       schedule="cosine", warmup_fraction=0.05,
+                       precision="fp32",                # bf16 gained 1.11x at batch 16 on this CPU
+                       device="auto")
 
 
 #: Fields each job sets itself (or derives from the data): left out of a job's params.
@@ -84,8 +94,10 @@ class Fig2Settings:
 
     ``kl_latent_weight``, ``decoder_std_floor`` and the categorical letter code are the model
     settings that make the letters trainable on this budget; the first is a deviation from the
-    paper's ELBO (all weights 1). Why these, the noise levels and the window convention:
-    docs/decisions.md, 'Experiments'.
+    paper's ELBO (all weights 1). At deployment the PI window restarts at every skill switch, as
+    the paper says (``reset_window_on_switch``; each PI job also writes its noise-free letters the
+    other way, a labelled ablation). Why these, the budget, schedule and selection rule, and the
+    noise levels: docs/decisions.md, 'Experiments' and 'Letters: training and legibility'.
     """
 
     letters: tuple[str, ...] = letters.PAPER_LETTERS
@@ -96,7 +108,10 @@ class Fig2Settings:
     model: ModelConfig = dataclasses.field(default_factory=_letter_model)   # head, obs dims: set per job
     train: TrainConfig = dataclasses.field(default_factory=_letter_train)   # seed: set per job
     letter_as_categorical: bool = True        # decode the letter one-hot as a categorical (predecessor)
-    reset_window_on_switch: bool = False      # deployment: keep the training convention (Sec. III-C)
+    reset_window_on_switch: bool = True       # deployment: restart the PI window at skill switches (the
+                                              # paper, Sec. I); False: the no-reset ablation
+    selection: str = "rollout"                # which parameters are kept (experiments.letters_training)
+    snapshot_every_epochs: int = 10           # candidates for selection="rollout": a copy every 10 epochs
     observation_stress_level: float = 1.0     # one more level per kind, off the figure: 10x the grid's
     plant_stress_level: float = 1.0           # largest (see the class docstring)
     profile: str = "full"                     # the profile these settings were resolved for (names the jobs)
@@ -126,6 +141,11 @@ class Fig2Settings:
         for name in ("letter_as_categorical", "reset_window_on_switch"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be a bool, got {getattr(self, name)!r}")
+        if self.selection not in letters_training.SELECTIONS:
+            raise ValueError(f"selection must be one of {letters_training.SELECTIONS}, got {self.selection!r}")
+        every = self.snapshot_every_epochs
+        if isinstance(every, bool) or not isinstance(every, (int, np.integer)) or every < 1:
+            raise ValueError(f"snapshot_every_epochs must be an int >= 1, got {every!r}")
         for kind in NOISE_KINDS:
             stress = getattr(self, f"{kind}_stress_level")
             largest = self.levels(kind)[-1]
@@ -147,7 +167,8 @@ class Fig2Settings:
         what each job sets itself (head, seed, the data's dimensions, the device)."""
         own = {name: getattr(self, name) for name in (
             "letters", "observation_levels", "plant_levels", "n_rollouts", "letter_as_categorical",
-            "reset_window_on_switch", "observation_stress_level", "plant_stress_level")}
+            "reset_window_on_switch", "observation_stress_level", "plant_stress_level", "selection",
+            "snapshot_every_epochs")}
         parts = {"model": self.model.to_dict(), "train": self.train.to_dict()}
         for part, names in _PER_JOB.items():
             for name in names:
@@ -167,7 +188,7 @@ class Fig2Settings:
 
 
 #: Per profile, the fields that differ from the defaults (the full profile: 5 seeds per head, 64
-#: rollouts per letter and level, 80 epochs of a 64-wide MLP + LSTM encoder). Quick: 16-wide
+#: rollouts per letter and level, 200 epochs of a 64-wide MLP + LSTM encoder). Quick: 16-wide
 #: networks, 3 epochs, 2 seeds, 24 rollouts; the noise levels, model settings and every code path
 #: are the same.
 OVERRIDES = {
@@ -226,14 +247,14 @@ def letter_model_path(job: sweep.Job, results_dir: str | Path | None = None) -> 
 
 
 def train_letter_model(settings: "Fig2Settings", sequences: letters.LetterSequences, head: str, seed: int):
-    """Fit Fig. 2's ``head`` model for ``seed`` on every sequence: ``Trainer.fit(observations, actions,
-    action_mask)``; returns the fitted :class:`~latentpi_lite.core.train.Trainer`."""
-    from latentpi_lite.core.train import Trainer
-
+    """Fit Fig. 2's ``head`` model for ``seed`` on every sequence and keep the parameters
+    ``settings.selection`` picks (:func:`~latentpi_lite.experiments.letters_training.fit_letter_model`);
+    returns the :class:`~latentpi_lite.core.train.Trainer` (``trainer.selection`` says what was kept)."""
     model_config, train_config = letter_model_configs(settings, sequences, head, seed)
-    trainer = Trainer(model_config, train_config)
-    trainer.fit(sequences.observations, sequences.actions, sequences.action_mask)
-    return trainer
+    return letters_training.fit_letter_model(
+        model_config, train_config, sequences, selection=settings.selection,
+        snapshot_every_epochs=settings.snapshot_every_epochs,
+        reset_window_on_switch=settings.reset_window_on_switch)
 
 
 def letter_job(job: sweep.Job) -> dict[str, Any]:
@@ -253,8 +274,11 @@ def letter_job(job: sweep.Job) -> dict[str, Any]:
     ``curves[space][kind]`` as ``(n_levels, T)`` lists and ``examples[kind]`` (positions
     ``(n_levels, N_EXAMPLE_ROLLOUTS, T, 3)``), ``spread[kind]`` (:func:`positional_spread` of
     the ``n_rollouts`` rollouts per level) and ``data_spread`` (the same for the letter's data);
-    ``training`` (losses, epochs, the teacher-forced
-    action MSE summed over the 3 normalised channels beside the actions' variance); ``timings``.
+    ``bias[space][kind]`` (the curves' squared mean term, :func:`~latentpi_lite.tasks.letters.frechet_curves`);
+    ``training`` (losses, epochs, the teacher-forced action MSE summed over the 3 normalised
+    channels beside the actions' variance, the per-epoch validation terms ``val_terms``, the
+    ``selection`` made); ``window_ablation`` (PI: the noise-free letters under the other window
+    convention); ``timings``.
     """
     import torch
 
@@ -277,6 +301,9 @@ def letter_job(job: sweep.Job) -> dict[str, Any]:
         trainer.model.cpu()        # rollouts step one batch at a time: the CPU is the faster place
 
         latents_of_data = letters.data_latents(trainer.model, sequences)
+        # Each model's latent distances in units of its own training latents' spread (comparable).
+        training_rows = np.setdiff1d(np.arange(len(sequences)), history.val_indices)
+        whitening = letters.latent_whitening(latents_of_data, sequences.mask, training_rows)
         # How well the model fits the demonstrated actions when fed the data (teacher forcing).
         predicted = trainer.model.predict(sequences.observations, sequences.mask,
                                           settings.reset_window_on_switch)["action"].cpu().numpy()
@@ -303,10 +330,12 @@ def letter_job(job: sweep.Job) -> dict[str, Any]:
             curves_by_group, examples_by_group, spread_by_group = [], [], []
             for group in range(len(groups)):
                 subset = rollouts.where(group_of_rollout == group)
-                curves_by_group.append(letters.frechet_curves(subset, sequences, latents_of_data))
+                curves_by_group.append(letters.frechet_curves(subset, sequences, latents_of_data,
+                                                              whitening=whitening))
                 examples_by_group.append(subset.positions[:N_EXAMPLE_ROLLOUTS])
                 spread_by_group.append(positional_spread(subset.positions))
             curves = {space: {} for space in SPACES}
+            bias = {space: {} for space in SPACES}
             examples, spread = {}, {}
             stress = {space: {kind: float(np.nanmean(curves_by_group[group_index[f"{kind}_stress"]][space]))
                               for kind in NOISE_KINDS} for space in SPACES}
@@ -314,6 +343,7 @@ def letter_job(job: sweep.Job) -> dict[str, Any]:
                 members = [0] + [g for g, (name, _, _) in enumerate(groups) if name == kind]
                 for space in SPACES:
                     curves[space][kind] = _rounded(np.stack([curves_by_group[g][space] for g in members]))
+                    bias[space][kind] = _rounded(np.stack([curves_by_group[g][f"{space}_bias"] for g in members]))
                 examples[kind] = _rounded(np.stack([examples_by_group[g] for g in members]), 5)
                 spread[kind] = [float(spread_by_group[g]) for g in members]
             per_letter[letter] = {
@@ -321,6 +351,7 @@ def letter_job(job: sweep.Job) -> dict[str, Any]:
                 "n_data_sequences": int(rows.sum()),
                 "levels": {kind: list(settings.levels(kind)) for kind in NOISE_KINDS},
                 "curves": curves,
+                "bias": bias,                          # the squared mean term of each curve
                 "examples": examples,
                 "spread": spread,
                 "stress": stress,                      # mean-over-time distance at the stress level
@@ -328,6 +359,13 @@ def letter_job(job: sweep.Job) -> dict[str, Any]:
                 "data_spread": float(positional_spread(sequences.positions[rows, :n_steps])),
                 "skills_used_zero_noise": sorted(set(rollouts.skills[group_of_rollout == 0][0].tolist())),
             }
+        # The labelled ablation: the same model's noise-free letters under the other window convention.
+        ablation = {}
+        if trainer.model_config.head == "pi":
+            other = trainer.policy(reset_window_on_switch=not settings.reset_window_on_switch)
+            ablation = {"reset_window_on_switch": not settings.reset_window_on_switch,
+                        "noise_free": {letter: _rounded(path, 5) for letter, path in
+                                       letters_training.noise_free_letters(other, sequences, settings.letters).items()}}
         finished = time.perf_counter()
     finally:
         torch.set_num_threads(threads)
@@ -344,7 +382,16 @@ def letter_job(job: sweep.Job) -> dict[str, Any]:
             "n_train": history.n_train,
             "n_val": history.n_val,
             "model_config": trainer.model_config.to_dict(),
+            "train_config": trainer.train_config.to_dict(),
+            # The validation curves (every ELBO term per epoch, on the trainer's held-out sequences).
+            "val_terms": {name: [round(terms[name], 6) for terms in history.val_terms]
+                          for name in history.val_terms[0]},
+            "train_loss": _rounded(np.array(history.train_loss)),
+            "learning_rates": _rounded(np.array(history.learning_rates)),
+            "val_indices": list(history.val_indices),
+            "selection": trainer.selection,
         },
+        "window_ablation": ablation,
         "data": {"source": sequences.source, "sha256": sequences.sha256, "n_sequences": len(sequences)},
         "timings": {"train_s": trained - started, "rollouts_and_metrics_s": finished - trained,
                     "total_s": finished - started},
@@ -371,6 +418,7 @@ LETTER_RESULT_SCHEMA = {
     "n_data_sequences": _POSITIVE_INT,
     "levels": _per_kind(schema.Array(1, low=0)),
     "curves": _per_space(_per_kind(schema.Array(2, none=True))),
+    "bias": _per_space(_per_kind(schema.Array(2, none=True))),
     "examples": _per_kind(schema.Array(4, none=True)),
     "spread": _per_kind(schema.Array(1, low=0, none=True)),
     "stress": _per_space(_per_kind(schema.Number(none=True))),
@@ -384,7 +432,11 @@ RESULT_SCHEMA = {
     "training": {"n_epochs": _POSITIVE_INT, "best_epoch": schema.Number(0, integer=True),
                  "first_train_loss": _FINITE, "last_train_loss": _FINITE, "best_val_loss": _FINITE,
                  "teacher_forced_action_mse": schema.Number(0), "action_variance": schema.Number(0),
-                 "n_train": _POSITIVE_INT, "n_val": schema.Number(0, integer=True), "model_config": {}},
+                 "n_train": _POSITIVE_INT, "n_val": schema.Number(0, integer=True), "model_config": {},
+                 "train_config": {}, "val_terms": schema.MapOf(schema.Array(1, none=True)),
+                 "selection": {"rule": str, "candidates": schema.ListOf({"n_misread": schema.Number(0),
+                                                                         "mean_shape_error": schema.Number(0)})}},
+    "window_ablation": {},
     "data": {"source": str, "sha256": str, "n_sequences": _POSITIVE_INT},
     "timings": schema.MapOf(schema.Number(0)),
     "device": str,
@@ -414,10 +466,11 @@ def check_letter_result(fields: dict, result: dict) -> list[str]:
         for kind in NOISE_KINDS:
             n_levels, n_steps = len(levels[kind]), entry["n_steps"]
             for space in SPACES:
-                shape = np.shape(entry["curves"][space][kind])
-                if shape != (n_levels, n_steps):
-                    problems.append(f"{where}.curves.{space}.{kind} has shape {shape}, expected "
-                                    f"({n_levels}, {n_steps})")
+                for part in ("curves", "bias"):
+                    shape = np.shape(entry[part][space][kind])
+                    if shape != (n_levels, n_steps):
+                        problems.append(f"{where}.{part}.{space}.{kind} has shape {shape}, expected "
+                                        f"({n_levels}, {n_steps})")
             shape = np.shape(entry["examples"][kind])
             if shape[:1] + shape[2:] != (n_levels, n_steps, 3) or not 1 <= shape[1] <= N_EXAMPLE_ROLLOUTS:
                 problems.append(f"{where}.examples.{kind} has shape {shape}, expected ({n_levels}, "

@@ -15,12 +15,17 @@ The pipeline, one sweep job per (head, model seed) through :func:`latentpi_lite.
    measures its Frechet curves for every letter and noise level.
 2. :func:`collect_fig2` (:mod:`.fig2_stats`) stacks the cached records into arrays
    ``(n_seeds, n_levels, T)``; the statistics read those.
-3. :func:`write_fig2_files` draws ``fig2_frechet.png`` (latent) and ``fig2_frechet_position.png``
-   and writes the CSV behind each and a summary CSV (PI vs P per letter, noise kind and level,
-   with bootstrap CIs over seeds), each with provenance.
+3. :func:`write_fig2_files` draws ``fig2_frechet.png`` (latent, whitened per model) and
+   ``fig2_frechet_position.png`` (the paper's 2 x 4 layout) and their companions
+   ``fig2_frechet_difference.png`` / ``fig2_frechet_position_difference.png`` (P - PI per noise
+   level with bootstrap 95 % intervals), writes the CSV behind each figure, a summary CSV (PI vs P
+   per letter, noise kind and level, with bootstrap CIs over seeds), the legibility table
+   ``fig2_legibility.{csv,md}`` and the noise-free letters ``fig2_generated.npz``
+   (:mod:`.fig2_legibility`), each with provenance.
 
 :func:`fig2` does all three (the ``reproduce`` stage ``fig2``); notebook 05 calls the same steps.
-The public names of :mod:`.fig2_job` and :mod:`.fig2_stats` are importable from here too.
+The public names of :mod:`.fig2_job`, :mod:`.fig2_stats` and :mod:`.fig2_legibility` are
+importable from here too.
 """
 
 from __future__ import annotations
@@ -32,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from latentpi_lite.experiments import methods
+from latentpi_lite.experiments import fig2_legibility, methods
 from latentpi_lite.experiments.fig2_job import (  # noqa: F401  (re-exported: one place to import from)
     COMPARED_METHODS, EXPERIMENT, LETTER_RESULT_SCHEMA, N_EXAMPLE_ROLLOUTS, NOISE_KINDS, RESULT_SCHEMA, SPACES,
     Fig2Settings, check_letter_result, fig2_settings, letter_job, letter_model_configs, letter_model_path,
@@ -40,6 +45,8 @@ from latentpi_lite.experiments.fig2_job import (  # noqa: F401  (re-exported: on
 from latentpi_lite.experiments.fig2_stats import (  # noqa: F401  (re-exported)
     Fig2Results, collect_fig2, compare_heads, curve_table, mean_over_time, noise_growth, path_length,
     spread_growth, stress_growth, writing_extent, _check_space)
+from latentpi_lite.experiments.fig2_legibility import (  # noqa: F401  (re-exported)
+    ablation_variant, generated_letters, legibility_markdown, legibility_rows, legibility_summary)
 from latentpi_lite import config, provenance
 from latentpi_lite.pipeline import sweep
 from latentpi_lite.tasks import letters
@@ -49,8 +56,9 @@ from latentpi_lite.experiments.stage import StageOutput
 METHOD_LABELS = methods.labels(COMPARED_METHODS)
 METHOD_COLOURS = {"latent_pi": "Blues", "latent_p": "Oranges"}  # the paper: PI blue, P orange
 FIGURE_NAMES = {"latent": "fig2_frechet.png", "position": "fig2_frechet_position.png"}
+DIFFERENCE_NAMES = {"latent": "fig2_frechet_difference.png", "position": "fig2_frechet_position_difference.png"}
 
-CODE_VERSION = 1
+CODE_VERSION = 2
 """Part of every Fig. 2 job's key (and of the UR5 model cache's): bump it by hand when
 :func:`letter_job` (or what it calls: the letter preprocessing, training, rollouts, the Frechet
 distance) changes what it computes, so cached results are recomputed."""
@@ -109,10 +117,12 @@ def rows_to_csv(rows: list[dict[str, Any]]) -> str:
 def plot_fig2(results: Fig2Results, space: str = "latent"):
     """The figure: rows = noise kinds, columns = letters, one line per head and level.
 
-    Lines are the mean over model seeds, shading mean +- std over seeds; darker = more noise.
-    Log y axis: the levels span orders of magnitude. The first steps are near 0 by construction
-    (rollouts and data all start at the origin), so the axis starts below the smallest value
-    after step 5 instead of at those.
+    Lines are the geometric mean over model seeds, shading its geometric spread
+    (``exp(mean log d +- std log d)``: always positive, so the log axis never dives); darker =
+    more noise; sigma = 0 dashed (one deterministic path per model: its distance is the path's
+    squared bias plus the data's own spread). Latent space: each model's latents whitened by its
+    training latents. The first steps are near 0 by construction (rollouts and data all start at
+    the origin), so the axis starts below the smallest value after step 5 instead of at those.
     """
     import matplotlib.pyplot as plt
     from matplotlib.lines import Line2D
@@ -131,18 +141,19 @@ def plot_fig2(results: Fig2Results, space: str = "latent"):
                 values = results.curves[(space, letter, kind, method)]       # (S, L, T)
                 colour_map = plt.get_cmap(METHOD_COLOURS[method])
                 steps = np.arange(values.shape[2])
-                mean = values.mean(axis=0)
+                logs = np.log(np.maximum(values, 1e-12))
+                mean = np.exp(logs.mean(axis=0))                              # geometric mean (L, T)
                 later = mean[:, 5:]
                 if np.any(later > 0):
                     lowest = min(lowest, float(np.min(later[later > 0])))
                 for level_index in range(len(levels)):
                     colour = colour_map(shades[level_index])
-                    axis.plot(steps, mean[level_index], color=colour, lw=1.2)
+                    axis.plot(steps, mean[level_index], color=colour, lw=1.2,
+                              ls="--" if level_index == 0 else "-")
                     if values.shape[0] > 1:
-                        std = values[:, level_index].std(axis=0, ddof=1)
-                        low = np.maximum(mean[level_index] - std, mean[level_index] * 0.05)
-                        axis.fill_between(steps, low, mean[level_index] + std, color=colour,
-                                          alpha=0.18, lw=0)
+                        spread = np.exp(logs[:, level_index].std(axis=0, ddof=1))
+                        axis.fill_between(steps, mean[level_index] / spread, mean[level_index] * spread,
+                                          color=colour, alpha=0.18, lw=0)
             axis.set_yscale("log")
             axis.grid(alpha=0.3, which="both", lw=0.4)
             if row == 0:
@@ -160,10 +171,85 @@ def plot_fig2(results: Fig2Results, space: str = "latent"):
         axes[row, -1].legend(handles=handles, fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0),
                              title=f"{kind} noise", title_fontsize=7)
     n_seeds = ", ".join(f"{METHOD_LABELS[m]}: {len(s)}" for m, s in results.seeds.items())
-    where = ("each model's latent space" if space == "latent"
+    where = ("each model's latent space, whitened by its training latents" if space == "latent"
              else "the shared 3-D position space (data units$^2$)")
-    figure.suptitle(f"Fréchet distance of generated to training trajectories per step, in {where} "
-                    f"(mean ± std over model seeds; {n_seeds})", fontsize=10)
+    figure.suptitle(f"Fréchet distance of generated to training trajectories per step, in {where}\n"
+                    f"(geometric mean ×/÷ geometric std over model seeds; {n_seeds}; σ = 0 dashed)", fontsize=10)
+    figure.tight_layout()
+    return figure
+
+
+def plot_difference(results: Fig2Results, space: str = "latent", n_resamples: int = 10_000):
+    """The companion of :func:`plot_fig2`: per letter (columns) and noise kind (rows), P - PI of the
+    mean-over-time distance against the noise level, mean over seeds with its percentile
+    bootstrap 95 % interval (:func:`compare_heads`); above 0 = PI closer to the data (the paper's claim)."""
+    import matplotlib.pyplot as plt
+
+    rows = compare_heads(results, space, n_resamples=n_resamples)
+    figure, axes = plt.subplots(len(NOISE_KINDS), len(results.letters),
+                                figsize=(3.0 * len(results.letters), 5.0), squeeze=False, sharey="row")
+    for row_index, kind in enumerate(NOISE_KINDS):
+        for column, letter in enumerate(results.letters):
+            axis = axes[row_index, column]
+            cells = [row for row in rows if row["letter"] == letter and row["noise_kind"] == kind]
+            x = np.arange(len(cells))
+            diff = np.array([row["p_minus_pi"] for row in cells])
+            low = np.array([row["ci_low"] for row in cells])
+            high = np.array([row["ci_high"] for row in cells])
+            colours = ["tab:blue" if lo > 0 else "tab:orange" if hi < 0 else "0.4" for lo, hi in zip(low, high)]
+            axis.axhline(0.0, color="black", lw=0.8)
+            axis.vlines(x, low, high, colors=colours, lw=2.5, alpha=0.6)
+            axis.scatter(x, diff, c=colours, s=22, zorder=3)
+            axis.set_xticks(x, [f"{row['noise_level']:g}" for row in cells], fontsize=7)
+            axis.grid(alpha=0.3, lw=0.4)
+            if row_index == 0:
+                axis.set_title(f"letter '{letter}'")
+            if row_index == len(NOISE_KINDS) - 1:
+                axis.set_xlabel("noise σ (normalised units)")
+            if column == 0:
+                axis.set_ylabel(f"{kind} noise\nP − PI, mean over time")
+    where = "latent space (whitened per model)" if space == "latent" else "position space (data units²)"
+    n_seeds = ", ".join(f"{METHOD_LABELS[m]}: {len(s)}" for m, s in results.seeds.items())
+    figure.suptitle(f"P − PI of the squared Fréchet distance, {where}: mean over seeds, bootstrap 95 % "
+                    f"interval ({n_seeds})\nblue: PI closer (interval above 0), orange: P closer, grey: "
+                    f"inconclusive", fontsize=9)
+    figure.tight_layout()
+    return figure
+
+
+def plot_validation_curves(results: Fig2Results):
+    """Each model's validation curves (the trainer's held-out sequences, per epoch): -ELBO per step
+    and the action log-likelihood ``action_mixture``, one line per seed, PI blue and P orange; a
+    dot marks the epoch of the copy the rollout selection kept (none where it kept the trainer's
+    own pick, whose epoch is the best validation -ELBO: a cross)."""
+    import matplotlib.pyplot as plt
+
+    figure, axes = plt.subplots(1, 2, figsize=(10, 3.6), squeeze=False)
+    for record in sorted(results.records, key=lambda r: (r["job"]["method"], r["job"]["seed"])):
+        method, training = record["job"]["method"], record["result"]["training"]
+        colour = plt.get_cmap(METHOD_COLOURS[method])(0.75)
+        selection = training["selection"]
+        kept = selection["kept_updates"]
+        for axis, (name, sign, label) in zip(axes[0], (("elbo", -1, "validation −ELBO per step"),
+                                                       ("action_mixture", 1, "validation action log-likelihood"))):
+            values = sign * np.asarray(training["val_terms"][name], dtype=float)
+            epochs = np.arange(1, len(values) + 1)
+            axis.plot(epochs, values, color=colour, lw=0.9, alpha=0.8)
+            if kept == "trainer":
+                epoch = int(training["best_epoch"]) + 1
+                axis.plot(epoch, values[epoch - 1], "x", color=colour, ms=6)
+            else:
+                epoch = int(kept) // int(selection["updates_per_epoch"])
+                axis.plot(epoch, values[epoch - 1], "o", color=colour, ms=4)
+            axis.set_xlabel("epoch")
+            axis.set_ylabel(label)
+            axis.grid(alpha=0.3, lw=0.4)
+    for method in results.methods:
+        axes[0, 0].plot([], [], color=plt.get_cmap(METHOD_COLOURS[method])(0.75), label=METHOD_LABELS[method])
+    axes[0, 0].plot([], [], "ko", ms=4, label="kept copy (rollout selection)")
+    axes[0, 0].plot([], [], "kx", ms=6, label="kept: the trainer's pick")
+    axes[0, 0].legend(fontsize=7)
+    figure.suptitle("Letter models' validation curves (one line per seed)", fontsize=10)
     figure.tight_layout()
     return figure
 
@@ -250,6 +336,11 @@ def write_fig2_files(results: Fig2Results, command: str | None = None,
         written.append(provenance.save_figure(figure, FIGURE_NAMES[space], command=command,
                                               wall_time_s=wall_time_s, **extra))
         plt.close(figure)
+        if all(len(results.seeds.get(method, ())) >= 2 for method in ("latent_pi", "latent_p")):
+            figure = plot_difference(results, space)
+            written.append(provenance.save_figure(figure, DIFFERENCE_NAMES[space], command=command,
+                                                  wall_time_s=wall_time_s, **extra))
+            plt.close(figure)
         csv_path = config.figures_dir() / FIGURE_NAMES[space].replace(".png", ".csv")
         provenance.atomic_write_text(csv_path, rows_to_csv(curve_table(results, space)))
         provenance.write_provenance(csv_path, command=command, wall_time_s=wall_time_s, **extra)
@@ -270,8 +361,12 @@ def write_fig2_files(results: Fig2Results, command: str | None = None,
     provenance.atomic_write_text(extent_path, rows_to_csv(writing_extent(results, sequences)))
     provenance.write_provenance(extent_path, command=command, wall_time_s=wall_time_s, **extra)
     written.append(extent_path)
-    # Notebook 05's two figures: the training letters, and letters the models wrote under noise.
-    for name, figure in (("05_data_letters.png", plot_data_letters(sequences)),
+    written += fig2_legibility.write_legibility_files(results, sequences, rows_to_csv, command=command,
+                                                      wall_time_s=wall_time_s, **extra)
+    # The validation curves; notebook 05's two figures: the training letters, and letters the
+    # models wrote under noise.
+    for name, figure in (("fig2_validation.png", plot_validation_curves(results)),
+                         ("05_data_letters.png", plot_data_letters(sequences)),
                          ("05_letter_examples.png", plot_letter_examples(results, sequences))):
         written.append(provenance.save_figure(figure, name, command=command, wall_time_s=wall_time_s, **extra))
         plt.close(figure)

@@ -26,10 +26,15 @@ class Fig2Results:
     ================= ============================================= ==================================
     curves            ``{(space, letter, kind, method):``           Frechet distance per model seed,
                       ``(n_seeds, n_levels, T_letter)}``            noise level (zero first) and step
+                                                                    (latent space: whitened per model)
+    bias              the same keys and shapes                      its squared mean term alone
     levels            ``{kind: (n_levels,)}``                       noise stds, normalised units
     examples          ``{(letter, kind, method):``                  rollout positions of the first
                       ``(n_levels, N_EXAMPLE_ROLLOUTS, T, 3)}``     seed, data units
     noise_free_paths  ``{(letter, method): (n_seeds, T, 3)}``       each seed's noise-free rollout
+    ablation_paths    ``{(letter, method): (n_seeds, T, 3)}``       the same, other window convention
+                                                                    (PI only: the labelled ablation)
+    ablation_reset    ``bool | None``                               that convention's reset setting
     spreads           ``{(letter, kind, method):``                  :func:`positional_spread` of
                       ``(n_seeds, n_levels)}``                      each level's rollouts
     stress            ``{(space, letter, kind, method):``           mean-over-time distance at the
@@ -47,6 +52,9 @@ class Fig2Results:
     curves: dict[tuple[str, str, str, str], np.ndarray]
     examples: dict[tuple[str, str, str], np.ndarray]
     noise_free_paths: dict[tuple[str, str], np.ndarray] = field(default_factory=dict)
+    bias: dict[tuple[str, str, str, str], np.ndarray] = field(default_factory=dict)
+    ablation_paths: dict[tuple[str, str], np.ndarray] = field(default_factory=dict)
+    ablation_reset: bool | None = None
     spreads: dict[tuple[str, str, str], np.ndarray] = field(default_factory=dict)
     data_spreads: dict[str, float] = field(default_factory=dict)
     stress: dict[tuple[str, str, str, str], np.ndarray] = field(default_factory=dict)
@@ -78,6 +86,7 @@ def collect_fig2(records: list[dict]) -> Fig2Results:
     levels = {kind: _as_array(records[0]["result"]["letters"][letter_names[0]]["levels"][kind])
               for kind in NOISE_KINDS}
     curves, examples, seeds, noise_free_paths, spreads, stress = {}, {}, {}, {}, {}, {}
+    bias, ablation_paths, ablation_reset = {}, {}, None
     for method in methods:
         method_records = sorted(by_method[method], key=lambda record: record["job"]["seed"])
         seeds[method] = tuple(record["job"]["seed"] for record in method_records)
@@ -88,6 +97,9 @@ def collect_fig2(records: list[dict]) -> Fig2Results:
                 for space in SPACES:
                     curves[(space, letter, kind, method)] = np.stack(
                         [_as_array(record["result"]["letters"][letter]["curves"][space][kind])
+                         for record in method_records])
+                    bias[(space, letter, kind, method)] = np.stack(
+                        [_as_array(record["result"]["letters"][letter]["bias"][space][kind])
                          for record in method_records])
                 examples[(letter, kind, method)] = _as_array(
                     method_records[0]["result"]["letters"][letter]["examples"][kind])
@@ -100,8 +112,14 @@ def collect_fig2(records: list[dict]) -> Fig2Results:
             noise_free_paths[(letter, method)] = np.stack([      # level 0, first kept rollout
                 _as_array(record["result"]["letters"][letter]["examples"][NOISE_KINDS[0]])[0, 0]
                 for record in method_records])
+            ablations = [record["result"]["window_ablation"] for record in method_records]
+            if all(ablations):
+                ablation_reset = bool(ablations[0]["reset_window_on_switch"])
+                ablation_paths[(letter, method)] = np.stack(
+                    [_as_array(ablation["noise_free"][letter]) for ablation in ablations])
     return Fig2Results(letters=letter_names, methods=methods, levels=levels, seeds=seeds,
                        curves=curves, examples=examples, noise_free_paths=noise_free_paths,
+                       bias=bias, ablation_paths=ablation_paths, ablation_reset=ablation_reset,
                        spreads=spreads, stress=stress,
                        stress_levels={kind: float(level) for kind, level in records[0]["result"]["letters"][
                            letter_names[0]]["stress_levels"].items()},
@@ -172,7 +190,9 @@ def _check_space(space: str) -> None:
 
 
 def curve_table(results: Fig2Results, space: str) -> list[dict[str, Any]]:
-    """Long-form rows behind one figure: mean, std (ddof=1) and count over seeds, per step."""
+    """Long-form rows behind one figure, per step: mean, std (ddof=1), geometric mean and count
+    over seeds, and the mean of the squared-bias term (``bias_mean``; at sigma = 0, where the
+    rollouts have no spread, the distance is this bias plus the data's own spread)."""
     _check_space(space)
     rows = []
     for letter in results.letters:
@@ -182,13 +202,17 @@ def curve_table(results: Fig2Results, space: str) -> list[dict[str, Any]]:
                 n_seeds = values.shape[0]
                 mean = values.mean(axis=0)
                 std = values.std(axis=0, ddof=1) if n_seeds > 1 else np.full_like(mean, np.nan)
+                geometric = np.exp(np.log(np.maximum(values, 1e-12)).mean(axis=0))
+                bias = results.bias.get((space, letter, kind, method))
+                bias_mean = bias.mean(axis=0) if bias is not None else np.full_like(mean, np.nan)
                 for level_index, level in enumerate(results.levels[kind]):
                     for step in range(values.shape[2]):
                         rows.append({
                             "space": space, "letter": letter, "noise_kind": kind,
                             "noise_level": float(level), "method": method, "step": step,
                             "mean": mean[level_index, step], "std": std[level_index, step],
-                            "n_seeds": n_seeds})
+                            "geometric_mean": geometric[level_index, step],
+                            "bias_mean": bias_mean[level_index, step], "n_seeds": n_seeds})
     return rows
 
 

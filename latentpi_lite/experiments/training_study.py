@@ -78,8 +78,15 @@ _STUDY_PREFIX = "study."
 #: updates apart (first size-part runs; see docs/decisions.md).
 #: The study evaluates clean episodes only, so the noise grid is pinned (it is in the jobs' params
 #: through the recipe): recalibrating the tables' grid must not re-key the study's cached jobs.
-RECIPE_CHANGES = {"train.learning_rate": 1e-3, "model.normalizer_std_floor": 0.00316, "train.ema_decay": 0.999,
-                  "evaluation.noise_levels": (0.0, 0.025, 0.05, 0.075, 0.1)}
+RECIPE_CHANGES = {"train.learning_rate": 1e-3, "model.normalizer_std_floor": 0.00316, "train.ema_decay": 0.999}
+#: And, outside the quick profile, the full profile's values when the study ran, pinned so that
+#: setting the profiles from its results (their budget, N, lambda, grid) does not re-key its cached
+#: jobs (every part sets N, lambda and the epochs itself; the study evaluates clean episodes only).
+PINNED = {"evaluation.noise_levels": (0.0, 0.025, 0.05, 0.075, 0.1), "evaluation.n_test_episodes": 100,
+          "data.n_train_demos": 400, "data.n_validation_demos": 50, "model.action_weight": 10.0,
+          "train.max_epochs": 40, "train.patience": 40, "train.max_updates": 0, "train.select_by": "action",
+          "train.batch_size": 16, "train.schedule": "constant", "train.warmup_fraction": 0.0,
+          "train.precision": "fp32"}
 #: The weight part's second arm (the cause test): latent P at these lambdas without the floor.
 CAUSE_CHANGES = {"model.normalizer_std_floor": 0.0}
 CAUSE_METHODS = (("latent_p", 20),)
@@ -105,18 +112,18 @@ class StudySettings:
     """
 
     recipe: fj.FetchPushSettings = dataclasses.field(
-        default_factory=lambda: fj.sweep_settings("full", RECIPE_CHANGES))
-    checkpoints: tuple[int, ...] = (1000, 2000, 4000, 8000, 12000, 16000)
+        default_factory=lambda: fj.sweep_settings("full", RECIPE_CHANGES | PINNED))
+    checkpoints: tuple[int, ...] = (1000, 2000, 4000, 6000, 8000, 12000)
     size_checkpoints: tuple[int, ...] = (1000, 2000, 4000, 8000, 12000, 16000)
     weight_checkpoints: tuple[int, ...] = (2000, 4000, 8000)
-    variant_updates: int = 16000                          # the variants' budget, in batch-16 updates
+    variant_updates: int = 12000                          # the variants' budget, in batch-16 updates
     n_seeds: int = 3
     n_validation_rollouts: int = 50
     size_pool: int = 3200                                  # BC's sizes are nested subsets of these
     size_seeds: int = 2
     n_demos_candidates: tuple[int, ...] = (1600, 3200)
     action_weights: tuple[float, ...] = (1.0, 10.0, 100.0)
-    cause_action_weights: tuple[float, ...] = (1.0, 10.0)          # CAUSE_CHANGES arm
+    cause_action_weights: tuple[float, ...] = (10.0,)              # CAUSE_CHANGES arm
     profile: str = "full"
 
     def __post_init__(self) -> None:
@@ -189,8 +196,10 @@ OVERRIDES = {
 
 def study_settings(profile: str, overrides: dict[str, Any] | None = None) -> StudySettings:
     """The study's settings for ``profile``: its recipe is the profile's FetchPush settings with
-    :data:`RECIPE_CHANGES`."""
-    base = StudySettings(recipe=fj.sweep_settings(profile, RECIPE_CHANGES))
+    :data:`RECIPE_CHANGES` (and :data:`PINNED` outside quick). The study sizes both the full and
+    the paper profile, so ``"paper"`` gets the full profile's study (:func:`study_results_dir`)."""
+    profile = "full" if profile == "paper" else profile
+    base = StudySettings(recipe=fj.sweep_settings(profile, RECIPE_CHANGES | ({} if profile == "quick" else PINNED)))
     return replace_fields(resolve(base, OVERRIDES, profile), overrides or {})
 
 
@@ -477,7 +486,14 @@ class StudyResults:
 
 def run_study(study: StudySettings, n_jobs: int | None = None, progress: bool = True,
               with_variants: bool = True) -> StudyResults:
-    """The parts in order, each rule applied to the part before (cached, resumable)."""
+    """The parts in order, each rule applied to the part before (cached, resumable). Runs under
+    the study's profile (``config.profile_scope``): its demonstrations and results cache are the
+    full profile's when called from the paper profile."""
+    with config.profile_scope(study.profile):
+        return _run_study(study, n_jobs, progress, with_variants)
+
+
+def _run_study(study: StudySettings, n_jobs: int | None, progress: bool, with_variants: bool) -> StudyResults:
     def run(recipe: fj.FetchPushSettings, make_jobs) -> list[dict]:
         fj.ensure_demonstrations(recipe)              # first: the jobs' keys name the files' hashes
         return list(sweep.run_jobs(make_jobs(), run_study_job, n_jobs=n_jobs, progress=progress,

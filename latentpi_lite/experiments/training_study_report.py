@@ -322,11 +322,16 @@ def convergence(profile: str, command: str | None = None, n_jobs: int | None = N
                 study: ts.StudySettings | None = None, progress: bool = True) -> StageOutput:
     """The ``convergence`` stage: run (or read) the study, write ``convergence.csv``, ``.png``
     and ``.md`` into ``figures_dir()`` with provenance."""
-    import matplotlib.pyplot as plt
-
     started = time.perf_counter()
     study = ts.study_settings(profile) if study is None else study
-    results = ts.run_study(study, n_jobs=n_jobs, progress=progress)
+    with config.profile_scope(study.profile):      # the paper profile reads the full profile's study
+        return _write_outputs(study, ts.run_study(study, n_jobs=n_jobs, progress=progress), command, started)
+
+
+def _write_outputs(study: ts.StudySettings, results: ts.StudyResults, command: str | None,
+                   started: float) -> StageOutput:
+    import matplotlib.pyplot as plt
+
     settings = study.recipe.as_params() | {
         "checkpoints": list(study.checkpoints), "n_seeds": study.n_seeds, "size_pool": study.size_pool,
         "n_demos_candidates": list(study.n_demos_candidates), "action_weights": list(study.action_weights),

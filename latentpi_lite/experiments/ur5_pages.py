@@ -6,7 +6,8 @@ pose from the sensor and the predicted displacement from the model". Here (simul
 
 1. :func:`trained_letter_models` loads Fig. 2's latent PI and latent P letter models (one model
    per head for all four letters, conditioned on the letter's one-hot) from where Fig. 2's jobs
-   keep them, training one the same way if it is not there yet.
+   keep them; one that is not there yet comes from running that Fig. 2 job (cached like the
+   others), so a model is never trained twice.
 2. :func:`write_runs` lets the arm write one letter with each model through
    :func:`latentpi_lite.tasks.ur5.write_letter`, both under the same joint noise draws (common random
    numbers), starting where the data starts.
@@ -14,8 +15,9 @@ pose from the sensor and the predicted displacement from the model". Here (simul
    by side in one page**, latent PI on the left (blue trail) and latent P on the right (orange
    trail), each beside the training letter (grey: the sample closest to that letter's mean,
    :func:`latentpi_lite.tasks.ur5.reference_letter`), animated;
-   plus ``06_ur5_<letter>.png``, a still of the last frame rendered in headless Chromium. Each file
-   has its provenance, with the settings and each head's mean distance from the training letter.
+   plus ``06_ur5_<letter>.png``, the finished letters seen from straight above, one panel per head
+   (rendered in headless Chromium), each titled with its mean trail error beside the letter's
+   size. Each file has its provenance, with the settings and those numbers (:func:`run_summary`).
 """
 
 from __future__ import annotations
@@ -48,8 +50,9 @@ class Ur5Settings:
     """Settings of the UR5 pages. Sizes differ by profile (:func:`ur5_settings`)."""
 
     letters: tuple[str, ...] = letters.PAPER_LETTERS  # one page per letter
-    joint_noise_std: float = 5e-4      # rad per step on every joint command: ~0.25 mm of pen per
-                                       # step at the UR5e's reach; a 200-step replay drifts ~1 cm
+    joint_noise_std: float = 0.0       # rad per step on every joint command; 0: the arm writes what
+                                       # the model writes (5e-4, ~0.25 mm of pen per step, sends both
+                                       # heads' letters off by 1-4 letter sizes: docs/decisions.md)
     noise_seed: int = 0                # seeds the joint noise (the same draws for PI and P)
     model_seed: int = 0                # seeds each model's training
     n_steps: int | None = None         # states per letter; None = the letter's length in the data
@@ -105,34 +108,32 @@ def trained_letter_models(fig2: fig2_letters.Fig2Settings, sequences: letters.Le
                           seed: int = 0, heads: tuple[str, ...] = HEADS,
                           results_dir: str | Path | None = None) -> dict[str, Any]:
     """``{head: Trainer}``: Fig. 2's models for ``seed``, loaded from where its jobs keep them
-    (:func:`~latentpi_lite.experiments.fig2_letters.letter_model_path`). A model that is missing
-    or cannot be loaded (truncated, foreign; named in a warning) is trained as Fig. 2's job trains
-    it and saved there. One torch thread (the machine is shared)."""
-    import torch
-
+    (:func:`~latentpi_lite.experiments.fig2_letters.letter_model_path`). Where a model is missing
+    or cannot be loaded (truncated, foreign; named in a warning), that Fig. 2 job is run
+    (:func:`~latentpi_lite.experiments.fig2_letters.letter_job` through the sweep runner, one torch
+    thread; its record is cached for Fig. 2 too) and its model loaded: a model is trained once.
+    ``sequences`` is accepted for callers that hold them; the job reads the data itself."""
     from latentpi_lite.core.train import Trainer
+    from latentpi_lite.pipeline import sweep
 
-    sequences = letter_sequences() if sequences is None else sequences
     unknown = [head for head in heads if head not in HEADS]
     if unknown:
         raise ValueError(f"heads must be among {HEADS}, got {unknown}")
     trainers = {}
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        for head in heads:
-            path = fig2_letters.letter_model_path(fig2_job(fig2, head, seed), results_dir)
-            if path.is_file():
-                try:
-                    trainers[head] = Trainer.load(path, device="cpu")
-                    continue
-                except ValueError as error:                  # Trainer.load names the path
-                    logger.warning("training the %s letter model again: %s", head, error)
-            trainer = fig2_letters.train_letter_model(fig2, sequences, head, seed)
-            trainer.save(path)
-            trainers[head] = trainer
-    finally:
-        torch.set_num_threads(threads)
+    for head in heads:
+        job = fig2_job(fig2, head, seed)
+        path = fig2_letters.letter_model_path(job, results_dir)
+        if path.is_file():
+            try:
+                trainers[head] = Trainer.load(path, device="cpu")
+                continue
+            except ValueError as error:                      # Trainer.load names the path
+                logger.warning("running Fig. 2's %s job again: %s", head, error)
+        # The job's record without its model (or with a broken one) is stale: run the job again.
+        sweep.result_path(job, results_dir).unlink(missing_ok=True)
+        sweep.run_jobs([job], fig2_letters.letter_job, results_dir=results_dir, n_jobs=1, progress=False,
+                       check_result=fig2_letters.check_letter_result)
+        trainers[head] = Trainer.load(path, device="cpu")
     return trainers
 
 
@@ -161,12 +162,28 @@ def write_runs(letter: str, trainers: dict[str, Any], sequences: letters.LetterS
 
 def run_summary(runs: dict[str, ur5.WritingRun]) -> dict[str, dict[str, float]]:
     """Per head: mean and final distance (mm) of the pen from the training letter at the same step,
-    and the largest IK residual (mm)."""
-    return {head: {"mean_distance_to_training_letter_mm": round(float(run.trail_error_m().mean() * 1e3), 3),
-                   "final_distance_to_training_letter_mm": round(float(run.trail_error_m()[-1] * 1e3), 3),
-                   "max_ik_residual_mm": float(run.ik_error_m.max() * 1e3),
-                   "n_steps": int(len(run.qpos))}
-            for head, run in runs.items()}
+    beside that letter's width and height on the table (mm) and the mean distance as a share of
+    the larger of the two; and the largest IK residual (mm)."""
+    summary = {}
+    for head, run in runs.items():
+        width, height = run.letter_size_m()
+        mean_error = float(run.trail_error_m().mean())
+        summary[head] = {"mean_distance_to_training_letter_mm": round(mean_error * 1e3, 3),
+                         "final_distance_to_training_letter_mm": round(float(run.trail_error_m()[-1] * 1e3), 3),
+                         "letter_width_mm": round(width * 1e3, 2), "letter_height_mm": round(height * 1e3, 2),
+                         "mean_distance_over_letter_size": round(mean_error / max(width, height, 1e-9), 4),
+                         "max_ik_residual_mm": float(run.ik_error_m.max() * 1e3),
+                         "n_steps": int(len(run.qpos))}
+    return summary
+
+
+def still_titles(runs: dict[str, ur5.WritingRun]) -> dict[str, str]:
+    """Per head, the still panel's title: the head, then its mean trail error beside the letter's size."""
+    summary = run_summary(runs)
+    return {head: (f"{HEAD_LABELS[head]}: trail {row['mean_distance_to_training_letter_mm']:.1f} mm from the "
+                   f"training letter (mean)\nletter {row['letter_width_mm']:.0f} x {row['letter_height_mm']:.0f} mm "
+                   f"(error = {row['mean_distance_over_letter_size']:.0%} of its size)")
+            for head, row in summary.items()}
 
 
 def arm_drawings(settings: Ur5Settings, heads: tuple[str, ...] = HEADS) -> list[ur5.ArmDrawing]:
@@ -200,7 +217,7 @@ def ur5_pages(profile: str, command: str | None = None, n_jobs: int | None = Non
         written += ur5.write_page(
             runs, arm_drawings(settings, tuple(runs)), f"06_ur5_{letter}.html", arm=arm,
             command=command, still_png=still_png, letter=letter, settings=dataclasses.asdict(settings),
-            summary=run_summary(runs),
+            summary=run_summary(runs), still_titles=still_titles(runs),
             models={head: {"model_config": trainer.model_config.to_dict(),
                            "best_epoch": trainer.history.best_epoch,
                            "best_val_loss": trainer.history.best_val_loss}

@@ -175,18 +175,26 @@ def _cells_section(values: TableValues) -> list[str]:
     return lines
 
 
+def _budget(train) -> str:
+    """``"6000 Adam updates"`` (a ``max_updates`` budget) or ``"40 epochs"``."""
+    return f"{train.max_updates} Adam updates" if train.max_updates else f"{train.max_epochs} epochs"
+
+
 def _setup_section(fp, letters) -> list[str]:
     """What the numbers come from: the settings that differ from, or are missing in, the paper
     (``fp``: FetchPush's settings, ``letters``: Fig. 2's)."""
     return ["## What our numbers come from", "",
             f"* FetchPush: {fp.data.n_train_demos} scripted-expert demonstrations = 100 % (the paper's were never "
-            f"published), {fp.n_seeds} model seeds per cell, {fp.train.max_epochs} epochs in minibatches of "
-            f"{fp.train.batch_size}, latent dim {fp.model.latent_dim}, integral window W = {fp.model.integral_window}, "
-            f"{fp.evaluation.n_test_episodes} test episodes per model and noise level, observation-noise grid "
-            f"{list(fp.evaluation.noise_levels)} (raw units, on all 28 observed numbers), Adam learning rate "
-            f"{fp.train.learning_rate:g} for every method. Latent P / PI: the paper's ELBO with its action "
+            f"published; the number chosen by BC alone, docs/decisions.md 'Training study'), {fp.n_seeds} model "
+            f"seeds per cell, {_budget(fp.train)} in minibatches of {fp.train.batch_size} at Adam learning rate "
+            f"{fp.train.learning_rate:g} for every method"
+            f"{f', parameters averaged (EMA {fp.train.ema_decay:g})' if fp.train.ema_decay else ''}, latent dim "
+            f"{fp.model.latent_dim}, integral window W = {fp.model.integral_window}, observation normaliser std "
+            f"floored at {fp.model.normalizer_std_floor:g}, {fp.evaluation.n_test_episodes} test episodes per "
+            f"model and noise level, observation-noise grid {list(fp.evaluation.noise_levels)} (in units of each "
+            f"informative channel's training std). Latent P / PI: the paper's ELBO with its action "
             f"likelihood weighted {fp.model.action_weight:g}"
-            f"{' (a deviation: the paper weights every term 1)' if fp.model.action_weight != 1 else ''}, latent-KL "
+            f"{' (a deviation: the paper weights every term 1; why: the training study)' if fp.model.action_weight != 1 else ''}, latent-KL "
             f"weight {fp.model.kl_latent_weight:g}; PI restarts its integrator window at skill switches "
             f"in training as at deployment ({fp.model.window_reset_in_training}); kept epoch by validation "
             f"{'action term' if fp.train.select_by == 'action' else '-ELBO'}.",

@@ -192,8 +192,57 @@ def data_latents(model, sequences: LetterSequences) -> np.ndarray:
     return np.where(sequences.mask[..., None], latent, 0.0)
 
 
+@dataclass(frozen=True, eq=False)
+class LatentWhitening:
+    """An affine map ``z -> (z - mean) @ matrix.T`` that gives a model's training latents zero mean
+    and identity covariance (made by :func:`latent_whitening`).
+
+    ``mean (d,)``, ``matrix (d, d)`` = ``Sigma^{-1/2}`` (symmetric) of the pooled training latents.
+    After it, a Frechet distance is in units of the model's own latent spread, so two models'
+    numbers compare, and it is unchanged by any invertible linear map of the latent (a rescaling,
+    a rotation): both sets move alike and the whitening undoes it.
+    """
+
+    mean: np.ndarray
+    matrix: np.ndarray
+    n_samples: int = 0
+    n_floored: int = 0                     # eigenvalues raised to the floor (near-dead directions)
+
+    def apply(self, latents: np.ndarray) -> np.ndarray:
+        """``latents (..., d)`` -> whitened ``(..., d)``."""
+        latents = np.asarray(latents, dtype=np.float64)
+        if latents.shape[-1:] != self.mean.shape:
+            raise ValueError(f"latents have d = {latents.shape[-1]}, the whitening {self.mean.shape[0]}")
+        return (latents - self.mean) @ self.matrix.T
+
+
+def latent_whitening(latents_of_data: np.ndarray, mask: np.ndarray, rows=None, *,
+                     relative_floor: float = 1e-6) -> LatentWhitening:
+    """The :class:`LatentWhitening` of ``latents_of_data (N, T, d)`` over the valid steps
+    (``mask (N, T)``) of ``rows`` (default all; pass the model's training sequences), pooled over
+    time and letters. Eigenvalues below ``relative_floor`` times the largest are raised to it, so a
+    direction the data never varies in cannot blow up (counted in ``n_floored``)."""
+    latents_of_data = np.asarray(latents_of_data, dtype=np.float64)
+    mask = np.asarray(mask, dtype=bool)
+    if latents_of_data.ndim != 3 or mask.shape != latents_of_data.shape[:2]:
+        raise ValueError(f"latents_of_data (N, T, d) = {latents_of_data.shape} and mask (N, T) = "
+                         f"{mask.shape} do not match")
+    rows = np.arange(len(mask)) if rows is None else np.asarray(rows, dtype=np.int64)
+    samples = latents_of_data[rows][mask[rows]]                                   # (M, d)
+    if len(samples) <= samples.shape[1]:
+        raise ValueError(f"{len(samples)} latent samples cannot whiten d = {samples.shape[1]}")
+    mean = samples.mean(axis=0)
+    eigenvalues, eigenvectors = np.linalg.eigh(np.cov(samples, rowvar=False))
+    floor = relative_floor * max(float(eigenvalues.max()), np.finfo(float).tiny)
+    floored = eigenvalues < floor
+    eigenvalues = np.where(floored, floor, eigenvalues)
+    matrix = (eigenvectors / np.sqrt(eigenvalues)) @ eigenvectors.T
+    return LatentWhitening(mean=mean, matrix=matrix, n_samples=len(samples), n_floored=int(floored.sum()))
+
+
 def frechet_curves(rollouts: LetterRollouts, sequences: LetterSequences, latents_of_data: np.ndarray,
-                   *, squared: bool = True, min_samples: int = 2) -> dict[str, np.ndarray]:
+                   *, whitening: LatentWhitening | None = None, squared: bool = True,
+                   min_samples: int = 2) -> dict[str, np.ndarray]:
     """Per-step Frechet distance of the rollouts to the data of the same letter, in two spaces.
 
     ================ ===================== ===========================================
@@ -202,13 +251,20 @@ def frechet_curves(rollouts: LetterRollouts, sequences: LetterSequences, latents
     rollouts         ``B`` rollouts of T   one letter (any noise levels mixed as given)
     sequences        ``N`` sequences       the data (every letter; rows of the letter used)
     latents_of_data  ``(N, T_max, d)``     :func:`data_latents` of the same model
-    returns          dict                  ``latent`` and ``position``, each ``(T,)``
+    whitening        LatentWhitening       the model's (:func:`latent_whitening`), applied
+                                           to both latent sets; None = raw latents
+    returns          dict                  ``latent``, ``position``, ``latent_bias``,
+                                           ``position_bias``, each ``(T,)``
     ================ ===================== ===========================================
 
     ``latent``: between the rollouts' latents and the data's latents at each step, both
-    encoded by the model being judged. ``position``: the same in the 3-D data space (data units),
-    shared by every model. Squared by default (the FID convention). Steps beyond the data's
-    valid length, or with fewer than ``min_samples`` valid sequences, are NaN.
+    encoded by the model being judged (whitened by its training latents: comparable across
+    models). ``position``: the same in the 3-D data space (data units), shared by every model.
+    Squared by default (the FID convention). ``*_bias``: the mean term alone,
+    ``|mean_rollouts_t - mean_data_t|^2``; for rollouts with no spread (noise-free: one
+    deterministic path) the squared distance is exactly this bias plus the data's covariance
+    trace, so the bias is what says how far that path is. Steps beyond the data's valid length,
+    or with fewer than ``min_samples`` valid sequences, are NaN (the bias needs 1 rollout).
     """
     if latents_of_data.shape[:2] != sequences.mask.shape:
         raise ValueError(f"latents_of_data (N, T_max, d) = {latents_of_data.shape} does not match the "
@@ -221,11 +277,16 @@ def frechet_curves(rollouts: LetterRollouts, sequences: LetterSequences, latents
     if n_steps > sequences.max_length:
         raise ValueError(f"rollouts have {n_steps} steps, the data only {sequences.max_length}")
     data_mask = sequences.mask[rows, :n_steps]
-    return {
-        "latent": metrics.frechet_distance_per_step(
-            rollouts.latents, latents_of_data[rows, :n_steps], y_mask=data_mask, squared=squared,
-            min_samples=min_samples),
-        "position": metrics.frechet_distance_per_step(
-            rollouts.positions, sequences.positions[rows, :n_steps], y_mask=data_mask,
-            squared=squared, min_samples=min_samples),
-    }
+    rollout_latents, data_latents_ = rollouts.latents, latents_of_data[rows, :n_steps]
+    if whitening is not None:
+        rollout_latents, data_latents_ = whitening.apply(rollout_latents), whitening.apply(data_latents_)
+    curves = {}
+    for space, generated, data in (("latent", rollout_latents, data_latents_),
+                                   ("position", rollouts.positions, sequences.positions[rows, :n_steps])):
+        curves[space] = metrics.frechet_distance_per_step(generated, data, y_mask=data_mask,
+                                                          squared=squared, min_samples=min_samples)
+        counts = data_mask.sum(axis=0)
+        data_mean = np.where(data_mask[..., None], data, 0.0).sum(axis=0) / np.maximum(counts, 1)[:, None]
+        bias = ((generated.mean(axis=0) - data_mean) ** 2).sum(axis=-1)
+        curves[f"{space}_bias"] = np.where(counts >= min_samples, bias, np.nan)
+    return curves

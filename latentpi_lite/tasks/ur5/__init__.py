@@ -9,7 +9,8 @@ module               holds
                      (the waypoint loop), :class:`WritingRun`, :class:`ReplayPolicy`
 :mod:`.meshes`       :func:`decimate_mesh`, the arm's :func:`visual_geoms`
 :mod:`.scene`        Meshcat's server lifetime, :class:`WritingScene` (drawing and animation)
-:mod:`.pages`        :func:`export_page`, :func:`write_page` (page + PNG still), :func:`plot_trails`
+:mod:`.pages`        :func:`export_page`, :func:`write_page` (page + top-down PNG still),
+                     :func:`top_down_camera`, :func:`plot_trails`
 :mod:`.browser`      headless Chromium: :func:`find_chromium`, :func:`render_page_png`, ...
 ==================== ===========================================================================
 
@@ -60,15 +61,22 @@ from latentpi_lite.tasks.ur5.browser import (
     read_png,
     render_page_png,
 )
-from latentpi_lite.tasks.ur5.pages import default_camera, export_page, plot_trails, write_page
+from latentpi_lite.tasks.ur5.pages import (
+    STILL_FILL,
+    default_camera,
+    export_page,
+    plot_trails,
+    top_down_camera,
+    write_page,
+)
 
 __all__ = [
     "CHROMIUM_CANDIDATES", "CHROMIUM_INSTALL_HINT", "DOWN", "JOINT_NAMES", "PEN_BODY", "PEN_RGBA",
     "PEN_TIP_SITE", "TABLE_GEOM", "TABLE_RGBA", "TRAIL_CLEARANCE_M",
     "ArmDrawing", "IKResult", "LetterWorkspace", "MissingBrowserWarning", "ReplayPolicy",
     "UnreachableTargetError", "Ur5Arm", "VisualGeom", "WritingRun", "WritingScene",
-    "build_ur5_spec", "chromium_available", "chromium_version", "decimate_mesh", "default_camera",
-    "export_page", "find_chromium", "load_ur5", "meshcat_visualizer", "plot_trails", "read_png",
-    "reference_letter", "render_page_png", "start_visualizer", "stop_visualizer", "ur5e_mjcf_path",
-    "visual_geoms", "visualizer_running", "write_letter", "write_page",
+    "STILL_FILL", "build_ur5_spec", "chromium_available", "chromium_version", "decimate_mesh",
+    "default_camera", "export_page", "find_chromium", "load_ur5", "meshcat_visualizer", "plot_trails",
+    "read_png", "reference_letter", "render_page_png", "start_visualizer", "stop_visualizer",
+    "top_down_camera", "ur5e_mjcf_path", "visual_geoms", "visualizer_running", "write_letter", "write_page",
 ]

@@ -103,8 +103,8 @@ class WritingScene:
     """
 
     def __init__(self, visualizer, arm: Ur5Arm, arms: Sequence[ArmDrawing], *,
-                 cell_size_m: float = 0.003, steps_per_chunk: int = 4, trail_dot_m: float = 0.004,
-                 reference_dot_m: float = 0.003, fps: int = 30) -> None:
+                 cell_size_m: float = 0.003, steps_per_chunk: int = 4, trail_dot_m: float = 0.0025,
+                 reference_dot_m: float = 0.002, fps: int = 30) -> None:
         if not arms:
             raise ValueError("need at least one ArmDrawing")
         names = [drawing.name for drawing in arms]
@@ -224,6 +224,13 @@ class WritingScene:
             "position", [float(offset[0]), float(offset[2]), float(-offset[1])])
         self.vis["/Grid"].set_property("visible", False)
         self.vis["/Axes"].set_property("visible", False)
+
+    def set_arms_visible(self, visible: bool) -> None:
+        """Show or hide every arm's moving links and pen (the table and the letters stay), e.g. for
+        a top-down still of the letters that the lifted arm would cover."""
+        for drawing in self.arms:
+            for body in self.arm.moving_bodies:
+                self.root[drawing.name][body].set_property("visible", bool(visible))
 
     def _drawing(self, arm_name: str) -> ArmDrawing:
         for drawing in self.arms:

@@ -178,6 +178,12 @@ class WritingRun:
             raise ValueError(f"reference has {len(self.reference_m)} steps, the trail {len(self.pen_tip_m)}")
         return np.linalg.norm(self.pen_tip_m - self.reference_m, axis=-1)
 
+    def letter_size_m(self) -> tuple[float, float]:
+        """``(width, height)`` in metres of the training letter on the table (its x-y bounding
+        box): the scale :meth:`trail_error_m` is read against."""
+        extent = self.reference_m[:, :2].max(axis=0) - self.reference_m[:, :2].min(axis=0)
+        return float(extent[0]), float(extent[1])
+
 
 def reference_letter(sequences, letter: str, sample: int | str = "medoid") -> np.ndarray:
     """A training letter in data units, ``(T, 3)`` (``T`` = the shortest sample of that letter).
