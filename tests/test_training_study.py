@@ -47,7 +47,7 @@ def test_settings_are_checked_and_the_sizes_cover_every_candidate_row():
     assert full.checkpoints_of("variant", "cosine") == (12000,)
     for bad in ({"checkpoints": (2, 1)}, {"checkpoints": ()}, {"n_seeds": 0}, {"action_weights": (0.0,)},
                 {"n_demos_candidates": (6400,)}, {"size_seeds": 0}, {"profile": "huge"},
-                {"recipe": TINY}):                                  # TINY has no floor: the cause arm repeats it
+                {"recipe": ts.replace_fields(TINY, ts.CAUSE_CHANGES)}):   # the cause arm would repeat it
         with pytest.raises(ValueError):
             ts.replace_fields(STUDY, bad)
     with pytest.raises(ValueError, match="variant"):

@@ -150,13 +150,16 @@ def gradient_ratios(records: list[dict]) -> dict[tuple[str, float, float], dict[
 
 def weight_table(records: list[dict]) -> dict[tuple[str, float, float], dict[str, float]]:
     """``{(method, lambda, normaliser floor): {"validation": mean, "test": mean}}`` at the last
-    weight checkpoint (seed means)."""
+    weight checkpoint, seed means, of the averaged parameters where the runs keep an average (the
+    recipe's kept parameters; the rule, :func:`ts.choose_action_weight`, reads the raw ones)."""
     out: dict[tuple[str, float, float], dict[str, list[float]]] = {}
     for record in records:
         key = _weight_key(record)
         cell = out.setdefault(key, {"validation": [], "test": []})
-        cell["validation"].append(record["result"]["validation_rollout_success_percent"][-1])
-        cell["test"].append(record["result"]["test_success_percent"][-1])
+        result = record["result"]
+        cell["validation"].append((result["ema_validation_rollout_success_percent"]
+                                   or result["validation_rollout_success_percent"])[-1])
+        cell["test"].append((result["ema_test_success_percent"] or result["test_success_percent"])[-1])
     return {key: {name: float(np.mean(values)) for name, values in cell.items()} for key, cell in out.items()}
 
 
@@ -254,7 +257,8 @@ def render_markdown(study: ts.StudySettings, results: ts.StudyResults, tolerance
               f"{list(ts.PAPER_BC_ROW)}: " + ", ".join(f"N = {n}: {d:.1f}" for n, d in results.n_demos_distances.items())
               + f". **Chosen N = {results.n_demos}.**", "",
               "## Action weight (latent P and PI, C = 20)", "",
-              "Success at the last weight checkpoint, seed means (validation rollouts / test); the encoder "
+              "Success at the last weight checkpoint, seed means of the averaged parameters (validation "
+              "rollouts / test; the rule below reads the raw parameters' validation rollouts); the encoder "
               "gradient ratio is ||d reconstruction / d encoder|| : ||d action / d encoder|| (unweighted "
               "terms, seed means, at initialisation / after training).", "",
               "| method | normaliser floor | lambda | validation / test | gradient ratio initial / final |",
