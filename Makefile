@@ -1,13 +1,15 @@
 # Two commands do everything on a fresh clone:
-#   make reproduce   the project's main job (quick profile unless PROFILE=full)
+#   make reproduce   the project's main job (quick profile unless PROFILE=full or PROFILE=paper)
 #   make test        unit tests + every notebook through nbval, in quick mode
 # Both build .venv from environment.txt first (once; again only when the lock changes).
 # `make test` also makes sure headless Chromium is there (scripts/ensure_chromium.sh).
-# `make lab` opens the notebooks in Jupyter, quick profile unless PROFILE=full.
+# `make lab` opens the notebooks in Jupyter, quick profile unless PROFILE=full or PROFILE=paper.
 
 PY := .venv/bin/python
 PROFILE ?= quick
-QUICK_FLAG := $(if $(filter full,$(PROFILE)),0,$(if $(filter quick,$(PROFILE)),1,$(error PROFILE must be quick or full, got '$(PROFILE)')))
+ifeq ($(filter $(PROFILE),quick full paper),)
+$(error PROFILE must be quick, full or paper, got '$(PROFILE)')
+endif
 
 .PHONY: venv browser reproduce test lab clean
 
@@ -27,7 +29,7 @@ test: venv browser
 
 # Notebooks write figures/quick/ (quick) or figures/full/ (full), never the committed figures/.
 lab: venv
-	LATENTPI_QUICK=$(QUICK_FLAG) .venv/bin/jupyter lab notebooks/
+	LATENTPI_PROFILE=$(PROFILE) .venv/bin/jupyter lab notebooks/
 
 clean:
 	rm -rf .venv results figures/quick figures/full

@@ -218,11 +218,15 @@ def letter_result(n_steps=4, letters_=("a",), sha="0" * 64, levels=(0.01,)):
              "examples": per_kind(lambda: [[[[0.0, 0.0, 0.0]] * n_steps] * 2] * n_levels),
              "spread": per_kind(lambda: [0.5] * n_levels),
              "stress": {space: per_kind(lambda: 2.0) for space in exl.SPACES},
-             "stress_levels": per_kind(lambda: 1.0), "data_spread": 1.0, "skills_used_zero_noise": [0, 2]}
+             "stress_levels": per_kind(lambda: 1.0), "data_spread": 1.0, "skills_used_zero_noise": [0, 2],
+             "bias": {space: per_kind(lambda: [[0.5] * n_steps] * n_levels) for space in exl.SPACES}}
     return {"letters": {letter: entry for letter in letters_},
             "training": {"n_epochs": 3, "best_epoch": 2, "first_train_loss": 9.0, "last_train_loss": 3.0,
                          "best_val_loss": 3.5, "teacher_forced_action_mse": 0.1, "action_variance": 0.2,
-                         "n_train": 9, "n_val": 1, "model_config": {}},
+                         "n_train": 9, "n_val": 1, "model_config": {}, "train_config": {},
+                         "val_terms": {"elbo": [1.0, 2.0]},
+                         "selection": {"rule": "rollout", "candidates": [{"n_misread": 0, "mean_shape_error": 1.0}]}},
+            "window_ablation": {},
             "data": {"source": "test", "sha256": sha, "n_sequences": 10},
             "timings": {"train_s": 1.0}, "device": "cpu"}
 
@@ -296,7 +300,7 @@ def test_a_truncated_letter_model_is_named_and_trained_again(tmp_path, caplog):
     path.write_bytes(path.read_bytes()[:1000])
     with caplog.at_level(logging.WARNING, logger=experiments_ur5.__name__):
         again = experiments_ur5.trained_letter_models(settings, sequences, heads=("p",), results_dir=tmp_path)["p"]
-    assert str(path) in caplog.text and "training the p letter model again" in caplog.text
+    assert str(path) in caplog.text and "running Fig. 2's p job again" in caplog.text
     for name, value in first.model.state_dict().items():
         assert torch.equal(value, again.model.state_dict()[name]), name
     Trainer.load(path)                                              # the rebuilt file loads

@@ -22,9 +22,11 @@ pose from the sensor and the predicted displacement from the model". Here (simul
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import logging
 import math
+import os
 import time
 import warnings
 from dataclasses import dataclass
@@ -33,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from latentpi_lite import config
 from latentpi_lite.experiments import fig2_letters, methods
 from latentpi_lite.experiments.profiles import PROFILES, replace_fields, resolve
 from latentpi_lite.experiments.stage import StageOutput
@@ -104,6 +107,23 @@ def fig2_job(fig2: fig2_letters.Fig2Settings, head: str, seed: int):
     raise ValueError(f"Fig. 2's settings train no {head!r} model for seed {seed} (seeds {fig2.seeds})")
 
 
+@contextlib.contextmanager
+def _results_env(results_dir: str | Path | None):
+    """``$LATENTPI_RESULTS_DIR`` = ``results_dir`` inside the block (unchanged when None)."""
+    if results_dir is None:
+        yield
+        return
+    saved = os.environ.get(config.RESULTS_ENV_VAR)
+    os.environ[config.RESULTS_ENV_VAR] = str(results_dir)
+    try:
+        yield
+    finally:
+        if saved is None:
+            os.environ.pop(config.RESULTS_ENV_VAR, None)
+        else:
+            os.environ[config.RESULTS_ENV_VAR] = saved
+
+
 def trained_letter_models(fig2: fig2_letters.Fig2Settings, sequences: letters.LetterSequences | None = None,
                           seed: int = 0, heads: tuple[str, ...] = HEADS,
                           results_dir: str | Path | None = None) -> dict[str, Any]:
@@ -131,8 +151,9 @@ def trained_letter_models(fig2: fig2_letters.Fig2Settings, sequences: letters.Le
                 logger.warning("running Fig. 2's %s job again: %s", head, error)
         # The job's record without its model (or with a broken one) is stale: run the job again.
         sweep.result_path(job, results_dir).unlink(missing_ok=True)
-        sweep.run_jobs([job], fig2_letters.letter_job, results_dir=results_dir, n_jobs=1, progress=False,
-                       check_result=fig2_letters.check_letter_result)
+        with _results_env(results_dir):             # the job saves its model beside its record
+            sweep.run_jobs([job], fig2_letters.letter_job, results_dir=results_dir, n_jobs=1, progress=False,
+                           check_result=fig2_letters.check_letter_result)
         trainers[head] = Trainer.load(path, device="cpu")
     return trainers
 
