@@ -25,7 +25,8 @@ SHEBANG = re.compile(r"^#!/usr/bin/env \w+$")
 
 #: The top level the project keeps (the layout the user asked for, plus the usual project files).
 TOP_LEVEL = {"README.md", "environment.txt", "pyproject.toml", "Makefile", "conftest.py", ".gitignore",
-             ".ci", "benchmarks", "docs", "figures", "latentpi_lite", "notebooks", "scripts", "tests"}
+             ".ci", "benchmarks", "docs", "figures", "latentpi_lite", "notebooks", "scripts", "tests",
+             "results"}       # results/: the long profiles' small JSON job records (see .gitignore)
 
 
 def tracked_files() -> list[Path]:
