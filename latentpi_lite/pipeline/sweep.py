@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import logging
+import contextlib
 import os
 import pickle
 import time
@@ -55,22 +56,12 @@ def _job_environment(job: Any):
     so that a job that forgets to seed still gives the same numbers in whichever worker, backend
     and order it runs. ``job_fn`` should still seed what it uses.
     """
-    names = (config.QUICK_ENV_VAR, config.PROFILE_ENV_VAR)
-    saved = {name: os.environ.get(name) for name in names}
     profile = getattr(job, "profile", None)
-    try:
-        if profile in config.PROFILE_NAMES:
-            config.set_profile(profile)
+    with config.profile_scope(profile) if profile in config.PROFILE_NAMES else contextlib.nullcontext():
         seed = getattr(job, "seed", None)
         if _is_int(seed) and seed >= 0:
             config.set_seed(int(seed))
         yield
-    finally:
-        for name, value in saved.items():
-            if value is None:
-                os.environ.pop(name, None)
-            else:
-                os.environ[name] = value
 
 
 def _callable_name(fn: Callable) -> str:
