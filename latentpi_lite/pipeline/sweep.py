@@ -15,9 +15,9 @@ name. ``job_fn`` must be picklable: a module-level function.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
-import contextlib
 import os
 import pickle
 import time
