@@ -156,12 +156,7 @@ def plot_fig2(results: Fig2Results, space: str = "latent"):
                                           color=colour, alpha=0.18, lw=0)
             axis.set_yscale("log")
             axis.grid(alpha=0.3, which="both", lw=0.4)
-            if row == 0:
-                axis.set_title(f"letter '{letter}'")
-            if row == len(NOISE_KINDS) - 1:
-                axis.set_xlabel("time step")
-            if column == 0:
-                axis.set_ylabel(f"{kind} noise\nsquared Fréchet distance")
+            _label_panel(axis, row, column, letter, "time step", f"{kind} noise\nsquared Fréchet distance")
         if np.isfinite(lowest):
             axes[row, 0].set_ylim(bottom=lowest / 3)
         handles = [Line2D([], [], color=plt.get_cmap(METHOD_COLOURS[method])(0.8), lw=2,
@@ -177,6 +172,17 @@ def plot_fig2(results: Fig2Results, space: str = "latent"):
                     f"(geometric mean ×/÷ geometric std over model seeds; {n_seeds}; σ = 0 dashed)", fontsize=10)
     figure.tight_layout()
     return figure
+
+
+def _label_panel(axis, row: int, column: int, letter: str, xlabel: str, ylabel: str) -> None:
+    """Title the top row by letter, the bottom row's x axis and the first column's y axis of a
+    (noise kind x letter) grid."""
+    if row == 0:
+        axis.set_title(f"letter '{letter}'")
+    if row == len(NOISE_KINDS) - 1:
+        axis.set_xlabel(xlabel)
+    if column == 0:
+        axis.set_ylabel(ylabel)
 
 
 def plot_difference(results: Fig2Results, space: str = "latent", n_resamples: int = 10_000):
@@ -202,12 +208,8 @@ def plot_difference(results: Fig2Results, space: str = "latent", n_resamples: in
             axis.scatter(x, diff, c=colours, s=22, zorder=3)
             axis.set_xticks(x, [f"{row['noise_level']:g}" for row in cells], fontsize=7)
             axis.grid(alpha=0.3, lw=0.4)
-            if row_index == 0:
-                axis.set_title(f"letter '{letter}'")
-            if row_index == len(NOISE_KINDS) - 1:
-                axis.set_xlabel("noise σ (normalised units)")
-            if column == 0:
-                axis.set_ylabel(f"{kind} noise\nP − PI, mean over time")
+            _label_panel(axis, row_index, column, letter, "noise σ (normalised units)",
+                         f"{kind} noise\nP − PI, mean over time")
     where = "latent space (whitened per model)" if space == "latent" else "position space (data units²)"
     n_seeds = ", ".join(f"{METHOD_LABELS[m]}: {len(s)}" for m, s in results.seeds.items())
     figure.suptitle(f"P − PI of the squared Fréchet distance, {where}: mean over seeds, bootstrap 95 % "
