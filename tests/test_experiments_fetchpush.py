@@ -23,7 +23,7 @@ from latentpi_lite.pipeline import sweep
 from latentpi_lite.tasks import fetchpush
 from latentpi_lite.core import metrics
 from latentpi_lite.experiments import fetchpush_tables as ef
-from latentpi_lite.experiments import methods
+from latentpi_lite.experiments import fetchpush_job, methods
 from latentpi_lite.experiments.profiles import replace_fields
 from latentpi_lite.experiments.stage import StageOutput
 
@@ -408,7 +408,8 @@ def test_only_table_3_cells_carry_the_disturbance_grid():
     for job in jobs:
         grid = dict(job.params).get(ef.DISTURBANCE_PARAM)
         if grid is None:
-            assert job == ef.make_job(job.method, job.n_skills, job.data_fraction, job.seed, settings)
+            assert job == ef.make_job(job.method, job.n_skills, job.data_fraction, job.seed,
+                                      settings.for_method(job.method))
         else:
             assert job.data_fraction == 1.0 and dict(grid) == fetchpush.DISTURBANCE_LEVELS
             rest, levels = ef.split_disturbances(job)
@@ -422,6 +423,30 @@ def test_only_table_3_cells_carry_the_disturbance_grid():
     assert sweep.job_key(other) != sweep.job_key(ef.table_job("bc", None, 1.0, 0, settings))
     with pytest.raises(ValueError, match="unknown disturbance kinds"):
         ef.make_job("bc", None, 1.0, 0, settings, disturbances={"wind": (0.1,)})
+
+
+def test_each_method_trains_for_its_own_budget_in_the_tables():
+    """Table jobs carry their method's budget as train.max_updates; the paper profile has one budget."""
+    full = ef.sweep_settings("full")
+    budgets = dict(full.method_updates)
+    assert budgets == {"bc": 8000, "mdn": 8000, "latent_p": 6000, "latent_pi": 6000}
+    for method, n_skills in ef.DATA_FRACTION_SKILLS.items():
+        job = ef.table_job(method, n_skills, 0.5, 0, full, inputs={})
+        assert dict(job.params)["train.max_updates"] == budgets[method]
+        assert ef.FetchPushSettings.from_job(job).train.max_updates == budgets[method]
+    paper = ef.sweep_settings("paper")
+    assert paper.method_updates == ()
+    assert {dict(ef.table_job(method, n_skills, 1.0, 0, paper, inputs={}).params)["train.max_updates"]
+            for method, n_skills in ef.DATA_FRACTION_SKILLS.items()} == {fetchpush_job.PAPER_UPDATES}
+    # a budget changes only its method's keys
+    more_bc = replace_fields(full, {"method_updates": (("bc", 9000), ("mdn", 8000))})
+    for method, n_skills in ef.DATA_FRACTION_SKILLS.items():
+        same = (sweep.job_key(ef.table_job(method, n_skills, 1.0, 0, more_bc, inputs={}))
+                == sweep.job_key(ef.table_job(method, n_skills, 1.0, 0, full, inputs={})))
+        assert same == (method != "bc"), method
+    for bad in ((("bc", 0),), (("wizard", 100),), (("bc", 10), ("bc", 20)), ("bc",)):
+        with pytest.raises(ValueError, match="method_updates"):
+            replace_fields(full, {"method_updates": bad})
 
 
 def test_a_table_3_job_evaluates_every_kind_and_level(in_results):

@@ -106,9 +106,14 @@ def _full_train() -> TrainConfig:
 
 
 #: Adam updates per model (training study: docs/decisions.md, 'Training study'): the full profile's
-#: is what fits about an hour on 2 cores with 3 seeds; the paper profile's is the studied plateau.
+#: default, which each table job replaces by its method's budget (:data:`FULL_METHOD_UPDATES`);
+#: the paper profile's is the studied plateau, the same for every method.
 FULL_UPDATES = 6000
 PAPER_UPDATES = 12000
+#: The full profile's budget per method, by the training study's rule (the first checkpoint within
+#: 3 points of the method's best seed mean over 1 k ... 12 k updates; figures/convergence.md).
+FULL_METHOD_UPDATES: tuple[tuple[str, int], ...] = (("bc", 8000), ("mdn", 8000), ("latent_p", 6000),
+                                                    ("latent_pi", 6000))
 
 
 #: Model and training fields that are properties of a job, not of the settings (its method, C, seed)
@@ -135,6 +140,9 @@ class FetchPushSettings:
     evaluation: FetchPushEvaluation = dataclasses.field(default_factory=FetchPushEvaluation)
     n_seeds: int = 3                       # trained models per cell (seeds 0 .. n_seeds - 1); paper profile: 5
     profile: str = "full"                  # the profile these settings were resolved for (names the jobs)
+    #: ((method, Adam updates), ...): the table jobs' train.max_updates per method (:meth:`for_method`);
+    #: a method not listed keeps train.max_updates. Not in any job's params: a job carries the value it got.
+    method_updates: tuple[tuple[str, int], ...] = FULL_METHOD_UPDATES
 
     def __post_init__(self) -> None:
         for name, kind in (("model", ModelConfig), ("train", TrainConfig), ("data", FetchPushData),
@@ -145,6 +153,21 @@ class FetchPushSettings:
             raise ValueError(f"FetchPushSettings.n_seeds must be an int >= 1, got {self.n_seeds!r}")
         if self.profile not in PROFILES:
             raise ValueError(f"FetchPushSettings.profile must be one of {PROFILES}, got {self.profile!r}")
+        try:
+            budgets = dict(self.method_updates)
+        except (TypeError, ValueError):
+            budgets = None
+        if (budgets is None or len(budgets) != len(self.method_updates) or not set(budgets) <= set(methods.METHODS)
+                or not all(_count(value) for value in budgets.values())):
+            raise ValueError("FetchPushSettings.method_updates must be distinct (method, updates >= 1) pairs of "
+                             f"methods {sorted(methods.METHODS)}, got {self.method_updates!r}")
+        object.__setattr__(self, "method_updates", tuple((name, int(value)) for name, value in self.method_updates))
+
+    def for_method(self, method: str) -> "FetchPushSettings":
+        """These settings with ``train.max_updates`` set to ``method``'s budget in :attr:`method_updates`
+        (unchanged if it has none): what a table job of ``method`` trains with."""
+        budget = dict(self.method_updates).get(methods.get(method).name)
+        return self if budget is None else replace_fields(self, {"train.max_updates": budget})
 
     def parts(self) -> dict[str, dict[str, Any]]:
         """``{part: {field: value}}`` of the four parts, without the per-job fields."""
@@ -189,7 +212,7 @@ OVERRIDES = {
               "train.max_epochs": 1, "train.patience": 1, "evaluation.n_test_episodes": 2,
               "evaluation.noise_levels": (0.0, 0.002)},
     "full": {},
-    "paper": {"profile": "paper", "n_seeds": 5, "train.max_updates": PAPER_UPDATES},
+    "paper": {"profile": "paper", "n_seeds": 5, "train.max_updates": PAPER_UPDATES, "method_updates": ()},
 }
 
 
@@ -197,9 +220,9 @@ def sweep_settings(profile: str, overrides: dict[str, Any] | None = None) -> Fet
     """The settings of ``profile`` ("quick", "full" or "paper"), with ``overrides`` (dotted names,
     e.g. ``{"model.integral_window": 5}``) on top.
 
-    ``full``: 3 seeds per cell (75 jobs) at :data:`FULL_UPDATES`, sized for about an hour on the
-    project's 2-core machine with ``--jobs 2``; ``paper``: the paper's 5 seeds (125 jobs) at the
-    training study's plateau, :data:`PAPER_UPDATES`. Why each value: docs/decisions.md,
+    ``full``: 3 seeds per cell (75 jobs), each method at its budget in :data:`FULL_METHOD_UPDATES`,
+    sized for about an hour on the project's 2-core machine with ``--jobs 2``; ``paper``: the
+    paper's 5 seeds (125 jobs) at the training study's plateau, :data:`PAPER_UPDATES`. Why each value: docs/decisions.md,
     'Experiments' and 'Training study'.
     """
     return replace_fields(resolve(FetchPushSettings(), OVERRIDES, profile), overrides or {})

@@ -42,9 +42,9 @@ from latentpi_lite.experiments.stage import StageOutput
 from latentpi_lite.pipeline import sweep
 from latentpi_lite.tasks import fetchpush
 
-#: Dense candidate levels (training-std units): 0 to 0.4 in steps of 0.01. The scripted expert,
+#: Dense candidate levels (training-std units): 0 to 1.2 in steps of 0.02. The scripted expert,
 #: which reads positions only, falls from 100 % to 8 % between 0.03 and 0.12 of the positions' std.
-CANDIDATE_NOISE_LEVELS: tuple[float, ...] = tuple(round(0.01 * step, 2) for step in range(41))
+CANDIDATE_NOISE_LEVELS: tuple[float, ...] = tuple(round(0.02 * step, 2) for step in range(61))
 N_GRID_LEVELS = 5                  # levels of the calibrated grid, 0 included
 MIN_FIRST_LEVEL_FRACTION = 0.5     # BC's success at the first nonzero level / its clean success, at least
 RATIO_TOLERANCE = 0.05             # |AUC / clean - target| beyond this is reported as a problem
@@ -163,7 +163,7 @@ def calibration_jobs(settings: ef.FetchPushSettings, candidates=CANDIDATE_NOISE_
     grid (no disturbances): otherwise the models of Table Ib's BC row."""
     calibration = replace_fields(settings, {"evaluation.noise_levels": tuple(candidates)})
     inputs = ef.job_inputs(calibration)
-    return [ef.make_job("bc", None, 1.0, seed, calibration, inputs) for seed in range(settings.n_seeds)]
+    return [ef.make_job("bc", None, 1.0, seed, calibration.for_method("bc"), inputs) for seed in range(settings.n_seeds)]
 
 
 def bc_candidate_success(records: Sequence[dict]) -> np.ndarray:

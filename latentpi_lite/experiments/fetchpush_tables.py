@@ -128,11 +128,12 @@ def is_disturbance_cell(method: str, n_skills: int | None, data_fraction: float)
 
 def table_job(method: str, n_skills: int | None, data_fraction: float, seed: int,
               settings: FetchPushSettings, inputs: dict[str, str | None] | None = None) -> sweep.Job:
-    """The job every table lists for this cell: :func:`make_job`, with the disturbance grid
+    """The job every table lists for this cell: :func:`make_job` with the method's budget
+    (:meth:`FetchPushSettings.for_method`) and the disturbance grid
     :data:`fetchpush.DISTURBANCE_LEVELS` for Table III's cells (:func:`is_disturbance_cell`), so
     those models are trained once for Tables I, II and III and no other job runs the grid."""
     disturbances = fetchpush.DISTURBANCE_LEVELS if is_disturbance_cell(method, n_skills, data_fraction) else None
-    return make_job(method, n_skills, data_fraction, seed, settings, inputs, disturbances)
+    return make_job(method, n_skills, data_fraction, seed, settings.for_method(method), inputs, disturbances)
 
 
 # --------------------------------------------------------------------------------------------
