@@ -210,6 +210,16 @@ def _setup_section(fp, letters) -> list[str]:
             f"paper's ELBO); observation-noise levels {list(letters.observation_levels)}, plant-noise "
             f"levels {list(letters.plant_levels)} (normalised units), {letters.n_rollouts} rollouts per "
             "letter and level.",
+            "* What changed since the first full-profile run (commit 2ed57fc: 400 demonstrations, 40 epochs, "
+            "about 900 updates at a constant learning rate 3e-3, action weight 10, noise in metres on all 28 "
+            "channels), and why: those models were under-trained and short of data, every method 25-60 points "
+            "below the paper, BC included. The training study (`figures/convergence.md`) chose the number of "
+            "demonstrations by BC alone, the action weight by validation rollouts (the reconstruction term's "
+            "gradient on the encoder outweighs the action term's 56-86 times), a lower rate with parameter "
+            "averaging (single checkpoints swung by up to 18 points) and each method's budget from its curve. "
+            "The noise now goes only on channels that carry information, in units of their training std, on "
+            "a grid calibrated on BC alone (one constant channel used to decide the robustness AUC); Table III "
+            "and claim 6 are new.",
             "* Settings: `latentpi_lite.experiments.fetchpush_job.FetchPushSettings` and "
             "`latentpi_lite.experiments.fig2_job.Fig2Settings`; the measurements behind them: "
             "`docs/decisions.md`, 'Experiments'.", ""]
