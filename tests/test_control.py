@@ -432,6 +432,74 @@ def test_switching_loop_reset_restarts_the_window():
     assert 0 < overshoot_reset < 0.3 < 0.6 < overshoot_without
 
 
+# ----------------------------------------------------------------------------- stability limits, step metrics
+
+def test_jury_test_agrees_with_the_roots():
+    rng = np.random.default_rng(RNG_SEED)
+    for degree in range(1, 13):
+        for _ in range(100):
+            coefficients = rng.normal(size=degree + 1) * rng.uniform(0.1, 3.0)
+            radius = np.max(np.abs(np.roots(coefficients)))
+            if abs(radius - 1) > 1e-8:
+                assert control.jury_stable(coefficients) == (radius < 1), coefficients
+        inside = rng.uniform(0, 0.99, degree) * np.exp(1j * rng.uniform(0, np.pi, degree))
+        stable = np.real(np.poly(np.concatenate([inside, inside.conj()])))
+        assert control.jury_stable(stable)
+        assert control.jury_stable(np.concatenate([[0.0, 0.0], stable]))           # leading zeros ignored
+        assert not control.jury_stable(np.polymul(stable, [1.0, -1.01]))
+
+
+def test_jury_test_second_order_textbook_conditions():
+    assert not control.jury_stable(np.poly([1.0, 0.5]))           # a root on the circle is not inside
+    # q^2 + a1 q + a0 is stable iff |a0| < 1, 1 + a1 + a0 > 0, 1 - a1 + a0 > 0
+    for a1 in np.linspace(-2.5, 2.5, 41):
+        for a0 in np.linspace(-1.4, 1.4, 37):
+            conditions = abs(a0) < 1 and 1 + a1 + a0 > 0 and 1 - a1 + a0 > 0
+            if min(abs(abs(a0) - 1), abs(1 + a1 + a0), abs(1 - a1 + a0)) > 1e-9:
+                assert control.jury_stable([1.0, a1, a0]) == conditions
+
+
+@pytest.mark.parametrize("kp, b", [(0.5, 1.0), (0.3, 2.0)])
+def test_ki_stability_limits_hand_derived(kp, b):
+    plant = LatentPlant("integrator", gain=b)
+    limit = lambda **kwargs: control.ki_stability_limit(plant, LatentController(kp, 0.1, **kwargs))  # noqa: E731
+    assert limit(integrator="window", window=1) == pytest.approx(2 / b - kp, rel=1e-8)      # b (kp + ki) < 2
+    assert limit(integrator="window", window=2) == pytest.approx(1 / b, rel=1e-8)           # b ki < 1
+    assert limit(integrator="true") == pytest.approx(4 / b - 2 * kp, rel=1e-8)               # Jury: 1 - a1 + a0 > 0
+    leak = 0.9
+    assert limit(integrator="leaky", leak=leak) == pytest.approx((1 + leak) * (2 - b * kp) / b, rel=1e-8)
+    # the longer the window, the less integral gain the loop tolerates; the true integral tolerates the most
+    windows = [limit(integrator="window", window=window) for window in (1, 2, 3, 5, 10, 20)]
+    assert all(shorter > longer for shorter, longer in zip(windows, windows[1:]))
+    assert limit(integrator="true") > windows[0]
+
+
+def test_ki_stability_limit_is_the_spectral_radius_crossing():
+    plant = LatentPlant("lag", pole=0.8)
+    controller = LatentController(0.5, 0.05, "window", window=10)
+    limit = control.ki_stability_limit(plant, controller)
+    below, above = (LatentController(0.5, limit * factor, "window", window=10) for factor in (0.999, 1.001))
+    assert control.spectral_radius(plant, below) < 1 < control.spectral_radius(plant, above)
+    assert control.ki_stability_limit(plant, LatentController(0.5, 0.05, "true")) == pytest.approx(17.0)
+    assert control.ki_stability_limit(plant, LatentController(0.5, 0.05, "true"), ki_max=10.0) == math.inf
+    assert control.ki_stability_limit(LatentPlant(gain=5.0), controller) == 0.0   # the P loop is unstable already
+
+
+def test_step_metrics_closed_forms():
+    # P on the integrator plant: z_t = 1 - (1 - b kp)^t, no overshoot, inside 2 % once (1 - b kp)^t <= 0.02
+    plant = LatentPlant("integrator")
+    metrics = control.step_metrics(plant, LatentController(0.5), 60)
+    assert metrics.final == 1.0 and metrics.overshoot == 0.0 and metrics.settling_step == 6   # 0.5^6 < 0.02 < 0.5^5
+    response = control.simulate_loop(plant, LatentController(0.5, 0.05, "window", window=10), 60, goal=1.0)
+    metrics = control.step_metrics(plant, LatentController(0.5, 0.05, "window", window=10), 60)
+    assert metrics.peak == pytest.approx(response.latent.max()) and metrics.overshoot == pytest.approx(metrics.peak - 1)
+    assert np.all(np.abs(response.latent[metrics.settling_step:] - 1) <= 0.02)
+    assert abs(response.latent[metrics.settling_step - 1] - 1) > 0.02
+    lag = LatentPlant("lag", pole=0.8)
+    assert control.step_metrics(lag, LatentController(0.5), 60).final == pytest.approx(1 / 3)   # kp k / (1 + kp k)
+    assert control.step_metrics(lag, LatentController(0.5, 0.05, "true"), 60).settling_step is None   # still creeping
+
+
 @pytest.mark.parametrize("make", [
     lambda: LatentController(0.5, 0.1),                              # ki without an integrator
     lambda: LatentController(0.5, 0.1, "window"),                    # window missing
@@ -449,6 +517,12 @@ def test_switching_loop_reset_restarts_the_window():
     lambda: control.simulate_switching_loop(LatentPlant(), LatentController(0.5), np.zeros((2, 2)),
                                             np.zeros(5, int), disturbance=np.zeros(3)),
     lambda: control.spectral_radius_sweep(LatentPlant(), 0.5, [], [1]),
+    lambda: control.jury_stable([0.0, 0.0]),
+    lambda: control.jury_stable([1.0, float("nan")]),
+    lambda: control.ki_stability_limit(LatentPlant(), LatentController(0.5)),
+    lambda: control.ki_stability_limit(LatentPlant(), LatentController(0.5, 0.1, "true"), ki_max=0.0),
+    lambda: control.step_metrics(LatentPlant(), LatentController(0.5), 60, band=0.0),
+    lambda: control.step_metrics(LatentPlant(), LatentController(2.5), 60),      # unstable: no final value
 ])
 def test_model_builder_bad_inputs(make):
     with pytest.raises(ValueError):

@@ -19,25 +19,26 @@ import numpy as np
 
 def p_from_linear(weight: np.ndarray, bias: np.ndarray, return_residual: bool = False,
                   rtol: float = 1e-10):
-    """Rewrite a linear action head ``u = W z + b`` as a P controller ``u = K (g - z)``.
+    """Rewrite a linear action head ``u = M z + b`` as a P controller ``u = K (g - z)``.
 
-    ``K = -W`` always; the goal solves ``K g = b``, i.e. ``-W g = b``, in the least-squares sense:
-    ``g = -W^+ b`` (Moore-Penrose pseudo-inverse, the minimum-norm solution when ``W`` has a null
-    space, i.e. when latent_dim > rank W). The rewrite is exact iff ``b`` lies in the range of ``W``
-    (always so when ``W`` has full row rank, e.g. a generic ``W`` with action_dim <= latent_dim).
-    Otherwise ``u = K (g - z) + r`` with the **residual** ``r = (I - W W^+) b``: the part of ``b``
-    orthogonal to range(W), a constant action offset no goal can produce.
+    (``M`` is the head's weight, which the paper calls ``W``; ``W`` is the window length here.)
+    ``K = -M`` always; the goal solves ``K g = b``, i.e. ``-M g = b``, in the least-squares sense:
+    ``g = -M^+ b`` (Moore-Penrose pseudo-inverse, the minimum-norm solution when ``M`` has a null
+    space, i.e. when latent_dim > rank M). The rewrite is exact iff ``b`` lies in the range of ``M``
+    (always so when ``M`` has full row rank, e.g. a generic ``M`` with action_dim <= latent_dim).
+    Otherwise ``u = K (g - z) + r`` with the **residual** ``r = (I - M M^+) b``: the part of ``b``
+    orthogonal to range(M), a constant action offset no goal can produce.
 
-    =============== ============================ =============================================
-    argument        shape                        meaning
-    =============== ============================ =============================================
-    weight          ``(..., action_dim, latent_dim)`` ``W`` (a stack of heads, e.g. one per skill)
-    bias            ``(..., action_dim)``          ``b``
-    return_residual bool                         also return ``r``
-    rtol            float                        singular values below ``rtol * max`` count as 0
+    =============== ================================= ==========================================
+    argument        shape                             meaning
+    =============== ================================= ==========================================
+    weight          ``(..., action_dim, latent_dim)`` ``M`` (a stack of heads, e.g. one per skill)
+    bias            ``(..., action_dim)``             ``b``
+    return_residual bool                              also return ``r``
+    rtol            float                             singular values below ``rtol * max`` count as 0
     returns         ``K (..., action_dim, latent_dim)``, ``g (..., latent_dim)``
                     [, ``r (..., action_dim)``]
-    =============== ============================ =============================================
+    =============== ================================= ==========================================
     """
     weight = np.asarray(weight, dtype=float)
     bias = np.asarray(bias, dtype=float)
@@ -52,19 +53,19 @@ def p_from_linear(weight: np.ndarray, bias: np.ndarray, return_residual: bool = 
     goal = -np.einsum("...ij,...j->...i", np.linalg.pinv(weight, rtol=rtol), bias)
     if not return_residual:
         return gain, goal
-    residual = bias - np.einsum("...ij,...j->...i", weight, -goal)   # b - W W^+ b
+    residual = bias - np.einsum("...ij,...j->...i", weight, -goal)   # b - M M^+ b
     return gain, goal, residual
 
 
 def linear_from_p(gain: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The linear head ``u = W z + b`` of a P controller ``u = K (g - z)``: ``W = -K``, ``b = K g``.
+    """The linear head ``u = M z + b`` of a P controller ``u = K (g - z)``: ``M = -K``, ``b = K g``.
 
     ========= ================================= ========================
     argument  shape                             meaning
     ========= ================================= ========================
     gain      ``(..., action_dim, latent_dim)``  ``K``
     goal      ``(..., latent_dim)``              ``g``
-    returns   ``W`` like ``gain``, ``b (..., action_dim)``
+    returns   ``M`` like ``gain``, ``b (..., action_dim)``
     ========= ================================= ========================
     """
     gain = np.asarray(gain, dtype=float)

@@ -19,8 +19,11 @@ from latentpi_lite.experiments.stage import StageOutput
 KP, KI = 0.5, 0.05                 # the loops' proportional and integral gains (per step)
 WINDOWS = (1, 2, 5, 10, 20)        # integral windows W compared
 LEAK = 0.9                         # the leaky integrator's lambda (DC-equivalent to W = 10)
-#: Grid sizes per profile: the Bode plot's frequency points and the ``K_I`` values of the stability map.
-GRIDS = {"quick": {"n_frequencies": 200, "n_ki_values": 21}, "full": {"n_frequencies": 1000, "n_ki_values": 161}}
+STEP_WINDOW = 60                   # steps of the goal step before the disturbance arrives (figure and table)
+#: Grid sizes per profile: the Bode plot's frequency points, the ``K_I`` values of the stability
+#: curves (log-spaced) and of the pole map (linear).
+GRIDS = {"quick": {"n_frequencies": 200, "n_ki_values": 81, "n_pole_ki_values": 26},
+         "full": {"n_frequencies": 1000, "n_ki_values": 401, "n_pole_ki_values": 101}}
 
 
 def plants() -> list[control.LatentPlant]:
@@ -38,12 +41,44 @@ def step_controllers() -> list[control.LatentController]:
 
 
 def ki_values(grid: dict[str, int]) -> np.ndarray:
-    """The ``K_I`` grid of the stability map, 0 .. 0.4."""
-    return np.linspace(0.0, 0.4, grid["n_ki_values"])
+    """The ``K_I`` grid of the stability curves: log-spaced from 1e-3 to 30, past every limit of
+    the two plants (the lag's true-integral limit is 17)."""
+    return np.geomspace(1e-3, 30.0, grid["n_ki_values"])
+
+
+def pole_ki_values(grid: dict[str, int]) -> np.ndarray:
+    """The ``K_I`` grid of the pole map (W = 5, integrator plant), 0 .. 0.5: its poles leave the
+    unit circle at ``K_I = 0.406``."""
+    return np.linspace(0.0, 0.5, grid["n_pole_ki_values"])
+
+
+def step_table(steps: int = STEP_WINDOW) -> list[dict]:
+    """The numbers behind ``01_step_responses.png``'s goal step, one row per plant and controller:
+    ``{"plant", "controller", "final", "overshoot", "settling_step"}`` (:func:`control.step_metrics`,
+    2 % band; ``settling_step`` None: not settled within ``steps``)."""
+    rows = []
+    for plant in plants():
+        for controller in step_controllers():
+            metrics = control.step_metrics(plant, controller, steps)
+            rows.append({"plant": plant.kind, "controller": controller.label, "final": metrics.final,
+                         "overshoot": metrics.overshoot, "settling_step": metrics.settling_step})
+    return rows
+
+
+def stability_limits(windows=WINDOWS) -> dict[str, dict[object, float]]:
+    """``{plant kind: {W or "true": the largest stable K_I}}`` at ``K_P = KP``
+    (:func:`control.ki_stability_limit`, the Jury test)."""
+    limits = {}
+    for plant in plants():
+        row = {window: control.ki_stability_limit(plant, control.LatentController(KP, KI, "window", window=window))
+               for window in windows}
+        row["true"] = control.ki_stability_limit(plant, control.LatentController(KP, KI, "true"))
+        limits[plant.kind] = row
+    return limits
 
 
 def linear_vs_p_figure(grid: dict[str, int]):
-    """``01_linear_vs_p.png``: a linear head as a P controller, with a bias in and off range(W)."""
+    """``01_linear_vs_p.png``: a linear head ``u = M z + b`` as a P controller, with a bias in and off range(M)."""
     return control.plot_linear_vs_p(weight=[[1.0], [0.5]], bias_in_range=[-0.5, -0.25], bias_off_range=[-0.5, 0.5])
 
 
@@ -54,17 +89,20 @@ def integrator_bode_figure(grid: dict[str, int]):
 
 def step_responses_figure(grid: dict[str, int]):
     """``01_step_responses.png``: step and load-disturbance responses on both plants."""
-    return control.plot_step_responses(plants(), step_controllers(), steps=120, disturbance_at=60, disturbance=0.5)
+    return control.plot_step_responses(plants(), step_controllers(), steps=2 * STEP_WINDOW,
+                                       disturbance_at=STEP_WINDOW, disturbance=0.5)
 
 
 def stability_figure(grid: dict[str, int]):
-    """``01_stability.png``: the closed loop's spectral radius against ``K_I`` per window."""
-    return control.plot_stability(plants(), KP, ki_values(grid), windows=WINDOWS)
+    """``01_stability.png``: the W = 5 loop's poles, and the spectral radius against ``K_I`` per window."""
+    return control.plot_stability(plants(), KP, ki_values(grid), windows=WINDOWS, pole_window=5,
+                                  pole_ki_values=pole_ki_values(grid))
 
 
 def steady_state_figure(grid: dict[str, int]):
     """``01_steady_state.png``: constant-disturbance offsets and ramp tracking per window."""
-    return control.plot_steady_state(plants(), KP, KI, windows=WINDOWS, steps=800, ramp_rate=0.01, ramp_window=10)
+    return control.plot_steady_state(plants(), KP, KI, windows=WINDOWS, steps=800, ramp_rate=0.01, ramp_window=10,
+                                     ramp_steps=150)
 
 
 def skill_switch_figure(grid: dict[str, int]):
@@ -81,7 +119,7 @@ FIGURES = {"01_linear_vs_p.png": linear_vs_p_figure, "01_integrator_bode.png": i
 
 def notebook01_figures(profile: str, command: str | None = None, n_jobs: int | None = None) -> StageOutput:
     """The ``reproduce`` stage: every ``01_*.png`` with provenance (no sweep: ``n_jobs`` is unused).
-    The profile only coarsens the ``K_I`` grid and the Bode frequency grid (:data:`GRIDS`)."""
+    The profile only coarsens the ``K_I`` grids and the Bode frequency grid (:data:`GRIDS`)."""
     import matplotlib.pyplot as plt
 
     if profile not in GRIDS:
