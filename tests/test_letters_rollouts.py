@@ -438,3 +438,54 @@ def test_writing_extent_against_hand_computed_paths(sequences):
         ("a", "latent_pi"): shifted[None, :-1], ("a", "latent_p"): mean_path[None]})
     with pytest.raises(ValueError, match="do not cover"):
         exl.writing_extent(short, sequences)
+
+
+def _data_units_per_inch(axis) -> tuple[float, float]:
+    """(x, y) data units per inch of a drawn axis box."""
+    axis.figure.canvas.draw()
+    box = axis.get_window_extent().transformed(axis.figure.dpi_scale_trans.inverted())
+    (x0, x1), (y0, y1) = axis.get_xlim(), axis.get_ylim()
+    return (x1 - x0) / box.width, (y1 - y0) / box.height
+
+
+def test_letter_figures_share_one_scale_with_labelled_axes(sequences):
+    """05_data_letters.png and 05_letter_examples.png: every panel at the same data units per inch
+    in x and y (equal aspect), axes labelled in data units, and the noise-free rollouts and data
+    inside each column's window; a noisy rollout that leaves it is said so in the panel's title."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure = exl.plot_data_letters(sequences)
+    scales = np.array([_data_units_per_inch(axis) for axis in figure.axes if axis.lines])
+    assert scales.shape == (2, 2)                              # two letters (a, o) x (x, y)
+    np.testing.assert_allclose(scales, scales[0, 0], rtol=0.02)
+    assert figure.axes[0].get_ylabel() == "y (data units)" and figure.axes[0].get_xlabel() == "x (data units)"
+    plt.close(figure)
+
+    rows = {letter: np.flatnonzero(sequences.labels == sequences.letter_key.index(letter)) for letter in ("a", "o")}
+    first = {letter: sequences.positions[r[0], :sequences.lengths[r[0]]] for letter, r in rows.items()}
+    far = {letter: path + np.linspace(0, 500, len(path))[:, None] for letter, path in first.items()}
+    examples = {}
+    for letter in ("a", "o"):
+        for kind in exl.NOISE_KINDS:
+            for method in ("latent_pi", "latent_p"):
+                noisy = far[letter] if (letter, kind, method) == ("o", "plant", "latent_p") else first[letter]
+                examples[(letter, kind, method)] = np.stack([np.stack([first[letter]] * exl.N_EXAMPLE_ROLLOUTS),
+                                                             np.stack([noisy] * exl.N_EXAMPLE_ROLLOUTS)])
+    results = exl.Fig2Results(letters=("a", "o"), methods=("latent_pi", "latent_p"),
+                              levels={kind: np.array([0.0, 0.1]) for kind in exl.NOISE_KINDS},
+                              seeds={"latent_pi": (0,), "latent_p": (0,)}, curves={}, examples=examples)
+    figure = exl.plot_letter_examples(results, sequences)
+    axes = np.array(figure.axes[:6]).reshape(3, 2)
+    scales = np.array([_data_units_per_inch(axis) for axis in axes.flat])
+    np.testing.assert_allclose(scales, scales[0, 0], rtol=0.02)
+    for column in range(2):                                    # one window per letter, every row
+        assert len({axis.get_xlim() for axis in axes[:, column]}) == 1
+        assert len({axis.get_ylim() for axis in axes[:, column]}) == 1
+    assert [axis.get_xlabel() for axis in axes[-1]] == ["x (data units)"] * 2
+    assert [axes[row, 0].get_ylabel() for row in range(3)] == ["y (data units)"] * 3
+    titles = [axis.get_title() for axis in axes[1:].flat]
+    assert ["units away" in title for title in titles] == [False, False, False, True]
+    plt.close(figure)

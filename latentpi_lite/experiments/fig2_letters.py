@@ -256,69 +256,137 @@ def plot_validation_curves(results: Fig2Results):
     return figure
 
 
+def _letter_windows(paths_by_letter: dict[str, list[np.ndarray]], pad: float = 0.08
+                    ) -> dict[str, tuple[tuple[float, float], tuple[float, float]]]:
+    """Per letter, the x-y window ``((x0, x1), (y0, y1))`` (data units) that holds its paths
+    ``(T, >= 2)`` with a margin of ``pad`` times the tallest letter's height. Every window has the
+    same height, so panels drawn at their windows' width ratios share one scale."""
+    boxes = {}
+    for letter, paths in paths_by_letter.items():
+        points = np.concatenate([np.asarray(path)[:, :2] for path in paths])
+        points = points[np.all(np.isfinite(points), axis=1)]
+        boxes[letter] = points.min(axis=0), points.max(axis=0)
+    margin = pad * max(float(high[1] - low[1]) for low, high in boxes.values())
+    height = max(float(high[1] - low[1]) for low, high in boxes.values()) + 2 * margin
+    windows = {}
+    for letter, (low, high) in boxes.items():
+        middle = 0.5 * float(low[1] + high[1])
+        windows[letter] = ((float(low[0]) - margin, float(high[0]) + margin),
+                           (middle - height / 2, middle + height / 2))
+    return windows
+
+
+def _letter_axes(n_rows: int, windows: dict, width_in: float = 12.0, title_in: float = 0.75):
+    """A figure of ``n_rows`` x letters panels, each sized to its window (one scale for all)."""
+    import matplotlib.pyplot as plt
+
+    widths = [x1 - x0 for (x0, x1), _ in windows.values()]
+    height = next(iter(windows.values()))[1][1] - next(iter(windows.values()))[1][0]
+    inch_per_unit = (width_in - 0.9 - 0.35 * len(widths)) / sum(widths)
+    figure, axes = plt.subplots(n_rows, len(widths), squeeze=False,
+                                figsize=(width_in, n_rows * (height * inch_per_unit + title_in) + 0.9),
+                                gridspec_kw={"width_ratios": widths})
+    for row in axes:
+        for axis, ((x0, x1), (y0, y1)) in zip(row, windows.values()):
+            axis.set_xlim(x0, x1)
+            axis.set_ylim(y0, y1)
+            axis.set_aspect("equal", adjustable="box")
+            axis.tick_params(labelsize=7)
+            axis.grid(alpha=0.25, lw=0.4)
+        row[0].set_ylabel("y (data units)", fontsize=8)
+    for axis in axes[-1]:
+        axis.set_xlabel("x (data units)", fontsize=8)
+    return figure, axes
+
+
 def plot_data_letters(sequences: letters.LetterSequences, letter_names: tuple[str, ...] | None = None,
                       n_per_letter: int = 5):
     """x-y pen paths of the first ``n_per_letter`` samples of each letter, with the per-step mean.
 
-    Only the x and y channels are drawn; the third state channel (pen force) is in the models'
-    state and in the position-space Frechet distance but not in these pictures.
+    Data units (the cumulative sum of the file's velocities), one scale and equal aspect in every
+    panel, so the letters are drawn to size. Only the x and y channels are drawn; the third state
+    channel (pen force) is in the models' state and in the position-space Frechet distance but
+    not in these pictures.
     """
-    import matplotlib.pyplot as plt
-
     letter_names = tuple(letter_names) if letter_names is not None else sequences.letter_key
-    figure, axes = plt.subplots(1, len(letter_names), figsize=(2.8 * len(letter_names), 2.8), squeeze=False)
+    members = {letter: np.flatnonzero(sequences.labels == sequences.letter_key.index(letter))
+               for letter in letter_names}
+    drawn = {letter: [sequences.positions[m, :sequences.lengths[m]] for m in rows[:n_per_letter]]
+             for letter, rows in members.items()}
+    figure, axes = _letter_axes(1, _letter_windows(drawn))
     for axis, letter in zip(axes[0], letter_names):
-        members = np.flatnonzero(sequences.labels == sequences.letter_key.index(letter))
-        for member in members[:n_per_letter]:
-            axis.plot(*sequences.positions[member, :sequences.lengths[member], :2].T, color="0.4", lw=0.8)
-        length = int(sequences.lengths[members].max())
-        mean_path = sequences.positions[members, :length, :2].mean(axis=0)
-        axis.plot(*mean_path.T, color="tab:red", lw=1.4, ls="--", label="mean of all")
-        axis.set_title(f"'{letter}': {len(members)} samples, {length} steps", fontsize=9)
-        axis.set_aspect("equal", adjustable="datalim")
-        axis.tick_params(labelsize=7)
-    axes[0, 0].legend(fontsize=7)
-    figure.tight_layout()
+        for path in drawn[letter]:
+            axis.plot(*path[:, :2].T, color="0.45", lw=0.8)
+        length = int(sequences.lengths[members[letter]].max())
+        mean_path = sequences.positions[members[letter], :length, :2].mean(axis=0)
+        axis.plot(*mean_path.T, color="tab:red", lw=1.5, ls="--")
+        axis.plot(0, 0, "o", color="black", ms=3)
+        axis.set_title(f"'{letter}': {len(members[letter])} samples, {length} steps", fontsize=9)
+    figure.legend(handles=[_line("0.45", f"first {n_per_letter} samples"), _line("tab:red", "mean of all", "--"),
+                           _line("black", "start (every sample)", "", "o")],
+                  loc="lower center", ncol=3, fontsize=8, frameon=False)
+    figure.suptitle("Training letters, x-y pen path (one scale in every panel)", fontsize=10)
+    figure.tight_layout(rect=(0, 0.08, 1, 1))
     return figure
+
+
+def _line(colour: str, label: str, style: str = "-", marker: str = ""):
+    """A legend entry: a line (``style``, "" for none) and/or a ``marker``."""
+    from matplotlib.lines import Line2D
+
+    return Line2D([], [], color=colour, ls=style if style else "none", marker=marker, lw=1.5, label=label)
+
+
+def _leaves(path: np.ndarray, window) -> bool:
+    """Whether ``path (T, >= 2)`` leaves the x-y ``window ((x0, x1), (y0, y1))`` anywhere."""
+    (x0, x1), (y0, y1) = window
+    return bool(np.any((path[:, 0] < x0) | (path[:, 0] > x1) | (path[:, 1] < y0) | (path[:, 1] > y1)))
 
 
 def plot_letter_examples(results: Fig2Results, sequences: letters.LetterSequences,
                          n_data: int = 5, level_index: int = -1):
-    """x-y pen paths: a few data samples per letter, then each head's rollouts.
+    """x-y pen paths: a few data samples per letter, then each head's rollouts (first seed).
 
     Columns: letters; rows: the data, then per head the zero-noise rollout (black) with
-    ``N_EXAMPLE_ROLLOUTS`` rollouts at ``levels[kind][level_index]`` of each kind.
+    ``N_EXAMPLE_ROLLOUTS`` rollouts at ``levels[kind][level_index]`` of each kind. Data units,
+    one scale and equal aspect in every panel; each column's window is the data samples' (so a
+    badly written letter cannot shrink the data to a dot). A model's path may leave it: the
+    panel's title then says so, and for noisy paths how far from the start the farthest one ends.
     """
-    import matplotlib.pyplot as plt
-
-    rows = 1 + len(results.methods)
-    figure, axes = plt.subplots(rows, len(results.letters), figsize=(2.8 * len(results.letters), 2.6 * rows),
-                                squeeze=False)
+    members = {letter: np.flatnonzero(sequences.labels == sequences.letter_key.index(letter))[:n_data]
+               for letter in results.letters}
+    data = {letter: [sequences.positions[m, :sequences.lengths[m]] for m in rows] for letter, rows in members.items()}
+    noise_free = {(letter, method): results.examples[(letter, NOISE_KINDS[0], method)][0, 0]
+                  for letter in results.letters for method in results.methods}
+    windows = _letter_windows(data, pad=0.15)
+    figure, axes = _letter_axes(1 + len(results.methods), windows, title_in=1.0)   # room for 3-line titles
+    colours = dict(zip(NOISE_KINDS, ("tab:green", "tab:red")))
     for column, letter in enumerate(results.letters):
-        label = sequences.letter_key.index(letter)
-        members = np.flatnonzero(sequences.labels == label)[:n_data]
         axis = axes[0, column]
-        for member in members:
-            length = sequences.lengths[member]
-            axis.plot(*sequences.positions[member, :length, :2].T, color="0.3", lw=1)
-        axis.set_title(f"'{letter}': {len(members)} data samples", fontsize=9)
+        for path in data[letter]:
+            axis.plot(*path[:, :2].T, color="0.45", lw=0.9)
+        axis.set_title(f"'{letter}': {len(data[letter])} data samples", fontsize=9)
         for row, method in enumerate(results.methods, start=1):
             axis = axes[row, column]
-            for kind, colour in zip(NOISE_KINDS, ("tab:green", "tab:red")):
-                paths = results.examples[(letter, kind, method)]            # (L, K, T, 3)
-                level = results.levels[kind][level_index]
-                for k, path in enumerate(paths[level_index]):
-                    axis.plot(path[:, 0], path[:, 1], color=colour, lw=0.8, alpha=0.7,
-                              label=f"{kind} σ={level:g}" if k == 0 else None)
-            zero = results.examples[(letter, NOISE_KINDS[0], method)][0, 0]
-            axis.plot(zero[:, 0], zero[:, 1], color="black", lw=1.4, label="no noise")
-            axis.set_title(f"{METHOD_LABELS[method]} (seed {results.seeds[method][0]})", fontsize=9)
-            if column == 0:
-                axis.legend(fontsize=6, loc="best")
-    for axis in axes.flat:
-        axis.set_aspect("equal", adjustable="datalim")
-        axis.tick_params(labelsize=7)
-    figure.tight_layout()
+            farthest, outside = 0.0, False
+            for kind in NOISE_KINDS:
+                for path in results.examples[(letter, kind, method)][level_index]:      # (T, 3) each
+                    axis.plot(path[:, 0], path[:, 1], color=colours[kind], lw=0.8, alpha=0.7)
+                    outside |= _leaves(path, windows[letter])
+                    farthest = max(farthest, float(np.linalg.norm(path[-1, :2] - path[0, :2])))
+            axis.plot(*noise_free[(letter, method)][:, :2].T, color="black", lw=1.4)
+            notes = ["no noise: off the frame"] if _leaves(noise_free[(letter, method)], windows[letter]) else []
+            notes += [f"noisy: up to {farthest:.0f} units away"] if outside else []
+            axis.set_title("\n".join([f"{METHOD_LABELS[method]} (seed {results.seeds[method][0]})"] + notes),
+                           fontsize=8)
+    levels = {kind: results.levels[kind][level_index] for kind in NOISE_KINDS}
+    handles = [_line("0.45", "data samples"), _line("black", "model, no noise")]
+    handles += [_line(colours[kind], f"model, {kind} noise σ = {levels[kind]:g}") for kind in NOISE_KINDS]
+    figure.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=8, frameon=False)
+    figure.suptitle("Letters written by the models in closed loop (x-y pen path, one scale in every panel)\n"
+                    "paths may leave the frame: 'up to N units away' is where the farthest noisy one ends, from the start",
+                    fontsize=9)
+    figure.tight_layout(rect=(0, 0.04, 1, 1))
     return figure
 
 

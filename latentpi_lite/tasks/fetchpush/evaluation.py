@@ -32,10 +32,10 @@ from latentpi_lite.tasks.fetchpush.expert import ExpertSettings, _stack_settings
 #: Observation-noise grid of the robustness tables, the same for every method: the std of the
 #: Gaussian added to each channel of :func:`noise_channel_scale`, in units of that channel's
 #: training std. Set from the calibration on BC alone (the ``noise_grid`` stage,
-#: :mod:`latentpi_lite.experiments.fetchpush_noise_grid`); until it has run on the full profile, a
-#: placeholder holding the previous grid's numbers (the rule: docs/decisions.md, 'FetchPush: the
-#: noise protocol').
-NOISE_LEVELS: tuple[float, ...] = (0.0, 0.0005, 0.001, 0.002)
+#: :mod:`latentpi_lite.experiments.fetchpush_noise_grid`, full profile: BC's AUC / clean 0.669
+#: against the paper's 0.664; figures/fetchpush_noise_grid.md; the rule: docs/decisions.md,
+#: 'FetchPush: the noise protocol').
+NOISE_LEVELS: tuple[float, ...] = (0.0, 0.14, 0.26, 0.4, 0.54)
 
 #: Channels whose std over the training demonstrations is at most this (raw units: metres,
 #: metres per step, radians) get no observation noise: they carry no information to perturb
