@@ -42,7 +42,7 @@ def test_help_documents_every_option(capsys):
     text = capsys.readouterr().out
     for option in ("--profile", "--only", "--jobs", "--backend", "--scheduler-address", "--results"):
         assert option in text
-    for name in ("notebook01", "table_1a", "table_2b", "fig2", "ur5", "report", "loky", "dask", "ray"):
+    for name in ("notebook01", "notebook03", "table_1a", "table_2b", "fig2", "ur5", "report", "loky", "dask", "ray"):
         assert name in text
 
 
@@ -186,3 +186,48 @@ def test_a_first_format_run_record_keeps_its_stage_times(tmp_path):
     assert stages["table_1a"]["jobs_computed"] is None and stages["table_1a"]["profile"] == "full"
     (tmp_path / "reproduce_run.provenance.json").write_text("{not json")
     assert reproduce.read_run_provenance(tmp_path) == {}
+
+
+def test_the_notebook_stages_run_in_notebook_order():
+    from latentpi_lite.experiments import notebook02, notebook03
+
+    stages = reproduce._stages()
+    names = list(stages)
+    assert names[:3] == ["notebook01", "notebook02", "notebook03"]
+    assert stages["notebook02"] is notebook02.notebook02_figures
+    assert stages["notebook03"] is notebook03.notebook03_figures
+
+
+def test_notebook03_draws_the_cached_demonstrations_with_their_hash(tmp_path, monkeypatch):
+    """The stage reads the profile's cached training file (nothing is simulated when it is there)
+    and names it, with its content hash, in each figure's provenance."""
+    import numpy as np
+
+    from latentpi_lite import config
+    from latentpi_lite.experiments import fetchpush_job, notebook03
+    from latentpi_lite.tasks import fetchpush
+
+    monkeypatch.setenv(config.RESULTS_ENV_VAR, str(tmp_path / "results"))
+    monkeypatch.setenv(config.FIGURES_ENV_VAR, str(tmp_path / "figures"))
+    settings = fetchpush_job.sweep_settings("quick")
+    rng = np.random.default_rng(0)
+    for split, n_episodes in (("train", settings.data.n_train_demos), ("validation", settings.data.n_validation_demos)):
+        n_steps = n_episodes * fetchpush.EPISODE_STEPS
+        demos = fetchpush.Demonstrations(
+            observations=rng.normal(scale=0.1, size=(n_steps, fetchpush.OBS_DIM)).astype(np.float32),
+            actions=rng.uniform(-1, 1, size=(n_steps, fetchpush.ACTION_DIM)).astype(np.float32),
+            episode_ids=np.repeat(np.arange(n_episodes), fetchpush.EPISODE_STEPS),
+            episode_starts=np.arange(n_episodes + 1) * fetchpush.EPISODE_STEPS,
+            seeds=np.arange(n_episodes, dtype=np.int64),
+            expert_settings=np.zeros((n_episodes, len(fetchpush.ExpertSettings.names()))))
+        fetchpush.save_demonstrations(demos, fetchpush_job.demonstrations_path(split, n_episodes))
+    train_path = fetchpush_job.demonstrations_path("train", settings.data.n_train_demos)
+    monkeypatch.setattr(fetchpush, "collect_demonstrations", lambda *args, **kwargs: pytest.fail("collected"))
+
+    written = notebook03.notebook03_figures("quick", command="pytest").files
+    assert [path.name for path in written] == list(notebook03.FIGURES)
+    for path in written:
+        record = json.loads(path.with_name(path.name + ".provenance.json").read_text())
+        assert record["command"] == "pytest" and record["n_plotted"] == notebook03.N_PLOTTED
+        assert record["demonstrations"] == {"file": str(train_path.resolve()),
+                                            "sha256": fetchpush_job.demonstration_hash(train_path)}

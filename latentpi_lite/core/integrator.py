@@ -1,4 +1,5 @@
-"""The paper's finite-window integrator (Eq. 1): the one implementation behind training, the policy and control.
+"""The paper's finite-window integrator (Sec. III-A's i_t; Eq. 6 weights it by W K_I): the one
+implementation behind training, the policy and control.
 
 For an error ``e_s = g - z_s`` the integrator feature at step ``t`` is::
 

@@ -8,8 +8,9 @@ Read this file beside Section III of the paper. Per time step ``t`` of a demonst
 * switcher ``p(delta_t | z_t) = softmax(A z_t + a)`` over ``C`` skills;
 * skill library: goals ``G`` (C, d), gains ``K_P``, ``K_I`` (C, m, d), and per-skill diagonal action
   covariance ``Sigma_delta(z) = diag(softplus(.) + floor)^2``;
-* integrator feature (Eq. 1), computed by :mod:`latentpi_lite.core.integrator` (the same code behind
-  :class:`SkillPolicy` and :func:`latentpi_lite.core.control.window_integral`)::
+* integrator feature (Sec. III-A, unnumbered; the paper's Eq. 1 is the MDN mixture), computed by
+  :mod:`latentpi_lite.core.integrator` (the same code behind :class:`SkillPolicy` and
+  :func:`latentpi_lite.core.control.window_integral`)::
 
       i_t(delta) = (1/W) sum_{w=0}^{W-1} (g_delta - z_{t-w})
 
@@ -95,7 +96,7 @@ class ModelConfig:
     head: str = "pi"                              # "pi" | "p" | "mdn" | "bc" (see the module docstring)
     latent_dim: int = 16                          # d, the predecessor's FetchPush latent size
     n_skills: int = 20                            # C, the paper's best FetchPush library size
-    integral_window: int = 5                      # W of Eq. 1; not published, a tenth of a 50-step episode
+    integral_window: int = 5                      # W of i_t (Sec. III-A); not published, a tenth of a 50-step episode
     encoder_hidden: tuple[int, ...] = (256, 256)  # widths of the encoder MLP layers (tanh)
     decoder_hidden: tuple[int, ...] = (256,)      # widths of the decoder MLP layers (tanh)
     use_lstm: bool = False                        # an LSTM after the encoder MLP (the letter task needs it)

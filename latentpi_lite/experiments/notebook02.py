@@ -4,8 +4,9 @@
 :func:`run_notebook02` trains a latent P and a latent PI model on the task's demonstrations,
 matches the learned skills to the true ones, decodes the goals and measures the steady-state
 offset under a constant disturbance; :func:`notebook02_figures` draws :data:`FIGURES`
-(``02_elbo_curves.png``, ``02_segmentation.png``, ``02_goals.png``, ``02_offsets.png``) from it.
-The notebook runs the same functions step by step.
+(``02_elbo_curves.png``, ``02_segmentation.png``, ``02_goals.png``, ``02_offsets.png``) from it and
+stores the numbers they show (:func:`summary`) in each figure's provenance. The notebook runs the
+same functions step by step.
 """
 
 from __future__ import annotations
@@ -116,16 +117,52 @@ def run_notebook02(settings: Notebook02Config) -> dict[str, Any]:
             "runs": disturbed_runs(settings, trainers)}
 
 
+def offsets(settings: Notebook02Config, results: dict[str, Any]) -> dict[str, np.ndarray]:
+    """Per closed loop of ``results["runs"]``, each episode's final distance to skill 2's goal ``(N,)``."""
+    return {name: synthetic.steady_state_offset(run, settings.task.goals[2]) for name, run in results["runs"].items()}
+
+
+def closed_form_offsets(task: synthetic.PointMassTask) -> dict[str, float]:
+    """Skill 2's rest offset under the largest disturbance: with ``K_I = 0`` (``|d| / k_P``) and
+    with the full window (``|d| / (k_P + W k_I)``), in position units."""
+    k_p, k_i = float(task.gain_p[2]), float(task.gain_i[2])
+    return {"expert, K_I = 0": task.disturbance_max / k_p,
+            "expert": task.disturbance_max / (k_p + task.window * k_i)}
+
+
+def summary(settings: Notebook02Config, results: dict[str, Any]) -> dict[str, Any]:
+    """The numbers the figures show, as plain floats (the stage stores them in each figure's
+    provenance): per head the -ELBO (nats per step: first and last train epoch, the kept epoch's
+    validation), the segmentation accuracy and its chance level, each decoded goal's distance to
+    its true goal; per closed loop the mean and sd of the final offset, and the closed forms."""
+    task = settings.task
+    out: dict[str, Any] = {"heads": {}, "offsets": {}, "closed_form_offsets": closed_form_offsets(task)}
+    for head, trainer in results["trainers"].items():
+        history, seg = trainer.history, results["segmentation"][head]
+        out["heads"][head] = {
+            "neg_elbo_first_train": float(history.train_loss[0]), "neg_elbo_last_train": float(history.train_loss[-1]),
+            "neg_elbo_best_validation": float(history.best_val_loss), "best_epoch": int(history.best_epoch),
+            "segmentation_accuracy": float(seg["accuracy"]), "segmentation_chance": float(seg["chance"]),
+            "goal_errors": np.linalg.norm(results["goals"][head] - task.goals, axis=1).round(4).tolist()}
+    for name, offset in offsets(settings, results).items():
+        out["offsets"][name] = {"mean": float(offset.mean()), "sd": float(offset.std())}
+    return out
+
+
 def elbo_figure(settings: Notebook02Config, results: dict[str, Any]):
-    """``02_elbo_curves.png``: the negative ELBO per step over epochs, train and validation."""
+    """``02_elbo_curves.png``: the negative ELBO (nats per demonstrated step) over epochs, train and
+    validation, with the kept epoch marked."""
     return synthetic.plot_training_curves({head: trainer.history for head, trainer in results["trainers"].items()})
 
 
 def segmentation_figure(settings: Notebook02Config, results: dict[str, Any]):
-    """``02_segmentation.png``: true skills against each head's matched posterior argmax."""
-    demos = results["demos"]
-    return synthetic.plot_segmentation(demos.skills, {head: seg["labels"] for head, seg in results["segmentation"].items()},
-                                       demos.mask)
+    """``02_segmentation.png``: true skills against each head's matched posterior argmax, with the
+    matched accuracy over all demonstrations and its chance level."""
+    demos, segmentation = results["demos"], results["segmentation"]
+    labels = {head: seg["labels"] for head, seg in segmentation.items()}
+    accuracy = {head: seg["accuracy"] for head, seg in segmentation.items()}
+    chance = max(seg["chance"] for seg in segmentation.values())     # the larger of the heads' chance levels
+    return synthetic.plot_segmentation(demos.skills, labels, demos.mask, accuracy=accuracy, chance=chance)
 
 
 def goals_figure(settings: Notebook02Config, results: dict[str, Any]):
@@ -134,8 +171,10 @@ def goals_figure(settings: Notebook02Config, results: dict[str, Any]):
 
 
 def offsets_figure(settings: Notebook02Config, results: dict[str, Any]):
-    """``02_offsets.png``: distance to skill 2's goal under the constant disturbance, per controller."""
-    return synthetic.plot_offsets(settings.task, results["runs"], settings.task.goals[2])
+    """``02_offsets.png``: distance to skill 2's goal under the constant disturbance, per controller,
+    with the closed-form rest offsets."""
+    return synthetic.plot_offsets(settings.task, results["runs"], settings.task.goals[2],
+                                  final_offsets=offsets(settings, results))
 
 
 #: File name -> the function drawing it, in the notebook's order.
@@ -145,17 +184,20 @@ FIGURES = {"02_elbo_curves.png": elbo_figure, "02_segmentation.png": segmentatio
 
 def notebook02_figures(profile: str, command: str | None = None, n_jobs: int | None = None,
                        settings: Notebook02Config | None = None) -> StageOutput:
-    """The ``reproduce`` stage: train, evaluate and write notebook 02's four figures (with provenance)."""
+    """The ``reproduce`` stage: train, evaluate and write notebook 02's four figures, each with its
+    provenance and the numbers it shows (:func:`summary`, under ``"results"``)."""
     import matplotlib.pyplot as plt
 
     settings = notebook02_config(profile) if settings is None else settings
     started = time.perf_counter()
     results = run_notebook02(settings)
+    numbers = summary(settings, results)
     written = []
     for name, draw in FIGURES.items():
         figure = draw(settings, results)
         written.append(provenance.save_figure(figure, name, command=command,
                                               wall_time_s=time.perf_counter() - started,
-                                              settings=dataclasses.asdict(settings) | {"task": repr(settings.task)}))
+                                              settings=dataclasses.asdict(settings) | {"task": repr(settings.task)},
+                                              results=numbers))
         plt.close(figure)
     return StageOutput(written)

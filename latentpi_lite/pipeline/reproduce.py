@@ -44,12 +44,14 @@ def _stages() -> dict[str, Callable[..., Any] | None]:
     """Stage name -> ``function(profile, command=..., n_jobs=...) -> StageOutput``, in run order
     (``report`` is run by :func:`_run_report`: it receives the other stages' records)."""
     from latentpi_lite.experiments import (fetchpush_noise_grid, fetchpush_table3, fetchpush_tables, fig2_letters,
-                                           notebook01, notebook02, training_study_report, ur5_pages)
+                                           notebook01, notebook02, notebook03, training_study_report, ur5_pages)
 
     return {
         "notebook01": notebook01.notebook01_figures,
         # notebook 02's point mass: a latent P and a latent PI model trained, figures/02_*.png
         "notebook02": notebook02.notebook02_figures,
+        # notebook 03's FetchPush demonstrations (the cached training file), figures/03_*.png
+        "notebook03": notebook03.notebook03_figures,
         # FetchPush training study: data size by BC, the action weight, success against updates;
         # figures/convergence.{csv,png,md}
         "convergence": training_study_report.convergence,
