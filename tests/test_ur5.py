@@ -4,6 +4,7 @@ The browser check (headless Chromium) is in test_ur5_browser.py.
 """
 
 import base64
+import dataclasses
 import os
 import re
 
@@ -402,6 +403,24 @@ def test_ur5_settings_reject_bad_values():
     with pytest.raises(ValueError, match="n_steps"):
         experiments_ur5.ur5_settings("quick", n_steps=1)
     assert experiments_ur5.ur5_settings("quick").letters == ("a",)            # quick profile: one letter
+
+
+def test_models_of_another_profile_are_found_where_their_job_saves_them(sequences, tmp_path, monkeypatch):
+    """Settings of profile X asked for under profile Y: the job (run under X) saves its model in
+    X's cache and the loader looks there, not in Y's (the default cache, no folder override)."""
+    from latentpi_lite import config
+    from latentpi_lite.experiments import fig2_letters
+    from latentpi_lite.experiments import ur5_pages as experiments_ur5
+
+    monkeypatch.delenv(config.RESULTS_ENV_VAR, raising=False)
+    monkeypatch.setattr(config, "REPO_ROOT", tmp_path)
+    fig2 = dataclasses.replace(fig2_letters.fig2_settings("quick"), profile="full")   # quick sizes, full's name
+    assert config.profile_name() == "quick"
+    trainer = experiments_ur5.trained_letter_models(fig2, sequences, heads=("p",))["p"]
+    job = experiments_ur5.fig2_job(fig2, "p", 0)
+    saved = fig2_letters.letter_model_path(job, tmp_path / "results" / "full")
+    assert saved.is_file() and trainer.model_config.head == "p"
+    assert not (tmp_path / "results" / "quick" / fig2_letters.EXPERIMENT).exists()
 
 
 def test_trained_models_are_cached_and_write_deterministic_runs(arm, sequences):

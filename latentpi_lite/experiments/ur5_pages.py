@@ -132,13 +132,19 @@ def trained_letter_models(fig2: fig2_letters.Fig2Settings, sequences: letters.Le
     or cannot be loaded (truncated, foreign; named in a warning), that Fig. 2 job is run
     (:func:`~latentpi_lite.experiments.fig2_letters.letter_job` through the sweep runner, one torch
     thread; its record is cached for Fig. 2 too) and its model loaded: a model is trained once.
-    ``sequences`` is accepted for callers that hold them; the job reads the data itself."""
+    ``sequences`` is accepted for callers that hold them; the job reads the data itself.
+    ``results_dir`` None: the cache of ``fig2.profile`` (:func:`config.results_dir` under it)."""
     from latentpi_lite.core.train import Trainer
     from latentpi_lite.pipeline import sweep
 
     unknown = [head for head in heads if head not in HEADS]
     if unknown:
         raise ValueError(f"heads must be among {HEADS}, got {unknown}")
+    if results_dir is None:
+        # the job's own profile's cache, where its worker (run under that profile) saves the model,
+        # even when the caller runs under another profile
+        with config.profile_scope(fig2.profile):
+            results_dir = config.results_dir()
     trainers = {}
     for head in heads:
         job = fig2_job(fig2, head, seed)
