@@ -11,5 +11,5 @@ TINY = ef.FetchPushSettings(
                               batch_size=32),
     data=ef.FetchPushData(n_train_demos=3, n_validation_demos=1),
     evaluation=ef.FetchPushEvaluation(n_test_episodes=2, noise_levels=(0.0, 0.01)),
-    n_seeds=2, profile="quick",
+    n_seeds=2, table_3_seeds=2, profile="quick",
 )

@@ -16,6 +16,7 @@ from latentpi_lite.core import metrics
 from latentpi_lite.experiments import fetchpush_noise_grid as ng
 from latentpi_lite.experiments import fetchpush_table3 as t3
 from latentpi_lite.experiments import fetchpush_tables as ef
+from latentpi_lite.experiments.profiles import replace_fields
 from latentpi_lite.pipeline import sweep
 from latentpi_lite.tasks import fetchpush
 
@@ -144,7 +145,7 @@ def hand_made_records(settings, value):
     """Table III's records as the sweep would return them: ``value(row, seed, kind, level)`` %."""
     records = []
     for row, method, c in t3.rows():
-        for seed in range(settings.n_seeds):
+        for seed in range(settings.table_3_seeds):
             job = ef.table_job(method, c, 1.0, seed, settings)
             result = {"success_percent": value(row, seed, "clean", 0.0),
                       "disturbance_levels": {kind: list(levels) for kind, levels in fetchpush.DISTURBANCE_LEVELS.items()},
@@ -166,6 +167,13 @@ def test_table_3_cells_are_table_1b_at_all_the_data():
     jobs = t3.table_3_jobs(TINY)
     assert {sweep.job_key(job) for job in jobs} <= {sweep.job_key(job) for job in ef.table_jobs(TINY, ["table_1b"])}
     assert len(jobs) == 4 * TINY.n_seeds
+    # more seeds for Table III than for the other tables: Table Ib's models are its first seeds
+    more = t3.table_3_jobs(replace_fields(TINY, {"table_3_seeds": 3}))
+    table_1b = {sweep.job_key(job) for job in ef.table_jobs(TINY, ["table_1b"])}
+    assert len(more) == 4 * 3 and [sweep.job_key(job) in table_1b for job in more] == [True, True, False] * 4
+    assert ef.sweep_settings("full").table_3_seeds == 5 and ef.sweep_settings("paper").table_3_seeds == 5
+    with pytest.raises(ValueError, match="table_3_seeds"):
+        replace_fields(TINY, {"table_3_seeds": 0})
     assert [row for row, _, _ in t3.rows()] == ["BC", "MDN (10)", "latent P (20)", "latent PI (20)"]
     expert = t3.expert_job(TINY)
     assert expert.experiment == t3.REFERENCE_EXPERIMENT and dict(expert.params)[ef.DISTURBANCE_PARAM] == \

@@ -139,6 +139,7 @@ class FetchPushSettings:
     data: FetchPushData = dataclasses.field(default_factory=FetchPushData)
     evaluation: FetchPushEvaluation = dataclasses.field(default_factory=FetchPushEvaluation)
     n_seeds: int = 3                       # trained models per cell (seeds 0 .. n_seeds - 1); paper profile: 5
+    table_3_seeds: int = 5                 # Table III's models per cell (seeds 0 ..; the first n_seeds are Table Ib's)
     profile: str = "full"                  # the profile these settings were resolved for (names the jobs)
     #: ((method, Adam updates), ...): the table jobs' train.max_updates per method (:meth:`for_method`);
     #: a method not listed keeps train.max_updates. Not in any job's params: a job carries the value it got.
@@ -149,8 +150,9 @@ class FetchPushSettings:
                            ("evaluation", FetchPushEvaluation)):
             if not isinstance(getattr(self, name), kind):
                 raise ValueError(f"FetchPushSettings.{name} must be a {kind.__name__}, got {getattr(self, name)!r}")
-        if not _count(self.n_seeds):
-            raise ValueError(f"FetchPushSettings.n_seeds must be an int >= 1, got {self.n_seeds!r}")
+        for name in ("n_seeds", "table_3_seeds"):
+            if not _count(getattr(self, name)):
+                raise ValueError(f"FetchPushSettings.{name} must be an int >= 1, got {getattr(self, name)!r}")
         if self.profile not in PROFILES:
             raise ValueError(f"FetchPushSettings.profile must be one of {PROFILES}, got {self.profile!r}")
         try:
@@ -208,7 +210,7 @@ class FetchPushSettings:
 #: about half a second per job) but runs every code path: every cell, two seeds (so the std is
 #: defined), two noise levels (so the AUC is defined).
 OVERRIDES = {
-    "quick": {"profile": "quick", "data.n_train_demos": 8, "data.n_validation_demos": 2, "n_seeds": 2,
+    "quick": {"profile": "quick", "data.n_train_demos": 8, "data.n_validation_demos": 2, "n_seeds": 2, "table_3_seeds": 2,
               "train.max_epochs": 1, "train.patience": 1, "evaluation.n_test_episodes": 2,
               "evaluation.noise_levels": (0.0, 0.002)},
     "full": {},

@@ -3,7 +3,8 @@
 The paper says the integral path "cancels slowly varying disturbances" but measures only noise;
 Table III measures the disturbances themselves (:mod:`latentpi_lite.tasks.fetchpush.disturbances`:
 kinds, units, :data:`fetchpush.DISTURBANCE_LEVELS`). Its cells are exactly Table Ib's at 100 % of
-the data (BC, MDN (10), latent P (20), latent PI (20); ``n_seeds`` seeds), so the same jobs serve
+the data (BC, MDN (10), latent P (20), latent PI (20); ``table_3_seeds`` seeds, of which Table Ib
+shows the first ``n_seeds``), so the same jobs serve
 both: :func:`~.fetchpush_tables.table_job` gives those cells the disturbance grid, and their
 results carry ``disturbance_success_percent`` and ``disturbance_levels`` (``{kind: [per level]}``).
 The scripted expert (memoryless state feedback, nominal settings, :class:`fetchpush.ExpertPolicy`)
@@ -64,7 +65,7 @@ def table_3_jobs(settings: ef.FetchPushSettings) -> list[sweep.Job]:
     """The trained models' jobs: Table Ib's at 100 % of the data (with the disturbance grid)."""
     inputs = ef.job_inputs(settings)
     return [ef.table_job(method, c, 1.0, seed, settings, inputs)
-            for _, method, c in rows() for seed in range(settings.n_seeds)]
+            for _, method, c in rows() for seed in range(settings.table_3_seeds)]
 
 
 def expert_job(settings: ef.FetchPushSettings,
@@ -151,7 +152,7 @@ def build_table_3(records: Iterable[dict], expert_record: dict, settings: ef.Fet
             values.setdefault((row, kind), {})[seed] = [float(v) for v in result["disturbance_success_percent"][kind]]
 
     for row, method, c in rows():
-        for seed in range(settings.n_seeds):
+        for seed in range(settings.table_3_seeds):
             key = sweep.job_key(ef.table_job(method, c, 1.0, seed, settings, inputs))
             if key not in by_key:
                 raise ValueError(f"{TABLE}: no result for {row} (seed {seed}); run the sweep (table_3) first")
@@ -163,7 +164,7 @@ def build_table_3(records: Iterable[dict], expert_record: dict, settings: ef.Fet
 def render_markdown(table: Table3Data, settings: ef.FetchPushSettings) -> str:
     """One Markdown table per kind: each row's clean success and its success at every level."""
     lines = ["# Table III (beyond the paper): FetchPush success rate (%) under disturbances", "",
-             f"Each cell: mean ± std over {settings.n_seeds} seeds (sample std, ddof = 1); the scripted expert "
+             f"Each cell: mean ± std over {settings.table_3_seeds} seeds (sample std, ddof = 1); the scripted expert "
              f"(memoryless state feedback, nominal settings) is one deterministic run. Trained rows: 100 % of the data "
              f"({settings.data.n_train_demos} expert demonstrations), each method at Table Ib's C; the same models "
              f"as Table Ib's last column. {settings.evaluation.n_test_episodes} test episodes per model and level "
@@ -211,7 +212,7 @@ def write_table_3(records: Iterable[dict], expert_record: dict, settings: ef.Fet
                   command: str | None = None, wall_time_s: float | None = None) -> list[Path]:
     """Write ``table_3.md`` and ``table_3.csv`` into ``figures_dir()`` with provenance; return the paths."""
     data = build_table_3(records, expert_record, settings)
-    details = {"settings": settings.as_params() | {"n_seeds": settings.n_seeds},
+    details = {"settings": settings.as_params() | {"n_seeds": settings.table_3_seeds},
                "disturbance_levels": {kind: list(levels) for kind, levels in data.levels.items()},
                "disturbance_units": fetchpush.DISTURBANCE_UNITS, "test_seed": fetchpush.DEFAULT_TEST_SEED}
     written = []

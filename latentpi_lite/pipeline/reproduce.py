@@ -90,19 +90,29 @@ def _complete_records(jobs: Sequence[Any], produced: dict[str, dict], check_resu
 def _run_report(profile: str, command: str, produced: dict[str, dict[str, dict]],
                 stage_runs: dict[str, dict]) -> Any:
     """The ``report`` stage: hand the FetchPush and Fig. 2 records (and the stage runs) to the report."""
-    from latentpi_lite.experiments import fetchpush_tables, fig2_letters
+    from latentpi_lite.experiments import fetchpush_table3, fetchpush_tables, fig2_letters
     from latentpi_lite.experiments.stage import StageOutput
-    from latentpi_lite.pipeline import report
+    from latentpi_lite.pipeline import report, sweep
 
     fetchpush_settings = fetchpush_tables.sweep_settings(profile)
     letter_settings = fig2_letters.fig2_settings(profile)
     fetchpush_records = _complete_records(fetchpush_tables.table_jobs(fetchpush_settings),
                                           produced.get(fetchpush_tables.EXPERIMENT, {}),
                                           fetchpush_tables.check_fetchpush_result)
+    # Table III's models (more seeds than Tables I-II's cells, whose first seeds they share): without
+    # every one of them (table_3 not run), claim 6 is judged from the seeds the tables hold
+    try:
+        disturbance_records = _complete_records(fetchpush_table3.table_3_jobs(fetchpush_settings),
+                                                produced.get(fetchpush_tables.EXPERIMENT, {}),
+                                                fetchpush_tables.check_fetchpush_result)
+    except sweep.MissingResultsError as error:
+        warnings.warn(f"claim 6 judged from Tables I-II's seeds only (Table III incomplete: {error})", stacklevel=2)
+        disturbance_records = []
     letter_records = _complete_records(fig2_letters.fig2_jobs(letter_settings),
                                        produced.get(fig2_letters.EXPERIMENT, {}), fig2_letters.check_letter_result)
     files = report.write_report(fetchpush_records, letter_records, fetchpush_settings, letter_settings,
-                                in_stage_order(stage_runs), profile, command=command)
+                                in_stage_order(stage_runs), profile, command=command,
+                                disturbance_records=disturbance_records)
     return StageOutput(files)
 
 
