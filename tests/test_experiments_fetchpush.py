@@ -434,8 +434,9 @@ def test_each_method_trains_for_its_own_budget_in_the_tables():
         job = ef.table_job(method, n_skills, 0.5, 0, full, inputs={})
         assert dict(job.params)["train.max_updates"] == budgets[method]
         assert ef.FetchPushSettings.from_job(job).train.max_updates == budgets[method]
+    assert full.budget_text() == "Adam updates per method: BC 8000, MDN 8000, latent P 6000, latent PI 6000"
     paper = ef.sweep_settings("paper")
-    assert paper.method_updates == ()
+    assert paper.method_updates == () and paper.budget_text() == "12000 Adam updates per model"
     assert {dict(ef.table_job(method, n_skills, 1.0, 0, paper, inputs={}).params)["train.max_updates"]
             for method, n_skills in ef.DATA_FRACTION_SKILLS.items()} == {fetchpush_job.PAPER_UPDATES}
     # a budget changes only its method's keys

@@ -243,8 +243,8 @@ def test_rendered_report_holds_every_cell_every_claim_and_the_stage_times():
     text = render(claims, values)
     full = ef.sweep_settings("full")
     assert f"{full.data.n_train_demos} scripted-expert demonstrations" in text and "W = 3" in text
-    assert "Adam updates per method by the training study's budget rule (BC 8000, MDN 8000, latent P 6000, " \
-           "latent PI 6000)" in text
+    assert "Adam updates per method: BC 8000, MDN 8000, latent P 6000, latent PI 6000 by the training " \
+           "study's budget rule" in text
     for number, claim in enumerate(claims, start=1):
         assert f"### Claim {number}: {claim.verdict}" in text
     assert "### Claim 6: not evaluated" in text and "Not evaluated: no Table III records" in text

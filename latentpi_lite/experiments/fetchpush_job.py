@@ -165,6 +165,16 @@ class FetchPushSettings:
                              f"methods {sorted(methods.METHODS)}, got {self.method_updates!r}")
         object.__setattr__(self, "method_updates", tuple((name, int(value)) for name, value in self.method_updates))
 
+    def budget_text(self) -> str:
+        """What the table jobs train for, in words: ``"Adam updates per method: BC 8000, ..."``,
+        ``"12000 Adam updates per model"`` or ``"40 epochs per model"``."""
+        if self.method_updates:
+            listed = ", ".join(f"{methods.get(name).label} {updates}" for name, updates in self.method_updates)
+            return f"Adam updates per method: {listed}"
+        if self.train.max_updates:
+            return f"{self.train.max_updates} Adam updates per model"
+        return f"{self.train.max_epochs} epochs per model"
+
     def for_method(self, method: str) -> "FetchPushSettings":
         """These settings with ``train.max_updates`` set to ``method``'s budget in :attr:`method_updates`
         (unchanged if it has none): what a table job of ``method`` trains with."""

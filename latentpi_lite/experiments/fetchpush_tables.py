@@ -247,7 +247,7 @@ def render_markdown(table: TableData, settings: FetchPushSettings) -> str:
     n_seeds = len(next(iter(table.values.values())))
     lines += ["", f"Ours: {n_seeds} seeds per cell, {settings.evaluation.n_test_episodes} test episodes per model "
               f"(env seeds from {fetchpush.DEFAULT_TEST_SEED}), {settings.data.n_train_demos} expert "
-              f"demonstrations = 100 %, {settings.train.max_epochs} epochs max."]
+              f"demonstrations = 100 %, {settings.budget_text()}."]
     if table.metric == "robustness_auc":
         lines.append(f"Robustness: normalised area under success vs observation-noise level over "
                      f"{list(settings.evaluation.noise_levels)} (the noise std in units of each channel's std over "

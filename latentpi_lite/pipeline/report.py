@@ -175,23 +175,13 @@ def _cells_section(values: TableValues) -> list[str]:
     return lines
 
 
-def _budget(train, method_updates=()) -> str:
-    """``"6000 Adam updates"`` (a ``max_updates`` budget) or ``"40 epochs"``; with per-method budgets
-    ``((method, updates), ...)`` (the table jobs'), ``"Adam updates per method (BC 8000, ...)"``."""
-    if method_updates:
-        from latentpi_lite.experiments import methods
-        listed = ", ".join(f"{methods.get(name).label} {updates}" for name, updates in method_updates)
-        return f"Adam updates per method by the training study's budget rule ({listed})"
-    return f"{train.max_updates} Adam updates" if train.max_updates else f"{train.max_epochs} epochs"
-
-
 def _setup_section(fp, letters) -> list[str]:
     """What the numbers come from: the settings that differ from, or are missing in, the paper
     (``fp``: FetchPush's settings, ``letters``: Fig. 2's)."""
     return ["## What our numbers come from", "",
             f"* FetchPush: {fp.data.n_train_demos} scripted-expert demonstrations = 100 % (the paper's were never "
             f"published; the number chosen by BC alone, docs/decisions.md 'Training study'), {fp.n_seeds} model "
-            f"seeds per cell, {_budget(fp.train, fp.method_updates)} in minibatches of {fp.train.batch_size} at Adam learning rate "
+            f"seeds per cell, {fp.budget_text()} by the training study's budget rule, in minibatches of {fp.train.batch_size} at Adam learning rate "
             f"{fp.train.learning_rate:g} for every method"
             f"{f', parameters averaged (EMA {fp.train.ema_decay:g})' if fp.train.ema_decay else ''}, latent dim "
             f"{fp.model.latent_dim}, integral window W = {fp.model.integral_window}, observation normaliser std "
