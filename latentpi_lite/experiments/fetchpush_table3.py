@@ -166,8 +166,8 @@ def render_markdown(table: Table3Data, settings: ef.FetchPushSettings) -> str:
     lines = ["# Table III (beyond the paper): FetchPush success rate (%) under disturbances", "",
              f"Each cell: mean ± std over {settings.table_3_seeds} seeds (sample std, ddof = 1); the scripted expert "
              f"(memoryless state feedback, nominal settings) is one deterministic run. Trained rows: 100 % of the data "
-             f"({settings.data.n_train_demos} expert demonstrations), each method at Table Ib's C; the same models "
-             f"as Table Ib's last column. {settings.evaluation.n_test_episodes} test episodes per model and level "
+             f"({settings.data.n_train_demos} expert demonstrations), each method at Table Ib's C; seeds "
+             f"0-{min(settings.n_seeds, settings.table_3_seeds) - 1} are Table Ib's last column's models. {settings.evaluation.n_test_episodes} test episodes per model and level "
              f"(env seeds from {fetchpush.DEFAULT_TEST_SEED}), the same for every row; each episode's disturbance "
              "direction in the table plane is fixed by its env seed. No observation noise.", ""]
     for kind, kind_levels in table.levels.items():
