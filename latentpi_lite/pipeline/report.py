@@ -101,15 +101,11 @@ def _underpowered_sentence(claims: Sequence[ClaimResult]) -> str:
     if len(known) < len(parts):
         needed = ((needed + ", and more than " if needed else "more than ")
                   + f"{statistics.MAX_SEEDS_SEARCHED:,} for the smallest gaps")
-    wrong_side = sum(c.interval_verdict == "not reproduced" for c in parts)
-    opposite = (f" In {wrong_side} of them our 95 % interval lies wholly on the other side of the claim (with "
-                "our seeds the ordering is reversed); they read \"underpowered\" because the paper's gap is too "
-                "small for our seeds to test, not because our data agree with it." if wrong_side else "")
     return (f"In {len(parts)} comparisons the paper's own gaps ({_range([c.claim_gap for c in parts])} points) are "
             f"below the smallest difference our {'/'.join(map(str, seeds))} seeds per arm can detect "
             f"({_range([c.detectable_diff for c in parts])} points at {100 * POWER:.0f} % power, two-sided "
             f"alpha = {ALPHA:g}; our pooled seed std {_range([c.pooled_std for c in parts])} points). Resolving "
-            f"them would take {needed}.{opposite}")
+            f"them would take {needed}.")
 
 
 def _distance_table(values: TableValues) -> list[str]:
