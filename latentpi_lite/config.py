@@ -95,6 +95,21 @@ def set_seed(seed: int) -> None:
     torch.manual_seed(int(seed))
 
 
+@contextlib.contextmanager
+def torch_threads(n: int):
+    """Run a block with ``n`` torch intra-op CPU threads, then restore the count it had."""
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise ValueError(f"torch thread count must be an int >= 1, got {n!r}")
+    import torch  # local, as in set_seed
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(int(n))
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
 COMMITTED_FIGURES_DIR = REPO_ROOT / "figures"
 """The committed full-profile results: only ``reproduce --profile full`` writes here (it sets
 ``$LATENTPI_FIGURES_DIR`` to this folder for itself and its workers); ``reproduce --profile

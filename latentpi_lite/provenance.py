@@ -7,6 +7,7 @@ the versions of the packages that shape the numbers.
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
 import json
 import os
@@ -51,25 +52,48 @@ def default_file_mode() -> int:
     return 0o666 & ~current_umask()
 
 
+def _error_naming(path: Path, error: OSError) -> OSError:
+    """``error`` as an exception of the same ``OSError`` subclass and errno whose ``filename`` is
+    ``path``, so that its message names the file that could not be written (e.g.
+    ``[Errno 28] No space left on device: 'figures/x.json'``); without an errno, a plain ``OSError``
+    whose message names it."""
+    if error.errno is None:
+        return OSError(f"could not write {path}: {error}")
+    reason = error.strerror or os.strerror(error.errno)
+    try:
+        return type(error)(error.errno, reason, str(path))
+    except TypeError:                       # a subclass with another constructor
+        return OSError(error.errno, reason, str(path))
+
+
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
     """Write ``data`` to ``path`` via a temporary file in the same folder and ``os.replace``.
 
     A reader never sees a half-written file; an interrupted write leaves the old file intact.
     The file gets the mode a plain ``open(path, "w")`` would give (:func:`default_file_mode`),
     not ``mkstemp``'s private 0600, so others can read the results the umask lets them read.
+
+    On failure (a full disk, no permission) the temporary file is removed and an ``OSError`` of
+    the same subclass and errno is raised with ``filename`` = ``path`` (its message names the
+    destination); the original error is its ``__cause__``.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    tmp: str | None = None
     try:
-        os.fchmod(fd, default_file_mode())
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
         with os.fdopen(fd, "wb") as handle:
+            os.fchmod(handle.fileno(), default_file_mode())
             handle.write(data)
             handle.flush()
             os.fsync(handle.fileno())
         os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+    except BaseException as error:
+        if tmp is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+        if isinstance(error, OSError):
+            raise _error_naming(path, error) from error
         raise
     return path
 

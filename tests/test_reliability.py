@@ -337,7 +337,9 @@ def test_written_files_get_the_mode_the_umask_says(tmp_path, umask, mode):
 # ------------------------------------------------------------------ row 5: nothing left running
 
 INTERRUPTED_SWEEP = textwrap.dedent("""
-    import os, sys, time
+    import os, signal, sys, time
+    signal.signal(signal.SIGINT, signal.default_int_handler)   # as Python sets it, even if started with
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)              # these ignored (a background job's pytest)
     from pathlib import Path
     from latentpi_lite.pipeline import sweep
 

@@ -70,6 +70,9 @@ class TrainConfig:
     # An exponential moving average of the parameters (torch.optim.swa_utils, decay per update;
     # 0 = none). With it, validation, early stopping and the kept parameters use the average.
     ema_decay: float = 0.0
+    # torch's intra-op CPU threads while training (set by :meth:`Trainer.fit`, restored after): the
+    # thread count changes how reductions round, so one seed gives one model only at one count.
+    threads: int = 1
 
     def __post_init__(self) -> None:
         def number(value: Any) -> bool:
@@ -94,6 +97,7 @@ class TrainConfig:
             "schedule": isinstance(self.schedule, str) and self.schedule in SCHEDULES,
             "warmup_fraction": number(self.warmup_fraction) and 0 <= self.warmup_fraction < 1,
             "ema_decay": number(self.ema_decay) and 0 <= self.ema_decay < 1,
+            "threads": count(self.threads) and self.threads >= 1,
         }
         for name, ok in checks.items():
             if not ok:
@@ -105,7 +109,12 @@ class TrainConfig:
             check_device(self.device)
 
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        """The fields as a dict; ``threads`` only when it is not the default 1 (so the keys and
+        records of jobs made before it was a setting, all trained on one thread, read the same)."""
+        values = dataclasses.asdict(self)
+        if values["threads"] == 1:
+            del values["threads"]
+        return values
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> "TrainConfig":
@@ -211,6 +220,7 @@ class TrainHistory:
     wall_time_s: float = 0.0
     samples_per_s: float = 0.0                                   # training sequences per second
     precision: str = "fp32"                                      # the training steps' arithmetic
+    threads: int = 1                                             # torch CPU threads while training
     learning_rates: list[float] = field(default_factory=list)   # the last update's learning rate, per epoch
 
     def to_dict(self) -> dict[str, Any]:
@@ -235,7 +245,8 @@ class Trainer:
     # ------------------------------------------------------------------ training
     def fit(self, obs: Any, actions: Any, mask: Any, progress: bool = False,
             snapshots: Sequence[int] = ()) -> TrainHistory:
-        """Train on padded sequences; returns (and keeps) the :class:`TrainHistory`.
+        """Train on padded sequences with ``train_config.threads`` torch threads (the caller's count
+        restored after); returns (and keeps) the :class:`TrainHistory`.
 
         ``snapshots``: Adam update counts (>= 1) after which the parameters are copied to the CPU
         into ``self.snapshots[count]`` (a state dict), e.g. for success-against-updates curves,
@@ -248,6 +259,10 @@ class Trainer:
         mask    ``(N, T)`` bool       True on real steps
         ======= ==================== ===================================
         """
+        with config.torch_threads(self.train_config.threads):
+            return self._fit(obs, actions, mask, progress, snapshots)
+
+    def _fit(self, obs: Any, actions: Any, mask: Any, progress: bool, snapshots: Sequence[int]) -> TrainHistory:
         cfg, tc = self.model_config, self.train_config
         wanted = _check_snapshots(snapshots)
         self.snapshots, self.ema_snapshots = {}, {}
@@ -271,7 +286,7 @@ class Trainer:
         n_updates = n_epochs * per_epoch                    # planned (the schedule's span)
         n_updates_done = 0
         history = TrainHistory(n_train=len(train_index), n_val=n_val, val_indices=val_index.tolist(),
-                               precision="bf16" if use_bf16 else "fp32")
+                               precision="bf16" if use_bf16 else "fp32", threads=torch.get_num_threads())
         average = None
         if tc.ema_decay:
             from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn

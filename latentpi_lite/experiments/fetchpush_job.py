@@ -206,10 +206,11 @@ class FetchPushSettings:
         """The settings a job was made with (``n_seeds``: 1). Settings its method does not read are
         not in its params; they keep the class defaults (never read)."""
         values = dict(job.params)
-        known = set(cls().as_params())
+        optional = {"train.threads"}               # a param only when not 1 (TrainConfig.to_dict)
+        known = set(cls().as_params()) | optional
         unknown = set(values) - known
         unused = set(methods.METHODS[job.method].unused_settings) if job.method in methods.METHODS else set()
-        missing = {name for name in known - set(values) if name.split(".", 1)[1] not in unused}
+        missing = {name for name in known - set(values) - optional if name.split(".", 1)[1] not in unused}
         if missing or unknown:
             raise ValueError(f"job params do not describe FetchPushSettings: missing {sorted(missing)}, "
                              f"unknown {sorted(unknown)} in {job!r}")
@@ -406,7 +407,12 @@ def run_fetchpush_job(job: sweep.Job) -> dict:
         raise ValueError(f"job.method must be one of {sorted(methods.METHODS)}, got {job.method!r}")
     settings_job, disturbance_grid = protocol.split_disturbances(job)
     settings = FetchPushSettings.from_job(settings_job)
-    torch.set_num_threads(1)        # jobs run one per core (--jobs N); threads would oversubscribe
+    # jobs run one per core (--jobs N): one thread each, for the training's own count too
+    with config.torch_threads(settings.train.threads):
+        return _run_fetchpush_job(job, settings, disturbance_grid) | {"torch_threads": torch.get_num_threads()}
+
+
+def _run_fetchpush_job(job: sweep.Job, settings: "FetchPushSettings", disturbance_grid: dict) -> dict:
     train = load_job_demonstrations("train", settings)
     validation = load_job_demonstrations("validation", settings)
     check_job_inputs(job, train, validation)
@@ -431,7 +437,6 @@ def run_fetchpush_job(job: sweep.Job) -> dict:
         "train_wall_time_s": train_wall_time_s,
         "eval_wall_time_s": eval_wall_time_s,
         "device": str(trainer.device),
-        "torch_threads": torch.get_num_threads(),
     }
 
 
@@ -459,9 +464,13 @@ RESULT_SCHEMA = {
 
 def check_fetchpush_result(fields: dict, result: dict) -> list[str]:
     """Problems of one job's result (a ``sweep.ResultCheck``): :data:`RESULT_SCHEMA`, then agreement
-    with the job (its noise grid and test-episode count) and within itself (the clean success is
-    the first level's and the per-episode outcomes' rate), then the noise protocol's and Table
-    III's entries (:func:`.fetchpush_protocol.protocol_problems`)."""
+    with the job (its noise grid, test-episode count and training-set size) and within itself:
+    every derived number recomputed from what the record holds (the clean success is the first
+    level's and the per-episode outcomes' rate; ``robustness_auc`` is the area under the record's
+    own per-level rates, :func:`.fetchpush_protocol.auc_problems`; every per-level and Table III
+    rate is a whole number of successes in the job's test episodes; the kept epoch is one of the
+    epochs run), then the noise protocol's and Table III's entries
+    (:func:`.fetchpush_protocol.protocol_problems`)."""
     problems = schema.problems(result, RESULT_SCHEMA)
     if problems:
         return problems
@@ -479,4 +488,23 @@ def check_fetchpush_result(fields: dict, result: dict) -> list[str]:
             per_level and per_level[0] != result["success_percent"]):
         problems.append(f"result.success_percent {result['success_percent']} is not the clean episodes' "
                         f"rate ({sum(result['clean_success'])} of {n_episodes}) or the first level's")
+    if len(per_level) == len(levels):
+        problems += protocol.auc_problems(result)
+    n_test = params["evaluation.n_test_episodes"]
+    problems += protocol.episode_rate_problems("result.success_percent_per_level", per_level, n_test)
+    disturbed = result.get("disturbance_success_percent")
+    if isinstance(disturbed, dict):
+        for kind, rates in disturbed.items():
+            if isinstance(rates, list) and all(isinstance(rate, (int, float)) for rate in rates):
+                problems += protocol.episode_rate_problems(f"result.disturbance_success_percent.{kind}", rates, n_test)
+    try:
+        n_train = n_episodes_for_fraction(fields["data_fraction"], params["data.n_train_demos"])
+    except (KeyError, TypeError, ValueError) as error:
+        problems.append(f"the job's training-set size cannot be read from its fields ({error!r})")
+        n_train = result["n_train_episodes"]
+    if result["n_train_episodes"] != n_train:
+        problems.append(f"result.n_train_episodes {result['n_train_episodes']} is not the job's "
+                        f"{fields['data_fraction']:g} x {params['data.n_train_demos']} demonstrations ({n_train})")
+    if result["best_epoch"] >= result["n_epochs"]:
+        problems.append(f"result.best_epoch {result['best_epoch']} is not one of the {result['n_epochs']} epochs run")
     return problems + protocol.protocol_problems(params, result)

@@ -17,10 +17,12 @@ Why the protocol is what it is: docs/decisions.md, 'FetchPush: the noise protoco
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Mapping
 
 import numpy as np
 
+from latentpi_lite import config
 from latentpi_lite.core import metrics, schema
 from latentpi_lite.pipeline import sweep
 from latentpi_lite.tasks import fetchpush
@@ -58,14 +60,22 @@ def split_disturbances(job: sweep.Job) -> tuple[sweep.Job, dict[str, tuple[float
 
 
 def evaluate_policy(policy: fetchpush.BatchPolicy, train_observations: np.ndarray, noise_levels,
-                    n_test_episodes: int, disturbance_grid: Mapping[str, tuple[float, ...]]) -> dict:
+                    n_test_episodes: int, disturbance_grid: Mapping[str, tuple[float, ...]],
+                    threads: int = 1) -> dict:
     """One policy on the test episodes (env seeds from ``fetchpush.DEFAULT_TEST_SEED``): clean and
     noisy (``noise_levels``, training-std units; ``train_observations (N, 28)`` set the unit), then
     under ``disturbance_grid`` (``{kind: levels}``, may be empty). Returns the result entries
     ``success_percent``, ``robustness_auc``, ``noise_levels``, ``success_percent_per_level``,
     ``noise_units``, ``noise_channel_floor``, ``noise_channel_std`` (28, raw units),
     ``noise_channels``, ``disturbance_levels``, ``disturbance_success_percent`` (``{kind: [%]}``),
-    ``clean_success``, ``clean_final_distance_m`` and ``test_seed``."""
+    ``clean_success``, ``clean_final_distance_m`` and ``test_seed``. The policy's torch calls run on
+    ``threads`` CPU threads (the jobs' count), so a notebook's evaluation rounds as a job's does."""
+    with config.torch_threads(threads):
+        return _evaluate_policy(policy, train_observations, noise_levels, n_test_episodes, disturbance_grid)
+
+
+def _evaluate_policy(policy: fetchpush.BatchPolicy, train_observations: np.ndarray, noise_levels,
+                     n_test_episodes: int, disturbance_grid: Mapping[str, tuple[float, ...]]) -> dict:
     channel_std = np.asarray(train_observations, dtype=np.float64).std(axis=0)
     scale = fetchpush.noise_channel_scale(train_observations, fetchpush.NOISE_CHANNEL_FLOOR)
     curve = fetchpush.evaluate_noise_curve(policy, noise_levels, n_test_episodes, fetchpush.DEFAULT_TEST_SEED,
@@ -89,6 +99,35 @@ def evaluate_policy(policy: fetchpush.BatchPolicy, train_observations: np.ndarra
         "clean_final_distance_m": np.round(curve[0].final_distance, 5).tolist(),
         "test_seed": fetchpush.DEFAULT_TEST_SEED,
     }
+
+
+#: Relative tolerance of a stored number against its recomputation from the same record (both
+#: come from the same float arithmetic, so they agree to rounding).
+DERIVED_RTOL = 1e-9
+
+
+def auc_problems(result: dict) -> list[str]:
+    """Whether ``result["robustness_auc"]`` is :func:`metrics.robustness_auc` of the record's own
+    ``noise_levels`` and ``success_percent_per_level`` (within :data:`DERIVED_RTOL`)."""
+    try:
+        recomputed = metrics.robustness_auc(result["noise_levels"], result["success_percent_per_level"])
+    except ValueError as error:
+        return [f"result.robustness_auc cannot be recomputed from noise_levels and success_percent_per_level ({error})"]
+    if not math.isclose(result["robustness_auc"], recomputed, rel_tol=DERIVED_RTOL, abs_tol=1e-12):
+        return [f"result.robustness_auc {result['robustness_auc']!r} is not the area under the record's own "
+                f"success_percent_per_level over its noise_levels ({recomputed!r})"]
+    return []
+
+
+def episode_rate_problems(name: str, rates, n_episodes: int) -> list[str]:
+    """The entries of ``rates`` (%) that are not a success rate over ``n_episodes`` episodes (a
+    whole number of successes: ``k x 100 / n_episodes``), each named as ``name[i]``."""
+    problems = []
+    for index, rate in enumerate(rates):
+        successes = rate * n_episodes / 100
+        if abs(successes - round(successes)) > 1e-6:
+            problems.append(f"{name}[{index}] = {rate!r} % is not a whole number of successes in {n_episodes} episodes")
+    return problems
 
 
 def protocol_problems(params: Mapping, result: dict) -> list[str]:

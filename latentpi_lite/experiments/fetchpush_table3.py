@@ -29,11 +29,13 @@ from latentpi_lite.core import metrics, schema
 from latentpi_lite.experiments import fetchpush_tables as ef
 from latentpi_lite.experiments import methods
 from latentpi_lite.experiments.stage import StageOutput
-from latentpi_lite.pipeline import sweep
+from latentpi_lite.pipeline import code_versions, sweep
 from latentpi_lite.tasks import fetchpush
 
 TABLE = "table_3"
 REFERENCE_EXPERIMENT = "fetchpush_reference"     # results sub-folder of the scripted expert's job
+#: The module whose code (and what it imports) computes the expert's job (:func:`run_expert_job`).
+REFERENCE_CODE_ROOTS = ("latentpi_lite.experiments.fetchpush_table3",)
 EXPERT_METHOD = "scripted_expert"
 EXPERT_ROW = "scripted expert (reference)"
 
@@ -75,7 +77,9 @@ def expert_job(settings: ef.FetchPushSettings,
               ef.DISTURBANCE_PARAM: ef.disturbance_param(levels)}
     return sweep.Job(experiment=REFERENCE_EXPERIMENT, task=ef.TASK, method=EXPERT_METHOD, n_skills=None,
                      data_fraction=1.0, seed=0, profile=settings.profile, params=params,
-                     inputs={"robot_model": fetchpush.robot_model_sha256()}, code_version=ef.CODE_VERSION)
+                     inputs={"robot_model": fetchpush.robot_model_sha256()},
+                     code_version=code_versions.code_version(REFERENCE_EXPERIMENT, ef.CODE_VERSION,
+                                                             REFERENCE_CODE_ROOTS))
 
 
 def run_expert_job(job: sweep.Job) -> dict:

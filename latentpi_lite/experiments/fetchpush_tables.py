@@ -52,8 +52,8 @@ from latentpi_lite.experiments.fetchpush_protocol import (  # noqa: F401  (re-ex
     DISTURBANCE_PARAM, NOISE_UNITS, PROTOCOL_SCHEMA, disturbance_param, evaluate_policy, protocol_problems,
     split_disturbances)
 from latentpi_lite import config, provenance
-from latentpi_lite.pipeline import sweep
-from latentpi_lite.experiments.paper import table_values as paper_table_values
+from latentpi_lite.pipeline import code_versions, sweep
+from latentpi_lite.experiments import paper
 from latentpi_lite.experiments.stage import StageOutput
 from latentpi_lite.tasks import fetchpush
 
@@ -61,9 +61,11 @@ EXPERIMENT = "fetchpush"      # results sub-folder shared by all the tables (sha
 TASK = "fetchpush"
 
 CODE_VERSION = 2
-"""Part of every job's key (:func:`make_job`): bump it by hand when :func:`run_fetchpush_job` (or
-what it calls: training, the policy, the evaluation) changes what it computes, so cached results
-are recomputed."""
+"""Part of every job's key (:func:`make_job`) while the code is the registered one: bump it by hand
+when :func:`run_fetchpush_job` (or what it calls: training, the policy, the evaluation) changes what
+it computes, then register it (:mod:`latentpi_lite.pipeline.code_versions`)."""
+#: The modules whose code (and everything they import in the package) computes the jobs.
+CODE_ROOTS = ("latentpi_lite.experiments.fetchpush_job",)
 
 #: Kept for tests and notebooks; views of :data:`latentpi_lite.experiments.methods.METHODS`.
 METHOD_HEADS = {name: method.head for name, method in methods.METHODS.items()}
@@ -76,23 +78,71 @@ DATA_FRACTION_SKILLS = {name: method.reported_n_skills for name, method in metho
 
 TABLES = ("table_1a", "table_1b", "table_2a", "table_2b")
 
-#: The paper's values (package data, :mod:`latentpi_lite.experiments.paper`): mean, std in %.
-#: Keys: table -> (paper row label, our method) -> column -> (mean, std).
-PAPER_VALUES: dict[str, dict[tuple[str, str], dict[float, tuple[float, float]]]] = {
-    table: paper_table_values(table) for table in TABLES}
 
 
-#: What each table reports and over which axis.
+class _PaperValues(Mapping):
+    """table -> :func:`latentpi_lite.experiments.paper.table_values` of it, read when first looked up."""
+
+    def __getitem__(self, table: str) -> dict[tuple[str, str], dict[float, tuple[float, float]]]:
+        if table not in TABLES:
+            raise KeyError(table)
+        return paper.table_values(table)
+
+    def __iter__(self):
+        return iter(TABLES)
+
+    def __len__(self) -> int:
+        return len(TABLES)
+
+
+#: The paper's values (package data, :mod:`latentpi_lite.experiments.paper`): mean, std in %,
+#: read from the file on first lookup. Keys: table -> (paper row label, our method) -> column -> (mean, std).
+PAPER_VALUES: Mapping[str, dict[tuple[str, str], dict[float, tuple[float, float]]]] = _PaperValues()
+
+
+#: What each table reports, over which axis, and whether methods without skills (BC) have a row
+#: (Table Ia: no; Table IIa: yes, the same value in every column).
 TABLE_SPECS = {
-    "table_1a": {"metric": "success_percent", "axis": "n_skills",
+    "table_1a": {"metric": "success_percent", "axis": "n_skills", "skill_free_row": False,
                  "title": "Table Ia: FetchPush success rate (%) vs number of skills C (100 % of the data)"},
-    "table_1b": {"metric": "success_percent", "axis": "data_fraction",
+    "table_1b": {"metric": "success_percent", "axis": "data_fraction", "skill_free_row": True,
                  "title": "Table Ib: FetchPush success rate (%) vs fraction of the training data"},
-    "table_2a": {"metric": "robustness_auc", "axis": "n_skills",
+    "table_2a": {"metric": "robustness_auc", "axis": "n_skills", "skill_free_row": True,
                  "title": "Table IIa: robustness AUC (%) vs number of skills C (100 % of the data)"},
-    "table_2b": {"metric": "robustness_auc", "axis": "data_fraction",
+    "table_2b": {"metric": "robustness_auc", "axis": "data_fraction", "skill_free_row": True,
                  "title": "Table IIb: robustness AUC (%) vs fraction of the training data"},
 }
+
+
+def _table_spec(table: str) -> dict:
+    if table not in TABLE_SPECS:
+        raise ValueError(f"table must be one of {TABLES}, got {table!r}")
+    return TABLE_SPECS[table]
+
+
+def table_rows(table: str) -> list[tuple[str, str]]:
+    """A table's rows ``(paper row label, method)``: the methods of the registry
+    (:data:`methods.METHODS`) in its order, those without skills only where the table has a row for
+    them; over the data fraction (Ib, IIb) a label carries the C the method is reported at: ``"MDN (10)"``."""
+    spec = _table_spec(table)
+    rows = []
+    for method in methods.METHODS.values():
+        if not (method.has_skills or spec["skill_free_row"]):
+            continue
+        suffix = f" ({method.reported_n_skills})" if method.has_skills and spec["axis"] == "data_fraction" else ""
+        rows.append((method.paper_row + suffix, method.name))
+    return rows
+
+
+def table_columns(table: str) -> tuple[float, ...]:
+    """A table's columns: :data:`SKILL_COUNTS` (Ia, IIa) or :data:`DATA_FRACTIONS` (Ib, IIb)."""
+    return SKILL_COUNTS if _table_spec(table)["axis"] == "n_skills" else DATA_FRACTIONS
+
+
+def table_shape(table: str) -> tuple[list[tuple[str, str]], tuple[float, ...]]:
+    """A table's rows (:func:`table_rows`) and columns (:func:`table_columns`): what the paper's
+    file must hold for it (:mod:`latentpi_lite.experiments.paper` checks)."""
+    return table_rows(table), table_columns(table)
 
 
 # --------------------------------------------------------------------------------------------
@@ -118,7 +168,8 @@ def make_job(method: str, n_skills: int | None, data_fraction: float, seed: int,
         params[DISTURBANCE_PARAM] = disturbance_param(disturbances)
     return sweep.Job(experiment=EXPERIMENT, task=TASK, method=method, n_skills=n_skills,
                      data_fraction=float(data_fraction), seed=seed, profile=settings.profile,
-                     params=params, inputs=inputs, code_version=CODE_VERSION)
+                     params=params, inputs=inputs,
+                     code_version=code_versions.code_version(EXPERIMENT, CODE_VERSION, CODE_ROOTS))
 
 
 def is_disturbance_cell(method: str, n_skills: int | None, data_fraction: float) -> bool:
@@ -153,11 +204,10 @@ class Cell:
 
 
 def table_cells(table: str) -> list[Cell]:
-    """The cells of a table, row by row, in the paper's order."""
-    if table not in TABLE_SPECS:
-        raise ValueError(f"table must be one of {TABLES}, got {table!r}")
+    """The cells of a table, row by row (:func:`table_rows`), column by column (:func:`table_columns`)."""
+    rows, columns = table_shape(table)
     cells = []
-    for (row, method), columns in PAPER_VALUES[table].items():
+    for row, method in rows:
         for column in columns:
             if TABLE_SPECS[table]["axis"] == "n_skills":
                 n_skills, fraction = (int(column) if methods.get(method).has_skills else None), 1.0

@@ -286,7 +286,7 @@ def letter_job(job: sweep.Job) -> dict[str, Any]:
         raise ValueError(f"job.method must be one of {sorted(COMPARED_METHODS)}, got {job.method!r}")
     settings = Fig2Settings.from_job(job)
     threads = torch.get_num_threads()
-    torch.set_num_threads(1)
+    torch.set_num_threads(settings.train.threads)   # the jobs train and evaluate on this count
     try:
         started = time.perf_counter()
         dataset = letters.load_character_trajectories()
@@ -445,8 +445,9 @@ RESULT_SCHEMA = {
 
 def check_letter_result(fields: dict, result: dict) -> list[str]:
     """Problems of one Fig. 2 job's result (a ``sweep.ResultCheck``): :data:`RESULT_SCHEMA`, then
-    agreement with the job: its letters, noise levels and data hash, and each curve ``(n_levels,
-    n_steps)`` and example ``(n_levels, k, n_steps, 3)`` array sized for its letter."""
+    agreement with the job: its letters, noise levels, stress levels and data hash, and each curve
+    ``(n_levels, n_steps)`` and example ``(n_levels, k, n_steps, 3)`` array sized for its letter;
+    then within itself (:func:`_letter_consistency_problems`)."""
     problems = schema.problems(result, RESULT_SCHEMA)
     if problems:
         return problems
@@ -477,4 +478,51 @@ def check_letter_result(fields: dict, result: dict) -> list[str]:
                                 f"1..{N_EXAMPLE_ROLLOUTS}, {n_steps}, 3)")
             if len(entry["spread"][kind]) != n_levels:
                 problems.append(f"{where}.spread.{kind} has {len(entry['spread'][kind])} levels, expected {n_levels}")
+            stress_level = params.get(f"{kind}_stress_level")
+            if stress_level is not None and entry["stress_levels"][kind] != float(stress_level):
+                problems.append(f"{where}.stress_levels.{kind} {entry['stress_levels'][kind]} is not the job's "
+                                f"{kind}_stress_level {stress_level}")
+    problems += _letter_consistency_problems(result)
     return problems[:schema.MAX_PROBLEMS]
+
+
+def _letter_consistency_problems(result: dict) -> list[str]:
+    """Where a Fig. 2 result disagrees with itself: the zero-noise row (one measurement, shared
+    by both noise kinds) must be the same in each kind's curves, bias, examples and spread; the
+    training summary must fit its own history (the kept epoch among those run; ``first_`` and
+    ``last_train_loss`` the ends of ``train_loss`` as :func:`_rounded` stores it; one
+    ``train_loss`` and ``learning_rates`` entry per epoch; ``n_val`` held-out ``val_indices``;
+    ``n_train + n_val`` the data's ``n_sequences``); ``timings.total_s`` the sum of its parts."""
+    problems = []
+    for letter, entry in result["letters"].items():
+        where = f"result.letters.{letter}"
+        per_kind = {f"{part}.{space}": entry[part][space] for part in ("curves", "bias") for space in SPACES}
+        per_kind |= {part: entry[part] for part in ("examples", "spread")}
+        first, *others = NOISE_KINDS
+        for name, rows in per_kind.items():
+            problems += [f"{where}.{name}: the zero-noise row differs between {first} and {kind}"
+                         for kind in others if rows[first][:1] != rows[kind][:1]]
+    training = result["training"]
+    if training["best_epoch"] >= training["n_epochs"]:
+        problems.append(f"result.training.best_epoch {training['best_epoch']} is not one of the "
+                        f"{training['n_epochs']} epochs run")
+    for name in ("train_loss", "learning_rates"):
+        if name in training and (not isinstance(training[name], list) or len(training[name]) != training["n_epochs"]):
+            problems.append(f"result.training.{name} does not hold one value per epoch ({training['n_epochs']})")
+    losses = training.get("train_loss")
+    if isinstance(losses, list) and losses:
+        for name, stored in (("first_train_loss", losses[0]), ("last_train_loss", losses[-1])):
+            if _rounded(np.array([training[name]]))[0] != stored:
+                problems.append(f"result.training.{name} {training[name]!r} is not train_loss's "
+                                f"{'first' if name.startswith('first') else 'last'} value {stored!r}")
+    if "val_indices" in training and (not isinstance(training["val_indices"], list)
+                                      or len(training["val_indices"]) != training["n_val"]):
+        problems.append(f"result.training.val_indices does not list the n_val = {training['n_val']} held-out sequences")
+    if training["n_train"] + training["n_val"] != result["data"]["n_sequences"]:
+        problems.append(f"result.training.n_train + n_val = {training['n_train'] + training['n_val']} is not "
+                        f"result.data.n_sequences {result['data']['n_sequences']}")
+    timings = result["timings"]
+    if {"train_s", "rollouts_and_metrics_s", "total_s"} <= set(timings) and not math.isclose(
+            timings["total_s"], timings["train_s"] + timings["rollouts_and_metrics_s"], rel_tol=1e-9, abs_tol=1e-6):
+        problems.append(f"result.timings.total_s {timings['total_s']!r} is not train_s + rollouts_and_metrics_s")
+    return problems

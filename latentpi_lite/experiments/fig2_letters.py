@@ -48,8 +48,9 @@ from latentpi_lite.experiments.fig2_stats import (  # noqa: F401  (re-exported)
 from latentpi_lite.experiments.fig2_legibility import (  # noqa: F401  (re-exported)
     ablation_variant, generated_letters, legibility_markdown, legibility_rows, legibility_summary)
 from latentpi_lite import config, provenance
-from latentpi_lite.pipeline import sweep
+from latentpi_lite.pipeline import code_versions, sweep
 from latentpi_lite.tasks import letters
+from latentpi_lite.tasks.letters.reading import check_letters_file
 from latentpi_lite.experiments.stage import StageOutput
 
 #: The figures' (and notebook 05's) labels; a view of :data:`latentpi_lite.experiments.methods.METHODS`.
@@ -59,14 +60,21 @@ FIGURE_NAMES = {"latent": "fig2_frechet.png", "position": "fig2_frechet_position
 DIFFERENCE_NAMES = {"latent": "fig2_frechet_difference.png", "position": "fig2_frechet_position_difference.png"}
 
 CODE_VERSION = 2
-"""Part of every Fig. 2 job's key (and of the UR5 model cache's): bump it by hand when
-:func:`letter_job` (or what it calls: the letter preprocessing, training, rollouts, the Frechet
-distance) changes what it computes, so cached results are recomputed."""
+"""Part of every Fig. 2 job's key (and of the UR5 model cache's) while the code is the registered
+one: bump it by hand when :func:`letter_job` (or what it calls: the letter preprocessing, training,
+rollouts, the Frechet distance) changes what it computes (:mod:`latentpi_lite.pipeline.code_versions`)."""
+#: The module whose code (and what it imports) computes the Fig. 2 jobs.
+CODE_ROOTS = ("latentpi_lite.experiments.fig2_job",)
 
 
 def letters_data_sha256() -> str:
-    """sha256 of the letter data file the jobs read (:func:`latentpi_lite.tasks.letters.find_letters_file`)."""
-    path = letters.find_letters_file()
+    """sha256 of the letter data file the jobs read (:func:`latentpi_lite.tasks.letters.find_letters_file`).
+
+    The file is checked first (:func:`~latentpi_lite.tasks.letters.reading.check_letters_file`:
+    it exists, matches its pinned hash, reads), so a missing or damaged file fails the listing of
+    the jobs with one error naming it, before any job runs.
+    """
+    path = check_letters_file()
     return sweep.input_hash(path, letters.sha256_of_file)
 
 
@@ -79,7 +87,7 @@ def fig2_jobs(settings: Fig2Settings) -> list[sweep.Job]:
     return [
         sweep.Job(experiment=EXPERIMENT, task="letters", method=method, n_skills=settings.model.n_skills,
                   data_fraction=1.0, seed=seed, profile=settings.profile, params=settings.job_params(), inputs=inputs,
-                  code_version=CODE_VERSION)
+                  code_version=code_versions.code_version(EXPERIMENT, CODE_VERSION, CODE_ROOTS))
         for method in ("latent_p", "latent_pi") for seed in settings.seeds
     ]
 

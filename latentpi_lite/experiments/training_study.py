@@ -38,15 +38,18 @@ from latentpi_lite import config
 from latentpi_lite.core import schema
 from latentpi_lite.experiments import fetchpush_job as fj
 from latentpi_lite.experiments import methods
-from latentpi_lite.experiments.paper import table_values as paper_table_values
+from latentpi_lite.experiments import paper
 from latentpi_lite.experiments.profiles import PROFILES, replace_fields, resolve
-from latentpi_lite.pipeline import sweep
+from latentpi_lite.pipeline import code_versions, sweep
 from latentpi_lite.tasks import fetchpush
 
 EXPERIMENT = "training_study"
 TASK = "fetchpush"
 CODE_VERSION = 1
-"""Part of every study job's key; bump by hand when :func:`run_study_job` changes what it computes."""
+"""Part of every study job's key while the code is the registered one; bump by hand when
+:func:`run_study_job` changes what it computes (:mod:`latentpi_lite.pipeline.code_versions`)."""
+#: The module whose code (and what it imports) computes the study's jobs.
+CODE_ROOTS = ("latentpi_lite.experiments.training_study",)
 
 PARTS = ("size", "weight", "curve", "variant")
 #: The variant part: latent PI trained as in the curve part but for one change each, to
@@ -60,8 +63,6 @@ VARIANT_METHODS = (("latent_pi", 20),)
 #: Validation rollouts start here: inside VALIDATION_SEEDS, past the validation demonstrations'
 #: first seeds, disjoint from the test episodes (TEST_SEEDS).
 VALIDATION_ROLLOUT_SEED = fetchpush.VALIDATION_SEEDS.start + 50_000
-#: The paper's Table Ib BC row (25, 50, 75, 100 % of the data), in %; the size rule's target.
-PAPER_BC_ROW = tuple(mean for mean, _ in paper_table_values("table_1b")[("BC", "bc")].values())
 DATA_FRACTIONS = (0.25, 0.50, 0.75, 1.00)
 #: The curve part's methods and C (the paper's reported C).
 CURVE_METHODS = tuple((name, method.reported_n_skills) for name, method in methods.METHODS.items())
@@ -216,7 +217,8 @@ def make_job(part: str, method: str, n_skills: int | None, data_fraction: float,
         f"{_STUDY_PREFIX}n_validation_rollouts": study.n_validation_rollouts}
     return sweep.Job(experiment=EXPERIMENT, task=TASK, method=method, n_skills=n_skills,
                      data_fraction=float(data_fraction), seed=seed, profile=study.profile, params=params,
-                     inputs=fj.job_inputs(recipe) if inputs is None else inputs, code_version=CODE_VERSION)
+                     inputs=fj.job_inputs(recipe) if inputs is None else inputs,
+                     code_version=code_versions.code_version(EXPERIMENT, CODE_VERSION, CODE_ROOTS))
 
 
 def size_jobs(study: StudySettings) -> list[sweep.Job]:
@@ -306,7 +308,7 @@ def run_study_job(job: sweep.Job) -> dict:
 
     settings, study = split_job(job)
     checkpoints = list(study["checkpoints"])
-    torch.set_num_threads(1)
+    torch.set_num_threads(settings.train.threads)   # the jobs train and evaluate on this count
     train = fj.load_job_demonstrations("train", settings)
     validation = fj.load_job_demonstrations("validation", settings)
     fj.check_job_inputs(job, train, validation)
@@ -393,7 +395,8 @@ RESULT_SCHEMA = {
 
 
 def check_study_result(fields: dict, result: dict) -> list[str]:
-    """Problems of one study result: the schema, then one value per checkpoint the job lists."""
+    """Problems of one study result: the schema, one value per checkpoint the job lists, then the
+    derived numbers recomputed (:func:`_derived_problems`)."""
     problems = schema.problems(result, RESULT_SCHEMA)
     if problems:
         return problems
@@ -410,6 +413,35 @@ def check_study_result(fields: dict, result: dict) -> list[str]:
             problems.append(f"result.{name} has {len(result[name])} values; the job's average gives {n_average}")
     if result["part"] != params[f"{_STUDY_PREFIX}part"]:
         problems.append(f"result.part {result['part']!r} is not the job's {params[f'{_STUDY_PREFIX}part']!r}")
+    return problems + _derived_problems(fields, params, result)
+
+
+def _derived_problems(fields: dict, params: dict, result: dict) -> list[str]:
+    """The numbers :func:`run_study_job` derives, recomputed from the job and the record:
+    ``n_train_episodes`` (the job's fraction of its demonstrations), ``updates_per_epoch`` (the
+    episodes left after the trainer's validation hold-out, per batch), ``seconds_per_update``
+    (``train_wall_time_s`` over the last checkpoint), and ``kept_update`` (the end of one of the
+    ``n_epochs`` epochs run)."""
+    problems = []
+    try:
+        n_episodes = fj.n_episodes_for_fraction(fields["data_fraction"], params["data.n_train_demos"])
+        n_fit = n_episodes - (max(1, round(params["train.val_fraction"] * n_episodes)) if n_episodes >= 2 else 0)
+        per_epoch = math.ceil(n_fit / params["train.batch_size"])
+    except (KeyError, TypeError, ValueError, ZeroDivisionError) as error:
+        return [f"the job's training-set size and batch cannot be read from its fields ({error!r})"]
+    if result["n_train_episodes"] != n_episodes:
+        problems.append(f"result.n_train_episodes {result['n_train_episodes']} is not the job's {n_episodes}")
+    if result["updates_per_epoch"] != per_epoch:
+        problems.append(f"result.updates_per_epoch {result['updates_per_epoch']} is not the job's {per_epoch} "
+                        f"({n_fit} training episodes in batches of {params['train.batch_size']})")
+    seconds = result["train_wall_time_s"] / max(result["checkpoints"][-1], 1) if result["checkpoints"] else None
+    if seconds is not None and not math.isclose(result["seconds_per_update"], seconds, rel_tol=1e-9, abs_tol=1e-12):
+        problems.append(f"result.seconds_per_update {result['seconds_per_update']!r} is not train_wall_time_s / "
+                        f"the last checkpoint ({seconds!r})")
+    kept, step = result["kept_update"], result["updates_per_epoch"]
+    if kept % step or not step <= kept <= result["n_epochs"] * step:
+        problems.append(f"result.kept_update {kept} is not the end of one of the {result['n_epochs']} epochs "
+                        f"of {step} updates")
     return problems
 
 
@@ -442,15 +474,30 @@ def bc_sizes(study: StudySettings, records: list[dict]) -> dict[int, list[float]
     return out
 
 
+def paper_bc_row() -> tuple[float, ...]:
+    """The paper's Table Ib BC row (25, 50, 75, 100 % of the data), in %: the size rule's target,
+    read from the paper's file (:mod:`latentpi_lite.experiments.paper`) when asked for."""
+    row = paper.method_values("table_1b", "bc")
+    return tuple(row[fraction][0] for fraction in DATA_FRACTIONS)
+
+
+def __getattr__(name: str):
+    """``PAPER_BC_ROW``: :func:`paper_bc_row`, computed on access (the paper's file is not read at import)."""
+    if name == "PAPER_BC_ROW":
+        return paper_bc_row()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 def choose_n_demos(study: StudySettings, records: list[dict]) -> tuple[int, dict[int, float]]:
     """The candidate N whose BC row (plateaus at 25 / 50 / 75 / 100 % of N, seed means) is closest
-    to :data:`PAPER_BC_ROW` by root mean square; ties go to the smaller N. Returns N and
+    to :func:`paper_bc_row` by root mean square; ties go to the smaller N. Returns N and
     ``{candidate: rms}``."""
     means = {size: float(np.mean(values)) for size, values in bc_sizes(study, records).items()}
     distances = {}
+    target = np.array(paper_bc_row())
     for n in study.n_demos_candidates:
         row = [means[fj.n_episodes_for_fraction(f, n)] for f in DATA_FRACTIONS]
-        distances[n] = float(np.sqrt(np.mean((np.array(row) - np.array(PAPER_BC_ROW)) ** 2)))
+        distances[n] = float(np.sqrt(np.mean((np.array(row) - target) ** 2)))
     return min(distances, key=lambda n: (distances[n], n)), distances
 
 

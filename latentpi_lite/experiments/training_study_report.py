@@ -17,17 +17,19 @@ from typing import Any
 import numpy as np
 
 from latentpi_lite import config, provenance
-from latentpi_lite.experiments import methods
+from latentpi_lite.experiments import methods, paper
 from latentpi_lite.experiments import training_study as ts
-from latentpi_lite.experiments.paper import table_values as paper_table_values
 from latentpi_lite.experiments.stage import StageOutput
 
 CSV_COLUMNS = ("part", "variant", "method", "label", "n_skills", "seed", "n_train_episodes", "action_weight",
                "normalizer_std_floor", "batch_size", "precision", "schedule", "updates", "sequences_seen",
                "test_success_percent", "validation_rollout_success_percent", "validation_action_mse",
                "ema_test_success_percent", "ema_validation_rollout_success_percent", "ema_validation_action_mse")
-#: Paper Table Ib at 100 % of the data, per method (the curves' reference lines).
-PAPER_FULL_DATA = {method: columns[1.0][0] for (_, method), columns in paper_table_values("table_1b").items()}
+
+
+def paper_full_data() -> dict[str, float]:
+    """Paper Table Ib at 100 % of the data, per method (the curves' reference lines), in %."""
+    return {method: columns[1.0][0] for (_, method), columns in paper.table_values("table_1b").items()}
 
 
 def _variant(params: dict[str, Any]) -> str:
@@ -180,7 +182,7 @@ def plot_study(study: ts.StudySettings, results: ts.StudyResults):
         ax.plot(checkpoints, main.mean(0), color=colours[method], marker="o", lw=2, label=methods.LABELS[method])
         if method in averaged:
             ax.plot(checkpoints, success.mean(0), color=colours[method], ls="--", lw=1)
-        ax.axhline(PAPER_FULL_DATA[method], color=colours[method], ls=":", lw=1)
+        ax.axhline(paper_full_data()[method], color=colours[method], ls=":", lw=1)
     for record in results.records.get("variant", []):
         result, job = record["result"], record["job"]
         batch = int(dict(job["params"])["train.batch_size"])
@@ -207,7 +209,7 @@ def plot_study(study: ts.StudySettings, results: ts.StudyResults):
     for x in xs:
         ax.scatter([x] * len(sizes[x]), sizes[x], color=colours["bc"], s=10, alpha=0.5)
     paper_x = [round(f * results.n_demos) for f in ts.DATA_FRACTIONS]
-    ax.plot(paper_x, ts.PAPER_BC_ROW, color="black", ls="--", marker="x", label=f"paper BC row at N = {results.n_demos}")
+    ax.plot(paper_x, ts.paper_bc_row(), color="black", ls="--", marker="x", label=f"paper BC row at N = {results.n_demos}")
     ax.set_xlabel("training demonstrations")
     ax.set_ylabel("clean test success (%)")
     ax.set_ylim(0, 100)
@@ -254,7 +256,7 @@ def render_markdown(study: ts.StudySettings, results: ts.StudyResults, tolerance
     for size in sorted(sizes):
         lines.append(f"| {size} | {', '.join(f'{v:.1f}' for v in sizes[size])} | {np.mean(sizes[size]):.1f} |")
     lines += ["", "Root-mean-square distance of BC's row (25 / 50 / 75 / 100 % of N) from the paper's "
-              f"{list(ts.PAPER_BC_ROW)}: " + ", ".join(f"N = {n}: {d:.1f}" for n, d in results.n_demos_distances.items())
+              f"{list(ts.paper_bc_row())}: " + ", ".join(f"N = {n}: {d:.1f}" for n, d in results.n_demos_distances.items())
               + f". **Chosen N = {results.n_demos}.**", "",
               "## Action weight (latent P and PI, C = 20)", "",
               "Success at the last weight checkpoint, seed means of the averaged parameters (validation "
@@ -278,7 +280,7 @@ def render_markdown(study: ts.StudySettings, results: ts.StudyResults, tolerance
         for method, (checkpoints, success) in mean_curves(results.records["curve"], average).items():
             lines.append(f"| {methods.LABELS[method]} ({'average' if average else 'raw'}) | " + " | ".join(
                 f"{m:.1f} ± {s:.1f}" for m, s in zip(success.mean(0), success.std(0, ddof=1)))
-                + f" | {PAPER_FULL_DATA[method]:.1f} |")
+                + f" | {paper_full_data()[method]:.1f} |")
     budgets = plateau_budgets(results.records["curve"], tolerance)
     lines += ["", f"Budget: the first checkpoint within {tolerance:g} points of the plateau (the best "
               "seed mean over the checkpoints): " + ", ".join(

@@ -4,7 +4,8 @@
 :func:`latentpi_lite.pipeline.sweep.run_jobs` call inside it and logs what each computed;
 :func:`cluster_backend` connects joblib to a Dask or Ray cluster (or a local one). SIGTERM in the
 main thread raises :class:`Terminated` (a ``KeyboardInterrupt``) while a sweep or an options
-block runs, and an interrupted sweep kills its loky workers (:func:`stop_workers_on_interrupt`).
+block runs, and an interrupted sweep kills its loky workers and removes the claims they and it
+held (:func:`stop_workers_on_interrupt`).
 """
 
 from __future__ import annotations
@@ -15,10 +16,11 @@ import logging
 import os
 import signal
 import threading
+import time
 from contextlib import contextmanager
-from typing import TYPE_CHECKING, Any, Iterator
+from typing import TYPE_CHECKING, Any, Callable, Iterator
 
-
+from latentpi_lite.pipeline.claims import _pid_alive
 
 if TYPE_CHECKING:
     from latentpi_lite.pipeline.sweep import SweepResults
@@ -34,22 +36,35 @@ def _raise_terminated(signum: int, frame: Any) -> None:
     raise Terminated(f"stopped by signal {signum} (SIGTERM)")
 
 
-def stop_local_workers() -> None:
-    """Kill the workers of joblib's reusable loky executor now, if it has any (idempotent)."""
+def stop_local_workers(wait_s: float = 0.0) -> set[int]:
+    """Kill the workers of joblib's reusable loky executor now, if it has any (idempotent).
+
+    Returns their pids; waits up to ``wait_s`` seconds until they are gone (the kill itself is
+    sent from loky's manager thread), so that nothing they do can follow what the caller does next.
+    """
     try:
         from joblib.externals.loky import reusable_executor
     except ImportError:
-        return
+        return set()
     executor = getattr(reusable_executor, "_executor", None)
-    if executor is not None:
-        executor.shutdown(wait=False, kill_workers=True)
+    if executor is None:
+        return set()
+    pids = {pid for pid in dict(getattr(executor, "_processes", None) or {}) if isinstance(pid, int)}
+    executor.shutdown(wait=False, kill_workers=True)
+    deadline = time.monotonic() + wait_s
+    while any(_pid_alive(pid) for pid in pids) and time.monotonic() < deadline:
+        time.sleep(0.02)
+    return pids
 
 
 @contextmanager
-def stop_workers_on_interrupt() -> Iterator[None]:
+def stop_workers_on_interrupt(on_stopped: Callable[[set[int]], Any] | None = None) -> Iterator[None]:
     """While the block runs: SIGTERM raises :class:`Terminated` (a ``KeyboardInterrupt``) in the main
     thread instead of killing the process outright, and a ``KeyboardInterrupt`` (Ctrl-C or
     SIGTERM) kills the loky workers before it propagates, so nothing is left running.
+
+    ``on_stopped(worker_pids)``, if given, runs once the workers are gone (waited for up to 10 s),
+    before the interrupt propagates: the sweep removes the claims it and they held.
 
     Installs the handler only in the main thread and only over the default one; nested blocks
     leave the outer one's in place.
@@ -62,7 +77,12 @@ def stop_workers_on_interrupt() -> Iterator[None]:
     try:
         yield
     except KeyboardInterrupt:
-        stop_local_workers()
+        worker_pids = stop_local_workers(wait_s=10.0 if on_stopped is not None else 0.0)
+        if on_stopped is not None:
+            try:
+                on_stopped(worker_pids)
+            except Exception:  # noqa: BLE001 -- the interrupt, not this, is what propagates
+                logger.exception("cleaning up after the interrupt failed")
         raise
     finally:
         if installed and signal.getsignal(signal.SIGTERM) is _raise_terminated:

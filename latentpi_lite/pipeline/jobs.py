@@ -3,7 +3,7 @@
 A *job* is a frozen dataclass naming everything that changes its result (:class:`Job`, or a
 task's own frozen dataclass with an ``experiment`` field): its settings, the content hashes of
 the files it reads (``Job.inputs``) and the version of the code that computes it
-(``Job.code_version``). Its cache key (:func:`job_key`) is the sha256 of canonical JSON of the
+(``Job.code_version``, :mod:`latentpi_lite.pipeline.code_versions`). Its cache key (:func:`job_key`) is the sha256 of canonical JSON of the
 job's type name, its fields and :data:`RESULT_SCHEMA_VERSION`, so changing one setting, one input
 file or one experiment's code version re-runs only the jobs that carry it.
 
@@ -34,6 +34,7 @@ from typing import Any, Callable
 import numpy as np
 
 from latentpi_lite import config
+from latentpi_lite.pipeline.code_versions import is_source_version
 
 logger = logging.getLogger("latentpi_lite.pipeline.sweep")
 
@@ -89,8 +90,10 @@ class Job:
                                  ``(name, value)`` pairs; a dict is accepted and sorted
     inputs         tuple         the content hashes of the files the job reads, as sorted
                                  ``(name, sha256 hex or None)`` pairs (None: not there yet)
-    code_version   int >= 0      the experiment's ``CODE_VERSION``, bumped by hand when the code
-                                 that computes the result changes what it computes
+    code_version   int or str    the experiment's ``CODE_VERSION`` (an int >= 0, bumped by hand when
+                                 the code that computes the result changes what it computes) while
+                                 that code is the registered one, else ``"source-<sha256>"`` of the
+                                 code (:func:`latentpi_lite.pipeline.code_versions.code_version`)
     ============== ============= ==============================================================
     """
 
@@ -103,7 +106,7 @@ class Job:
     profile: str
     params: tuple = ()
     inputs: tuple = ()
-    code_version: int = 0
+    code_version: int | str = 0
 
     def __post_init__(self) -> None:
         for name in ("experiment", "task", "method"):
@@ -122,15 +125,16 @@ class Job:
             raise ValueError(f"Job.seed must be an int >= 0, got {self.seed!r}")
         if self.profile not in config.PROFILE_NAMES:
             raise ValueError(f"Job.profile must be one of {config.PROFILE_NAMES}, got {self.profile!r}")
-        if not (_is_int(self.code_version) and self.code_version >= 0):
-            raise ValueError(f"Job.code_version must be an int >= 0, got {self.code_version!r}")
+        if not ((_is_int(self.code_version) and self.code_version >= 0) or is_source_version(self.code_version)):
+            raise ValueError(f"Job.code_version must be an int >= 0 or 'source-<sha256 hex>', got {self.code_version!r}")
         # Normalise so that equal settings give equal keys: 1 and 1.0 are the same data fraction,
         # numpy ints are ints, and params are sorted (name, value) pairs whatever order came in.
         object.__setattr__(self, "data_fraction", float(self.data_fraction))
         object.__setattr__(self, "seed", int(self.seed))
         if self.n_skills is not None:
             object.__setattr__(self, "n_skills", int(self.n_skills))
-        object.__setattr__(self, "code_version", int(self.code_version))
+        if _is_int(self.code_version):
+            object.__setattr__(self, "code_version", int(self.code_version))
         object.__setattr__(self, "params", self._normalise_pairs(self.params, "params"))
         inputs = self._normalise_pairs(self.inputs, "inputs")
         for name, digest in inputs:

@@ -16,6 +16,8 @@ functions do not know: :func:`latentpi_lite.pipeline.sweep.sweep_options` hands 
 Every run updates ``figures/reproduce_run.provenance.json``: its own command, profile, commit,
 machine and versions, and per stage the last run of that stage (wall time, jobs computed and
 cached, files, when and at which commit), so a run with ``--only`` keeps the other stages' records.
+When that file cannot be written (a full disk, no permission), the run still prints its summary,
+then one line naming the file and why, and exits 1.
 """
 
 from __future__ import annotations
@@ -157,7 +159,86 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--results", default=None, metavar="DIR",
                      help=f"the results cache (one JSON per job); default results/<profile>/ "
                           f"(${config.RESULTS_ENV_VAR}). On a cluster: a folder every worker can write")
+    code = commands.add_parser(
+        "code-versions", help="is each experiment's code the registered one (else its jobs recompute)?",
+        description="Say, per experiment, whether the code that computes its jobs is the one registered "
+                    "under its CODE_VERSION (then cached records are used), or which modules changed "
+                    "(then its jobs are keyed by the source and computed afresh).")
+    code.add_argument("--register", action="store_true",
+                      help="record the current code under each experiment's CODE_VERSION: bump CODE_VERSION "
+                           "first if the change alters results; without a bump only when the committed "
+                           "tables re-render byte-identical")
     return parser
+
+
+def code_experiments() -> dict[str, tuple[int, tuple[str, ...]]]:
+    """Experiment (results folder) -> (its ``CODE_VERSION``, the modules whose code computes its jobs)."""
+    from latentpi_lite.experiments import fetchpush_table3, fetchpush_tables, fig2_letters, training_study
+
+    return {fetchpush_tables.EXPERIMENT: (fetchpush_tables.CODE_VERSION, fetchpush_tables.CODE_ROOTS),
+            fetchpush_table3.REFERENCE_EXPERIMENT: (fetchpush_tables.CODE_VERSION,
+                                                    fetchpush_table3.REFERENCE_CODE_ROOTS),
+            training_study.EXPERIMENT: (training_study.CODE_VERSION, training_study.CODE_ROOTS),
+            fig2_letters.EXPERIMENT: (fig2_letters.CODE_VERSION, fig2_letters.CODE_ROOTS)}
+
+
+def _code_versions_command(args: argparse.Namespace) -> int:
+    """``code-versions [--register]``: print each experiment's status; 0 if all registered (or now registered)."""
+    from latentpi_lite.pipeline import code_versions
+
+    experiments = code_experiments()
+    if args.register:
+        print(f"registered in {code_versions.register(experiments)}")
+    lines = code_versions.status(experiments)
+    print("\n".join(lines))
+    return 0 if all("NOT registered" not in line for line in lines) else 1
+
+
+#: Memory one local sweep worker may take (GB): FetchPush training and evaluation peak near 0.5 GB.
+WORKER_MEMORY_GB = 0.6
+
+
+def max_local_jobs() -> int:
+    """The most parallel local jobs this machine holds: its cores (those this process may use), and
+    the available memory at :data:`WORKER_MEMORY_GB` per worker, at least 1."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        cores = os.cpu_count() or 1
+    try:
+        with open("/proc/meminfo", encoding="ascii") as meminfo:
+            available_kb = next(int(line.split()[1]) for line in meminfo if line.startswith("MemAvailable:"))
+        by_memory = int(available_kb / 1e6 / WORKER_MEMORY_GB)
+    except (OSError, StopIteration, ValueError, IndexError):
+        by_memory = cores
+    return max(1, min(cores, by_memory))
+
+
+def _check_backend(backend: str) -> str | None:
+    """Why ``backend`` cannot run here (its optional package missing), or None."""
+    import importlib.util
+
+    needs = {"dask": ("dask", "distributed"), "ray": ("ray",)}.get(backend, ())
+    missing = [name for name in needs if importlib.util.find_spec(name) is None]
+    if missing:
+        return (f"--backend {backend} needs {' and '.join(missing)}, which is not installed: "
+                f"pip install -e '.[{backend}]', or use --backend loky")
+    return None
+
+
+def _usage_errors(args: argparse.Namespace) -> str | None:
+    """The first problem with the command line or the environment (one line), before any stage runs."""
+    if args.jobs == 0:
+        return "--jobs must be a non-zero int (-1 = one per core), got 0"
+    if args.jobs < -1:
+        return f"--jobs must be -1 (one per core) or a positive int, got {args.jobs}"
+    local = args.backend == "loky" or (args.backend == "dask" and not args.scheduler_address)
+    if local and args.jobs > max_local_jobs():
+        return (f"--jobs {args.jobs}: this machine holds at most {max_local_jobs()} parallel jobs "
+                f"({os.cpu_count()} cores, about {WORKER_MEMORY_GB} GB per job); use a smaller --jobs or -1")
+    if args.scheduler_address and args.backend == "loky":
+        return "--scheduler-address needs --backend dask or ray"
+    return _check_backend(args.backend)
 
 
 def in_stage_order(stages: dict[str, Any]) -> dict[str, Any]:
@@ -257,15 +338,19 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.command == "code-versions":
+        return _code_versions_command(args)
     # The one place the profile is resolved: --profile, else $LATENTPI_PROFILE / $LATENTPI_QUICK,
-    # else quick. It is
-    # passed to every stage; the environment carries it to the workers (and their provenance).
-    profile = args.profile if args.profile is not None else config.profile_name()
+    # else quick. It is passed to every stage; the environment carries it to the workers (and
+    # their provenance). A bad environment value is a usage error, like a bad option.
+    try:
+        profile = args.profile if args.profile is not None else config.profile_name()
+    except ValueError as error:
+        parser.error(str(error))
     config.set_profile(profile)
-    if args.jobs == 0:
-        parser.error("--jobs must be a non-zero int (-1 = one per core), got 0")
-    if args.scheduler_address and args.backend == "loky":
-        parser.error("--scheduler-address needs --backend dask or ray")
+    problem = _usage_errors(args)
+    if problem:
+        parser.error(problem)
     stages = _stages()
     try:
         selected = parse_only(args.only, list(stages))
@@ -283,8 +368,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     for name in bar:
         bar.set_postfix_str(name)
         if name == "report":
-            _write_run_provenance(command, time.perf_counter() - run_start, this_run)
-            stage_runs = dict(read_run_provenance().get("stages", {}))       # earlier runs' stages too
+            try:
+                _write_run_provenance(command, time.perf_counter() - run_start, this_run)
+                stage_runs = dict(read_run_provenance().get("stages", {}))   # earlier runs' stages too
+            except OSError:         # the final write tries again and, failing, says so after the summary
+                stage_runs = dict(read_run_provenance().get("stages", {}), **this_run)
             run = lambda: _run_report(profile, command, produced, stage_runs)  # noqa: E731
         else:
             run = lambda: stages[name](profile, command=command, n_jobs=None)  # noqa: E731 (options decide)
@@ -317,10 +405,19 @@ def main(argv: Sequence[str] | None = None) -> int:
                    + (f"; {len(stage_warnings)} warning(s), in the summary below" if stage_warnings else ""))
     bar.close()
     total = time.perf_counter() - run_start
-    _write_run_provenance(command, total, this_run)
+    try:
+        _write_run_provenance(command, total, this_run)
+        not_written = None
+    except OSError as error:        # e.g. a full disk: the summary is still printed, then the error
+        not_written = error
     print(_summary_table(this_run))
     n_files = sum(len(entry["files"]) for entry in this_run.values())
     failed = [name for name, entry in this_run.items() if entry["error"]]
     print(f"done in {total:.1f} s; {n_files} files in {config.figures_dir()}"
           + (f"; FAILED stages: {', '.join(failed)}" if failed else ""))
+    if not_written is not None:
+        reason = not_written.strerror or str(not_written)
+        print(f"ERROR: could not write the run record {config.figures_dir() / RUN_PROVENANCE}: {reason}",
+              file=sys.stderr)
+        return 1
     return 1 if failed else 0

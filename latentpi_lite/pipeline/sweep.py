@@ -31,7 +31,8 @@ from latentpi_lite import config, provenance
 from latentpi_lite.pipeline.backends import (_ACTIVE_LOGS, _ACTIVE_OPTIONS, SweepOptions, Terminated, cluster_backend,
                                              stop_local_workers, stop_workers_on_interrupt, sweep_options)
 from latentpi_lite.pipeline.claims import (CLAIM_TIMEOUT_S, _claim_heartbeat, _exit_with_parent, _read_claim,
-                                           _try_claim, claim_path, claim_stale_reason)
+                                           _release_claim, _try_claim, claim_path, claim_stale_reason,
+                                           describe_owner, release_claims)
 from latentpi_lite.pipeline.jobs import (_SAFE_NAME, RESULT_SCHEMA_VERSION, Job, ResultCheck, _is_int, _read_valid_record,
                                          _record_json, utc_now, input_hash, job_fields, job_key, result_path,
                                          result_problems)
@@ -98,12 +99,14 @@ def _run_and_store(job: Any, job_fn: Callable[[Any], dict], path: Path, key: str
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         record = written_by_other()
+        owner = None
         if record is None:
-            if not _try_claim(claim, claim_timeout_s):
+            owner = _try_claim(claim, claim_timeout_s)
+            if owner is None:
                 return {"key": key, "claimed": _read_claim(claim) or {}}
             record = written_by_other()           # finished by another run just before our claim
             if record is not None:
-                claim.unlink(missing_ok=True)
+                _release_claim(claim, owner)
         if record is not None:
             return {"key": key, "record": record, "by_other": True}
     except Exception as exc:  # noqa: BLE001 -- e.g. an unwritable results folder
@@ -111,7 +114,7 @@ def _run_and_store(job: Any, job_fn: Callable[[Any], dict], path: Path, key: str
     started = utc_now()
     start = time.perf_counter()
     try:
-        with _claim_heartbeat(claim, claim_timeout_s):
+        with _claim_heartbeat(claim, claim_timeout_s, owner):
             with _job_environment(job):
                 result = job_fn(job)
                 if not isinstance(result, dict):
@@ -256,8 +259,14 @@ def run_jobs(jobs: Iterable[Any], job_fn: Callable[[Any], dict], results_dir: st
         experiments = sorted({job.experiment for job in pending.values()})
         bar = tqdm(total=len(pending), disable=not progress, unit="job",
                    desc=f"{','.join(experiments)} ({n_cached} cached)")
+        claims = [claim_path(root / job.experiment / f"{key}.json") for key, job in pending.items()]
+
+        def release_own_claims(worker_pids: set[int]) -> None:
+            release_claims(claims, {os.getpid(), *worker_pids})
+
         try:
-            with stop_workers_on_interrupt(), cluster_backend(backend, n_jobs, scheduler_address):
+            with stop_workers_on_interrupt(on_stopped=release_own_claims), \
+                    cluster_backend(backend, n_jobs, scheduler_address):
                 todo = dict(pending)
                 while todo:
                     claimed = _run_pass(todo, job_fn, root, backend, n_jobs, check_result, claim_timeout_s,
@@ -314,17 +323,24 @@ def _run_pass(todo: dict[str, Any], job_fn: Callable, root: Path, backend: str, 
     return claimed
 
 
+CLAIM_WAIT_LOG_S = 60.0
+"""While a run waits on another's claim it logs a WARNING naming the job and the owner, then again
+every this many seconds, so a run stalled by a claim says so."""
+
+
 def _wait_for_claims(claimed: dict[str, Any], root: Path, check_result: ResultCheck | None,
                      claim_timeout_s: float, records: dict, by_other: set, bar) -> dict[str, Any]:
     """Wait until each job claimed by another run has a record (read it) or its claim is gone or
-    stale (return it, to be computed here). Polls every 0.2 s, slowing to every 2 s."""
+    stale (return it, to be computed here). Polls every 0.2 s, slowing to every 2 s; logs a
+    WARNING per claim (key, claim file, owner) when the wait starts and every
+    :data:`CLAIM_WAIT_LOG_S` seconds while it lasts."""
     waiting, free = dict(claimed), {}
     if waiting:
         logger.info("waiting for %d job(s) that another run is computing", len(waiting))
+    started = time.monotonic()
+    next_warning = {key: started for key in waiting}
     delay = 0.2
     while waiting:
-        time.sleep(delay)
-        delay = min(2.0, delay * 1.5)
         for key, job in list(waiting.items()):
             path = root / job.experiment / f"{key}.json"
             record = _read_valid_record(path, key, job_fields(job), check_result, log=False) \
@@ -339,6 +355,19 @@ def _wait_for_claims(claimed: dict[str, Any], root: Path, check_result: ResultCh
             owner = _read_claim(claim)
             if owner is None or claim_stale_reason(claim, owner, claim_timeout_s) is not None:
                 free[key] = waiting.pop(key)
+                continue
+            now = time.monotonic()
+            if now >= next_warning[key]:
+                if next_warning[key] == started:                  # the first for this claim
+                    logger.warning("waiting for job %s of %s: its claim %s is held by %s", key,
+                                   job.experiment, claim, describe_owner(owner))
+                else:
+                    logger.warning("still waiting after %.0f s for job %s of %s: its claim %s is held by %s",
+                                   now - started, key, job.experiment, claim, describe_owner(owner))
+                next_warning[key] = now + CLAIM_WAIT_LOG_S
+        if waiting:
+            time.sleep(delay)
+            delay = min(2.0, delay * 1.5)
     return free
 
 

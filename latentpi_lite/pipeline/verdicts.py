@@ -28,7 +28,7 @@ as checks), claim 6 the disturbance evaluation of FetchPush records that carry
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -53,9 +53,30 @@ TABLE_LABELS = {"table_1a": "Table Ia", "table_1b": "Table Ib", "table_2a": "Tab
 
 DISTURBANCE_CLAIM_TEXT = ("Latent PI rejects slowly varying disturbances better than latent P "
                           "(the abstract; our Table III: actuation bias, actuation drift, sensor offset).")
-#: The paper's five claims, in its order (package data, :mod:`latentpi_lite.experiments.paper`),
-#: then the abstract's sixth.
-CLAIM_TEXTS = (*paper_claims(), DISTURBANCE_CLAIM_TEXT)
+
+
+class _ClaimTexts(Sequence):
+    """The paper's five claims, in its order (package data, :mod:`latentpi_lite.experiments.paper`,
+    read each time it is indexed, never at import), then the abstract's sixth."""
+
+    def _texts(self) -> tuple[str, ...]:
+        return (*paper_claims(), DISTURBANCE_CLAIM_TEXT)
+
+    def __getitem__(self, index):
+        return self._texts()[index]
+
+    def __len__(self) -> int:
+        return len(self._texts())
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._texts())
+
+    def __repr__(self) -> str:
+        return repr(self._texts())
+
+
+#: The six claims' texts: a sequence of str, the paper's five then the abstract's sixth.
+CLAIM_TEXTS: Sequence[str] = _ClaimTexts()
 
 DISTURBANCE_KINDS = ("actuation_bias", "actuation_drift", "sensor_offset")
 DISTURBANCE_N_SKILLS, DISTURBANCE_DATA_FRACTION = 20, 1.0

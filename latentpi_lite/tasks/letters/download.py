@@ -33,15 +33,16 @@ def download_character_trajectories(cache_dir: str | os.PathLike | None = None, 
     """Download the official zip, check it, and unpack ``mixoutALL_shifted.mat`` into ``cache_dir``.
 
     Only ever called explicitly (nothing in the package calls it). ``cache_dir`` defaults to
-    :func:`default_cache_dir`, one of the places :func:`find_letters_file` looks. An existing file
-    is kept unless ``overwrite``.
+    :func:`default_cache_dir`, which :func:`find_letters_file` searches after the packaged half
+    (so point ``$LATENTPI_LETTERS_PATH`` at the returned file to use it). An existing file is
+    kept unless ``overwrite``.
 
-    While ``UCI_ARCHIVE_SHA256`` is ``None`` (not pinned yet), so is the default
-    ``expected_sha256``: with ``expected_sha256=None`` the download is not checked; its
-    SHA-256 (and the .mat's) is printed and recorded in ``download_record.json`` beside the file,
-    to be pinned in ``UCI_ARCHIVE_SHA256`` / ``UCI_MAT_SHA256``. With a hash given (either), a
-    mismatch raises :class:`LettersChecksumError` and nothing is written. ``url`` may be a
-    ``file://`` URL of a zip obtained by hand.
+    The zip and the .mat are checked against ``expected_sha256`` / ``expected_mat_sha256``
+    (default: the pinned ``UCI_ARCHIVE_SHA256`` / ``UCI_MAT_SHA256``): a mismatch raises
+    :class:`LettersChecksumError` naming both hashes, and nothing is written. With ``None`` that
+    file is not checked and its SHA-256 is printed. Both hashes are recorded in
+    ``download_record.json`` beside the file. ``url`` may be a ``file://`` URL of a zip obtained
+    by hand.
 
     The unpacked file is parsed once (:func:`read_letters_mat`) so a changed layout fails here.
     Returns the path of the ``.mat``.
@@ -56,8 +57,8 @@ def download_character_trajectories(cache_dir: str | os.PathLike | None = None, 
     except (urllib.error.URLError, OSError) as error:
         raise ConnectionError(
             f"could not download {url}: {error}. Without network access, download the zip "
-            f"elsewhere and put its {UCI_MAT_FILENAME} in {cache_dir}, or set "
-            f"${LETTERS_PATH_ENV_VAR}."
+            f"elsewhere and pass it as url='file:///path/to/the.zip', or point "
+            f"${LETTERS_PATH_ENV_VAR} at its {UCI_MAT_FILENAME}."
         ) from error
     archive_sha256 = hashlib.sha256(archive).hexdigest()
     if expected_sha256 is not None and archive_sha256 != expected_sha256.lower():

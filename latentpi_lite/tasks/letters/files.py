@@ -3,17 +3,19 @@
 The UCI "Character Trajectories" data set (Ben H. Williams; UCI data set 175, CC BY 4.0; cite
 Williams, Toussaint and Storkey, ICANN 2006 / NIPS 2008) comes as one of two files:
 
+* the labelled half ``trajectories_train.mat`` (1429 samples) shipped as package data in
+  ``latentpi_lite/data/character_trajectories/`` (with its README: source, licence, hash): what
+  the package reads by default, so its results depend on no file outside the repository;
 * the official archive ``character+trajectories.zip`` -> ``mixoutALL_shifted.mat`` (2858
   samples), fetched only by an explicit call of
   :func:`~latentpi_lite.tasks.letters.download.download_character_trajectories` into
-  :func:`default_cache_dir`;
-* the labelled half ``trajectories_train.mat`` (1429 samples) shipped as package data in
-  ``latentpi_lite/data/character_trajectories/`` (with its README: source, licence, hash) for
-  offline use and CI.
+  :func:`default_cache_dir`, and read when asked for (path argument or
+  ``$LATENTPI_LETTERS_PATH``) or when the packaged half is missing.
 
 :func:`find_letters_file` picks the file to load: an explicit path, ``$LATENTPI_LETTERS_PATH``,
 or the first existing one of :func:`known_locations`; when there is none it lists every place it
-looked and how to get the file.
+looked and how to get the file. Each of the three files has a pinned SHA-256, checked on every
+read of a file of that name.
 """
 
 from __future__ import annotations
@@ -27,11 +29,13 @@ LETTERS_PATH_ENV_VAR = "LATENTPI_LETTERS_PATH"
 
 UCI_ARCHIVE_URL = "https://archive.ics.uci.edu/static/public/175/character+trajectories.zip"
 UCI_MAT_FILENAME = "mixoutALL_shifted.mat"
-#: SHA-256 of the UCI zip and of the .mat inside it: not pinned yet (why: docs/decisions.md,
-#: 'Tasks'). ``None`` means "do not check; print and record the hash
-#: (in ``download_record.json`` beside the file) on the first download" -- then pin it here.
-UCI_ARCHIVE_SHA256: str | None = None
-UCI_MAT_SHA256: str | None = None
+#: SHA-256 of the UCI zip (7,915,950 bytes) and of the .mat inside it, as published by
+#: independent downloads of :data:`UCI_ARCHIVE_URL` (the zip's by several projects, the .mat's by
+#: one, with a second download there). This repository has no copy of either file to hash; a
+#: download whose hash differs is refused (naming both hashes), and ``download_record.json``
+#: beside a downloaded file records what it got.
+UCI_ARCHIVE_SHA256: str | None = "5d2db017ef0d8cf0e65ed060c9e90399f78eb9f1e3cb63e22ca8c3ef4ba67d52"
+UCI_MAT_SHA256: str | None = "00ab9af03f74167b5ddee9d5f3e7ed3da8df0bc49d2e9c4078c51857fdc13ebe"
 
 LABELLED_HALF_FILENAME = "trajectories_train.mat"
 #: From data/character_trajectories/README.md; checked on every load of that file.
@@ -79,11 +83,13 @@ def default_cache_dir() -> Path:
 def known_locations() -> list[Path]:
     """The files :func:`find_letters_file` tries, in order, when no path is given.
 
-    1. the official ``mixoutALL_shifted.mat`` in :func:`default_cache_dir` (present only after an
-       explicit download; preferred because it is the whole data set);
-    2. the labelled half shipped with the package (:data:`PACKAGED_HALF_PATH`).
+    1. the labelled half shipped with the package (:data:`PACKAGED_HALF_PATH`): when present it
+       wins, so what the package computes depends on no file outside the repository;
+    2. the official ``mixoutALL_shifted.mat`` in :func:`default_cache_dir` (present only after an
+       explicit download), used only when the packaged half is missing. To train on the whole
+       data set, point ``$LATENTPI_LETTERS_PATH`` (or the path argument) at it.
     """
-    return [Path(os.path.abspath(default_cache_dir() / UCI_MAT_FILENAME)), PACKAGED_HALF_PATH]
+    return [PACKAGED_HALF_PATH, Path(os.path.abspath(default_cache_dir() / UCI_MAT_FILENAME))]
 
 
 def _how_to_get_the_file() -> str:

@@ -8,7 +8,8 @@ both ends of every sample). :func:`read_letters_mat` reads either layout -- the 
 ``mixout`` (1 x 2858 cell of 3 x T arrays) and ``consts`` (a struct whose ``charlabels`` holds
 labels 1..20 and ``key`` the 20 letters), or the labelled half's ``xtrain``, ``ytrain``, ``key``
 -- checks the pinned hash and every variable, and returns the raw samples time-major;
-:func:`load_character_trajectories` finds the file first.
+:func:`load_character_trajectories` finds the file first; :func:`check_letters_file` finds and
+checks it once, for callers that must fail before any work when the data is unusable.
 """
 
 from __future__ import annotations
@@ -195,7 +196,9 @@ def read_letters_mat(path: str | os.PathLike, *, check_hash: bool = True) -> Let
       labels 1..K, ``key`` cell of K letters.
 
     With ``check_hash``, a file whose name is in :data:`KNOWN_SHA256` with a pinned hash must
-    match it (:class:`LettersChecksumError`). Wrong variables, shapes or labels raise
+    match it (:class:`LettersChecksumError`, naming the file and both hashes). A file the MATLAB
+    reader cannot parse (truncated, corrupt, not a .mat) raises ``ValueError`` naming the file and
+    the reader's error (kept as ``__cause__``). Wrong variables, shapes or labels raise
     ``ValueError`` naming the file and the variable; NaN/inf raises naming the sample index.
     """
     path = Path(path)
@@ -212,8 +215,23 @@ def read_letters_mat(path: str | os.PathLike, *, check_hash: bool = True) -> Let
         contents = scipy.io.loadmat(path, squeeze_me=False)
     except NotImplementedError as error:                       # MATLAB v7.3 (HDF5) files
         raise ValueError(f"{path}: MATLAB v7.3 files are not supported; save it as -v7: {error}") from error
-    except (ValueError, TypeError, EOFError, scipy.io.matlab.MatReadError) as error:
-        raise ValueError(f"{path}: not a readable MATLAB .mat file: {error}") from error
+    except Exception as error:      # noqa: BLE001 -- scipy's OSError, zlib.error, TypeError, ... on a damaged file
+        raise ValueError(
+            f"{path}: not a readable MATLAB .mat file ({path.stat().st_size} bytes; truncated or "
+            f"corrupt?): {type(error).__name__}: {error}"
+        ) from error
+    try:
+        return _dataset_from_contents(contents, path, sha256)
+    except ValueError as error:
+        if str(path) in str(error):
+            raise
+        raise ValueError(f"{path}: {error}") from error
+    except Exception as error:      # noqa: BLE001 -- an unexpected structure: say which file
+        raise ValueError(f"{path}: unexpected contents: {type(error).__name__}: {error}") from error
+
+
+def _dataset_from_contents(contents: dict[str, Any], path: Path, sha256: str) -> LetterDataset:
+    """The :class:`LetterDataset` in ``loadmat``'s ``contents`` of ``path`` (either layout)."""
     variables = sorted(name for name in contents if not name.startswith("__"))
 
     if "mixout" in contents or "consts" in contents:
@@ -255,3 +273,24 @@ def load_character_trajectories(path: str | os.PathLike | None = None, *,
                                 check_hash: bool = True) -> LetterDataset:
     """Find (:func:`find_letters_file`) and read (:func:`read_letters_mat`) the data set."""
     return read_letters_mat(find_letters_file(path), check_hash=check_hash)
+
+
+_CHECKED_FILES: set[tuple[str, int, int, int]] = set()
+
+
+def check_letters_file(path: str | os.PathLike | None = None) -> Path:
+    """Find (:func:`find_letters_file`) the data file and check that it can be used: it exists,
+    its SHA-256 matches the one pinned for its name (:data:`KNOWN_SHA256`) and it reads as a
+    Character Trajectories file (:func:`read_letters_mat`). Returns its path.
+
+    Checked once per file version in this process (remembered by path, size, mtime and inode), so
+    listing a sweep's jobs reads the file once. Raises :class:`LettersDataNotFoundError`,
+    :class:`LettersChecksumError` or ``ValueError``, each naming the file.
+    """
+    found = find_letters_file(path)
+    stat = found.stat()
+    version = (str(found.resolve()), stat.st_size, stat.st_mtime_ns, stat.st_ino)
+    if version not in _CHECKED_FILES:
+        read_letters_mat(found)
+        _CHECKED_FILES.add(version)
+    return found
