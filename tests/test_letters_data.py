@@ -84,11 +84,11 @@ def test_shared_file_values_match_an_independent_read(shared_file, shared_datase
         assert shared_dataset.letters[index] == raw["key"][0, raw["ytrain"][0, index] - 1][0]
 
 
-def test_known_locations_are_the_user_cache_then_the_packaged_half(tmp_path, monkeypatch):
+def test_known_locations_are_the_packaged_half_then_the_user_cache(tmp_path, monkeypatch):
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
     places = letters.known_locations()
-    assert places == [tmp_path / "cache" / "latentpi" / "character_trajectories" / letters.UCI_MAT_FILENAME,
-                      letters.PACKAGED_HALF_PATH]
+    assert places == [letters.PACKAGED_HALF_PATH,
+                      tmp_path / "cache" / "latentpi" / "character_trajectories" / letters.UCI_MAT_FILENAME]
     package_dir = Path(latentpi_lite.__file__).resolve().parent     # latentpi_lite/
     assert letters.PACKAGED_HALF_PATH.is_relative_to(package_dir)     # found relative to the package
 

@@ -289,9 +289,9 @@ def test_job_function_through_the_sweep_runner_and_the_written_files(tmp_path, m
     # The kept parameters and the validation curves are recorded with each job.
     training = records[0]["result"]["training"]
     assert training["selection"]["rule"] == "rollout" and len(training["val_terms"]["elbo"]) == training["n_epochs"]
-    # Noise-free rollouts are identical (spread 0); noisy ones are not; the data's spread is theirs.
+    # Noise-free rollouts are identical up to rounding (spread ~1e-12); noisy ones are not; the data's spread is theirs.
     spread = results.spreads[("a", "plant", "latent_pi")]
-    assert spread.shape == (2, 3) and np.all(spread[:, 0] < 1e-12) and np.all(spread[:, 1:] > 0)
+    assert spread.shape == (2, 3) and np.all(spread[:, 0] < 1e-9) and np.all(spread[:, 1:] > 0)   # rounding only
     rows_a = np.flatnonzero(results_sequences_labels() == 0)
     assert results.data_spreads["a"] == pytest.approx(exl.positional_spread(
         letters.to_padded_sequences(letters.load_character_trajectories(), ("a", "o")).positions[

@@ -133,7 +133,8 @@ def test_each_input_recomputes_exactly_the_jobs_that_read_it(workspace, monkeypa
     monkeypatch.setattr(ef, "CODE_VERSION", ef.CODE_VERSION + 1)
     assert run().n_computed == n_fetchpush
     job = ef.table_jobs(TINY, ["table_1a"])[0]
-    assert job.code_version == ef.CODE_VERSION and job.input_hash("robot_model") == "e" * 64
+    # a bumped, not yet registered version keys the jobs by the source (pipeline.code_versions)
+    assert job.code_version.startswith(f"source-v{ef.CODE_VERSION}-") and job.input_hash("robot_model") == "e" * 64
 
 
 def test_robot_model_hash_covers_the_simulated_files():

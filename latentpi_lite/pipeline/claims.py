@@ -97,7 +97,11 @@ def _read_claim(path: Path) -> dict | None:
 
 
 def claim_stale_reason(path: Path, owner: dict, timeout_s: float = CLAIM_TIMEOUT_S) -> str | None:
-    """Why the claim at ``path`` held by ``owner`` is stale, or ``None`` while it is live."""
+    """Why the claim at ``path`` held by ``owner`` is stale, or ``None`` while it is live.
+
+    Stale: gone, not refreshed for ``timeout_s``, empty or unreadable (``owner`` names no pid and
+    host) and older than :data:`EMPTY_CLAIM_GRACE_S`, or held by a pid not running on this host.
+    """
     try:
         age_s = time.time() - path.stat().st_mtime
     except FileNotFoundError:

@@ -13,9 +13,9 @@ experiment's version was last registered. :func:`code_version` returns:
 
 * the experiment's int version when the current fingerprint is the registered one (the keys of
   the committed records are these ints);
-* otherwise ``"source-<fingerprint>"``: code edited since registration computes its jobs afresh
-  under keys of its own (nothing cached with other code is served), and returns to the cached
-  records if the edit is undone.
+* otherwise ``"source-v<version>-<fingerprint>"``: code edited since registration computes its
+  jobs afresh under keys of its own (nothing cached with other code is served; a bump of the
+  version changes them too), and returns to the cached records if the edit is undone.
 
 After an edit, ``python -m latentpi_lite code-versions`` shows which experiments and modules
 differ; ``--register`` records the current fingerprints under the current versions: bump the
@@ -39,13 +39,13 @@ PACKAGE_DIR = Path(__file__).resolve().parents[1]
 REGISTRY_PATH = PACKAGE_DIR / "data" / "code_versions.json"
 #: Sub-packages (and top-level modules) whose code can change what a job computes: followed.
 COMPUTING = ("config", "core", "tasks", "experiments")
-_SOURCE_VERSION = re.compile(r"^source-[0-9a-f]{64}$")
+_SOURCE_VERSION = re.compile(r"^source-v[0-9]+-[0-9a-f]{64}$")
 
 logger = logging.getLogger(__name__)
 
 
 def is_source_version(value: object) -> bool:
-    """Whether ``value`` is an unregistered code version, ``"source-<sha256 hex>"``."""
+    """Whether ``value`` is an unregistered code version, ``"source-v<int>-<sha256 hex>"``."""
     return isinstance(value, str) and bool(_SOURCE_VERSION.match(value))
 
 
@@ -181,7 +181,7 @@ def code_version(experiment: str, version: int, roots: Iterable[str],
                  registry_path: Path = REGISTRY_PATH) -> int | str:
     """What ``Job.code_version`` holds for ``experiment``'s jobs: ``version`` if the code under
     ``roots`` has the fingerprint registered for (``experiment``, ``version``), else
-    ``"source-<fingerprint>"`` (logged once per process at WARNING with the modules that differ)."""
+    ``"source-v<version>-<fingerprint>"`` (logged once per process at WARNING with the modules that differ)."""
     roots = tuple(sorted(roots))
     current = fingerprint(roots)
     entry = _registry_now(Path(registry_path)).get(experiment)
@@ -192,7 +192,7 @@ def code_version(experiment: str, version: int, roots: Iterable[str],
         logger.warning("the code of experiment %r differs from its registered code version %s (%s): its jobs are "
                        "keyed by the source and computed afresh; `python -m latentpi_lite code-versions` says more",
                        experiment, version, describe_change(experiment, version, roots, entry))
-    return f"source-{current}"
+    return f"source-v{int(version)}-{current}"
 
 
 def describe_change(experiment: str, version: int, roots: tuple[str, ...], entry: dict | None) -> str:

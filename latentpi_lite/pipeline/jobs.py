@@ -3,9 +3,10 @@
 A *job* is a frozen dataclass naming everything that changes its result (:class:`Job`, or a
 task's own frozen dataclass with an ``experiment`` field): its settings, the content hashes of
 the files it reads (``Job.inputs``) and the version of the code that computes it
-(``Job.code_version``, :mod:`latentpi_lite.pipeline.code_versions`). Its cache key (:func:`job_key`) is the sha256 of canonical JSON of the
-job's type name, its fields and :data:`RESULT_SCHEMA_VERSION`, so changing one setting, one input
-file or one experiment's code version re-runs only the jobs that carry it.
+(``Job.code_version``: :mod:`latentpi_lite.pipeline.code_versions`). Its cache key
+(:func:`job_key`) is the sha256 of canonical JSON of the job's type name, its fields and
+:data:`RESULT_SCHEMA_VERSION`, so changing one setting, one input file or one experiment's code
+re-runs only the jobs that carry it.
 
 A result file (a *record*, ``<results_dir>/<experiment>/<key>.json``) holds::
 
@@ -92,8 +93,8 @@ class Job:
                                  ``(name, sha256 hex or None)`` pairs (None: not there yet)
     code_version   int or str    the experiment's ``CODE_VERSION`` (an int >= 0, bumped by hand when
                                  the code that computes the result changes what it computes) while
-                                 that code is the registered one, else ``"source-<sha256>"`` of the
-                                 code (:func:`latentpi_lite.pipeline.code_versions.code_version`)
+                                 that code is the registered one, else ``"source-v<int>-<sha256>"``
+                                 of the code (:func:`latentpi_lite.pipeline.code_versions.code_version`)
     ============== ============= ==============================================================
     """
 
@@ -126,7 +127,8 @@ class Job:
         if self.profile not in config.PROFILE_NAMES:
             raise ValueError(f"Job.profile must be one of {config.PROFILE_NAMES}, got {self.profile!r}")
         if not ((_is_int(self.code_version) and self.code_version >= 0) or is_source_version(self.code_version)):
-            raise ValueError(f"Job.code_version must be an int >= 0 or 'source-<sha256 hex>', got {self.code_version!r}")
+            raise ValueError("Job.code_version must be an int >= 0 or 'source-v<int>-<sha256 hex>', "
+                             f"got {self.code_version!r}")
         # Normalise so that equal settings give equal keys: 1 and 1.0 are the same data fraction,
         # numpy ints are ints, and params are sorted (name, value) pairs whatever order came in.
         object.__setattr__(self, "data_fraction", float(self.data_fraction))

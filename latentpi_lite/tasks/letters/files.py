@@ -14,8 +14,8 @@ Williams, Toussaint and Storkey, ICANN 2006 / NIPS 2008) comes as one of two fil
 
 :func:`find_letters_file` picks the file to load: an explicit path, ``$LATENTPI_LETTERS_PATH``,
 or the first existing one of :func:`known_locations`; when there is none it lists every place it
-looked and how to get the file. Each of the three files has a pinned SHA-256, checked on every
-read of a file of that name.
+looked and how to get the file. Both .mat files have a pinned SHA-256, checked on every read of a
+file of that name (:data:`KNOWN_SHA256`); the zip's is checked on download.
 """
 
 from __future__ import annotations
