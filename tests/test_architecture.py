@@ -1,13 +1,13 @@
 """The package's shape: no import cycles, layers import only downwards, modules stay readable.
 
-The layers are ``core`` < ``tasks`` < ``experiments`` < ``pipeline``; the top-level modules
-(``config``: profiles, folders, seeds; ``provenance``: atomic writes and provenance records) are the
-foundation every layer uses and import no layer. Experiments may use the pipeline's sweep runner
-(:data:`SWEEP_MODULES`), as DESIGN.md says; nothing else below the pipeline imports it.
+The layers are ``core`` < ``tasks`` < ``runner`` < ``experiments`` < ``pipeline``; the top-level
+modules (``config``: profiles, folders, seeds; ``provenance``: atomic writes and provenance
+records) are the foundation every layer uses and import no layer. The runner (jobs, keys, the
+cache, claims, backends) is task-agnostic: it imports the foundation only, nothing of core or tasks.
 
-Imports are read from the source (every ``import`` and ``from ... import``, at module level or
-inside functions; ``if TYPE_CHECKING:`` blocks excluded, they never run), so a cycle hidden in a
-function-level import counts too.
+Imports are read from the source (every ``import`` and ``from ... import``, at module level, inside
+functions and inside ``if TYPE_CHECKING:`` blocks), so a cycle hidden in a function-level or a
+type-checking import counts too.
 """
 
 from __future__ import annotations
@@ -18,10 +18,10 @@ from pathlib import Path
 import pytest
 
 PACKAGE_DIR = Path(__file__).resolve().parents[1] / "latentpi_lite"
-#: Each layer may import from the layers before it in this list (and from itself).
-LAYERS = ("core", "tasks", "experiments", "pipeline")
-#: The sweep runner's modules, which the experiments may use although they live in the pipeline.
-SWEEP_MODULES = {f"latentpi_lite.pipeline.{name}" for name in ("sweep", "jobs", "claims", "backends")}
+#: Each layer may import from the layers before it in this list (and from itself) ...
+LAYERS = ("core", "tasks", "runner", "experiments", "pipeline")
+#: ... except these, which may import the foundation and only these layers.
+ONLY = {"runner": ()}
 MAX_LINES = 520
 
 
@@ -34,12 +34,6 @@ def package_modules() -> dict[str, Path]:
     return {module_name(path): path for path in sorted(PACKAGE_DIR.rglob("*.py"))}
 
 
-def _is_type_checking(node: ast.If) -> bool:
-    test = node.test
-    return (isinstance(test, ast.Name) and test.id == "TYPE_CHECKING") or \
-           (isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING")
-
-
 def imported_modules(path: Path, modules: dict[str, Path]) -> set[str]:
     """The package modules ``path`` imports (``from pkg import mod`` counts as importing ``pkg.mod``)."""
     this = module_name(path)
@@ -47,10 +41,6 @@ def imported_modules(path: Path, modules: dict[str, Path]) -> set[str]:
     found: set[str] = set()
 
     def visit(node: ast.AST) -> None:
-        if isinstance(node, ast.If) and _is_type_checking(node):
-            for child in node.orelse:
-                visit(child)
-            return
         if isinstance(node, ast.Import):
             found.update(alias.name for alias in node.names)
         elif isinstance(node, ast.ImportFrom):
@@ -124,8 +114,8 @@ def upward_imports(graph: dict[str, set[str]]) -> list[str]:
                 continue                                            # the foundation, or the package
             if source is None and module != "latentpi_lite.__main__":
                 upward.append(f"{module} -> {target}")             # the foundation imports no layer
-            elif source == "experiments" and (target in SWEEP_MODULES or target == "latentpi_lite.pipeline"):
-                continue
+            elif source in ONLY and destination != source and destination not in ONLY[source]:
+                upward.append(f"{module} -> {target}")
             elif source and LAYERS.index(destination) > LAYERS.index(source):
                 upward.append(f"{module} -> {target}")
     return sorted(upward)
@@ -133,11 +123,16 @@ def upward_imports(graph: dict[str, set[str]]) -> list[str]:
 
 def test_the_layer_rule_flags_upward_imports():
     graph = {"latentpi_lite.core.model": {"latentpi_lite.tasks.letters", "latentpi_lite.config"},
-             "latentpi_lite.experiments.x": {"latentpi_lite.pipeline.sweep", "latentpi_lite.pipeline.report"},
+             "latentpi_lite.experiments.x": {"latentpi_lite.runner.sweep", "latentpi_lite.pipeline.report"},
+             "latentpi_lite.runner.sweep": {"latentpi_lite.core.model", "latentpi_lite.runner.jobs",
+                                            "latentpi_lite.provenance"},
+             "latentpi_lite.tasks.y": {"latentpi_lite.runner.jobs"},
              "latentpi_lite.config": {"latentpi_lite.core.model"}}
     assert upward_imports(graph) == ["latentpi_lite.config -> latentpi_lite.core.model",
                                      "latentpi_lite.core.model -> latentpi_lite.tasks.letters",
-                                     "latentpi_lite.experiments.x -> latentpi_lite.pipeline.report"]
+                                     "latentpi_lite.experiments.x -> latentpi_lite.pipeline.report",
+                                     "latentpi_lite.runner.sweep -> latentpi_lite.core.model",
+                                     "latentpi_lite.tasks.y -> latentpi_lite.runner.jobs"]
 
 
 def test_layers_import_only_downwards():

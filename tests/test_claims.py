@@ -24,7 +24,7 @@ import psutil
 import pytest
 
 from latentpi_lite import provenance
-from latentpi_lite.pipeline import claims, sweep
+from latentpi_lite.runner import claims, sweep
 
 
 def echo_job(job):
@@ -206,7 +206,7 @@ CLAIMING_SWEEP = textwrap.dedent("""
     signal.signal(signal.SIGTERM, signal.SIG_DFL)              # these ignored (a background job's pytest)
     import os, sys, time
     from pathlib import Path
-    from latentpi_lite.pipeline import sweep
+    from latentpi_lite.runner import sweep
 
     def slow_job(job):
         (Path(sys.argv[1]) / f"started-{job.seed}").touch()

@@ -18,8 +18,9 @@ from pathlib import Path
 
 import pytest
 
-from latentpi_lite.pipeline import code_versions, reproduce, sweep
-from latentpi_lite.pipeline.jobs import Job
+from latentpi_lite.pipeline import reproduce
+from latentpi_lite.runner import code_versions, sweep
+from latentpi_lite.runner.jobs import Job
 
 REPO = Path(__file__).resolve().parents[1]
 COMMITTED = REPO / "results" / "full"
@@ -69,7 +70,7 @@ def test_the_committed_training_study_records_carry_the_registered_code_version(
 def test_unregistered_code_gets_a_source_version_and_a_malformed_registry_names_its_path(tmp_path, caplog):
     roots = ("latentpi_lite.experiments.fetchpush_job",)
     registry = tmp_path / "code_versions.json"
-    with caplog.at_level("WARNING", logger="latentpi_lite.pipeline.code_versions"):
+    with caplog.at_level("WARNING", logger="latentpi_lite.runner.code_versions"):
         version = code_versions.code_version("probe_experiment", 7, roots, registry)
     assert code_versions.is_source_version(version) and version.endswith(code_versions.fingerprint(roots))
     assert "probe_experiment" in caplog.text and "not registered" in caplog.text
@@ -92,7 +93,7 @@ def test_unregistered_code_gets_a_source_version_and_a_malformed_registry_names_
 _RUN_ONE_JOB = textwrap.dedent("""
     import json, logging
     from latentpi_lite.experiments import fetchpush_tables as ft
-    from latentpi_lite.pipeline import sweep
+    from latentpi_lite.runner import sweep
     settings = ft.sweep_settings("quick")
     ft.ensure_demonstrations(settings)
     job = ft.table_job("bc", None, 1.0, 0, settings)

@@ -19,7 +19,7 @@ import pytest
 
 from latentpi_lite import config
 from latentpi_lite.experiments import paper
-from latentpi_lite.pipeline import sweep
+from latentpi_lite.runner import sweep
 from latentpi_lite.tasks import fetchpush
 from latentpi_lite.core import metrics
 from latentpi_lite.experiments import fetchpush_tables as ef
@@ -171,7 +171,7 @@ KILLED_SWEEP = textwrap.dedent("""
     import os, signal, sys
     from latentpi_lite.experiments import fetchpush_tables as ef
     from latentpi_lite.tasks import fetchpush
-    from latentpi_lite.pipeline import sweep
+    from latentpi_lite.runner import sweep
     settings = __import__("dataclasses").replace(ef.FetchPushSettings.from_job(
         sweep.Job.from_fields(__import__("json").loads(sys.argv[1]))), n_seeds=2)
     real_curve = fetchpush.evaluate_noise_curve

@@ -17,7 +17,7 @@ from latentpi_lite.experiments import fetchpush_noise_grid as ng
 from latentpi_lite.experiments import fetchpush_table3 as t3
 from latentpi_lite.experiments import fetchpush_tables as ef
 from latentpi_lite.experiments.profiles import replace_fields
-from latentpi_lite.pipeline import sweep
+from latentpi_lite.runner import sweep
 from latentpi_lite.tasks import fetchpush
 
 from fetchpush_tiny import TINY  # noqa: E402  (tests/ is on sys.path under pytest)

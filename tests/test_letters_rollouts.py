@@ -17,7 +17,7 @@ import pytest
 import torch
 
 from latentpi_lite import config
-from latentpi_lite.pipeline import sweep
+from latentpi_lite.runner import sweep
 from latentpi_lite.experiments import fig2_letters as exl
 from latentpi_lite.tasks import letters
 from latentpi_lite.core import metrics

@@ -19,7 +19,7 @@ from latentpi_lite.experiments import fetchpush_job as fj
 from latentpi_lite.experiments import fetchpush_table3 as t3
 from latentpi_lite.experiments import fig2_job
 from latentpi_lite.experiments import training_study as ts
-from latentpi_lite.pipeline import sweep
+from latentpi_lite.runner import sweep
 
 COMMITTED = Path(__file__).resolve().parents[1] / "results" / "full"
 CHECKS = {"fetchpush": fj.check_fetchpush_result, "fetchpush_reference": t3.check_expert_result,

@@ -29,7 +29,7 @@ import pytest
 import torch
 
 from latentpi_lite import config, provenance
-from latentpi_lite.pipeline import sweep
+from latentpi_lite.runner import sweep
 from latentpi_lite.tasks import fetchpush, letters
 from latentpi_lite.core import schema
 from latentpi_lite.experiments import fetchpush_tables as ef
@@ -342,7 +342,7 @@ INTERRUPTED_SWEEP = textwrap.dedent("""
     signal.signal(signal.SIGINT, signal.default_int_handler)   # as Python sets it, even if started with
     signal.signal(signal.SIGTERM, signal.SIG_DFL)              # these ignored (a background job's pytest)
     from pathlib import Path
-    from latentpi_lite.pipeline import sweep
+    from latentpi_lite.runner import sweep
 
     def slow_job(job):
         (Path(sys.argv[1]) / f"started-{os.getpid()}").touch()
@@ -443,7 +443,7 @@ def test_an_unavailable_device_names_itself_and_the_available_ones():
 CONCURRENT_SWEEP = textwrap.dedent("""
     import json, os, sys, time
     from pathlib import Path
-    from latentpi_lite.pipeline import sweep
+    from latentpi_lite.runner import sweep
 
     def counted_job(job):
         with open(Path(sys.argv[1]) / "calls.log", "a") as log:

@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 from latentpi_lite import config
-from latentpi_lite.pipeline import sweep
-from latentpi_lite.pipeline import jobs as sweep_jobs
-from latentpi_lite.pipeline.sweep import Job
+from latentpi_lite.runner import sweep
+from latentpi_lite.runner import jobs as sweep_jobs
+from latentpi_lite.runner.sweep import Job
 
 
 def counting_job(job):

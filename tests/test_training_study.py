@@ -9,7 +9,7 @@ import pytest
 from latentpi_lite import config
 from latentpi_lite.experiments import training_study as ts
 from latentpi_lite.experiments import training_study_report as tr
-from latentpi_lite.pipeline import sweep
+from latentpi_lite.runner import sweep
 from tests.fetchpush_tiny import TINY
 
 #: The study on tiny FetchPush settings: every part, rule and output, in seconds.

@@ -33,7 +33,7 @@ from latentpi_lite.experiments import fetchpush_protocol as protocol
 from latentpi_lite.experiments import methods
 from latentpi_lite.experiments.profiles import PROFILES, replace_fields, resolve
 from latentpi_lite import config
-from latentpi_lite.pipeline import sweep
+from latentpi_lite.runner import sweep
 from latentpi_lite.tasks import fetchpush
 
 DEMOS_FOLDER = "fetchpush_demos"

@@ -39,7 +39,7 @@ from latentpi_lite.core import metrics
 from latentpi_lite.experiments import fetchpush_tables as ef
 from latentpi_lite.experiments.profiles import replace_fields
 from latentpi_lite.experiments.stage import StageOutput
-from latentpi_lite.pipeline import sweep
+from latentpi_lite.runner import sweep
 from latentpi_lite.tasks import fetchpush
 
 #: Dense candidate levels (training-std units): 0 to 1.2 in steps of 0.02. The scripted expert,

@@ -24,7 +24,7 @@ import numpy as np
 
 from latentpi_lite import config
 from latentpi_lite.core import metrics, schema
-from latentpi_lite.pipeline import sweep
+from latentpi_lite.runner import sweep
 from latentpi_lite.tasks import fetchpush
 
 #: The job param that holds a Table III cell's disturbance grid: ``((kind, (level, ...)), ...)``

@@ -29,7 +29,7 @@ from latentpi_lite.core import metrics, schema
 from latentpi_lite.experiments import fetchpush_tables as ef
 from latentpi_lite.experiments import methods
 from latentpi_lite.experiments.stage import StageOutput
-from latentpi_lite.pipeline import code_versions, sweep
+from latentpi_lite.runner import code_versions, sweep
 from latentpi_lite.tasks import fetchpush
 
 TABLE = "table_3"

@@ -7,8 +7,8 @@ grid's calibration: :mod:`.fetchpush_noise_grid`). Each one
 
 1. makes sure the demonstration files exist (:func:`ensure_demonstrations`: collected once per
    profile under ``config.results_dir() / "fetchpush_demos"``, written atomically);
-2. lists its cells as :class:`latentpi_lite.pipeline.sweep.Job` s (:func:`table_jobs`) and runs them
-   through :func:`latentpi_lite.pipeline.sweep.run_jobs` with :func:`run_fetchpush_job` (cached,
+2. lists its cells as :class:`latentpi_lite.runner.sweep.Job` s (:func:`table_jobs`) and runs them
+   through :func:`latentpi_lite.runner.sweep.run_jobs` with :func:`run_fetchpush_job` (cached,
    resumable, parallel);
 3. writes ``figures/<table>.md`` and ``.csv`` (ours ``mean ± std`` over seeds beside the paper's, the
    per-seed values in the CSV) with provenance beside each.
@@ -52,7 +52,7 @@ from latentpi_lite.experiments.fetchpush_protocol import (  # noqa: F401  (re-ex
     DISTURBANCE_PARAM, NOISE_UNITS, PROTOCOL_SCHEMA, disturbance_param, evaluate_policy, protocol_problems,
     split_disturbances)
 from latentpi_lite import config, provenance
-from latentpi_lite.pipeline import code_versions, sweep
+from latentpi_lite.runner import code_versions, sweep
 from latentpi_lite.experiments import paper
 from latentpi_lite.experiments.stage import StageOutput
 from latentpi_lite.tasks import fetchpush
@@ -63,7 +63,7 @@ TASK = "fetchpush"
 CODE_VERSION = 2
 """Part of every job's key (:func:`make_job`) while the code is the registered one: bump it by hand
 when :func:`run_fetchpush_job` (or what it calls: training, the policy, the evaluation) changes what
-it computes, then register it (:mod:`latentpi_lite.pipeline.code_versions`)."""
+it computes, then register it (:mod:`latentpi_lite.runner.code_versions`)."""
 #: The modules whose code (and everything they import in the package) computes the jobs.
 CODE_ROOTS = ("latentpi_lite.experiments.fetchpush_job",)
 

@@ -32,7 +32,7 @@ from latentpi_lite.core.model import ModelConfig
 from latentpi_lite.core.train import TrainConfig
 from latentpi_lite.experiments import letters_training, methods
 from latentpi_lite.experiments.profiles import PROFILES, replace_fields, resolve
-from latentpi_lite.pipeline import sweep
+from latentpi_lite.runner import sweep
 from latentpi_lite.tasks import letters
 
 

@@ -9,7 +9,7 @@ rollouts and models, the latent size for the letters, the integral window) are o
 ``kl_latent_weight = 0.1`` (the paper weights every ELBO term 1); why: docs/decisions.md,
 'Experiments'.
 
-The pipeline, one sweep job per (head, model seed) through :func:`latentpi_lite.pipeline.sweep.run_jobs`:
+The pipeline, one sweep job per (head, model seed) through :func:`latentpi_lite.runner.sweep.run_jobs`:
 
 1. :func:`fig2_jobs` lists the jobs; :func:`letter_job` (:mod:`.fig2_job`) trains one model and
    measures its Frechet curves for every letter and noise level.
@@ -48,7 +48,7 @@ from latentpi_lite.experiments.fig2_stats import (  # noqa: F401  (re-exported)
 from latentpi_lite.experiments.fig2_legibility import (  # noqa: F401  (re-exported)
     ablation_variant, generated_letters, legibility_markdown, legibility_rows, legibility_summary)
 from latentpi_lite import config, provenance
-from latentpi_lite.pipeline import code_versions, sweep
+from latentpi_lite.runner import code_versions, sweep
 from latentpi_lite.tasks import letters
 from latentpi_lite.tasks.letters.reading import check_letters_file
 from latentpi_lite.experiments.stage import StageOutput
@@ -62,7 +62,7 @@ DIFFERENCE_NAMES = {"latent": "fig2_frechet_difference.png", "position": "fig2_f
 CODE_VERSION = 2
 """Part of every Fig. 2 job's key (and of the UR5 model cache's) while the code is the registered
 one: bump it by hand when :func:`letter_job` (or what it calls: the letter preprocessing, training,
-rollouts, the Frechet distance) changes what it computes (:mod:`latentpi_lite.pipeline.code_versions`)."""
+rollouts, the Frechet distance) changes what it computes (:mod:`latentpi_lite.runner.code_versions`)."""
 #: The module whose code (and what it imports) computes the Fig. 2 jobs.
 CODE_ROOTS = ("latentpi_lite.experiments.fig2_job",)
 
@@ -79,7 +79,7 @@ def letters_data_sha256() -> str:
 
 
 def fig2_jobs(settings: Fig2Settings) -> list[sweep.Job]:
-    """One :class:`~latentpi_lite.pipeline.sweep.Job` per (head, seed): P first, then PI, seeds in order.
+    """One :class:`~latentpi_lite.runner.sweep.Job` per (head, seed): P first, then PI, seeds in order.
 
     Each job's key holds the settings, the letter data file's sha256 and :data:`CODE_VERSION`.
     """

@@ -40,14 +40,14 @@ from latentpi_lite.experiments import fetchpush_job as fj
 from latentpi_lite.experiments import methods
 from latentpi_lite.experiments import paper
 from latentpi_lite.experiments.profiles import PROFILES, replace_fields, resolve
-from latentpi_lite.pipeline import code_versions, sweep
+from latentpi_lite.runner import code_versions, sweep
 from latentpi_lite.tasks import fetchpush
 
 EXPERIMENT = "training_study"
 TASK = "fetchpush"
 CODE_VERSION = 1
 """Part of every study job's key while the code is the registered one; bump by hand when
-:func:`run_study_job` changes what it computes (:mod:`latentpi_lite.pipeline.code_versions`)."""
+:func:`run_study_job` changes what it computes (:mod:`latentpi_lite.runner.code_versions`)."""
 #: The module whose code (and what it imports) computes the study's jobs.
 CODE_ROOTS = ("latentpi_lite.experiments.training_study",)
 

@@ -135,7 +135,7 @@ def trained_letter_models(fig2: fig2_letters.Fig2Settings, sequences: letters.Le
     ``sequences`` is accepted for callers that hold them; the job reads the data itself.
     ``results_dir`` None: the cache of ``fig2.profile`` (:func:`config.results_dir` under it)."""
     from latentpi_lite.core.train import Trainer
-    from latentpi_lite.pipeline import sweep
+    from latentpi_lite.runner import sweep
 
     unknown = [head for head in heads if head not in HEADS]
     if unknown:

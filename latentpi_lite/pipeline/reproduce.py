@@ -10,7 +10,7 @@ re-renders, an interrupted run resumes, and a changed setting re-runs only the j
 
 Sweeps run where ``--backend`` says (joblib: ``loky`` processes on this machine, ``dask`` on a
 ``dask.distributed`` cluster or a LocalCluster, ``ray`` through ``ray.util.joblib``); the stage
-functions do not know: :func:`latentpi_lite.pipeline.sweep.sweep_options` hands the choice to every
+functions do not know: :func:`latentpi_lite.runner.sweep.sweep_options` hands the choice to every
 ``run_jobs`` call inside a stage and logs what each one computed and read from the cache.
 
 Every run updates ``figures/reproduce_run.provenance.json``: its own command, profile, commit,
@@ -36,7 +36,7 @@ from typing import Any
 from tqdm.auto import tqdm
 
 from latentpi_lite import config, provenance
-from latentpi_lite.pipeline.jobs import utc_now
+from latentpi_lite.runner.jobs import utc_now
 
 BACKENDS = ("loky", "dask", "ray")
 RUN_PROVENANCE = "reproduce_run.provenance.json"
@@ -80,8 +80,8 @@ def _stages() -> dict[str, Callable[..., Any] | None]:
 
 def _complete_records(jobs: Sequence[Any], produced: dict[str, dict], check_result) -> list[dict]:
     """The records of ``jobs``: those this run's stages produced, the rest read from the cache
-    (:func:`latentpi_lite.pipeline.sweep.cached_records`: computing nothing; missing ones raise)."""
-    from latentpi_lite.pipeline import sweep
+    (:func:`latentpi_lite.runner.sweep.cached_records`: computing nothing; missing ones raise)."""
+    from latentpi_lite.runner import sweep
 
     keys = [sweep.job_key(job) for job in jobs]
     missing = [job for job, key in zip(jobs, keys) if key not in produced]
@@ -94,7 +94,8 @@ def _run_report(profile: str, command: str, produced: dict[str, dict[str, dict]]
     """The ``report`` stage: hand the FetchPush and Fig. 2 records (and the stage runs) to the report."""
     from latentpi_lite.experiments import fetchpush_table3, fetchpush_tables, fig2_letters
     from latentpi_lite.experiments.stage import StageOutput
-    from latentpi_lite.pipeline import report, sweep
+    from latentpi_lite.pipeline import report
+    from latentpi_lite.runner import sweep
 
     fetchpush_settings = fetchpush_tables.sweep_settings(profile)
     letter_settings = fig2_letters.fig2_settings(profile)
@@ -184,7 +185,7 @@ def code_experiments() -> dict[str, tuple[int, tuple[str, ...]]]:
 
 def _code_versions_command(args: argparse.Namespace) -> int:
     """``code-versions [--register]``: print each experiment's status; 0 if all registered (or now registered)."""
-    from latentpi_lite.pipeline import code_versions
+    from latentpi_lite.runner import code_versions
 
     experiments = code_experiments()
     if args.register:
@@ -334,7 +335,7 @@ def _prepare_outputs(args: argparse.Namespace, parser: argparse.ArgumentParser, 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the selected stages in order; 0 if every stage succeeded, 1 if any failed (each failure
     is in the final summary, and the stages after a failed one still run)."""
-    from latentpi_lite.pipeline import sweep
+    from latentpi_lite.runner import sweep
 
     parser = build_parser()
     args = parser.parse_args(argv)

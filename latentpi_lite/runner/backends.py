@@ -1,7 +1,7 @@
 """Where sweep jobs run: joblib backends (loky processes, Dask, Ray), the active options, interrupts.
 
 :func:`sweep_options` hands ``n_jobs``, the backend and a scheduler address to every
-:func:`latentpi_lite.pipeline.sweep.run_jobs` call inside it and logs what each computed;
+:func:`latentpi_lite.runner.sweep.run_jobs` call inside it and logs what each computed;
 :func:`cluster_backend` connects joblib to a Dask or Ray cluster (or a local one). SIGTERM in the
 main thread raises :class:`Terminated` (a ``KeyboardInterrupt``) while a sweep or an options
 block runs, and an interrupted sweep kills its loky workers and removes the claims they and it
@@ -18,14 +18,11 @@ import signal
 import threading
 import time
 from contextlib import contextmanager
-from typing import TYPE_CHECKING, Any, Callable, Iterator
+from typing import Any, Callable, Iterator
 
-from latentpi_lite.pipeline.claims import _pid_alive
+from latentpi_lite.runner.claims import _pid_alive
 
-if TYPE_CHECKING:
-    from latentpi_lite.pipeline.sweep import SweepResults
-
-logger = logging.getLogger("latentpi_lite.pipeline.sweep")
+logger = logging.getLogger("latentpi_lite.runner.sweep")
 
 class Terminated(KeyboardInterrupt):
     """SIGTERM, raised in the main thread so that the run stops its workers before it exits."""
@@ -150,7 +147,7 @@ _ACTIVE_LOGS: contextvars.ContextVar[tuple[list, ...]] = contextvars.ContextVar(
 
 @contextmanager
 def sweep_options(n_jobs: int | None = None, backend: str | None = None,
-                  scheduler_address: str | None = None) -> Iterator[list[SweepResults]]:
+                  scheduler_address: str | None = None) -> Iterator[list[Any]]:
     """Set the defaults of every :func:`run_jobs` call inside the block, and log what they did.
 
     Arguments left None keep the enclosing defaults (outermost: 1 job, ``"loky"``, no address).
@@ -169,7 +166,7 @@ def sweep_options(n_jobs: int | None = None, backend: str | None = None,
         backend=current.backend if backend is None else backend,
         scheduler_address=current.scheduler_address if scheduler_address is None else scheduler_address,
     )
-    log: list[SweepResults] = []
+    log: list[Any] = []
     options_token = _ACTIVE_OPTIONS.set(options)
     logs_token = _ACTIVE_LOGS.set((*_ACTIVE_LOGS.get(), log))
     try:

@@ -1,6 +1,6 @@
 """The code that computes each experiment's jobs, fingerprinted, and its version in the job keys.
 
-A job's key holds ``Job.code_version`` (:mod:`latentpi_lite.pipeline.jobs`). An experiment names
+A job's key holds ``Job.code_version`` (:mod:`latentpi_lite.runner.jobs`). An experiment names
 its version (an int, ``CODE_VERSION``) and the modules its job functions live in; the
 *fingerprint* is the sha256 of every package module those modules import (statically, at module
 level or inside functions, followed transitively through ``config``, ``core``, ``tasks`` and

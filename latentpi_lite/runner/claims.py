@@ -28,10 +28,10 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Collection, Iterable, Iterator
 
-from latentpi_lite.pipeline.jobs import _is_int, utc_now
+from latentpi_lite.runner.jobs import _is_int, utc_now
 from latentpi_lite.provenance import _error_naming, default_file_mode
 
-logger = logging.getLogger("latentpi_lite.pipeline.sweep")
+logger = logging.getLogger("latentpi_lite.runner.sweep")
 
 CLAIM_TIMEOUT_S = 600.0
 """A claim not refreshed for this long (seconds) is stale: its owner stopped without removing it."""

@@ -3,7 +3,7 @@
 A *job* is a frozen dataclass naming everything that changes its result (:class:`Job`, or a
 task's own frozen dataclass with an ``experiment`` field): its settings, the content hashes of
 the files it reads (``Job.inputs``) and the version of the code that computes it
-(``Job.code_version``: :mod:`latentpi_lite.pipeline.code_versions`). Its cache key
+(``Job.code_version``: :mod:`latentpi_lite.runner.code_versions`). Its cache key
 (:func:`job_key`) is the sha256 of canonical JSON of the job's type name, its fields and
 :data:`RESULT_SCHEMA_VERSION`, so changing one setting, one input file or one experiment's code
 re-runs only the jobs that carry it.
@@ -35,9 +35,9 @@ from typing import Any, Callable
 import numpy as np
 
 from latentpi_lite import config
-from latentpi_lite.pipeline.code_versions import is_source_version
+from latentpi_lite.runner.code_versions import is_source_version
 
-logger = logging.getLogger("latentpi_lite.pipeline.sweep")
+logger = logging.getLogger("latentpi_lite.runner.sweep")
 
 RESULT_SCHEMA_VERSION = 2
 """Bump when the layout of a record or the meaning of a result changes: every key changes with it."""
@@ -94,7 +94,7 @@ class Job:
     code_version   int or str    the experiment's ``CODE_VERSION`` (an int >= 0, bumped by hand when
                                  the code that computes the result changes what it computes) while
                                  that code is the registered one, else ``"source-v<int>-<sha256>"``
-                                 of the code (:func:`latentpi_lite.pipeline.code_versions.code_version`)
+                                 of the code (:func:`latentpi_lite.runner.code_versions.code_version`)
     ============== ============= ==============================================================
     """
 

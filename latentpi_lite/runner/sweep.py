@@ -3,9 +3,9 @@
 :func:`run_jobs` calls ``job_fn(job) -> dict`` for every job whose record is not cached yet and
 writes ``<results_dir>/<experiment>/<key>.json`` atomically, inside the worker, as soon as the job
 ends; so an interrupted sweep loses at most the jobs that were running, and a rerun computes only
-what is missing. The parts: :mod:`~latentpi_lite.pipeline.jobs` (jobs, keys, records and their
-checks), :mod:`~latentpi_lite.pipeline.claims` (per-job claims shared by concurrent runs),
-:mod:`~latentpi_lite.pipeline.backends` (loky, Dask, Ray; :func:`sweep_options`; interrupts).
+what is missing. The parts: :mod:`~latentpi_lite.runner.jobs` (jobs, keys, records and their
+checks), :mod:`~latentpi_lite.runner.claims` (per-job claims shared by concurrent runs),
+:mod:`~latentpi_lite.runner.backends` (loky, Dask, Ray; :func:`sweep_options`; interrupts).
 Their public names are importable from here.
 
 Jobs run through ``joblib.Parallel`` under ``joblib.parallel_config(backend=...)``: ``"loky"``
@@ -28,12 +28,12 @@ from typing import Any, Callable, Iterable
 
 from latentpi_lite import config, provenance
 
-from latentpi_lite.pipeline.backends import (_ACTIVE_LOGS, _ACTIVE_OPTIONS, SweepOptions, Terminated, cluster_backend,
+from latentpi_lite.runner.backends import (_ACTIVE_LOGS, _ACTIVE_OPTIONS, SweepOptions, Terminated, cluster_backend,
                                              stop_local_workers, stop_workers_on_interrupt, sweep_options)
-from latentpi_lite.pipeline.claims import (CLAIM_TIMEOUT_S, _claim_heartbeat, _exit_with_parent, _read_claim,
+from latentpi_lite.runner.claims import (CLAIM_TIMEOUT_S, _claim_heartbeat, _exit_with_parent, _read_claim,
                                            _release_claim, _try_claim, claim_path, claim_stale_reason,
                                            describe_owner, release_claims)
-from latentpi_lite.pipeline.jobs import (_SAFE_NAME, RESULT_SCHEMA_VERSION, Job, ResultCheck, _is_int, _read_valid_record,
+from latentpi_lite.runner.jobs import (_SAFE_NAME, RESULT_SCHEMA_VERSION, Job, ResultCheck, _is_int, _read_valid_record,
                                          _record_json, utc_now, input_hash, job_fields, job_key, result_path,
                                          result_problems)
 
