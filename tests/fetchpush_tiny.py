@@ -2,7 +2,7 @@
 
 import dataclasses
 
-from latentpi_lite.experiments import fetchpush_tables as ef
+from latentpi_lite.experiments.fetchpush import tables as ef
 
 TINY = ef.FetchPushSettings(
     model=dataclasses.replace(ef.FetchPushSettings().model, latent_dim=4, integral_window=2, encoder_hidden=(16,),

@@ -39,7 +39,10 @@ def test_every_experiments_code_is_the_registered_one():
 
 
 def test_the_current_code_lists_the_committed_fetchpush_jobs_under_their_keys(monkeypatch):
-    from latentpi_lite.experiments import fetchpush_job, fetchpush_noise_grid, fetchpush_table3, fetchpush_tables
+    from latentpi_lite.experiments.fetchpush import job as fetchpush_job
+    from latentpi_lite.experiments.fetchpush import calibration as fetchpush_noise_grid
+    from latentpi_lite.experiments.fetchpush import table3 as fetchpush_table3
+    from latentpi_lite.experiments.fetchpush import tables as fetchpush_tables
 
     records = committed_records("fetchpush")
     inputs = {json.dumps(record["job"]["inputs"]) for record in records}
@@ -58,7 +61,7 @@ def test_the_current_code_lists_the_committed_fetchpush_jobs_under_their_keys(mo
 
 
 def test_the_committed_training_study_records_carry_the_registered_code_version():
-    from latentpi_lite.experiments import training_study
+    from latentpi_lite.experiments.fetchpush import study as training_study
 
     version = code_versions.code_version(training_study.EXPERIMENT, training_study.CODE_VERSION,
                                          training_study.CODE_ROOTS)
@@ -68,7 +71,7 @@ def test_the_committed_training_study_records_carry_the_registered_code_version(
 
 
 def test_unregistered_code_gets_a_source_version_and_a_malformed_registry_names_its_path(tmp_path, caplog):
-    roots = ("latentpi_lite.experiments.fetchpush_job",)
+    roots = ("latentpi_lite.experiments.fetchpush.job",)
     registry = tmp_path / "code_versions.json"
     with caplog.at_level("WARNING", logger="latentpi_lite.runner.code_versions"):
         version = code_versions.code_version("probe_experiment", 7, roots, registry)
@@ -92,7 +95,7 @@ def test_unregistered_code_gets_a_source_version_and_a_malformed_registry_names_
 #: were computed and the validation loss it reached.
 _RUN_ONE_JOB = textwrap.dedent("""
     import json, logging
-    from latentpi_lite.experiments import fetchpush_tables as ft
+    from latentpi_lite.experiments.fetchpush import tables as ft
     from latentpi_lite.runner import sweep
     settings = ft.sweep_settings("quick")
     ft.ensure_demonstrations(settings)

@@ -530,7 +530,7 @@ def test_model_builder_bad_inputs(make):
 
 
 def test_notebook01_figures_writes_every_figure_with_provenance():
-    from latentpi_lite.experiments import notebook01 as experiments
+    from latentpi_lite.experiments.teaching import notebook01 as experiments
     from latentpi_lite.provenance import provenance_path
 
     paths = experiments.notebook01_figures("quick", command="pytest").files

@@ -22,8 +22,9 @@ from latentpi_lite.experiments import paper
 from latentpi_lite.runner import sweep
 from latentpi_lite.tasks import fetchpush
 from latentpi_lite.core import metrics
-from latentpi_lite.experiments import fetchpush_tables as ef
-from latentpi_lite.experiments import fetchpush_job, methods
+from latentpi_lite.experiments.fetchpush import tables as ef
+from latentpi_lite.experiments import methods
+from latentpi_lite.experiments.fetchpush import job as fetchpush_job
 from latentpi_lite.experiments.profiles import replace_fields
 from latentpi_lite.experiments.stage import StageOutput
 
@@ -169,7 +170,7 @@ def test_demonstrations_are_collected_once_from_disjoint_seed_ranges(in_results)
 
 KILLED_SWEEP = textwrap.dedent("""
     import os, signal, sys
-    from latentpi_lite.experiments import fetchpush_tables as ef
+    from latentpi_lite.experiments.fetchpush import tables as ef
     from latentpi_lite.tasks import fetchpush
     from latentpi_lite.runner import sweep
     settings = __import__("dataclasses").replace(ef.FetchPushSettings.from_job(

@@ -13,9 +13,9 @@ import pytest
 
 from latentpi_lite import config
 from latentpi_lite.core import metrics
-from latentpi_lite.experiments import fetchpush_noise_grid as ng
-from latentpi_lite.experiments import fetchpush_table3 as t3
-from latentpi_lite.experiments import fetchpush_tables as ef
+from latentpi_lite.experiments.fetchpush import calibration as ng
+from latentpi_lite.experiments.fetchpush import table3 as t3
+from latentpi_lite.experiments.fetchpush import tables as ef
 from latentpi_lite.experiments.profiles import replace_fields
 from latentpi_lite.runner import sweep
 from latentpi_lite.tasks import fetchpush

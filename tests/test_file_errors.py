@@ -13,7 +13,7 @@ import pytest
 import scipy.io
 
 from latentpi_lite import provenance
-from latentpi_lite.experiments import fig2_letters as exl
+from latentpi_lite.experiments.letters import figures as exl
 from latentpi_lite.pipeline import reproduce
 from latentpi_lite.tasks import letters
 from latentpi_lite.tasks.letters import reading

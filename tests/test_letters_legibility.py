@@ -13,7 +13,7 @@ import pytest
 
 from latentpi_lite.core.model import ModelConfig
 from latentpi_lite.core.train import TrainConfig
-from latentpi_lite.experiments import letters_training
+from latentpi_lite.experiments.letters import training as letters_training
 from latentpi_lite.tasks import letters
 from latentpi_lite.tasks.letters import legibility
 

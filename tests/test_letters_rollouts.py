@@ -18,7 +18,7 @@ import torch
 
 from latentpi_lite import config
 from latentpi_lite.runner import sweep
-from latentpi_lite.experiments import fig2_letters as exl
+from latentpi_lite.experiments.letters import figures as exl
 from latentpi_lite.tasks import letters
 from latentpi_lite.core import metrics
 from latentpi_lite.core.model import ModelConfig, SkillPolicy, SwitchingSkillModel

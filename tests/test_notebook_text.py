@@ -2,7 +2,7 @@
 
 import pytest
 
-from latentpi_lite.experiments import notebook_text
+from latentpi_lite.experiments.teaching import text as notebook_text
 
 
 def _result(rates, auc, levels=(0.0, 0.14, 0.26)):

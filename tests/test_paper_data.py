@@ -1,7 +1,7 @@
 """The paper's file fills our tables but cannot shape them, and is read only when its values are needed.
 
 Our Tables Ia-IIb take their rows from the method registry and their columns from the tables'
-definition (:func:`latentpi_lite.experiments.fetchpush_tables.table_shape`); the paper's file
+definition (:func:`latentpi_lite.experiments.fetchpush.tables.table_shape`); the paper's file
 must hold exactly those rows and columns and exactly the pinned bytes, or reading it raises a
 ``ValueError`` naming the file. Every copy here lives in ``tmp_path``; the package's file is only read.
 """
@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 
 from latentpi_lite import config
-from latentpi_lite.experiments import fetchpush_tables as ef
+from latentpi_lite.experiments.fetchpush import tables as ef
 from latentpi_lite.experiments import methods, paper
 
 REPO = Path(__file__).resolve().parents[1]

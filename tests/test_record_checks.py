@@ -15,10 +15,10 @@ from pathlib import Path
 import pytest
 
 from latentpi_lite.core import metrics
-from latentpi_lite.experiments import fetchpush_job as fj
-from latentpi_lite.experiments import fetchpush_table3 as t3
-from latentpi_lite.experiments import fig2_job
-from latentpi_lite.experiments import training_study as ts
+from latentpi_lite.experiments.fetchpush import job as fj
+from latentpi_lite.experiments.fetchpush import table3 as t3
+from latentpi_lite.experiments.letters import job as fig2_job
+from latentpi_lite.experiments.fetchpush import study as ts
 from latentpi_lite.runner import sweep
 
 COMMITTED = Path(__file__).resolve().parents[1] / "results" / "full"

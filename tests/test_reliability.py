@@ -32,9 +32,9 @@ from latentpi_lite import config, provenance
 from latentpi_lite.runner import sweep
 from latentpi_lite.tasks import fetchpush, letters
 from latentpi_lite.core import schema
-from latentpi_lite.experiments import fetchpush_tables as ef
-from latentpi_lite.experiments import fig2_letters as exl
-from latentpi_lite.experiments import ur5_pages as experiments_ur5
+from latentpi_lite.experiments.fetchpush import tables as ef
+from latentpi_lite.experiments.letters import figures as exl
+from latentpi_lite.experiments.ur5 import pages as experiments_ur5
 from latentpi_lite.core.model import ModelConfig, SkillPolicy, SwitchingSkillModel
 from latentpi_lite.core.train import TrainConfig, Trainer
 

@@ -8,8 +8,8 @@ import pytest
 
 from latentpi_lite.core import statistics
 from latentpi_lite.pipeline import report, verdicts
-from latentpi_lite.experiments import fetchpush_tables as ef
-from latentpi_lite.experiments import fig2_letters as exl
+from latentpi_lite.experiments.fetchpush import tables as ef
+from latentpi_lite.experiments.letters import figures as exl
 
 
 def test_claim_texts_are_the_papers_and_the_abstracts():

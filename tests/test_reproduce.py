@@ -189,7 +189,8 @@ def test_a_first_format_run_record_keeps_its_stage_times(tmp_path):
 
 
 def test_the_notebook_stages_run_in_notebook_order():
-    from latentpi_lite.experiments import notebook02, notebook03
+    from latentpi_lite.experiments.teaching import notebook02 as notebook02
+    from latentpi_lite.experiments.teaching import notebook03 as notebook03
 
     stages = reproduce._stages()
     names = list(stages)
@@ -204,7 +205,8 @@ def test_notebook03_draws_the_cached_demonstrations_with_their_hash(tmp_path, mo
     import numpy as np
 
     from latentpi_lite import config
-    from latentpi_lite.experiments import fetchpush_job, notebook03
+    from latentpi_lite.experiments.fetchpush import job as fetchpush_job
+    from latentpi_lite.experiments.teaching import notebook03 as notebook03
     from latentpi_lite.tasks import fetchpush
 
     monkeypatch.setenv(config.RESULTS_ENV_VAR, str(tmp_path / "results"))

@@ -13,7 +13,8 @@ import pytest
 import torch
 
 from latentpi_lite.core.train import TrainConfig
-from latentpi_lite.experiments import fetchpush_job, fetchpush_tables
+from latentpi_lite.experiments.fetchpush import job as fetchpush_job
+from latentpi_lite.experiments.fetchpush import tables as fetchpush_tables
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""The FetchPush training study (latentpi_lite.experiments.training_study and its report)."""
+"""The FetchPush training study (latentpi_lite.experiments.fetchpush.study and its report)."""
 
 import csv
 import io
@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from latentpi_lite import config
-from latentpi_lite.experiments import training_study as ts
-from latentpi_lite.experiments import training_study_report as tr
+from latentpi_lite.experiments.fetchpush import study as ts
+from latentpi_lite.experiments.fetchpush import study_report as tr
 from latentpi_lite.runner import sweep
 from tests.fetchpush_tiny import TINY
 

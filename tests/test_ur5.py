@@ -394,7 +394,7 @@ def test_exported_page_replays_the_run(arm, sequences, workspace, tmp_path):
 # ---------------------------------------------------------------------- the experiment (models)
 
 def test_ur5_settings_reject_bad_values():
-    from latentpi_lite.experiments import ur5_pages as experiments_ur5
+    from latentpi_lite.experiments.ur5 import pages as experiments_ur5
 
     with pytest.raises(ValueError, match="joint_noise_std"):
         experiments_ur5.ur5_settings("quick", joint_noise_std=-0.1)
@@ -409,8 +409,8 @@ def test_models_of_another_profile_are_found_where_their_job_saves_them(sequence
     """Settings of profile X asked for under profile Y: the job (run under X) saves its model in
     X's cache and the loader looks there, not in Y's (the default cache, no folder override)."""
     from latentpi_lite import config
-    from latentpi_lite.experiments import fig2_letters
-    from latentpi_lite.experiments import ur5_pages as experiments_ur5
+    from latentpi_lite.experiments.letters import figures as fig2_letters
+    from latentpi_lite.experiments.ur5 import pages as experiments_ur5
 
     monkeypatch.delenv(config.RESULTS_ENV_VAR, raising=False)
     monkeypatch.setattr(config, "REPO_ROOT", tmp_path)
@@ -426,9 +426,9 @@ def test_models_of_another_profile_are_found_where_their_job_saves_them(sequence
 def test_trained_models_are_cached_and_write_deterministic_runs(arm, sequences):
     import torch
 
-    from latentpi_lite.experiments import ur5_pages as experiments_ur5
+    from latentpi_lite.experiments.ur5 import pages as experiments_ur5
 
-    from latentpi_lite.experiments import fig2_letters
+    from latentpi_lite.experiments.letters import figures as fig2_letters
 
     fig2 = fig2_letters.fig2_settings("quick")
     trainers = experiments_ur5.trained_letter_models(fig2, sequences)
@@ -471,7 +471,8 @@ def test_chromium_lookup_and_render_arguments_fail_clearly(tmp_path, monkeypatch
 def test_robot_loop_matches_the_letter_rollout_of_the_same_model(arm, sequences):
     """Without noise the arm is the letters module's plant (the pen moves by the displacement),
     up to the IK residuals: both closed loops with the same trained model write the same letter."""
-    from latentpi_lite.experiments import fig2_letters, ur5_pages as experiments_ur5
+    from latentpi_lite.experiments.letters import figures as fig2_letters
+    from latentpi_lite.experiments.ur5 import pages as experiments_ur5
 
     trainers = experiments_ur5.trained_letter_models(fig2_letters.fig2_settings("quick"), sequences)
     settings = experiments_ur5.ur5_settings("quick", letters=("q",), n_steps=30, joint_noise_std=0.0)

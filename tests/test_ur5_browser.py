@@ -70,7 +70,7 @@ def test_exported_page_shows_the_robot_not_a_blank_page(chromium, short_runs, tm
 
 
 def test_ur5_pages_write_each_letter_page_and_its_still(chromium, tmp_path, monkeypatch):
-    from latentpi_lite.experiments import ur5_pages as experiments_ur5
+    from latentpi_lite.experiments.ur5 import pages as experiments_ur5
 
     monkeypatch.setenv("LATENTPI_FIGURES_DIR", str(tmp_path))
     settings = experiments_ur5.ur5_settings("quick", n_steps=100)               # quick: the letter a

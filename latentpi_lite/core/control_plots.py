@@ -1,5 +1,5 @@
 """Notebook 01's figures of the latent loops. Each function returns a matplotlib ``Figure``
-(not shown); :func:`latentpi_lite.experiments.notebook01.notebook01_figures` saves them."""
+(not shown); :func:`latentpi_lite.experiments.teaching.notebook01.notebook01_figures` saves them."""
 
 from __future__ import annotations
 

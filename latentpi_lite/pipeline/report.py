@@ -24,7 +24,7 @@ import numpy as np
 
 from latentpi_lite import config, provenance
 from latentpi_lite.core import statistics
-from latentpi_lite.experiments import fetchpush_tables as ef
+from latentpi_lite.experiments.fetchpush import tables as ef
 from latentpi_lite.experiments.methods import LABELS as METHOD_LABELS  # "latent_pi" -> "latent PI", ...
 from latentpi_lite.pipeline.verdicts import (  # re-exported: notebooks and tests read them from here
     ALPHA, CLAIM_TEXTS, NOT_EVALUATED, ON_PAR_MARGIN_POINTS, POWER, TABLE_LABELS, VERDICTS, ClaimResult,
@@ -206,8 +206,8 @@ def _setup_section(fp, letters) -> list[str]:
             "The noise now goes only on channels that carry information, in units of their training std, on "
             "a grid calibrated on BC alone (one constant channel used to decide the robustness AUC); Table III "
             "and claim 6 are new.",
-            "* Settings: `latentpi_lite.experiments.fetchpush_job.FetchPushSettings` and "
-            "`latentpi_lite.experiments.fig2_job.Fig2Settings`; the measurements behind them: "
+            "* Settings: `latentpi_lite.experiments.fetchpush.job.FetchPushSettings` and "
+            "`latentpi_lite.experiments.letters.job.Fig2Settings`; the measurements behind them: "
             "`docs/decisions.md`, 'Experiments'.", ""]
 
 

@@ -45,8 +45,15 @@ RUN_PROVENANCE = "reproduce_run.provenance.json"
 def _stages() -> dict[str, Callable[..., Any] | None]:
     """Stage name -> ``function(profile, command=..., n_jobs=...) -> StageOutput``, in run order
     (``report`` is run by :func:`_run_report`: it receives the other stages' records)."""
-    from latentpi_lite.experiments import (fetchpush_noise_grid, fetchpush_table3, fetchpush_tables, fig2_letters,
-                                           notebook01, notebook02, notebook03, training_study_report, ur5_pages)
+    from latentpi_lite.experiments.fetchpush import calibration as fetchpush_noise_grid
+    from latentpi_lite.experiments.fetchpush import table3 as fetchpush_table3
+    from latentpi_lite.experiments.fetchpush import tables as fetchpush_tables
+    from latentpi_lite.experiments.letters import figures as fig2_letters
+    from latentpi_lite.experiments.teaching import notebook01 as notebook01
+    from latentpi_lite.experiments.teaching import notebook02 as notebook02
+    from latentpi_lite.experiments.teaching import notebook03 as notebook03
+    from latentpi_lite.experiments.fetchpush import study_report as training_study_report
+    from latentpi_lite.experiments.ur5 import pages as ur5_pages
 
     return {
         "notebook01": notebook01.notebook01_figures,
@@ -92,7 +99,9 @@ def _complete_records(jobs: Sequence[Any], produced: dict[str, dict], check_resu
 def _run_report(profile: str, command: str, produced: dict[str, dict[str, dict]],
                 stage_runs: dict[str, dict]) -> Any:
     """The ``report`` stage: hand the FetchPush and Fig. 2 records (and the stage runs) to the report."""
-    from latentpi_lite.experiments import fetchpush_table3, fetchpush_tables, fig2_letters
+    from latentpi_lite.experiments.fetchpush import table3 as fetchpush_table3
+    from latentpi_lite.experiments.fetchpush import tables as fetchpush_tables
+    from latentpi_lite.experiments.letters import figures as fig2_letters
     from latentpi_lite.experiments.stage import StageOutput
     from latentpi_lite.pipeline import report
     from latentpi_lite.runner import sweep
@@ -174,7 +183,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def code_experiments() -> dict[str, tuple[int, tuple[str, ...]]]:
     """Experiment (results folder) -> (its ``CODE_VERSION``, the modules whose code computes its jobs)."""
-    from latentpi_lite.experiments import fetchpush_table3, fetchpush_tables, fig2_letters, training_study
+    from latentpi_lite.experiments.fetchpush import table3 as fetchpush_table3
+    from latentpi_lite.experiments.fetchpush import tables as fetchpush_tables
+    from latentpi_lite.experiments.letters import figures as fig2_letters
+    from latentpi_lite.experiments.fetchpush import study as training_study
 
     return {fetchpush_tables.EXPERIMENT: (fetchpush_tables.CODE_VERSION, fetchpush_tables.CODE_ROOTS),
             fetchpush_table3.REFERENCE_EXPERIMENT: (fetchpush_tables.CODE_VERSION,

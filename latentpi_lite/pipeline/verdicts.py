@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from latentpi_lite.core import statistics
-from latentpi_lite.experiments import fetchpush_tables as ef
+from latentpi_lite.experiments.fetchpush import tables as ef
 from latentpi_lite.experiments.methods import LABELS as METHOD_LABELS  # "latent_pi" -> "latent PI", ...
 from latentpi_lite.experiments.paper import claims as paper_claims
 
@@ -197,7 +197,7 @@ TableValues = dict[str, dict[tuple[str, float], np.ndarray]]
 
 def fetchpush_table_values(records: Sequence[dict], settings) -> TableValues:
     """Per-seed values of every cell of the four tables from the FetchPush sweep's records
-    (``settings``: the :class:`~latentpi_lite.experiments.fetchpush_tables.FetchPushSettings` behind them)."""
+    (``settings``: the :class:`~latentpi_lite.experiments.fetchpush.tables.FetchPushSettings` behind them)."""
     values: TableValues = {}
     for table in ef.TABLES:
         data = ef.build_table(table, records, settings)
@@ -252,10 +252,10 @@ def fetchpush_claims(values: TableValues) -> list[ClaimResult]:
 def letter_comparisons(results, space: str) -> list[Comparison]:
     """P's distance > PI's distance (PI closer to the data) per letter, noise kind and level > 0.
 
-    ``results`` is a :class:`latentpi_lite.experiments.fig2_letters.Fig2Results`; values are each model
+    ``results`` is a :class:`latentpi_lite.experiments.letters.figures.Fig2Results`; values are each model
     seed's Fréchet distance averaged over the letter's steps. The paper gives no numbers (a figure only).
     """
-    from latentpi_lite.experiments import fig2_letters as exl
+    from latentpi_lite.experiments.letters import figures as exl
 
     comparisons = []
     for letter in results.letters:
@@ -370,7 +370,7 @@ def judge_all(fetchpush_records: Sequence[dict], letter_records: Sequence[dict],
 
     Claim 6 reads the disturbance evaluation from ``fetchpush_records`` and ``disturbance_records`` together.
     """
-    from latentpi_lite.experiments import fig2_letters as exl
+    from latentpi_lite.experiments.letters import figures as exl
 
     values = fetchpush_table_values(fetchpush_records, fetchpush_settings)
     letter_results = exl.collect_fig2(list(letter_records))

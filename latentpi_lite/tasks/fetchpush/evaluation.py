@@ -32,7 +32,7 @@ from latentpi_lite.tasks.fetchpush.expert import ExpertSettings, _stack_settings
 #: Observation-noise grid of the robustness tables, the same for every method: the std of the
 #: Gaussian added to each channel of :func:`noise_channel_scale`, in units of that channel's
 #: training std. Set from the calibration on BC alone (the ``noise_grid`` stage,
-#: :mod:`latentpi_lite.experiments.fetchpush_noise_grid`, full profile: BC's AUC / clean 0.669
+#: :mod:`latentpi_lite.experiments.fetchpush.calibration`, full profile: BC's AUC / clean 0.669
 #: against the paper's 0.664; figures/fetchpush_noise_grid.md; the rule: docs/decisions.md,
 #: 'FetchPush: the noise protocol').
 NOISE_LEVELS: tuple[float, ...] = (0.0, 0.14, 0.26, 0.4, 0.54)

@@ -15,7 +15,7 @@ module                   holds
 
 Every public name is re-exported here: ``from latentpi_lite.tasks import letters`` then
 ``letters.load_character_trajectories()``. Units: the data file's (positions are the cumulative
-sum of its velocities). The experiment around them is :mod:`latentpi_lite.experiments.fig2_letters`.
+sum of its velocities). The experiment around them is :mod:`latentpi_lite.experiments.letters.figures`.
 """
 
 from latentpi_lite.tasks.letters.files import (

@@ -6,7 +6,7 @@ start state (the origin), under observation noise (added to what the model sees)
 below). :func:`data_latents` encodes the data with the model being judged, and
 :func:`frechet_curves` gives the per-step Frechet distance of rollouts to the data, in that
 model's latent space and in the shared 3-D position space (Fig. 2). The experiment around them
-(training, sweeps, the figure) is :mod:`latentpi_lite.experiments.fig2_letters`.
+(training, sweeps, the figure) is :mod:`latentpi_lite.experiments.letters.figures`.
 
 The plant is the pen tip: a 3-D point (x, y, pen force) in the data's units that moves by the
 commanded displacement each step. Rollouts start where every sample of the data starts, at the

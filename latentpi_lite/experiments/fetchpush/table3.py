@@ -26,7 +26,7 @@ import numpy as np
 
 from latentpi_lite import config, provenance
 from latentpi_lite.core import metrics, schema
-from latentpi_lite.experiments import fetchpush_tables as ef
+from latentpi_lite.experiments.fetchpush import tables as ef
 from latentpi_lite.experiments import methods
 from latentpi_lite.experiments.stage import StageOutput
 from latentpi_lite.runner import code_versions, sweep
@@ -35,7 +35,7 @@ from latentpi_lite.tasks import fetchpush
 TABLE = "table_3"
 REFERENCE_EXPERIMENT = "fetchpush_reference"     # results sub-folder of the scripted expert's job
 #: The module whose code (and what it imports) computes the expert's job (:func:`run_expert_job`).
-REFERENCE_CODE_ROOTS = ("latentpi_lite.experiments.fetchpush_table3",)
+REFERENCE_CODE_ROOTS = ("latentpi_lite.experiments.fetchpush.table3",)
 EXPERT_METHOD = "scripted_expert"
 EXPERT_ROW = "scripted expert (reference)"
 

@@ -36,7 +36,7 @@ import numpy as np
 
 from latentpi_lite import config
 from latentpi_lite.core import schema
-from latentpi_lite.experiments import fetchpush_job as fj
+from latentpi_lite.experiments.fetchpush import job as fj
 from latentpi_lite.experiments import methods
 from latentpi_lite.experiments import paper
 from latentpi_lite.experiments.profiles import PROFILES, replace_fields, resolve
@@ -49,7 +49,7 @@ CODE_VERSION = 1
 """Part of every study job's key while the code is the registered one; bump by hand when
 :func:`run_study_job` changes what it computes (:mod:`latentpi_lite.runner.code_versions`)."""
 #: The module whose code (and what it imports) computes the study's jobs.
-CODE_ROOTS = ("latentpi_lite.experiments.training_study",)
+CODE_ROOTS = ("latentpi_lite.experiments.fetchpush.study",)
 
 PARTS = ("size", "weight", "curve", "variant")
 #: The variant part: latent PI trained as in the curve part but for one change each, to

@@ -37,15 +37,16 @@ from typing import Any
 
 import numpy as np
 
-from latentpi_lite.experiments import fig2_legibility, methods
-from latentpi_lite.experiments.fig2_job import (  # noqa: F401  (re-exported: one place to import from)
+from latentpi_lite.experiments import methods
+from latentpi_lite.experiments.letters import legibility as fig2_legibility
+from latentpi_lite.experiments.letters.job import (  # noqa: F401  (re-exported: one place to import from)
     COMPARED_METHODS, EXPERIMENT, LETTER_RESULT_SCHEMA, N_EXAMPLE_ROLLOUTS, NOISE_KINDS, RESULT_SCHEMA, SPACES,
     Fig2Settings, check_letter_result, fig2_settings, letter_job, letter_model_configs, letter_model_path,
     positional_spread, train_letter_model)
-from latentpi_lite.experiments.fig2_stats import (  # noqa: F401  (re-exported)
+from latentpi_lite.experiments.letters.stats import (  # noqa: F401  (re-exported)
     Fig2Results, collect_fig2, compare_heads, curve_table, mean_over_time, noise_growth, path_length,
     spread_growth, stress_growth, writing_extent, _check_space)
-from latentpi_lite.experiments.fig2_legibility import (  # noqa: F401  (re-exported)
+from latentpi_lite.experiments.letters.legibility import (  # noqa: F401  (re-exported)
     ablation_variant, generated_letters, legibility_markdown, legibility_rows, legibility_summary)
 from latentpi_lite import config, provenance
 from latentpi_lite.runner import code_versions, sweep
@@ -64,7 +65,7 @@ CODE_VERSION = 2
 one: bump it by hand when :func:`letter_job` (or what it calls: the letter preprocessing, training,
 rollouts, the Frechet distance) changes what it computes (:mod:`latentpi_lite.runner.code_versions`)."""
 #: The module whose code (and what it imports) computes the Fig. 2 jobs.
-CODE_ROOTS = ("latentpi_lite.experiments.fig2_job",)
+CODE_ROOTS = ("latentpi_lite.experiments.letters.job",)
 
 
 def letters_data_sha256() -> str:

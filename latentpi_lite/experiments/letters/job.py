@@ -30,7 +30,8 @@ import numpy as np
 from latentpi_lite.core import schema
 from latentpi_lite.core.model import ModelConfig
 from latentpi_lite.core.train import TrainConfig
-from latentpi_lite.experiments import letters_training, methods
+from latentpi_lite.experiments import methods
+from latentpi_lite.experiments.letters import training as letters_training
 from latentpi_lite.experiments.profiles import PROFILES, replace_fields, resolve
 from latentpi_lite.runner import sweep
 from latentpi_lite.tasks import letters
@@ -90,7 +91,7 @@ class Fig2Settings:
     Each job also runs one *stress* level per kind (``observation_stress_level``,
     ``plant_stress_level``), where the noise must dominate any model's own bias. It is not drawn
     in Fig. 2; it checks that the distances grow with noise even where the grid's moderate levels
-    first lower them (see :func:`latentpi_lite.experiments.fig2_stats.stress_growth`).
+    first lower them (see :func:`latentpi_lite.experiments.letters.stats.stress_growth`).
 
     ``kl_latent_weight``, ``decoder_std_floor`` and the categorical letter code are the model
     settings that make the letters trainable on this budget; the first is a deviation from the
@@ -248,7 +249,7 @@ def letter_model_path(job: sweep.Job, results_dir: str | Path | None = None) -> 
 
 def train_letter_model(settings: "Fig2Settings", sequences: letters.LetterSequences, head: str, seed: int):
     """Fit Fig. 2's ``head`` model for ``seed`` on every sequence and keep the parameters
-    ``settings.selection`` picks (:func:`~latentpi_lite.experiments.letters_training.fit_letter_model`);
+    ``settings.selection`` picks (:func:`~latentpi_lite.experiments.letters.training.fit_letter_model`);
     returns the :class:`~latentpi_lite.core.train.Trainer` (``trainer.selection`` says what was kept)."""
     model_config, train_config = letter_model_configs(settings, sequences, head, seed)
     return letters_training.fit_letter_model(

@@ -16,7 +16,7 @@ mean curve by a stated rule:
 
 :func:`noise_grid` is the stage (cached through the FetchPush sweep: the calibration jobs are BC
 jobs whose grid is the candidates); it writes ``figures/fetchpush_noise_grid.md`` and ``.csv``
-with provenance. ``python -m latentpi_lite.experiments.fetchpush_noise_grid --profile full`` runs
+with provenance. ``python -m latentpi_lite.experiments.fetchpush.calibration --profile full`` runs
 it alone. The chosen grid is then written into ``fetchpush.NOISE_LEVELS`` by hand, so the tables
 evaluate every method on a grid fixed beforehand (why: docs/decisions.md, 'FetchPush: the noise
 protocol').
@@ -36,7 +36,7 @@ import numpy as np
 
 from latentpi_lite import config, provenance
 from latentpi_lite.core import metrics
-from latentpi_lite.experiments import fetchpush_tables as ef
+from latentpi_lite.experiments.fetchpush import tables as ef
 from latentpi_lite.experiments.profiles import replace_fields
 from latentpi_lite.experiments.stage import StageOutput
 from latentpi_lite.runner import sweep
@@ -245,7 +245,7 @@ def noise_grid(profile: str, command: str | None = None, n_jobs: int | None = No
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m latentpi_lite.experiments.fetchpush_noise_grid [--profile P] [--jobs N]``."""
+    """``python -m latentpi_lite.experiments.fetchpush.calibration [--profile P] [--jobs N]``."""
     parser = argparse.ArgumentParser(description="Calibrate FetchPush's observation-noise grid on BC.")
     parser.add_argument("--profile", choices=config.PROFILE_NAMES, default=None,
                         help="default: $LATENTPI_PROFILE / $LATENTPI_QUICK (quick unless set)")
@@ -253,7 +253,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     profile = args.profile if args.profile is not None else config.profile_name()
     config.set_profile(profile)
-    output = noise_grid(profile, command="python -m latentpi_lite.experiments.fetchpush_noise_grid", n_jobs=args.jobs)
+    output = noise_grid(profile, command="python -m latentpi_lite.experiments.fetchpush.calibration", n_jobs=args.jobs)
     print("\n".join(str(path) for path in output.files))
     return 0
 

@@ -18,7 +18,7 @@ import numpy as np
 
 from latentpi_lite import config, provenance
 from latentpi_lite.experiments import methods, paper
-from latentpi_lite.experiments import training_study as ts
+from latentpi_lite.experiments.fetchpush import study as ts
 from latentpi_lite.experiments.stage import StageOutput
 
 CSV_COLUMNS = ("part", "variant", "method", "label", "n_skills", "seed", "n_train_episodes", "action_weight",

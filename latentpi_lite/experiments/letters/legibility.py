@@ -1,7 +1,7 @@
 """Fig. 2's letters, read: what each model wrote without noise, saved, and classified against the data.
 
 :func:`generated_letters` gathers one noise-free letter per head x letter x seed from
-:class:`~latentpi_lite.experiments.fig2_stats.Fig2Results` as the arrays of
+:class:`~latentpi_lite.experiments.letters.stats.Fig2Results` as the arrays of
 ``figures/fig2_generated.npz``; :func:`legibility_rows` reads each with the validated 1-nearest-
 neighbour classifier (:func:`latentpi_lite.tasks.letters.validated_classifier`: references = a
 stratified 75 % of the data, its accuracy checked on the other 25 %) and its shape error;
@@ -22,7 +22,7 @@ import numpy as np
 
 from latentpi_lite import config, provenance
 from latentpi_lite.experiments import methods
-from latentpi_lite.experiments.fig2_stats import Fig2Results
+from latentpi_lite.experiments.letters.stats import Fig2Results
 from latentpi_lite.tasks import letters
 
 GOAL_FRACTION = 0.9          # a head writes a letter legibly when >= 90 % of its seeds' letters read right

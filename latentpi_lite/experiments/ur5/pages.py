@@ -36,7 +36,8 @@ from typing import Any
 import numpy as np
 
 from latentpi_lite import config
-from latentpi_lite.experiments import fig2_letters, methods
+from latentpi_lite.experiments import methods
+from latentpi_lite.experiments.letters import figures as fig2_letters
 from latentpi_lite.experiments.profiles import PROFILES, replace_fields, resolve
 from latentpi_lite.experiments.stage import StageOutput
 from latentpi_lite.tasks import letters, ur5
@@ -128,9 +129,9 @@ def trained_letter_models(fig2: fig2_letters.Fig2Settings, sequences: letters.Le
                           seed: int = 0, heads: tuple[str, ...] = HEADS,
                           results_dir: str | Path | None = None) -> dict[str, Any]:
     """``{head: Trainer}``: Fig. 2's models for ``seed``, loaded from where its jobs keep them
-    (:func:`~latentpi_lite.experiments.fig2_letters.letter_model_path`). Where a model is missing
+    (:func:`~latentpi_lite.experiments.letters.figures.letter_model_path`). Where a model is missing
     or cannot be loaded (truncated, foreign; named in a warning), that Fig. 2 job is run
-    (:func:`~latentpi_lite.experiments.fig2_letters.letter_job` through the sweep runner, one torch
+    (:func:`~latentpi_lite.experiments.letters.figures.letter_job` through the sweep runner, one torch
     thread; its record is cached for Fig. 2 too) and its model loaded: a model is trained once.
     ``sequences`` is accepted for callers that hold them; the job reads the data itself.
     ``results_dir`` None: the cache of ``fig2.profile`` (:func:`config.results_dir` under it)."""

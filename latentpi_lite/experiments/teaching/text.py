@@ -5,7 +5,7 @@ string for ``IPython.display.Markdown``; none of them runs or reads anything.
 
 * :func:`rollout_markdown`: policies' success at each level of the noise grid and their
   robustness AUC (notebook 04; each row one result of
-  :func:`~latentpi_lite.experiments.fetchpush_protocol.evaluate_policy`);
+  :func:`~latentpi_lite.experiments.fetchpush.protocol.evaluate_policy`);
 * :func:`claims_markdown`: the claims of a ``report_claims.json`` (notebook 07), with
   :func:`claim_counts` (comparisons per verdict) and :func:`seeds_to_resolve` (seeds per arm that
   would settle the underpowered ones);

@@ -7,7 +7,7 @@ profile's training demonstrations) on each channel whose training std exceeds
 :data:`fetchpush.NOISE_CHANNEL_FLOOR`, and none elsewhere (:func:`fetchpush.noise_channel_scale`);
 the stds and the noised channels go into the result. A Table III cell's job carries its
 disturbance grid as the param :data:`DISTURBANCE_PARAM` (set by
-:func:`~latentpi_lite.experiments.fetchpush_tables.table_job` for those cells only, so the other
+:func:`~latentpi_lite.experiments.fetchpush.tables.table_job` for those cells only, so the other
 cells' keys and cost do not depend on Table III); :func:`split_disturbances` takes it off before
 the settings are read. :data:`PROTOCOL_SCHEMA` and :func:`protocol_problems` check these entries.
 Why the protocol is what it is: docs/decisions.md, 'FetchPush: the noise protocol' and

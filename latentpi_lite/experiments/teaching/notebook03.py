@@ -1,7 +1,7 @@
 """Notebook 03 and the ``reproduce`` stage ``notebook03``: the FetchPush expert's demonstrations.
 
 The figures are drawn from the sweep's cached training demonstrations (``<results>/fetchpush_demos/``,
-collected once per profile by :func:`~latentpi_lite.experiments.fetchpush_job.ensure_demonstrations`;
+collected once per profile by :func:`~latentpi_lite.experiments.fetchpush.job.ensure_demonstrations`;
 in the full profile that is ``results/full/fetchpush_demos/train_3200eps_v1.npz``), so nothing is
 simulated when the cache holds them. :data:`FIGURES` (``03_demonstration_paths.png``,
 ``03_demonstration_actions.png``) draw the first :data:`N_PLOTTED` episodes; the notebook calls
@@ -15,7 +15,8 @@ import time
 from pathlib import Path
 
 from latentpi_lite import config, provenance
-from latentpi_lite.experiments import fetchpush_job, fetchpush_notebook
+from latentpi_lite.experiments.fetchpush import job as fetchpush_job
+from latentpi_lite.experiments.fetchpush import figures as fetchpush_notebook
 from latentpi_lite.experiments.stage import StageOutput
 from latentpi_lite.tasks import fetchpush
 
@@ -24,7 +25,7 @@ N_PLOTTED = 8            # demonstrations drawn in each figure (the first ones o
 
 def train_demonstrations(settings: fetchpush_job.FetchPushSettings) -> tuple[fetchpush.Demonstrations, Path]:
     """The training demonstrations of ``settings`` and their file (collected on the first call,
-    afterwards only checked: :func:`~latentpi_lite.experiments.fetchpush_job.ensure_demonstrations`)."""
+    afterwards only checked: :func:`~latentpi_lite.experiments.fetchpush.job.ensure_demonstrations`)."""
     path = fetchpush_job.ensure_demonstrations(settings)["train"]
     return fetchpush.load_demonstrations(path), path
 

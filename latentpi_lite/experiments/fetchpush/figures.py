@@ -4,7 +4,7 @@
 :func:`plot_demonstration_actions` describe the expert demonstrations (notebook 03);
 :class:`RandomPolicy` is the floor a trained policy must beat (notebook 04), and
 :func:`random_policy_curve` its success on the test episodes; :func:`plot_noise_curves` draws the
-success-vs-noise curves that :func:`latentpi_lite.experiments.fetchpush_tables.noise_curves`
+success-vs-noise curves that :func:`latentpi_lite.experiments.fetchpush.tables.noise_curves`
 collects, with the random policy's line (the ``table_2b`` stage writes it as
 ``fetchpush_noise_curves.png``). Matplotlib is imported where a figure is drawn.
 """

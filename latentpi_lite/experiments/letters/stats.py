@@ -1,7 +1,7 @@
 """Fig. 2's aggregation and statistics: the cached job records stacked over seeds, and the numbers
 the CSVs, the report and notebook 05 read (PI against P, growth with noise, writing extent).
 
-:func:`collect_fig2` stacks the records of :func:`latentpi_lite.experiments.fig2_letters.run_fig2_jobs`
+:func:`collect_fig2` stacks the records of :func:`latentpi_lite.experiments.letters.figures.run_fig2_jobs`
 into :class:`Fig2Results` (arrays ``(n_seeds, n_levels, T)``); every other function reads one.
 """
 
@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from latentpi_lite.core import metrics
-from latentpi_lite.experiments.fig2_job import COMPARED_METHODS, EXPERIMENT, NOISE_KINDS, SPACES
+from latentpi_lite.experiments.letters.job import COMPARED_METHODS, EXPERIMENT, NOISE_KINDS, SPACES
 from latentpi_lite.tasks import letters
 
 

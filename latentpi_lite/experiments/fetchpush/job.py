@@ -11,7 +11,7 @@ Table II the robustness AUC (:func:`latentpi_lite.core.metrics.robustness_auc` o
 The demonstrations are collected once per profile under ``config.results_dir() / "fetchpush_demos"``
 (:func:`ensure_demonstrations`, written atomically); a job's key names them by content hash, with
 the robot model (:func:`job_inputs`). Which jobs the tables list, and their keys, is
-:mod:`latentpi_lite.experiments.fetchpush_tables`. Settings: :class:`FetchPushSettings`, picked per
+:mod:`latentpi_lite.experiments.fetchpush.tables`. Settings: :class:`FetchPushSettings`, picked per
 profile by :func:`sweep_settings` (why each value: docs/decisions.md, 'Experiments').
 """
 
@@ -29,7 +29,7 @@ import numpy as np
 from latentpi_lite.core import schema
 from latentpi_lite.core.model import ModelConfig
 from latentpi_lite.core.train import TrainConfig
-from latentpi_lite.experiments import fetchpush_protocol as protocol
+from latentpi_lite.experiments.fetchpush import protocol as protocol
 from latentpi_lite.experiments import methods
 from latentpi_lite.experiments.profiles import PROFILES, replace_fields, resolve
 from latentpi_lite import config

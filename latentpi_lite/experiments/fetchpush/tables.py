@@ -40,15 +40,15 @@ import numpy as np
 
 from latentpi_lite.core import metrics
 from latentpi_lite.experiments import methods
-from latentpi_lite.experiments.fetchpush_job import (  # noqa: F401  (re-exported: one place to import from)
+from latentpi_lite.experiments.fetchpush.job import (  # noqa: F401  (re-exported: one place to import from)
     DEMOS_FOLDER, INPUT_NAMES, OVERRIDES, FetchPushData, FetchPushEvaluation, RESULT_SCHEMA, FetchPushSettings,
     check_fetchpush_result, check_job_inputs, demonstration_hash, demonstrations_path, ensure_demonstrations,
     job_inputs, load_job_demonstrations, model_config, n_episodes_for_fraction, run_fetchpush_job,
     sweep_settings, train_config, train_model, validation_action_error)
-from latentpi_lite.experiments.fetchpush_notebook import (  # noqa: F401  (re-exported)
+from latentpi_lite.experiments.fetchpush.figures import (  # noqa: F401  (re-exported)
     RandomPolicy, demonstration_statistics, plot_demonstration_actions, plot_demonstration_paths,
     plot_noise_curves, random_policy_curve)
-from latentpi_lite.experiments.fetchpush_protocol import (  # noqa: F401  (re-exported)
+from latentpi_lite.experiments.fetchpush.protocol import (  # noqa: F401  (re-exported)
     DISTURBANCE_PARAM, NOISE_UNITS, PROTOCOL_SCHEMA, disturbance_param, evaluate_policy, protocol_problems,
     split_disturbances)
 from latentpi_lite import config, provenance
@@ -65,7 +65,7 @@ CODE_VERSION = 2
 when :func:`run_fetchpush_job` (or what it calls: training, the policy, the evaluation) changes what
 it computes, then register it (:mod:`latentpi_lite.runner.code_versions`)."""
 #: The modules whose code (and everything they import in the package) computes the jobs.
-CODE_ROOTS = ("latentpi_lite.experiments.fetchpush_job",)
+CODE_ROOTS = ("latentpi_lite.experiments.fetchpush.job",)
 
 #: Kept for tests and notebooks; views of :data:`latentpi_lite.experiments.methods.METHODS`.
 METHOD_HEADS = {name: method.head for name, method in methods.METHODS.items()}
