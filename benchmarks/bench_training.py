@@ -23,8 +23,9 @@ import time
 import torch
 
 from latentpi_lite import config
-from latentpi_lite.core.model import ModelConfig, SwitchingSkillModel
-from latentpi_lite.core.train import native_bf16
+from latentpi_lite.core.devices import native_bf16
+from latentpi_lite.core.model import SwitchingSkillModel
+from latentpi_lite.core.model_config import ModelConfig
 
 
 def naive_loss(model: SwitchingSkillModel, obs: torch.Tensor, actions: torch.Tensor,

@@ -52,7 +52,7 @@ def default_file_mode() -> int:
     return 0o666 & ~current_umask()
 
 
-def _error_naming(path: Path, error: OSError) -> OSError:
+def error_naming(path: Path, error: OSError) -> OSError:
     """``error`` as an exception of the same ``OSError`` subclass and errno whose ``filename`` is
     ``path``, so that its message names the file that could not be written (e.g.
     ``[Errno 28] No space left on device: 'figures/x.json'``); without an errno, a plain ``OSError``
@@ -93,7 +93,7 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
             with contextlib.suppress(OSError):
                 os.unlink(tmp)
         if isinstance(error, OSError):
-            raise _error_naming(path, error) from error
+            raise error_naming(path, error) from error
         raise
     return path
 

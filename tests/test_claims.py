@@ -79,13 +79,13 @@ def test_a_claim_appears_complete_and_leaves_no_temporary_file(tmp_path, monkeyp
             raise OSError(errno.EPERM, os.strerror(errno.EPERM))
         monkeypatch.setattr(os, "link", refuse)
     path = tmp_path / "abc.claim"
-    owner = claims._try_claim(path, timeout_s=3600)
+    owner = claims.try_claim(path, timeout_s=3600)
     assert owner is not None
     assert json.loads(path.read_text()) == owner
     assert (owner["pid"], owner["host"]) == (os.getpid(), socket.gethostname()) and owner["started_utc"]
     assert path.stat().st_mode & 0o777 == provenance.default_file_mode()
     assert folder_entries(tmp_path) == ["abc.claim"]
-    assert claims._try_claim(path, timeout_s=3600) is None          # live (this process): not taken twice
+    assert claims.try_claim(path, timeout_s=3600) is None          # live (this process): not taken twice
     assert folder_entries(tmp_path) == ["abc.claim"]
 
 

@@ -43,14 +43,15 @@ def test_the_current_code_lists_the_committed_fetchpush_jobs_under_their_keys(mo
     from latentpi_lite.experiments.fetchpush import calibration as fetchpush_noise_grid
     from latentpi_lite.experiments.fetchpush import table3 as fetchpush_table3
     from latentpi_lite.experiments.fetchpush import tables as fetchpush_tables
+    from latentpi_lite.experiments.fetchpush import settings as fs
 
     records = committed_records("fetchpush")
     inputs = {json.dumps(record["job"]["inputs"]) for record in records}
     assert len(inputs) == 1, "the committed table jobs read one set of demonstration files"
     listed_inputs = dict(map(tuple, json.loads(inputs.pop())))
-    for module in (fetchpush_job, fetchpush_tables):           # the demonstration files are not committed
-        monkeypatch.setattr(module, "job_inputs", lambda settings: dict(listed_inputs))
-    settings = fetchpush_tables.sweep_settings("full")
+    # the demonstration files are not committed
+    monkeypatch.setattr(fetchpush_job, "job_inputs", lambda settings: dict(listed_inputs))
+    settings = fs.sweep_settings("full")
     jobs = (fetchpush_tables.table_jobs(settings) + fetchpush_table3.table_3_jobs(settings)
             + fetchpush_noise_grid.calibration_jobs(settings))
     # every listed job is committed (3 more records are the earlier 6 k-update calibration's BC models)
@@ -95,13 +96,15 @@ def test_unregistered_code_gets_a_source_version_and_a_malformed_registry_names_
 #: were computed and the validation loss it reached.
 _RUN_ONE_JOB = textwrap.dedent("""
     import json, logging
+    from latentpi_lite.experiments.fetchpush import job as fetchpush_job
+    from latentpi_lite.experiments.fetchpush import settings as fs
     from latentpi_lite.experiments.fetchpush import tables as ft
     from latentpi_lite.runner import sweep
-    settings = ft.sweep_settings("quick")
-    ft.ensure_demonstrations(settings)
+    settings = fs.sweep_settings("quick")
+    fetchpush_job.ensure_demonstrations(settings)
     job = ft.table_job("bc", None, 1.0, 0, settings)
-    results = sweep.run_jobs([job], ft.run_fetchpush_job, n_jobs=1, progress=False,
-                             check_result=ft.check_fetchpush_result)
+    results = sweep.run_jobs([job], fetchpush_job.run_fetchpush_job, n_jobs=1, progress=False,
+                             check_result=fetchpush_job.check_fetchpush_result)
     print(json.dumps({"key": sweep.job_key(job), "computed": results.n_computed,
                       "loss": results[0]["result"]["best_val_loss"]}))
 """)

@@ -23,6 +23,10 @@ from latentpi_lite.runner import sweep
 from latentpi_lite.tasks import fetchpush
 from latentpi_lite.core import metrics
 from latentpi_lite.experiments.fetchpush import tables as ef
+from latentpi_lite.experiments.fetchpush import layout
+from latentpi_lite.experiments.fetchpush import settings as fs
+from latentpi_lite.experiments.fetchpush import protocol as fetchpush_protocol
+from latentpi_lite.experiments.fetchpush import figures as fetchpush_figures
 from latentpi_lite.experiments import methods
 from latentpi_lite.experiments.fetchpush import job as fetchpush_job
 from latentpi_lite.experiments.profiles import replace_fields
@@ -37,7 +41,7 @@ def tiny_results(tmp_path_factory):
     results = tmp_path_factory.mktemp("fetchpush_results")
     with pytest.MonkeyPatch.context() as patch:
         patch.setenv(config.RESULTS_ENV_VAR, str(results))
-        paths = ef.ensure_demonstrations(TINY)
+        paths = fetchpush_job.ensure_demonstrations(TINY)
     return results, paths
 
 
@@ -53,7 +57,7 @@ def in_results(tiny_results, monkeypatch):
 def test_noise_grid_starts_clean_and_increases():
     levels = np.asarray(fetchpush.NOISE_LEVELS)
     assert levels[0] == 0.0 and np.all(np.diff(levels) > 0) and len(levels) >= 4
-    assert ef.sweep_settings("quick").evaluation.noise_levels[0] == 0.0
+    assert fs.sweep_settings("quick").evaluation.noise_levels[0] == 0.0
     with pytest.raises(ValueError, match="start at 0"):
         replace_fields(TINY, {"evaluation.noise_levels": (0.001, 0.01)})
     with pytest.raises(ValueError, match="increasing"):
@@ -72,8 +76,8 @@ def test_auc_matches_a_hand_computed_example():
 
 def test_job_trains_evaluates_and_is_deterministic(in_results):
     job = ef.make_job("latent_pi", 3, 1.0, seed=0, settings=TINY)
-    result = ef.run_fetchpush_job(job)
-    again = ef.run_fetchpush_job(job)
+    result = fetchpush_job.run_fetchpush_job(job)
+    again = fetchpush_job.run_fetchpush_job(job)
     assert result == {**again, "train_wall_time_s": result["train_wall_time_s"],
                       "eval_wall_time_s": result["eval_wall_time_s"]}        # same seed -> same numbers
     assert result["noise_levels"] == list(TINY.evaluation.noise_levels)
@@ -97,14 +101,14 @@ def test_job_trains_evaluates_and_is_deterministic(in_results):
     assert {0, 1, 3, 4, 6, 7, 25, 26} <= set(result["noise_channels"])
     # not a Table III cell (C = 3): no disturbances run, the entries are empty
     assert result["disturbance_levels"] == {} and result["disturbance_success_percent"] == {}
-    assert ef.check_fetchpush_result(sweep.job_fields(job), json.loads(json.dumps(result))) == []
+    assert fetchpush_job.check_fetchpush_result(sweep.job_fields(job), json.loads(json.dumps(result))) == []
 
 
 def test_data_fraction_takes_the_first_episodes():
-    assert [ef.n_episodes_for_fraction(f, 400) for f in ef.DATA_FRACTIONS] == [100, 200, 300, 400]
-    assert ef.n_episodes_for_fraction(0.25, 3) == 1
+    assert [fetchpush_job.n_episodes_for_fraction(f, 400) for f in layout.DATA_FRACTIONS] == [100, 200, 300, 400]
+    assert fetchpush_job.n_episodes_for_fraction(0.25, 3) == 1
     with pytest.raises(ValueError, match="data_fraction"):
-        ef.n_episodes_for_fraction(0.0, 10)
+        fetchpush_job.n_episodes_for_fraction(0.0, 10)
 
 
 def test_bad_jobs_and_settings_are_refused():
@@ -119,39 +123,39 @@ def test_bad_jobs_and_settings_are_refused():
     job = sweep.Job(experiment=ef.EXPERIMENT, task=ef.TASK, method="bc", n_skills=None, data_fraction=1.0,
                     seed=0, profile="quick", params={"n_train_demos": 3})
     with pytest.raises(ValueError, match="missing"):
-        ef.FetchPushSettings.from_job(job)
+        fs.FetchPushSettings.from_job(job)
 
 
 # ----------------------------------------------------------------------------- dataset files
 
 def test_missing_or_corrupt_dataset_files_raise_with_the_path(tmp_path, monkeypatch, caplog):
     monkeypatch.setenv(config.RESULTS_ENV_VAR, str(tmp_path))
-    train_path = ef.demonstrations_path("train", TINY.data.n_train_demos)
+    train_path = fetchpush_job.demonstrations_path("train", TINY.data.n_train_demos)
     with pytest.raises(ValueError, match=f"{train_path}.*no such demonstration file"):
-        ef.load_job_demonstrations("train", TINY)
+        fetchpush_job.load_job_demonstrations("train", TINY)
     job = ef.make_job("bc", None, 1.0, 0, TINY)
     with pytest.raises(ValueError, match="no such demonstration file"):
-        ef.run_fetchpush_job(job)
+        fetchpush_job.run_fetchpush_job(job)
     train_path.parent.mkdir(parents=True)
     train_path.write_bytes(b"not an npz at all")
     with pytest.raises(ValueError, match=f"{train_path}.*not a readable"):
-        ef.load_job_demonstrations("train", TINY)
-    with caplog.at_level("WARNING", logger=ef.__name__):
-        ef.ensure_demonstrations(TINY)                     # a corrupt file is named and collected again
+        fetchpush_job.load_job_demonstrations("train", TINY)
+    with caplog.at_level("WARNING", logger=fetchpush_job.__name__):
+        fetchpush_job.ensure_demonstrations(TINY)                     # a corrupt file is named and collected again
     assert f"{train_path}: not a readable" in caplog.text
     assert fetchpush.load_demonstrations(train_path).n_episodes == TINY.data.n_train_demos
     with pytest.raises(ValueError, match="split must be"):
-        ef.demonstrations_path("test", 3)
+        fetchpush_job.demonstrations_path("test", 3)
 
 
 def test_a_file_with_the_wrong_episode_count_is_refused(in_results, tmp_path, monkeypatch):
     _, paths = in_results
     monkeypatch.setenv(config.RESULTS_ENV_VAR, str(tmp_path))
-    wrong = ef.demonstrations_path("validation", TINY.data.n_validation_demos)
+    wrong = fetchpush_job.demonstrations_path("validation", TINY.data.n_validation_demos)
     demos = fetchpush.load_demonstrations(paths["train"])          # 3 episodes where 1 is expected
     fetchpush.save_demonstrations(demos, wrong)
     with pytest.raises(ValueError, match="holds 3 episodes, expected 1"):
-        ef.load_job_demonstrations("validation", TINY)
+        fetchpush_job.load_job_demonstrations("validation", TINY)
 
 
 def test_demonstrations_are_collected_once_from_disjoint_seed_ranges(in_results):
@@ -162,7 +166,7 @@ def test_demonstrations_are_collected_once_from_disjoint_seed_ranges(in_results)
     assert all(seed in fetchpush.TRAIN_SEEDS for seed in train.seeds)
     assert all(seed in fetchpush.VALIDATION_SEEDS for seed in validation.seeds)
     before = paths["train"].stat().st_mtime_ns
-    ef.ensure_demonstrations(TINY)                                    # exists: checked, not rewritten
+    fetchpush_job.ensure_demonstrations(TINY)                                    # exists: checked, not rewritten
     assert paths["train"].stat().st_mtime_ns == before
 
 
@@ -170,10 +174,12 @@ def test_demonstrations_are_collected_once_from_disjoint_seed_ranges(in_results)
 
 KILLED_SWEEP = textwrap.dedent("""
     import os, signal, sys
+    from latentpi_lite.experiments.fetchpush import job as fetchpush_job
+    from latentpi_lite.experiments.fetchpush import settings as fs
     from latentpi_lite.experiments.fetchpush import tables as ef
     from latentpi_lite.tasks import fetchpush
     from latentpi_lite.runner import sweep
-    settings = __import__("dataclasses").replace(ef.FetchPushSettings.from_job(
+    settings = __import__("dataclasses").replace(fs.FetchPushSettings.from_job(
         sweep.Job.from_fields(__import__("json").loads(sys.argv[1]))), n_seeds=2)
     real_curve = fetchpush.evaluate_noise_curve
     def dies_in_evaluation(policy, levels, n_episodes, seed, **options):
@@ -182,7 +188,7 @@ KILLED_SWEEP = textwrap.dedent("""
         return real_curve(policy, levels, n_episodes, seed, **options)
     fetchpush.evaluate_noise_curve = dies_in_evaluation
     jobs = [ef.make_job("latent_p", 2, 1.0, seed, settings) for seed in (0, 1)]
-    sweep.run_jobs(jobs, ef.run_fetchpush_job, n_jobs=1, progress=False)
+    sweep.run_jobs(jobs, fetchpush_job.run_fetchpush_job, n_jobs=1, progress=False)
 """)
 
 
@@ -204,27 +210,27 @@ def test_resume_after_a_job_is_killed_mid_way(in_results, tmp_path):
     assert [path.name for path in experiment_dir.glob("*.claim")] == [f"{sweep.job_key(jobs[1])}.claim"]
     first_record = written[0].read_text()
 
-    rerun = sweep.run_jobs(jobs, ef.run_fetchpush_job, n_jobs=1, progress=False)
+    rerun = sweep.run_jobs(jobs, fetchpush_job.run_fetchpush_job, n_jobs=1, progress=False)
     assert (rerun.n_computed, rerun.n_cached) == (1, 1)              # only the killed job runs again
     assert not list(experiment_dir.glob("*.claim"))                 # the stale claim was broken
     assert written[0].read_text() == first_record                   # the finished one is untouched
     assert [record["job"]["seed"] for record in rerun] == [0, 1]
-    again = sweep.run_jobs(jobs, ef.run_fetchpush_job, n_jobs=1, progress=False)
+    again = sweep.run_jobs(jobs, fetchpush_job.run_fetchpush_job, n_jobs=1, progress=False)
     assert (again.n_computed, again.n_cached) == (0, 2)
 
 
 # ----------------------------------------------------------------------------- tables
 
 def test_shared_cells_are_one_job():
-    settings = ef.sweep_settings("quick")
-    all_jobs = ef.table_jobs(settings, ef.TABLES)
+    settings = fs.sweep_settings("quick")
+    all_jobs = ef.table_jobs(settings, layout.TABLES)
     keys = [sweep.job_key(job) for job in all_jobs]
     assert len(keys) == len(set(keys))
     # Ia: 3 methods x 4 C; Ib: 4 methods x 4 fractions; shared: MDN(10), P(20), PI(20) at 100 %;
     # IIa, IIb: the same models as Ia, Ib (IIa's BC row is Ib's BC at 100 %)
     assert len(all_jobs) == (12 + 16 - 3) * settings.n_seeds
     assert set(ef.table_jobs(settings, ["table_2a", "table_2b"])) == set(all_jobs)
-    per_table = {table: {sweep.job_key(job) for job in ef.table_jobs(settings, table)} for table in ef.TABLES}
+    per_table = {table: {sweep.job_key(job) for job in ef.table_jobs(settings, table)} for table in layout.TABLES}
     pi_20 = {sweep.job_key(ef.table_job("latent_pi", 20, 1.0, seed, settings)) for seed in range(settings.n_seeds)}
     bc_100 = {sweep.job_key(ef.table_job("bc", None, 1.0, seed, settings)) for seed in range(settings.n_seeds)}
     assert all(pi_20 <= keys for keys in per_table.values())
@@ -280,7 +286,7 @@ def test_table_2a_repeats_bc_and_reads_the_auc():
     records = hand_made_records("table_2a", settings, lambda cell, seed: 40.0 + seed)
     data = ef.build_table("table_2a", records, settings)
     assert data.rows[0] == "BC"
-    assert {column: data.values[("BC", column)][0] for column in ef.SKILL_COUNTS} == {c: 20.0 for c in ef.SKILL_COUNTS}
+    assert {column: data.values[("BC", column)][0] for column in layout.SKILL_COUNTS} == {c: 20.0 for c in layout.SKILL_COUNTS}
     assert data.paper[("BC", 100)] == (55.26, 3.61)
     # a missing seed is an error that names the cell, not a silently smaller mean
     with pytest.raises(ValueError, match="no result for BC at 5 .seed 1"):
@@ -296,10 +302,10 @@ def test_paper_values_are_the_papers_tables():
     assert ef.PAPER_VALUES["table_1b"][("BC", "bc")][0.25] == (59.09, 2.55)
     assert ef.PAPER_VALUES["table_2a"][("MDN", "mdn")][100] == (53.49, 4.20)
     assert ef.PAPER_VALUES["table_2b"][("Latent P controllers (20)", "latent_p")][1.0] == (64.51, 3.74)
-    for table in ef.TABLES:
-        columns = ef.SKILL_COUNTS if ef.TABLE_SPECS[table]["axis"] == "n_skills" else ef.DATA_FRACTIONS
+    for table in layout.TABLES:
+        columns = layout.SKILL_COUNTS if layout.TABLE_SPECS[table]["axis"] == "n_skills" else layout.DATA_FRACTIONS
         for (row, method), cells in ef.PAPER_VALUES[table].items():
-            assert method in ef.METHOD_HEADS, (table, row)
+            assert method in methods.METHODS, (table, row)
             assert tuple(cells) == columns, (table, row)
 
 
@@ -327,25 +333,25 @@ def test_noise_curves_collect_every_seed():
     assert set(curves) == {"BC", "MDN (C=10)", "latent P (C=20)", "latent PI (C=20)",
                            "latent PI (C=5)", "latent PI (C=10)", "latent PI (C=100)"}
     np.testing.assert_array_equal(curves["latent PI (C=20)"]["success"], [[10.0, 5.0], [20.0, 10.0]])
-    figure = ef.plot_noise_curves(curves)
+    figure = fetchpush_figures.plot_noise_curves(curves)
     assert len(figure.axes) == 2 and len(figure.axes[0].lines) == 4 and len(figure.axes[1].lines) == 4
 
 
 def test_random_policy_is_seeded():
-    a, b = ef.RandomPolicy(3), ef.RandomPolicy(3)
+    a, b = fetchpush_figures.RandomPolicy(3), fetchpush_figures.RandomPolicy(3)
     obs = np.zeros((4, fetchpush.OBS_DIM), dtype=np.float32)
     first = a.act(obs)
     np.testing.assert_array_equal(first, b.act(obs))
     assert first.shape == (4, 3) and np.all(np.abs(first) <= 1) and not np.array_equal(first, a.act(obs))
     with pytest.raises(ValueError, match="seed"):
-        ef.RandomPolicy(-1)
+        fetchpush_figures.RandomPolicy(-1)
 
 
 def test_reproduce_knows_the_table_stages_and_passes_jobs(monkeypatch):
     from latentpi_lite.pipeline import reproduce
 
-    stages = reproduce._stages()
-    assert [name for name in stages if name.startswith("table_")] in (list(ef.TABLES), [*ef.TABLES, "table_3"])
+    stages = reproduce.stage_functions()
+    assert [name for name in stages if name.startswith("table_")] in (list(layout.TABLES), [*layout.TABLES, "table_3"])
     assert reproduce.parse_only("table_2b,table_1a", list(stages)) == ["table_1a", "table_2b"]
     args = reproduce.build_parser().parse_args(["reproduce", "--only", "table_1a", "--jobs", "2"])
     assert (args.only, args.jobs) == ("table_1a", 2)
@@ -353,7 +359,7 @@ def test_reproduce_knows_the_table_stages_and_passes_jobs(monkeypatch):
     seen = {}
 
     def fake_stage(profile, command=None, n_jobs=None):   # the stage leaves n_jobs to the sweep options
-        seen.update(profile=profile, n_jobs=n_jobs, options=sweep._ACTIVE_OPTIONS.get())
+        seen.update(profile=profile, n_jobs=n_jobs, options=sweep.ACTIVE_OPTIONS.get())
         return StageOutput([])
 
     monkeypatch.setattr(ef, "table_1a", fake_stage)
@@ -378,20 +384,20 @@ def test_job_params_leave_out_what_a_method_does_not_use():
         action_weight_key = sweep.job_key(ef.make_job(method, n_skills, 1.0, 0, other_action_weight))
         assert (key != action_weight_key) == (method in ("latent_p", "latent_pi")), method
         # Only the ELBO-trained heads get the weight; BC's and MDN's objectives have no action term.
-        model_cfg = ef.model_config(method, n_skills or 1, other_action_weight)
+        model_cfg = fetchpush_job.model_config(method, n_skills or 1, other_action_weight)
         assert model_cfg.action_weight == (3.0 if method in ("latent_p", "latent_pi") else 1.0), method
         job = ef.make_job(method, n_skills, 1.0, 0, TINY)
         params = dict(job.params)
         unused = set(methods.METHODS[method].unused_settings)
         assert set(params) == {name for name in TINY.as_params() if name.split(".", 1)[1] not in unused}
         assert "model.integral_window" in params if method == "latent_pi" else "model.integral_window" not in params
-        settings = ef.FetchPushSettings.from_job(job)        # the unused fields take the defaults
+        settings = fs.FetchPushSettings.from_job(job)        # the unused fields take the defaults
         assert {name: settings.as_params()[name] for name in params} == params
         def read(config):                                    # what the method's job trains with
             return {name: value for name, value in dataclasses.asdict(config).items() if name not in unused}
 
-        assert read(ef.model_config(method, n_skills, settings)) == read(ef.model_config(method, n_skills, TINY))
-        assert read(ef.train_config(0, settings)) == read(ef.train_config(0, TINY))
+        assert read(fetchpush_job.model_config(method, n_skills, settings)) == read(fetchpush_job.model_config(method, n_skills, TINY))
+        assert read(fetchpush_job.train_config(0, settings)) == read(fetchpush_job.train_config(0, TINY))
     with pytest.raises(ValueError, match="select_by"):
         replace_fields(TINY, {"train.select_by": "accuracy"})
     with pytest.raises(ValueError, match="action_weight"):
@@ -403,20 +409,20 @@ def test_job_params_leave_out_what_a_method_does_not_use():
 def test_only_table_3_cells_carry_the_disturbance_grid():
     """Table Ib's 100 % cells (Table III) carry the grid; every other cell's job is make_job's."""
     settings = TINY
-    jobs = ef.table_jobs(settings, ef.TABLES)
-    with_grid = {(job.method, job.n_skills) for job in jobs if ef.DISTURBANCE_PARAM in dict(job.params)}
-    assert with_grid == set(ef.DATA_FRACTION_SKILLS.items())
+    jobs = ef.table_jobs(settings, layout.TABLES)
+    with_grid = {(job.method, job.n_skills) for job in jobs if fetchpush_protocol.DISTURBANCE_PARAM in dict(job.params)}
+    assert with_grid == set(layout.DATA_FRACTION_SKILLS.items())
     for job in jobs:
-        grid = dict(job.params).get(ef.DISTURBANCE_PARAM)
+        grid = dict(job.params).get(fetchpush_protocol.DISTURBANCE_PARAM)
         if grid is None:
             assert job == ef.make_job(job.method, job.n_skills, job.data_fraction, job.seed,
                                       settings.for_method(job.method))
         else:
             assert job.data_fraction == 1.0 and dict(grid) == fetchpush.DISTURBANCE_LEVELS
-            rest, levels = ef.split_disturbances(job)
-            assert levels == fetchpush.DISTURBANCE_LEVELS and ef.DISTURBANCE_PARAM not in dict(rest.params)
+            rest, levels = fetchpush_protocol.split_disturbances(job)
+            assert levels == fetchpush.DISTURBANCE_LEVELS and fetchpush_protocol.DISTURBANCE_PARAM not in dict(rest.params)
             params = dict(rest.params)
-            assert {name: ef.FetchPushSettings.from_job(rest).as_params()[name] for name in params} == params
+            assert {name: fs.FetchPushSettings.from_job(rest).as_params()[name] for name in params} == params
     assert ef.is_disturbance_cell("latent_pi", 20, 1.0) and not ef.is_disturbance_cell("latent_pi", 20, 0.75)
     assert not ef.is_disturbance_cell("latent_pi", 10, 1.0) and ef.is_disturbance_cell("bc", None, 1.0)
     # another grid is another key, for those cells only
@@ -428,21 +434,21 @@ def test_only_table_3_cells_carry_the_disturbance_grid():
 
 def test_each_method_trains_for_its_own_budget_in_the_tables():
     """Table jobs carry their method's budget as train.max_updates; the paper profile has one budget."""
-    full = ef.sweep_settings("full")
+    full = fs.sweep_settings("full")
     budgets = dict(full.method_updates)
     assert budgets == {"bc": 8000, "mdn": 8000, "latent_p": 6000, "latent_pi": 6000}
-    for method, n_skills in ef.DATA_FRACTION_SKILLS.items():
+    for method, n_skills in layout.DATA_FRACTION_SKILLS.items():
         job = ef.table_job(method, n_skills, 0.5, 0, full, inputs={})
         assert dict(job.params)["train.max_updates"] == budgets[method]
-        assert ef.FetchPushSettings.from_job(job).train.max_updates == budgets[method]
+        assert fs.FetchPushSettings.from_job(job).train.max_updates == budgets[method]
     assert full.budget_text() == "Adam updates per method: BC 8000, MDN 8000, latent P 6000, latent PI 6000"
-    paper = ef.sweep_settings("paper")
+    paper = fs.sweep_settings("paper")
     assert paper.method_updates == () and paper.budget_text() == "12000 Adam updates per model"
     assert {dict(ef.table_job(method, n_skills, 1.0, 0, paper, inputs={}).params)["train.max_updates"]
-            for method, n_skills in ef.DATA_FRACTION_SKILLS.items()} == {fetchpush_job.PAPER_UPDATES}
+            for method, n_skills in layout.DATA_FRACTION_SKILLS.items()} == {fs.PAPER_UPDATES}
     # a budget changes only its method's keys
     more_bc = replace_fields(full, {"method_updates": (("bc", 9000), ("mdn", 8000))})
-    for method, n_skills in ef.DATA_FRACTION_SKILLS.items():
+    for method, n_skills in layout.DATA_FRACTION_SKILLS.items():
         same = (sweep.job_key(ef.table_job(method, n_skills, 1.0, 0, more_bc, inputs={}))
                 == sweep.job_key(ef.table_job(method, n_skills, 1.0, 0, full, inputs={})))
         assert same == (method != "bc"), method
@@ -453,21 +459,21 @@ def test_each_method_trains_for_its_own_budget_in_the_tables():
 
 def test_a_table_3_job_evaluates_every_kind_and_level(in_results):
     job = ef.table_job("mdn", 10, 1.0, seed=0, settings=TINY)
-    result = ef.run_fetchpush_job(job)
+    result = fetchpush_job.run_fetchpush_job(job)
     kinds = ["actuation_bias", "actuation_drift", "sensor_offset"]
     assert list(result["disturbance_levels"]) == kinds == list(result["disturbance_success_percent"])
     for kind in kinds:
         assert result["disturbance_levels"][kind] == list(fetchpush.DISTURBANCE_LEVELS[kind])
         assert len(result["disturbance_success_percent"][kind]) == 3
         assert all(value in (0.0, 50.0, 100.0) for value in result["disturbance_success_percent"][kind])
-    assert ef.check_fetchpush_result(sweep.job_fields(job), json.loads(json.dumps(result))) == []
+    assert fetchpush_job.check_fetchpush_result(sweep.job_fields(job), json.loads(json.dumps(result))) == []
 
 
 def protocol_result(job):
     """A well-formed result for ``job`` with the protocol's and Table III's entries."""
     params = dict(job.params)
     levels = list(params["evaluation.noise_levels"])
-    grid = {kind: list(kind_levels) for kind, kind_levels in params.get(ef.DISTURBANCE_PARAM, ())}
+    grid = {kind: list(kind_levels) for kind, kind_levels in params.get(fetchpush_protocol.DISTURBANCE_PARAM, ())}
     std = [0.05] * 28
     std[5] = 0.0005
     return {"success_percent": 50.0, "robustness_auc": 25.0, "noise_levels": levels,
@@ -480,11 +486,11 @@ def protocol_result(job):
 
 
 def test_results_are_checked_against_the_protocol_and_the_grid():
-    inputs = {name: None for name in ef.INPUT_NAMES}
+    inputs = {name: None for name in fetchpush_job.INPUT_NAMES}
     grid_job = ef.table_job("latent_pi", 20, 1.0, 0, TINY, inputs)
     plain_job = ef.table_job("latent_pi", 5, 1.0, 0, TINY, inputs)
     for job in (grid_job, plain_job):
-        assert ef.check_fetchpush_result(sweep.job_fields(job), protocol_result(job)) == []
+        assert fetchpush_job.check_fetchpush_result(sweep.job_fields(job), protocol_result(job)) == []
     good = protocol_result(grid_job)
     fields = sweep.job_fields(grid_job)
     bad = {
@@ -499,10 +505,10 @@ def test_results_are_checked_against_the_protocol_and_the_grid():
         "expected a list": {**good, "noise_channels": 3},
     }
     for problem, result in bad.items():
-        problems = ef.check_fetchpush_result(fields, result)
+        problems = fetchpush_job.check_fetchpush_result(fields, result)
         assert problems and any(problem in text for text in problems), (problem, problems)
     # a job without a grid may not report disturbances
-    assert ef.check_fetchpush_result(sweep.job_fields(plain_job), {**protocol_result(plain_job),
+    assert fetchpush_job.check_fetchpush_result(sweep.job_fields(plain_job), {**protocol_result(plain_job),
                                                                    "disturbance_levels": good["disturbance_levels"]})
 
 
@@ -517,13 +523,13 @@ def test_noise_curves_csv_and_the_random_policy_line():
     assert (float(row["mean"]), float(row["seed_0"]), float(row["seed_1"]), int(row["n_seeds"])) == (7.5, 5.0, 10.0, 2)
     assert float(row["std"]) == pytest.approx(np.std([5, 10], ddof=1), abs=1e-4)
     assert [float(r["mean"]) for r in rows if r["method"] == "random policy"] == [5.0, 5.0]
-    figure = ef.plot_noise_curves(curves, random_curve)
+    figure = fetchpush_figures.plot_noise_curves(curves, random_curve)
     assert [len(axis.lines) for axis in figure.axes] == [5, 5]
     assert figure.axes[0].lines[-1].get_label() == "random policy"
 
 
 def test_random_policy_curve_is_flat_and_seeded():
-    curve = ef.random_policy_curve((0.0, 0.05, 0.1), n_episodes=2, n_seeds=2)
+    curve = fetchpush_figures.random_policy_curve((0.0, 0.05, 0.1), n_episodes=2, n_seeds=2)
     assert curve["success"].shape == (2, 3) and np.all(curve["success"] == curve["success"][:, :1])
-    again = ef.random_policy_curve((0.0, 0.05, 0.1), n_episodes=2, n_seeds=2)
+    again = fetchpush_figures.random_policy_curve((0.0, 0.05, 0.1), n_episodes=2, n_seeds=2)
     np.testing.assert_array_equal(curve["success"], again["success"])

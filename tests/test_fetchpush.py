@@ -92,7 +92,7 @@ def test_scripted_expert_succeeds_through_gym_env(gym_env):
 
 
 def test_expert_phases_from_geometry():
-    settings = fp._stack_settings([fp.ExpertSettings()])
+    settings = fp.stack_settings([fp.ExpertSettings()])
     goal = np.array([[1.5, 0.75, 0.425]])
     block = np.array([[1.3, 0.75, 0.425]])
     # low, behind the block on the block-goal line: push toward +x, no sideways motion

@@ -16,6 +16,9 @@ from latentpi_lite.core import metrics
 from latentpi_lite.experiments.fetchpush import calibration as ng
 from latentpi_lite.experiments.fetchpush import table3 as t3
 from latentpi_lite.experiments.fetchpush import tables as ef
+from latentpi_lite.experiments.fetchpush import settings as fs
+from latentpi_lite.experiments.fetchpush import protocol as fetchpush_protocol
+from latentpi_lite.experiments.fetchpush import job as fj
 from latentpi_lite.experiments.profiles import replace_fields
 from latentpi_lite.runner import sweep
 from latentpi_lite.tasks import fetchpush
@@ -118,13 +121,13 @@ def test_bad_calibration_input_raises():
 def test_the_calibration_stage_on_the_quick_profile(folders):
     candidates = (0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4)
     output = ng.noise_grid("quick", command="test", candidates=candidates)
-    settings = ef.sweep_settings("quick")
+    settings = fs.sweep_settings("quick")
     assert [path.name for path in output.files] == ["fetchpush_noise_grid.md", "fetchpush_noise_grid.csv"]
     records = output.records[ef.EXPERIMENT]
     assert [record["job"]["method"] for record in records] == ["bc"] * settings.n_seeds
     for record in records:
         assert record["result"]["noise_levels"] == list(candidates)
-        assert ef.DISTURBANCE_PARAM not in dict(sweep.Job.from_fields(record["job"]).params)
+        assert fetchpush_protocol.DISTURBANCE_PARAM not in dict(sweep.Job.from_fields(record["job"]).params)
     rows = list(csv.DictReader(io.StringIO(output.files[1].read_text())))
     assert [float(row["noise_level"]) for row in rows] == list(candidates)
     per_seed = ng.bc_candidate_success(records)
@@ -134,8 +137,8 @@ def test_the_calibration_stage_on_the_quick_profile(folders):
     assert f"**Chosen grid: {list(choice.levels)}**" in text and "The profile's grid now" in text
     recorded = json.loads((folders / "figures" / "fetchpush_noise_grid.md.provenance.json").read_text())
     assert recorded["calibrated_noise_levels"] == list(choice.levels) and recorded["command"] == "test"
-    again = sweep.run_jobs(ng.calibration_jobs(settings, candidates), ef.run_fetchpush_job, progress=False,
-                           check_result=ef.check_fetchpush_result)
+    again = sweep.run_jobs(ng.calibration_jobs(settings, candidates), fj.run_fetchpush_job, progress=False,
+                           check_result=fj.check_fetchpush_result)
     assert (again.n_computed, again.n_cached) == (0, settings.n_seeds)      # cached, as sweep jobs
 
 
@@ -171,13 +174,13 @@ def test_table_3_cells_are_table_1b_at_all_the_data():
     more = t3.table_3_jobs(replace_fields(TINY, {"table_3_seeds": 3}))
     table_1b = {sweep.job_key(job) for job in ef.table_jobs(TINY, ["table_1b"])}
     assert len(more) == 4 * 3 and [sweep.job_key(job) in table_1b for job in more] == [True, True, False] * 4
-    assert ef.sweep_settings("full").table_3_seeds == 5 and ef.sweep_settings("paper").table_3_seeds == 5
+    assert fs.sweep_settings("full").table_3_seeds == 5 and fs.sweep_settings("paper").table_3_seeds == 5
     with pytest.raises(ValueError, match="table_3_seeds"):
         replace_fields(TINY, {"table_3_seeds": 0})
     assert [row for row, _, _ in t3.rows()] == ["BC", "MDN (10)", "latent P (20)", "latent PI (20)"]
     expert = t3.expert_job(TINY)
-    assert expert.experiment == t3.REFERENCE_EXPERIMENT and dict(expert.params)[ef.DISTURBANCE_PARAM] == \
-        ef.disturbance_param(fetchpush.DISTURBANCE_LEVELS)
+    assert expert.experiment == t3.REFERENCE_EXPERIMENT and dict(expert.params)[fetchpush_protocol.DISTURBANCE_PARAM] == \
+        fetchpush_protocol.disturbance_param(fetchpush.DISTURBANCE_LEVELS)
 
 
 def test_table_3_renders_every_kind_and_level(folders):
@@ -225,7 +228,7 @@ def test_the_expert_job_is_checked():
 
 def test_the_table_3_stage_on_the_quick_profile(folders):
     output = t3.table_3("quick", command="test")
-    settings = ef.sweep_settings("quick")
+    settings = fs.sweep_settings("quick")
     assert [path.name for path in output.files] == ["table_3.md", "table_3.csv"]
     assert len(output.records[ef.EXPERIMENT]) == 4 * settings.n_seeds
     (expert,) = output.records[t3.REFERENCE_EXPERIMENT]

@@ -14,6 +14,8 @@ import scipy.io
 
 from latentpi_lite import provenance
 from latentpi_lite.experiments.letters import figures as exl
+from latentpi_lite.experiments.letters import settings as letters_settings
+from latentpi_lite.experiments.letters import job as letters_job
 from latentpi_lite.pipeline import reproduce
 from latentpi_lite.tasks import letters
 from latentpi_lite.tasks.letters import reading
@@ -112,7 +114,7 @@ def test_a_run_record_that_cannot_be_written_before_the_report_is_said_once(tmp_
         seen.update(stage_runs)
         return None
 
-    monkeypatch.setattr(reproduce, "_stages", lambda: {"first": lambda *a, **k: None, "report": None})
+    monkeypatch.setattr(reproduce, "stage_functions", lambda: {"first": lambda *a, **k: None, "report": None})
     monkeypatch.setattr(reproduce, "_run_report", fake_report)
     assert reproduce.main(["reproduce", "--profile", "quick"]) == 1
     captured = capsys.readouterr()
@@ -187,21 +189,21 @@ def test_a_damaged_letter_file_fails_the_fig2_listing_up_front(tmp_path, monkeyp
     bad = _copy(PACKAGED.read_bytes()[:200_000], tmp_path / "letters.mat")
     monkeypatch.setenv(letters.LETTERS_PATH_ENV_VAR, str(bad))
     ran = []
-    monkeypatch.setattr(exl, "letter_job", lambda job: ran.append(job))
+    monkeypatch.setattr(letters_job, "letter_job", lambda job: ran.append(job))
     with pytest.raises(ValueError, match=r"letters\.mat: not a readable MATLAB \.mat file"):
-        exl.fig2_jobs(exl.fig2_settings("quick"))
+        exl.fig2_jobs(letters_settings.fig2_settings("quick"))
     with pytest.raises(ValueError, match=str(bad)):
-        exl.run_fig2_jobs(exl.fig2_settings("quick"), results_dir=tmp_path / "results", progress=False)
+        exl.run_fig2_jobs(letters_settings.fig2_settings("quick"), results_dir=tmp_path / "results", progress=False)
     assert ran == [] and not (tmp_path / "results").exists()
 
     changed = _copy(PACKAGED.read_bytes()[:200_000], tmp_path / "data" / letters.LABELLED_HALF_FILENAME)
     monkeypatch.setenv(letters.LETTERS_PATH_ENV_VAR, str(changed))
     with pytest.raises(letters.LettersChecksumError, match=letters.LABELLED_HALF_SHA256):
-        exl.fig2_jobs(exl.fig2_settings("quick"))
+        exl.fig2_jobs(letters_settings.fig2_settings("quick"))
 
     monkeypatch.setenv(letters.LETTERS_PATH_ENV_VAR, str(tmp_path / "missing.mat"))
     with pytest.raises(letters.LettersDataNotFoundError, match=r"missing\.mat"):
-        exl.fig2_jobs(exl.fig2_settings("quick"))
+        exl.fig2_jobs(letters_settings.fig2_settings("quick"))
 
 
 def test_a_good_letter_file_is_read_once_however_often_the_jobs_are_listed(tmp_path, monkeypatch):
@@ -210,8 +212,8 @@ def test_a_good_letter_file_is_read_once_however_often_the_jobs_are_listed(tmp_p
     calls = []
     real_read = reading.read_letters_mat
     monkeypatch.setattr(reading, "read_letters_mat", lambda path, **kw: calls.append(path) or real_read(path, **kw))
-    first = exl.fig2_jobs(exl.fig2_settings("quick"))
-    second = exl.fig2_jobs(exl.fig2_settings("quick"))
+    first = exl.fig2_jobs(letters_settings.fig2_settings("quick"))
+    second = exl.fig2_jobs(letters_settings.fig2_settings("quick"))
     assert calls == [good]
     assert [job.input_hash("letters_data") for job in first + second] == [letters.LABELLED_HALF_SHA256] * len(first) * 2
 
@@ -226,4 +228,4 @@ def test_the_fig2_stage_fails_once_with_the_file_named(tmp_path, monkeypatch, ca
     failures = [line for line in out.splitlines() if line.startswith("FAILED (fig2)")]
     assert len(failures) == 1
     assert f"FAILED (fig2): ValueError: {bad}: not a readable MATLAB .mat file" in failures[0]
-    assert not (tmp_path / "results" / exl.EXPERIMENT).exists()          # no job ran
+    assert not (tmp_path / "results" / letters_job.EXPERIMENT).exists()          # no job ran

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 
-from latentpi_lite.core import control, integrator
+from latentpi_lite.core import control_algebra, integrator
 from latentpi_lite.core.integrator import RollingWindow, integral_feature, switch_starts, window_sums
 
 
@@ -76,7 +76,7 @@ def test_control_integrals_are_the_integrator_divided_by_the_window():
     table = np.random.default_rng(4).normal(size=(3, values.shape[-1]))
     sums, counts = window_sums(values, 5, starts=switch_starts(skills))
     expected = (counts[..., None] * table[skills] - sums) / 5
-    assert np.array_equal(control.switching_window_integral(values, skills, table, 5, reset=True), expected)
+    assert np.array_equal(control_algebra.switching_window_integral(values, skills, table, 5, reset=True), expected)
 
 
 def test_switch_starts_marks_label_changes_only():

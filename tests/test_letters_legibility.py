@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from latentpi_lite.core.model import ModelConfig
+from latentpi_lite.core.model_config import ModelConfig
 from latentpi_lite.core.train import TrainConfig
 from latentpi_lite.experiments.letters import training as letters_training
 from latentpi_lite.tasks import letters

@@ -19,9 +19,14 @@ import torch
 from latentpi_lite import config
 from latentpi_lite.runner import sweep
 from latentpi_lite.experiments.letters import figures as exl
+from latentpi_lite.experiments.letters import stats as letters_stats
+from latentpi_lite.experiments.letters import settings as letters_settings
+from latentpi_lite.experiments.letters import job as letters_job
 from latentpi_lite.tasks import letters
 from latentpi_lite.core import metrics
-from latentpi_lite.core.model import ModelConfig, SkillPolicy, SwitchingSkillModel
+from latentpi_lite.core.model import SwitchingSkillModel
+from latentpi_lite.core.model_config import ModelConfig
+from latentpi_lite.core.policy import SkillPolicy
 
 
 @pytest.fixture(scope="module")
@@ -75,7 +80,9 @@ def test_zero_noise_is_deterministic_identical_across_the_batch_and_equals_a_han
     first = letters.rollout_letter(SkillPolicy(model), sequences, "o", 30, n_rollouts=3, seed=5)
     again = letters.rollout_letter(SkillPolicy(model), sequences, "o", 30, n_rollouts=3, seed=99)
     np.testing.assert_array_equal(first.positions, again.positions)     # no noise: seed irrelevant
-    np.testing.assert_array_equal(first.positions[0], first.positions[2])
+    # rows of one batch agree up to float32 rounding (on some CPUs the batched matmul rounds rows
+    # differently: 1.8e-7 here, an AMD EPYC)
+    np.testing.assert_allclose(first.positions[0], first.positions[2], rtol=0, atol=1e-5)
     by_hand, seen = _hand_loop(model, sequences, "o", 30, 3)
     np.testing.assert_allclose(first.positions, by_hand, rtol=0, atol=1e-9)
     np.testing.assert_allclose(first.observations, seen, rtol=0, atol=1e-12)
@@ -233,28 +240,28 @@ TINY = {"letters": ("a", "o"), "observation_levels": (0.05, 0.2), "plant_levels"
 
 
 def test_settings_validate_and_levels_start_at_zero():
-    settings = exl.fig2_settings("quick", TINY)
+    settings = letters_settings.fig2_settings("quick", TINY)
     assert settings.levels("plant") == (0.0, 0.1, 0.4)
     with pytest.raises(ValueError, match="strictly increasing"):
-        exl.Fig2Settings(observation_levels=(0.2, 0.1))
+        letters_settings.Fig2Settings(observation_levels=(0.2, 0.1))
     with pytest.raises(ValueError, match="positive"):
-        exl.Fig2Settings(plant_levels=(0.0, 0.1))
+        letters_settings.Fig2Settings(plant_levels=(0.0, 0.1))
     with pytest.raises(ValueError, match="n_rollouts"):
-        exl.Fig2Settings(n_rollouts=1)
+        letters_settings.Fig2Settings(n_rollouts=1)
     with pytest.raises(ValueError, match="noise kind"):
         settings.levels("sensor")
     with pytest.raises(ValueError, match="kl_latent_weight"):
-        exl.fig2_settings("quick", {"model.kl_latent_weight": -1.0})
+        letters_settings.fig2_settings("quick", {"model.kl_latent_weight": -1.0})
     with pytest.raises(ValueError, match="decoder_std_floor"):
-        exl.fig2_settings("quick", {"model.decoder_std_floor": 0.0})
+        letters_settings.fig2_settings("quick", {"model.decoder_std_floor": 0.0})
     with pytest.raises(ValueError, match="use_lstm"):
-        exl.fig2_settings("quick", {"model.use_lstm": False})
+        letters_settings.fig2_settings("quick", {"model.use_lstm": False})
     with pytest.raises(ValueError, match="reset_window_on_switch"):
-        exl.Fig2Settings(reset_window_on_switch=1)
+        letters_settings.Fig2Settings(reset_window_on_switch=1)
     with pytest.raises(ValueError, match="plant_stress_level must be a finite float above the grid's largest"):
-        exl.Fig2Settings(plant_levels=(0.1, 0.5), plant_stress_level=0.5)
+        letters_settings.Fig2Settings(plant_levels=(0.1, 0.5), plant_stress_level=0.5)
     assert settings.stress_level("observation") == 1.0 and settings.stress_level("plant") == 1.0
-    changed = exl.fig2_settings("quick", {**TINY, "model.kl_latent_weight": 0.5})
+    changed = letters_settings.fig2_settings("quick", {**TINY, "model.kl_latent_weight": 0.5})
     assert sweep.job_key(exl.fig2_jobs(changed)[0]) != sweep.job_key(exl.fig2_jobs(settings)[0])
     jobs = exl.fig2_jobs(settings)
     assert [(job.method, job.seed) for job in jobs] == [("latent_p", 0), ("latent_p", 1),
@@ -263,7 +270,7 @@ def test_settings_validate_and_levels_start_at_zero():
 
 
 def test_job_function_through_the_sweep_runner_and_the_written_files(tmp_path, monkeypatch):
-    settings = exl.fig2_settings("quick", TINY)
+    settings = letters_settings.fig2_settings("quick", TINY)
     records = exl.run_fig2_jobs(settings, results_dir=tmp_path / "results", progress=False)
     assert records.n_computed == 4
     # The letter settings reach the model: categorical letter code, KL weight, decoder floor.
@@ -274,16 +281,16 @@ def test_job_function_through_the_sweep_runner_and_the_written_files(tmp_path, m
     assert again.n_computed == 0 and again.n_cached == 4
     assert [r["result"] for r in again] == [r["result"] for r in records]
 
-    results = exl.collect_fig2(list(records))
+    results = letters_stats.collect_fig2(list(records))
     length_a = int(letters.load_character_trajectories().select("a").lengths.max())
     length_o = int(letters.load_character_trajectories().select("o").lengths.max())
     curve = results.curves[("latent", "a", "plant", "latent_pi")]
     assert curve.shape == (2, 3, length_a)
     assert np.all(np.isfinite(curve))
-    assert results.examples[("o", "observation", "latent_p")].shape[:2] == (3, exl.N_EXAMPLE_ROLLOUTS)
+    assert results.examples[("o", "observation", "latent_p")].shape[:2] == (3, letters_job.N_EXAMPLE_ROLLOUTS)
     # The squared-bias term is part of each distance (the covariance term is >= 0): at sigma = 0 it
     # is what says how far the one deterministic path is.
-    for space in exl.SPACES:
+    for space in letters_job.SPACES:
         bias = results.bias[(space, "a", "plant", "latent_pi")]
         assert bias.shape == curve.shape and np.all(bias <= results.curves[(space, "a", "plant", "latent_pi")] + 1e-6)
     # The kept parameters and the validation curves are recorded with each job.
@@ -293,27 +300,27 @@ def test_job_function_through_the_sweep_runner_and_the_written_files(tmp_path, m
     spread = results.spreads[("a", "plant", "latent_pi")]
     assert spread.shape == (2, 3) and np.all(spread[:, 0] < 1e-9) and np.all(spread[:, 1:] > 0)   # rounding only
     rows_a = np.flatnonzero(results_sequences_labels() == 0)
-    assert results.data_spreads["a"] == pytest.approx(exl.positional_spread(
+    assert results.data_spreads["a"] == pytest.approx(letters_job.positional_spread(
         letters.to_padded_sequences(letters.load_character_trajectories(), ("a", "o")).positions[
             rows_a, :length_a]))
     # One stress level per kind, off the figure: a mean-over-time distance per seed, in both spaces.
     assert results.stress_levels == {"observation": 1.0, "plant": 1.0}
-    for space in exl.SPACES:
+    for space in letters_job.SPACES:
         stress = results.stress[(space, "a", "plant", "latent_pi")]
         assert stress.shape == (2,) and np.all(np.isfinite(stress)) and np.all(stress > 0)
-        rows = exl.stress_growth(results, space)
+        rows = letters_stats.stress_growth(results, space)
         assert len(rows) == 2 * 2 * 2                               # letters x kinds x heads
         row = next(r for r in rows if (r["letter"], r["noise_kind"], r["method"]) == ("a", "plant", "latent_pi"))
         assert row["stress"] == pytest.approx(stress.mean())
         assert row["zero"] == pytest.approx(np.nanmean(results.curves[(space, "a", "plant", "latent_pi")][:, 0], 1).mean())
         assert row["stress_over_zero"] == pytest.approx(row["stress"] / row["zero"])
     # Level 0 is one run shared by both rows.
-    for space in exl.SPACES:
+    for space in letters_job.SPACES:
         np.testing.assert_array_equal(results.curves[(space, "o", "observation", "latent_p")][:, 0],
                                       results.curves[(space, "o", "plant", "latent_p")][:, 0])
     # Same seed -> same numbers: rerun one job outside the cache.
     job = exl.fig2_jobs(settings)[0]
-    rerun = sweep.run_jobs([job], exl.letter_job, results_dir=tmp_path / "fresh", progress=False)
+    rerun = sweep.run_jobs([job], letters_job.letter_job, results_dir=tmp_path / "fresh", progress=False)
     assert rerun[0]["result"]["letters"] == records[0]["result"]["letters"]
 
     written = exl.write_fig2_files(results, command="test")
@@ -356,11 +363,11 @@ def test_job_function_through_the_sweep_runner_and_the_written_files(tmp_path, m
     # The reproduce stage reads the same cache (nothing recomputed) and writes the same files.
     from latentpi_lite.pipeline import reproduce
 
-    assert reproduce._stages()["fig2"] is exl.fig2
+    assert reproduce.stage_functions()["fig2"] is exl.fig2
     monkeypatch.setenv(config.RESULTS_ENV_VAR, str(tmp_path / "results"))
     staged = exl.fig2("quick", command="test", settings=settings, progress=False)
     assert sorted(path.name for path in staged.files) == names
-    assert {record["key"] for record in staged.records[exl.EXPERIMENT]} == {record["key"] for record in records}
+    assert {record["key"] for record in staged.records[letters_job.EXPERIMENT]} == {record["key"] for record in records}
 
 
 def results_sequences_labels():
@@ -371,39 +378,39 @@ def test_positional_spread_is_the_mean_trace_of_per_step_covariances():
     rng = np.random.default_rng(0)
     paths = rng.normal(size=(5, 4, 3)) * np.array([1.0, 2.0, 3.0])
     by_hand = np.mean([np.trace(np.cov(paths[:, t].T)) for t in range(4)])
-    assert exl.positional_spread(paths) == pytest.approx(by_hand)
-    assert exl.positional_spread(np.repeat(paths[:1], 3, axis=0)) == 0.0
+    assert letters_job.positional_spread(paths) == pytest.approx(by_hand)
+    assert letters_job.positional_spread(np.repeat(paths[:1], 3, axis=0)) == 0.0
     with pytest.raises(ValueError, match=r"\(1, 4, 3\)"):
-        exl.positional_spread(paths[:1])
+        letters_job.positional_spread(paths[:1])
 
 
-def _synthetic_results(pi_scale: float, p_scale: float) -> exl.Fig2Results:
+def _synthetic_results(pi_scale: float, p_scale: float) -> letters_stats.Fig2Results:
     rng = np.random.default_rng(0)
     levels = {"observation": np.array([0.0, 0.1]), "plant": np.array([0.0, 0.2])}
     curves = {}
-    for space in exl.SPACES:
-        for kind in exl.NOISE_KINDS:
+    for space in letters_job.SPACES:
+        for kind in letters_settings.NOISE_KINDS:
             for method, scale in (("latent_pi", pi_scale), ("latent_p", p_scale)):
                 curves[(space, "a", kind, method)] = scale * (1 + 0.01 * rng.random((3, 2, 10)))
-    return exl.Fig2Results(letters=("a",), methods=("latent_pi", "latent_p"), levels=levels,
+    return letters_stats.Fig2Results(letters=("a",), methods=("latent_pi", "latent_p"), levels=levels,
                            seeds={"latent_pi": (0, 1, 2), "latent_p": (0, 1, 2)}, curves=curves,
                            examples={})
 
 
 def test_compare_heads_reads_the_numbers_not_a_verdict():
-    closer = exl.compare_heads(_synthetic_results(pi_scale=1.0, p_scale=2.0), "latent", n_resamples=500)
+    closer = letters_stats.compare_heads(_synthetic_results(pi_scale=1.0, p_scale=2.0), "latent", n_resamples=500)
     assert len(closer) == 4
     for row in closer:
         assert row["verdict"] == "reproduced" and row["fraction_steps_pi_below"] == 1.0
         assert row["p_minus_pi"] == pytest.approx(row["p_mean_over_time"] - row["pi_mean_over_time"])
         assert row["ci_low"] <= row["p_minus_pi"] <= row["ci_high"]
-    farther = exl.compare_heads(_synthetic_results(pi_scale=2.0, p_scale=1.0), "position", n_resamples=500)
+    farther = letters_stats.compare_heads(_synthetic_results(pi_scale=2.0, p_scale=1.0), "position", n_resamples=500)
     assert all(row["verdict"] == "not reproduced" and row["fraction_steps_pi_below"] == 0.0
                for row in farther)
-    growth = exl.noise_growth(_synthetic_results(1.0, 2.0), "latent")
+    growth = letters_stats.noise_growth(_synthetic_results(1.0, 2.0), "latent")
     assert all(row["largest_over_zero"] == pytest.approx(1.0, abs=0.02) for row in growth)
     with pytest.raises(ValueError, match="space"):
-        exl.compare_heads(_synthetic_results(1.0, 2.0), "velocity")
+        letters_stats.compare_heads(_synthetic_results(1.0, 2.0), "velocity")
 
 
 def test_writing_extent_against_hand_computed_paths(sequences):
@@ -413,11 +420,11 @@ def test_writing_extent_against_hand_computed_paths(sequences):
     mean_path = sequences.positions[rows, :length].mean(axis=0)
     shifted = mean_path + np.array([3.0, 4.0, 0.0])                  # 5 units away at every step
     halved = 0.5 * mean_path
-    results = exl.Fig2Results(
+    results = letters_stats.Fig2Results(
         letters=("a",), methods=("latent_pi", "latent_p"), levels={}, seeds={}, curves={}, examples={},
         noise_free_paths={("a", "latent_pi"): np.stack([shifted, shifted]),
                           ("a", "latent_p"): np.stack([mean_path, halved])})
-    by_method = {row["method"]: row for row in exl.writing_extent(results, sequences)}
+    by_method = {row["method"]: row for row in letters_stats.writing_extent(results, sequences)}
     data_lengths = [np.linalg.norm(np.diff(sequences.positions[r, :length], axis=0), axis=1).sum()
                     for r in rows]
     spread = np.mean([np.linalg.norm(sequences.positions[r, t] - mean_path[t])
@@ -437,7 +444,7 @@ def test_writing_extent_against_hand_computed_paths(sequences):
     short = dataclasses.replace(results, noise_free_paths={
         ("a", "latent_pi"): shifted[None, :-1], ("a", "latent_p"): mean_path[None]})
     with pytest.raises(ValueError, match="do not cover"):
-        exl.writing_extent(short, sequences)
+        letters_stats.writing_extent(short, sequences)
 
 
 def _data_units_per_inch(axis) -> tuple[float, float]:
@@ -469,13 +476,13 @@ def test_letter_figures_share_one_scale_with_labelled_axes(sequences):
     far = {letter: path + np.linspace(0, 500, len(path))[:, None] for letter, path in first.items()}
     examples = {}
     for letter in ("a", "o"):
-        for kind in exl.NOISE_KINDS:
+        for kind in letters_settings.NOISE_KINDS:
             for method in ("latent_pi", "latent_p"):
                 noisy = far[letter] if (letter, kind, method) == ("o", "plant", "latent_p") else first[letter]
-                examples[(letter, kind, method)] = np.stack([np.stack([first[letter]] * exl.N_EXAMPLE_ROLLOUTS),
-                                                             np.stack([noisy] * exl.N_EXAMPLE_ROLLOUTS)])
-    results = exl.Fig2Results(letters=("a", "o"), methods=("latent_pi", "latent_p"),
-                              levels={kind: np.array([0.0, 0.1]) for kind in exl.NOISE_KINDS},
+                examples[(letter, kind, method)] = np.stack([np.stack([first[letter]] * letters_job.N_EXAMPLE_ROLLOUTS),
+                                                             np.stack([noisy] * letters_job.N_EXAMPLE_ROLLOUTS)])
+    results = letters_stats.Fig2Results(letters=("a", "o"), methods=("latent_pi", "latent_p"),
+                              levels={kind: np.array([0.0, 0.1]) for kind in letters_settings.NOISE_KINDS},
                               seeds={"latent_pi": (0,), "latent_p": (0,)}, curves={}, examples=examples)
     figure = exl.plot_letter_examples(results, sequences)
     axes = np.array(figure.axes[:6]).reshape(3, 2)

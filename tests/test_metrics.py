@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from latentpi_lite.core import metrics
+from latentpi_lite.core import metrics, statistics
 
 
 def random_spd(rng, d, rank=None):
@@ -223,30 +223,30 @@ def test_frechet_per_step_validates():
 
 def test_mean_std_uses_sample_std():
     values = [84.0, 86.0, 81.0, 88.0, 85.0]
-    mean, std = metrics.mean_std(values)
+    mean, std = statistics.mean_std(values)
     assert mean == pytest.approx(84.8)
     assert std == pytest.approx(np.sqrt(sum((v - 84.8) ** 2 for v in values) / 4))
-    assert metrics.format_mean_std(values) == f"84.80 ± {std:.2f}"
-    one_mean, one_std = metrics.mean_std([70.0])
+    assert statistics.format_mean_std(values) == f"84.80 ± {std:.2f}"
+    one_mean, one_std = statistics.mean_std([70.0])
     assert one_mean == 70.0 and np.isnan(one_std)
-    assert metrics.format_mean_std([70.0], digits=1) == "70.0"
+    assert statistics.format_mean_std([70.0], digits=1) == "70.0"
     with pytest.raises(ValueError, match="empty"):
-        metrics.mean_std([])
+        statistics.mean_std([])
     with pytest.raises(ValueError, match="non-finite"):
-        metrics.mean_std([1.0, np.nan])
+        statistics.mean_std([1.0, np.nan])
 
 
 def test_bootstrap_ci_equals_a_resampling_loop_and_is_seeded():
     values = np.array([74.0, 82.0, 84.4, 79.0, 81.5, 77.0])
-    got = metrics.bootstrap_ci(values, n_resamples=500, confidence=0.9, seed=11)
+    got = statistics.bootstrap_ci(values, n_resamples=500, confidence=0.9, seed=11)
     rng = np.random.default_rng(11)
     brute = [np.mean(values[rng.integers(0, len(values), size=len(values))]) for _ in range(500)]
     assert got["ci_low"] == pytest.approx(np.quantile(brute, 0.05))
     assert got["ci_high"] == pytest.approx(np.quantile(brute, 0.95))
     assert got["estimate"] == pytest.approx(values.mean())
-    assert metrics.bootstrap_ci(values, n_resamples=500, confidence=0.9, seed=11) == got
-    assert metrics.bootstrap_ci(values, n_resamples=500, confidence=0.9, seed=12) != got
-    median = metrics.bootstrap_ci(values, statistic=np.median, n_resamples=500, seed=0)
+    assert statistics.bootstrap_ci(values, n_resamples=500, confidence=0.9, seed=11) == got
+    assert statistics.bootstrap_ci(values, n_resamples=500, confidence=0.9, seed=12) != got
+    median = statistics.bootstrap_ci(values, statistic=np.median, n_resamples=500, seed=0)
     assert median["estimate"] == pytest.approx(np.median(values))
     assert median["ci_low"] <= median["estimate"] <= median["ci_high"]
 
@@ -254,31 +254,31 @@ def test_bootstrap_ci_equals_a_resampling_loop_and_is_seeded():
 def test_bootstrap_ci_width_matches_the_normal_approximation_for_a_large_sample():
     rng = np.random.default_rng(7)
     values = rng.normal(10.0, 2.0, size=400)
-    got = metrics.bootstrap_ci(values, n_resamples=4000, seed=0)
+    got = statistics.bootstrap_ci(values, n_resamples=4000, seed=0)
     half_width = 1.96 * values.std(ddof=1) / np.sqrt(len(values))
     assert (got["ci_high"] - got["ci_low"]) / 2 == pytest.approx(half_width, rel=0.08)
     assert got["ci_low"] < values.mean() < got["ci_high"]
-    constant = metrics.bootstrap_ci([3.0, 3.0, 3.0], n_resamples=100)
+    constant = statistics.bootstrap_ci([3.0, 3.0, 3.0], n_resamples=100)
     assert constant["ci_low"] == constant["ci_high"] == 3.0
 
 
 def test_bootstrap_ci_validates():
     with pytest.raises(ValueError, match="at least 2"):
-        metrics.bootstrap_ci([1.0])
+        statistics.bootstrap_ci([1.0])
     with pytest.raises(ValueError, match="confidence"):
-        metrics.bootstrap_ci([1.0, 2.0], confidence=1.5)
+        statistics.bootstrap_ci([1.0, 2.0], confidence=1.5)
     with pytest.raises(ValueError, match="n_resamples"):
-        metrics.bootstrap_ci([1.0, 2.0], n_resamples=0)
+        statistics.bootstrap_ci([1.0, 2.0], n_resamples=0)
     with pytest.raises(ValueError, match="axis"):
-        metrics.bootstrap_ci([1.0, 2.0], statistic=lambda v: float(np.mean(v)))
+        statistics.bootstrap_ci([1.0, 2.0], statistic=lambda v: float(np.mean(v)))
     with pytest.raises(ValueError, match="non-finite"):
-        metrics.bootstrap_ci([1.0, np.inf])
+        statistics.bootstrap_ci([1.0, np.inf])
 
 
 def test_bootstrap_difference_equals_independent_resampling_loop():
     a = np.array([87.2, 88.0, 86.1, 89.0, 86.0])
     b = np.array([84.4, 85.0, 82.0, 86.5])
-    got = metrics.bootstrap_difference(a, b, n_resamples=800, seed=3)
+    got = statistics.bootstrap_difference(a, b, n_resamples=800, seed=3)
     rng = np.random.default_rng(3)
     means_a = [a[rng.integers(0, 5, size=5)].mean() for _ in range(800)]    # a's draws first,
     means_b = [b[rng.integers(0, 4, size=4)].mean() for _ in range(800)]    # then b's
@@ -289,12 +289,12 @@ def test_bootstrap_difference_equals_independent_resampling_loop():
     assert got["bootstrap_share_a_greater"] == pytest.approx(np.mean(diffs > 0))
     assert "prob_improvement" not in got        # that name is the Mann-Whitney quantity (test_statistics.py)
     # Swapping the groups mirrors the interval; equal groups have no improvement on average.
-    swapped = metrics.bootstrap_difference(b, a, n_resamples=2000, seed=0)
+    swapped = statistics.bootstrap_difference(b, a, n_resamples=2000, seed=0)
     assert swapped["mean_diff"] == pytest.approx(-got["mean_diff"])
     assert swapped["ci_high"] < 0 and swapped["bootstrap_share_a_greater"] < 0.05
     rng = np.random.default_rng(8)
     same = rng.normal(size=50)
-    tie = metrics.bootstrap_difference(same, same.copy(), n_resamples=4000, seed=1)
+    tie = statistics.bootstrap_difference(same, same.copy(), n_resamples=4000, seed=1)
     assert 0.4 < tie["bootstrap_share_a_greater"] < 0.6 and tie["ci_low"] < 0 < tie["ci_high"]
 
 
@@ -318,18 +318,18 @@ def test_bootstrap_difference_equals_independent_resampling_loop():
     (0.0, 0.0, "equal", 0.0, "reproduced"),
 ])
 def test_claim_verdict_rules(low, high, direction, margin, verdict):
-    assert metrics.claim_verdict({"ci_low": low, "ci_high": high}, direction, margin) == verdict
+    assert statistics.claim_verdict({"ci_low": low, "ci_high": high}, direction, margin) == verdict
 
 
 def test_claim_verdict_on_a_bootstrap_result_and_validation():
-    better = metrics.bootstrap_difference([88.0, 87.5, 89.0, 88.2], [80.0, 81.0, 79.5, 80.4], n_resamples=1000)
-    assert metrics.claim_verdict(better, "greater") == "reproduced"
-    assert metrics.claim_verdict(better, "less") == "not reproduced"
+    better = statistics.bootstrap_difference([88.0, 87.5, 89.0, 88.2], [80.0, 81.0, 79.5, 80.4], n_resamples=1000)
+    assert statistics.claim_verdict(better, "greater") == "reproduced"
+    assert statistics.claim_verdict(better, "less") == "not reproduced"
     with pytest.raises(ValueError, match="direction"):
-        metrics.claim_verdict(better, "bigger")
+        statistics.claim_verdict(better, "bigger")
     with pytest.raises(ValueError, match="margin"):
-        metrics.claim_verdict(better, "greater", margin=-1.0)
+        statistics.claim_verdict(better, "greater", margin=-1.0)
     with pytest.raises(ValueError, match="low <= high"):
-        metrics.claim_verdict({"ci_low": 2.0, "ci_high": 1.0})
+        statistics.claim_verdict({"ci_low": 2.0, "ci_high": 1.0})
     with pytest.raises(ValueError, match="ci_low"):
-        metrics.claim_verdict({"mean_diff": 1.0})
+        statistics.claim_verdict({"mean_diff": 1.0})

@@ -6,10 +6,12 @@ import numpy as np
 import pytest
 import torch
 
-from latentpi_lite.core import control
-from latentpi_lite.core.model import (
-    ModelConfig, SkillPolicy, SwitchingSkillModel, check_sequences, integral_feature, window_sums,
-)
+from latentpi_lite.core import control_algebra
+from latentpi_lite.core.inputs import check_sequences
+from latentpi_lite.core.integrator import integral_feature, window_sums
+from latentpi_lite.core.model import SwitchingSkillModel
+from latentpi_lite.core.model_config import ModelConfig
+from latentpi_lite.core.policy import SkillPolicy
 
 SMALL = dict(encoder_hidden=(16,), decoder_hidden=(16,), lstm_hidden=8)
 
@@ -87,7 +89,7 @@ def test_integral_feature_equals_control_window_integral(window):
     feature = integral_feature(torch.tensor(goals, dtype=torch.float32), sums, counts, window)
     assert feature.shape == (2, 10, 4, 3)
     for skill in range(4):
-        expected = control.window_integral(latents, goals[skill], window)
+        expected = control_algebra.window_integral(latents, goals[skill], window)
         np.testing.assert_allclose(feature[:, :, skill].numpy(), expected, atol=1e-5)
 
 
@@ -102,7 +104,7 @@ def test_window_reset_at_switches_equals_control_switching_integral():
                                starts=torch.tensor(starts))
     feature = integral_feature(torch.tensor(goals, dtype=torch.float32), sums, counts, 4).numpy()
     active = np.take_along_axis(feature, labels[..., None, None].repeat(3, -1), axis=-2)[..., 0, :]
-    expected = control.switching_window_integral(latents, labels, goals, 4, reset=True)
+    expected = control_algebra.switching_window_integral(latents, labels, goals, 4, reset=True)
     np.testing.assert_allclose(active, expected, atol=1e-5)
 
 
@@ -118,7 +120,7 @@ def test_pi_means_match_eq6_brute_force():
     gain_i = model.skills.gain_i.detach().numpy()
     z = latent.numpy()
     for skill in range(4):
-        integral = control.window_integral(z, goals[skill], 3)              # i_t, (B, T, d)
+        integral = control_algebra.window_integral(z, goals[skill], 3)              # i_t, (B, T, d)
         for b in range(2):
             for t in range(6):
                 expected = (gain_p[skill] @ (goals[skill] - z[b, t])
@@ -131,7 +133,7 @@ def test_p_head_equals_linear_head_under_k_minus_w():
     rng = np.random.default_rng(0)
     weight = rng.normal(size=(4, 2, 3))                                     # W per skill
     bias = rng.normal(size=(4, 2))
-    gain, goal = control.p_from_linear(weight, bias)                       # K = -W, g = -W^+ b
+    gain, goal = control_algebra.p_from_linear(weight, bias)                       # K = -W, g = -W^+ b
     np.testing.assert_allclose(gain, -weight)
     np.testing.assert_allclose(goal, -np.einsum("cij,cj->ci", np.linalg.pinv(weight), bias))
     with torch.no_grad():
@@ -148,7 +150,7 @@ def test_p_head_equals_linear_head_under_k_minus_w():
         mdn.skills.weight.copy_(torch.tensor(weight))
         mdn.skills.bias.copy_(torch.tensor(bias))
         np.testing.assert_allclose(mdn.action_distribution(latent)[0].numpy(), expected, atol=1e-5)
-    back_weight, back_bias = control.linear_from_p(gain, goal)
+    back_weight, back_bias = control_algebra.linear_from_p(gain, goal)
     np.testing.assert_allclose(back_weight, weight)
     np.testing.assert_allclose(back_bias, bias, atol=1e-10)
 
@@ -301,7 +303,7 @@ def expected_policy_actions(model, latents, labels, reset):
     gain_p = model.skills.gain_p.detach().numpy()
     gain_i = model.skills.gain_i.detach().numpy()
     window = model.cfg.integral_window
-    integral = control.switching_window_integral(latents, labels, goals, window, reset=reset)
+    integral = control_algebra.switching_window_integral(latents, labels, goals, window, reset=reset)
     g = goals[labels]
     return (np.einsum("btmd,btd->btm", gain_p[labels], g - latents)
             + window * np.einsum("btmd,btd->btm", gain_i[labels], integral))

@@ -1,7 +1,7 @@
 """The paper's file fills our tables but cannot shape them, and is read only when its values are needed.
 
 Our Tables Ia-IIb take their rows from the method registry and their columns from the tables'
-definition (:func:`latentpi_lite.experiments.fetchpush.tables.table_shape`); the paper's file
+definition (:func:`latentpi_lite.experiments.fetchpush.layout.table_shape`); the paper's file
 must hold exactly those rows and columns and exactly the pinned bytes, or reading it raises a
 ``ValueError`` naming the file. Every copy here lives in ``tmp_path``; the package's file is only read.
 """
@@ -20,6 +20,7 @@ import pytest
 
 from latentpi_lite import config
 from latentpi_lite.experiments.fetchpush import tables as ef
+from latentpi_lite.experiments.fetchpush import layout
 from latentpi_lite.experiments import methods, paper
 
 REPO = Path(__file__).resolve().parents[1]
@@ -57,8 +58,8 @@ def _truncated(tmp_path: Path) -> Path:
 
 def test_the_shipped_file_is_the_pinned_one_and_fits_our_tables():
     assert hashlib.sha256(paper.PAPER_TABLES_PATH.read_bytes()).hexdigest() == paper.PAPER_TABLES_SHA256
-    for table in ef.TABLES:
-        rows, columns = ef.table_shape(table)
+    for table in layout.TABLES:
+        rows, columns = layout.table_shape(table)
         values = paper.table_values(table)
         assert list(values) == list(rows)
         assert all(list(cells) == list(columns) for cells in values.values())
@@ -133,15 +134,15 @@ def test_our_rows_are_the_registrys_methods_and_the_columns_the_tables():
     every = [(m.paper_row, m.name) for m in methods.METHODS.values()]
     by_fraction = [(m.paper_row + (f" ({m.reported_n_skills})" if m.has_skills else ""), m.name)
                    for m in methods.METHODS.values()]
-    assert ef.table_rows("table_1a") == skilled
-    assert ef.table_rows("table_2a") == every
-    assert ef.table_rows("table_1b") == ef.table_rows("table_2b") == by_fraction
-    assert ef.table_columns("table_1a") == ef.table_columns("table_2a") == ef.SKILL_COUNTS
-    assert ef.table_columns("table_1b") == ef.table_columns("table_2b") == ef.DATA_FRACTIONS
-    for table in ef.TABLES:
+    assert layout.table_rows("table_1a") == skilled
+    assert layout.table_rows("table_2a") == every
+    assert layout.table_rows("table_1b") == layout.table_rows("table_2b") == by_fraction
+    assert layout.table_columns("table_1a") == layout.table_columns("table_2a") == layout.SKILL_COUNTS
+    assert layout.table_columns("table_1b") == layout.table_columns("table_2b") == layout.DATA_FRACTIONS
+    for table in layout.TABLES:
         cells = ef.table_cells(table)
-        assert list(dict.fromkeys((cell.row, cell.method) for cell in cells)) == ef.table_rows(table)
-        assert list(dict.fromkeys(cell.column for cell in cells)) == list(ef.table_columns(table))
+        assert list(dict.fromkeys((cell.row, cell.method) for cell in cells)) == layout.table_rows(table)
+        assert list(dict.fromkeys(cell.column for cell in cells)) == list(layout.table_columns(table))
 
 
 def test_the_cells_do_not_read_the_file(tmp_path, monkeypatch):
@@ -154,14 +155,14 @@ def test_the_cells_do_not_read_the_file(tmp_path, monkeypatch):
 def test_a_method_added_to_the_registry_is_a_row_the_file_must_hold(monkeypatch):
     extra = methods.Method("latent_pid", "pi", "latent PID", "Latent PID controllers", 20, ())
     monkeypatch.setitem(methods.METHODS, extra.name, extra)
-    assert ("Latent PID controllers", "latent_pid") in ef.table_rows("table_1a")
-    assert ("Latent PID controllers (20)", "latent_pid") in ef.table_rows("table_2b")
+    assert ("Latent PID controllers", "latent_pid") in layout.table_rows("table_1a")
+    assert ("Latent PID controllers (20)", "latent_pid") in layout.table_rows("table_2b")
     _raises_naming(paper.PAPER_TABLES_PATH, "table_1a_success_vs_skills", r"missing row 'Latent PID controllers'")
 
 
 def test_a_method_dropped_from_the_registry_leaves_an_extra_row(monkeypatch):
     monkeypatch.delitem(methods.METHODS, "latent_pi")
-    assert all(method != "latent_pi" for _, method in ef.table_rows("table_1a"))
+    assert all(method != "latent_pi" for _, method in layout.table_rows("table_1a"))
     _raises_naming(paper.PAPER_TABLES_PATH, "table_1a_success_vs_skills", r"extra row 'Latent PI controllers'")
 
 
@@ -177,8 +178,8 @@ def test_the_files_order_does_not_order_our_rows_or_columns(tmp_path, monkeypatc
     monkeypatch.setattr(paper, "PAPER_TABLES_SHA256", hashlib.sha256(path.read_bytes()).hexdigest())
     reordered = paper.table_values("table_1b", path)
     assert reordered == shipped
-    assert list(reordered) == ef.table_rows("table_1b")
-    assert all(list(cells) == list(ef.DATA_FRACTIONS) for cells in reordered.values())
+    assert list(reordered) == layout.table_rows("table_1b")
+    assert all(list(cells) == list(layout.DATA_FRACTIONS) for cells in reordered.values())
 
 
 # ------------------------------------------------------------------ nothing reads it at import

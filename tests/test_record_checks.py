@@ -18,6 +18,7 @@ from latentpi_lite.core import metrics
 from latentpi_lite.experiments.fetchpush import job as fj
 from latentpi_lite.experiments.fetchpush import table3 as t3
 from latentpi_lite.experiments.letters import job as fig2_job
+from latentpi_lite.experiments.letters import settings as letters_settings
 from latentpi_lite.experiments.fetchpush import study as ts
 from latentpi_lite.runner import sweep
 
@@ -176,12 +177,12 @@ def test_a_study_record_whose_derived_numbers_disagree_is_not_served(tmp_path, n
 
 def _letter_job_and_result() -> tuple[dict, dict]:
     """The fields of a one-letter Fig. 2 job and a well-formed result of it whose derived entries agree."""
-    settings = fig2_job.fig2_settings("quick", {"letters": ("a",), "observation_levels": (0.01,),
+    settings = letters_settings.fig2_settings("quick", {"letters": ("a",), "observation_levels": (0.01,),
                                                 "plant_levels": (0.02,), "observation_stress_level": 1.0,
                                                 "plant_stress_level": 2.0})
     job = sweep.Job(experiment="fig2_letters", task="letters", method="latent_pi", n_skills=10, data_fraction=1.0,
                     seed=0, profile="quick", params=settings.job_params(), inputs={"letters_data": "0" * 64})
-    n_steps, kinds, spaces = 4, fig2_job.NOISE_KINDS, fig2_job.SPACES
+    n_steps, kinds, spaces = 4, letters_settings.NOISE_KINDS, fig2_job.SPACES
     per_kind = lambda make: {kind: make(kind) for kind in kinds}  # noqa: E731
     entry = {"n_steps": n_steps, "n_data_sequences": 10,
              "levels": {kind: list(settings.levels(kind)) for kind in kinds},

@@ -33,9 +33,14 @@ from latentpi_lite.runner import sweep
 from latentpi_lite.tasks import fetchpush, letters
 from latentpi_lite.core import schema
 from latentpi_lite.experiments.fetchpush import tables as ef
+from latentpi_lite.experiments.fetchpush import job as fj
 from latentpi_lite.experiments.letters import figures as exl
+from latentpi_lite.experiments.letters import settings as letters_settings
+from latentpi_lite.experiments.letters import job as letters_job
 from latentpi_lite.experiments.ur5 import pages as experiments_ur5
-from latentpi_lite.core.model import ModelConfig, SkillPolicy, SwitchingSkillModel
+from latentpi_lite.core.model import SwitchingSkillModel
+from latentpi_lite.core.model_config import ModelConfig
+from latentpi_lite.core.policy import SkillPolicy
 from latentpi_lite.core.train import TrainConfig, Trainer
 
 from fetchpush_tiny import TINY  # noqa: E402  (tests/ is on sys.path under pytest)
@@ -59,7 +64,7 @@ def synthetic_demonstrations(n_episodes: int, offset: float = 0.0) -> fetchpush.
 
 
 def fake_fetchpush_job(job):
-    """A well-formed FetchPush result for ``job`` (passes :func:`ef.check_fetchpush_result`)."""
+    """A well-formed FetchPush result for ``job`` (passes :func:`fj.check_fetchpush_result`)."""
     params = dict(job.params)
     n_episodes, levels = params["evaluation.n_test_episodes"], list(params["evaluation.noise_levels"])
     clean = [episode % 2 == 0 for episode in range(n_episodes)]
@@ -81,7 +86,7 @@ def workspace(tmp_path, monkeypatch):
     results = tmp_path / "results"
     monkeypatch.setenv(config.RESULTS_ENV_VAR, str(results))
     for split, n in (("train", TINY.data.n_train_demos), ("validation", TINY.data.n_validation_demos)):
-        fetchpush.save_demonstrations(synthetic_demonstrations(n), ef.demonstrations_path(split, n))
+        fetchpush.save_demonstrations(synthetic_demonstrations(n), fj.demonstrations_path(split, n))
     letters_copy = tmp_path / "letters" / "letters.mat"           # a name with no pinned hash
     write_scaled_letters(letters_copy, 1.0)
     monkeypatch.setenv(letters.LETTERS_PATH_ENV_VAR, str(letters_copy))
@@ -106,7 +111,7 @@ def test_each_input_recomputes_exactly_the_jobs_that_read_it(workspace, monkeypa
     """Row 1: the letter data, the demonstrations, the robot model and each experiment's
     CODE_VERSION are in the key; changing one recomputes exactly the jobs that read it."""
     results, letters_copy = workspace
-    fig2_settings = exl.fig2_settings("quick")
+    fig2_settings = letters_settings.fig2_settings("quick")
 
     def run():
         jobs = exl.fig2_jobs(fig2_settings) + ef.table_jobs(TINY, ["table_1a"])
@@ -119,7 +124,7 @@ def test_each_input_recomputes_exactly_the_jobs_that_read_it(workspace, monkeypa
     again = run()
     assert (again.n_computed, again.n_cached) == (n_fig2, n_fetchpush)
 
-    train_path = ef.demonstrations_path("train", TINY.data.n_train_demos)
+    train_path = fj.demonstrations_path("train", TINY.data.n_train_demos)
     fetchpush.save_demonstrations(synthetic_demonstrations(TINY.data.n_train_demos), train_path)
     assert run().n_computed == 0                      # the same episodes saved again: the same content
     fetchpush.save_demonstrations(synthetic_demonstrations(TINY.data.n_train_demos, offset=1.0), train_path)
@@ -147,15 +152,15 @@ def test_robot_model_hash_covers_the_simulated_files():
 def test_jobs_refuse_data_other_than_their_key_names(workspace):
     """Row 1: a job run against other data than it was listed with raises instead of caching."""
     _, letters_copy = workspace
-    job = exl.fig2_jobs(exl.fig2_settings("quick"))[0]
+    job = exl.fig2_jobs(letters_settings.fig2_settings("quick"))[0]
     write_scaled_letters(letters_copy, 3.0)
     with pytest.raises(ValueError, match="not the letter data this job was listed with"):
-        exl.letter_job(job)
+        letters_job.letter_job(job)
     job = ef.make_job("bc", None, 1.0, 0, TINY)
     fetchpush.save_demonstrations(synthetic_demonstrations(TINY.data.n_train_demos, offset=2.0),
-                                  ef.demonstrations_path("train", TINY.data.n_train_demos))
+                                  fj.demonstrations_path("train", TINY.data.n_train_demos))
     with pytest.raises(ValueError, match="train_demonstrations changed since the job was listed"):
-        ef.run_fetchpush_job(job)
+        fj.run_fetchpush_job(job)
 
 
 # ------------------------------------------------------------------ row 2: records checked on read
@@ -167,7 +172,7 @@ def test_jobs_refuse_data_other_than_their_key_names(workspace):
 def test_a_bad_cached_result_is_logged_with_its_path_and_recomputed(workspace, caplog, bad_result, problem):
     """Row 2: a record with a valid wrapper and a bad result is named in the log and recomputed."""
     jobs = ef.table_jobs(TINY, ["table_1a"])[:2]
-    first = sweep.run_jobs(jobs, fake_fetchpush_job, progress=False, check_result=ef.check_fetchpush_result)
+    first = sweep.run_jobs(jobs, fake_fetchpush_job, progress=False, check_result=fj.check_fetchpush_result)
     path = sweep.result_path(jobs[0])
     record = json.loads(path.read_text())
     if isinstance(bad_result, dict) or bad_result == "a string":
@@ -176,32 +181,32 @@ def test_a_bad_cached_result_is_logged_with_its_path_and_recomputed(workspace, c
         record["result"]["success_percent"] = float(bad_result) if bad_result == "nan" else bad_result
     path.write_text(json.dumps(record))
     with caplog.at_level(logging.WARNING, logger=sweep.__name__):
-        again = sweep.run_jobs(jobs, fake_fetchpush_job, progress=False, check_result=ef.check_fetchpush_result)
+        again = sweep.run_jobs(jobs, fake_fetchpush_job, progress=False, check_result=fj.check_fetchpush_result)
     assert (again.n_computed, again.n_cached) == (1, 1)
     assert str(path) in caplog.text and caplog.text.count("ignoring result file") == 1
     assert any(re.search(problem, message) for message in caplog.messages), caplog.text
     assert again[0]["result"] == first[0]["result"]
     path.write_text(json.dumps(record))
     with pytest.raises(ValueError, match=f"unreadable result file.*{path.name}"):
-        sweep.load_results(None, ef.EXPERIMENT, check_result=ef.check_fetchpush_result)
+        sweep.load_results(None, ef.EXPERIMENT, check_result=fj.check_fetchpush_result)
 
 
 def test_results_that_disagree_with_their_job_are_refused():
     """Row 2: beyond types and ranges: the job's noise grid and episode count, internal agreement."""
-    job = ef.make_job("bc", None, 1.0, 0, TINY, inputs={name: None for name in ef.INPUT_NAMES})
+    job = ef.make_job("bc", None, 1.0, 0, TINY, inputs={name: None for name in fj.INPUT_NAMES})
     fields, good = sweep.job_fields(job), fake_fetchpush_job(job)
-    assert ef.check_fetchpush_result(fields, good) == []
+    assert fj.check_fetchpush_result(fields, good) == []
     cases = {"noise_levels": [0.0, 0.5], "clean_success": [True], "success_percent": 0.0,
              "success_percent_per_level": [50.0]}
     for name, value in cases.items():
-        assert ef.check_fetchpush_result(fields, {**good, name: value}), name
+        assert fj.check_fetchpush_result(fields, {**good, name: value}), name
 
 
 def test_a_computed_result_that_fails_its_check_fails_the_job_and_is_not_cached(workspace):
     """Row 2: a job_fn returning an out-of-range result is a failed job, not a cached record."""
     jobs = ef.table_jobs(TINY, ["table_1a"])[:1]
     with pytest.raises(sweep.JobFailedError, match="fails its check.*outside"):
-        sweep.run_jobs(jobs, out_of_range_job, progress=False, check_result=ef.check_fetchpush_result)
+        sweep.run_jobs(jobs, out_of_range_job, progress=False, check_result=fj.check_fetchpush_result)
     assert not sweep.result_path(jobs[0]).exists() and not list(sweep.result_path(jobs[0]).parent.glob("*.claim"))
 
 
@@ -212,15 +217,15 @@ def out_of_range_job(job):
 def letter_result(n_steps=4, letters_=("a",), sha="0" * 64, levels=(0.01,)):
     """A minimal well-formed Fig. 2 result (observation and plant levels both ``levels``)."""
     n_levels = 1 + len(levels)
-    per_kind = lambda make: {kind: make() for kind in exl.NOISE_KINDS}  # noqa: E731
+    per_kind = lambda make: {kind: make() for kind in letters_settings.NOISE_KINDS}  # noqa: E731
     entry = {"n_steps": n_steps, "n_data_sequences": 5,
              "levels": per_kind(lambda: [0.0, *levels]),
-             "curves": {space: per_kind(lambda: [[1.0] * n_steps] * n_levels) for space in exl.SPACES},
+             "curves": {space: per_kind(lambda: [[1.0] * n_steps] * n_levels) for space in letters_job.SPACES},
              "examples": per_kind(lambda: [[[[0.0, 0.0, 0.0]] * n_steps] * 2] * n_levels),
              "spread": per_kind(lambda: [0.5] * n_levels),
-             "stress": {space: per_kind(lambda: 2.0) for space in exl.SPACES},
+             "stress": {space: per_kind(lambda: 2.0) for space in letters_job.SPACES},
              "stress_levels": per_kind(lambda: 1.0), "data_spread": 1.0, "skills_used_zero_noise": [0, 2],
-             "bias": {space: per_kind(lambda: [[0.5] * n_steps] * n_levels) for space in exl.SPACES}}
+             "bias": {space: per_kind(lambda: [[0.5] * n_steps] * n_levels) for space in letters_job.SPACES}}
     return {"letters": {letter: entry for letter in letters_},
             "training": {"n_epochs": 3, "best_epoch": 2, "first_train_loss": 9.0, "last_train_loss": 3.0,
                          "best_val_loss": 3.5, "teacher_forced_action_mse": 0.1, "action_variance": 0.2,
@@ -234,14 +239,14 @@ def letter_result(n_steps=4, letters_=("a",), sha="0" * 64, levels=(0.01,)):
 
 def test_letter_results_are_checked_against_their_job():
     """Row 2: Fig. 2 records: letters, levels, data hash and array shapes must fit the job."""
-    settings = exl.fig2_settings("quick", {"letters": ("a",), "observation_levels": (0.01,), "plant_levels": (0.01,),
+    settings = letters_settings.fig2_settings("quick", {"letters": ("a",), "observation_levels": (0.01,), "plant_levels": (0.01,),
                                            "observation_stress_level": 1.0, "plant_stress_level": 1.0})
-    job = sweep.Job(experiment=exl.EXPERIMENT, task="letters", method="latent_pi", n_skills=10,
+    job = sweep.Job(experiment=letters_job.EXPERIMENT, task="letters", method="latent_pi", n_skills=10,
                     data_fraction=1.0, seed=0, profile="quick", params=settings.job_params(),
                     inputs={"letters_data": "0" * 64})
     fields = json.loads(json.dumps(sweep.job_fields(job)))
     good = letter_result()
-    assert exl.check_letter_result(fields, good) == []
+    assert letters_job.check_letter_result(fields, good) == []
     bad_curve = json.loads(json.dumps(good))
     bad_curve["letters"]["a"]["curves"]["latent"]["plant"][0] = [1.0]         # ragged
     bad_value = json.loads(json.dumps(good))
@@ -249,7 +254,7 @@ def test_letter_results_are_checked_against_their_job():
     for bad, match in ((letter_result(letters_=("a", "m")), "letters"), (letter_result(sha="1" * 64), "sha256"),
                        (letter_result(levels=(0.02,)), "levels"), (bad_curve, "rectangular"),
                        (bad_value, "str where numbers belong"), ({**good, "letters": "a"}, "expected an object")):
-        problems = exl.check_letter_result(fields, bad)
+        problems = letters_job.check_letter_result(fields, bad)
         assert problems and any(match in problem for problem in problems), (match, problems)
 
 
@@ -293,11 +298,11 @@ def test_unreadable_checkpoints_raise_naming_the_path(tmp_path, content):
 
 def test_a_truncated_letter_model_is_named_and_trained_again(tmp_path, caplog):
     """Row 3: a truncated Fig. 2 model (which the UR5 pages load) is reported with its path and retrained."""
-    settings = exl.fig2_settings("quick", {"train.max_epochs": 1, "train.patience": 1})
+    settings = letters_settings.fig2_settings("quick", {"train.max_epochs": 1, "train.patience": 1})
     sequences = experiments_ur5.letter_sequences()
     first = experiments_ur5.trained_letter_models(settings, sequences, heads=("p",), results_dir=tmp_path)["p"]
-    path = exl.letter_model_path(experiments_ur5.fig2_job(settings, "p", 0), tmp_path)
-    assert path.is_file() and path.parent.parent == tmp_path / exl.EXPERIMENT
+    path = letters_job.letter_model_path(experiments_ur5.fig2_job(settings, "p", 0), tmp_path)
+    assert path.is_file() and path.parent.parent == tmp_path / letters_job.EXPERIMENT
     path.write_bytes(path.read_bytes()[:1000])
     with caplog.at_level(logging.WARNING, logger=experiments_ur5.__name__):
         again = experiments_ur5.trained_letter_models(settings, sequences, heads=("p",), results_dir=tmp_path)["p"]
@@ -309,10 +314,10 @@ def test_a_truncated_letter_model_is_named_and_trained_again(tmp_path, caplog):
 
 def test_the_letter_model_file_is_named_by_its_job_key(monkeypatch):
     """Row 1 for the models the UR5 pages load: Fig. 2's job key (settings, data hash, code version)."""
-    settings = exl.fig2_settings("quick")
-    before = exl.letter_model_path(experiments_ur5.fig2_job(settings, "pi", 0), "/tmp")
+    settings = letters_settings.fig2_settings("quick")
+    before = letters_job.letter_model_path(experiments_ur5.fig2_job(settings, "pi", 0), "/tmp")
     monkeypatch.setattr(exl, "CODE_VERSION", exl.CODE_VERSION + 1)
-    assert exl.letter_model_path(experiments_ur5.fig2_job(settings, "pi", 0), "/tmp") != before
+    assert letters_job.letter_model_path(experiments_ur5.fig2_job(settings, "pi", 0), "/tmp") != before
 
 
 # ------------------------------------------------------------------ row 4: file modes

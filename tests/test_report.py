@@ -9,7 +9,11 @@ import pytest
 from latentpi_lite.core import statistics
 from latentpi_lite.pipeline import report, verdicts
 from latentpi_lite.experiments.fetchpush import tables as ef
-from latentpi_lite.experiments.letters import figures as exl
+from latentpi_lite.experiments.fetchpush import layout
+from latentpi_lite.experiments.fetchpush import settings as fs
+from latentpi_lite.experiments.letters import stats as letters_stats
+from latentpi_lite.experiments.letters import settings as letters_settings
+from latentpi_lite.experiments.letters import job as letters_job
 
 
 def test_claim_texts_are_the_papers_and_the_abstracts():
@@ -98,7 +102,7 @@ def paper_like_values(shift_pi: float = 0.0, seed: int = 0) -> report.TableValue
     """Five seeds per cell around the paper's means (std 0.3), latent PI shifted by ``shift_pi``."""
     rng = np.random.default_rng(seed)
     values = {}
-    for table in ef.TABLES:
+    for table in layout.TABLES:
         values[table] = {}
         for cell in ef.table_cells(table):
             mean = ef.PAPER_VALUES[table][(cell.row, cell.method)][cell.column][0]
@@ -143,17 +147,17 @@ def test_noisy_seeds_turn_the_papers_small_gaps_into_underpowered_comparisons():
     assert claim1.verdict in ("underpowered", "not reproduced")
 
 
-def fake_fig2_results(pi_offset: float) -> "exl.Fig2Results":
+def fake_fig2_results(pi_offset: float) -> "letters_stats.Fig2Results":
     rng = np.random.default_rng(3)
     levels = {"observation": np.array([0.0, 0.01, 0.1]), "plant": np.array([0.0, 0.02, 0.1])}
     curves = {}
-    for space in exl.SPACES:
+    for space in letters_job.SPACES:
         for letter in ("a", "m"):
-            for kind in exl.NOISE_KINDS:
+            for kind in letters_settings.NOISE_KINDS:
                 base = 1.0 + np.arange(3)[None, :, None] + 0.01 * rng.standard_normal((3, 3, 6))
                 curves[(space, letter, kind, "latent_p")] = base
                 curves[(space, letter, kind, "latent_pi")] = base + pi_offset
-    return exl.Fig2Results(letters=("a", "m"), methods=("latent_pi", "latent_p"), levels=levels,
+    return letters_stats.Fig2Results(letters=("a", "m"), methods=("latent_pi", "latent_p"), levels=levels,
                            seeds={"latent_pi": (0, 1, 2), "latent_p": (0, 1, 2)}, curves=curves, examples={})
 
 
@@ -232,7 +236,7 @@ def render(claims, values):
     stages = {"table_1a": {"wall_time_s": 600.0, "jobs_computed": 60, "jobs_cached": 0, "profile": "full",
                            "finished_utc": "2026-12-13T00:00:00", "git_commit": "abcdef1234567"}}
     header = {"profile": "full", "commit": "abcdef123456", "date_utc": "2026-12-13", "command": "cmd"}
-    setup = report._setup_section(ef.sweep_settings("full"), exl.fig2_settings("full"))
+    setup = report._setup_section(fs.sweep_settings("full"), letters_settings.fig2_settings("full"))
     return report.render_report(claims, values, stages, records, header, setup)
 
 
@@ -241,14 +245,14 @@ def test_rendered_report_holds_every_cell_every_claim_and_the_stage_times():
     claims = (report.fetchpush_claims(values) + [report.letter_claim(fake_fig2_results(-0.5))]
               + [report.disturbance_claim([])])
     text = render(claims, values)
-    full = ef.sweep_settings("full")
+    full = fs.sweep_settings("full")
     assert f"{full.data.n_train_demos} scripted-expert demonstrations" in text and "W = 3" in text
     assert "Adam updates per method: BC 8000, MDN 8000, latent P 6000, latent PI 6000 by the training " \
            "study's budget rule" in text
     for number, claim in enumerate(claims, start=1):
         assert f"### Claim {number}: {claim.verdict}" in text
     assert "### Claim 6: not evaluated" in text and "Not evaluated: no Table III records" in text
-    for table in ef.TABLES:
+    for table in layout.TABLES:
         for cell in ef.table_cells(table):
             paper_mean, paper_std = ef.PAPER_VALUES[table][(cell.row, cell.method)][cell.column]
             assert f"| {cell.row} |" in text and f"{paper_mean:.2f} ± {paper_std:.2f}" in text
@@ -308,7 +312,7 @@ def test_write_report_passes_disturbance_records_to_claim_6(tmp_path, monkeypatc
                 + [report.disturbance_claim([*fetchpush_records, *disturbance_records])]), values
 
     monkeypatch.setattr(report, "judge_all", fake_judge_all)
-    settings, letters = ef.sweep_settings("quick"), exl.fig2_settings("quick")
+    settings, letters = fs.sweep_settings("quick"), letters_settings.fig2_settings("quick")
     written = report.write_report([], [], settings, letters, {}, "quick", command="test")     # today's call
     assert [path.name for path in written] == ["report.md", "report_claims.json"]
     assert "Not evaluated: no Table III records" in written[0].read_text() and seen["disturbance_records"] == []

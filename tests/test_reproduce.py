@@ -123,7 +123,7 @@ def test_a_failed_stage_is_reported_and_the_later_stages_still_run(tmp_path, mon
         written.write_text(profile)
         return StageOutput([written])
 
-    monkeypatch.setattr(reproduce, "_stages", lambda: {"broken": broken, "after": after})
+    monkeypatch.setattr(reproduce, "stage_functions", lambda: {"broken": broken, "after": after})
     assert reproduce.main(["reproduce", "--profile", "quick"]) == 1
     out = capsys.readouterr().out
     assert written.read_text() == "quick"                              # the profile, passed as a value
@@ -192,7 +192,7 @@ def test_the_notebook_stages_run_in_notebook_order():
     from latentpi_lite.experiments.teaching import notebook02 as notebook02
     from latentpi_lite.experiments.teaching import notebook03 as notebook03
 
-    stages = reproduce._stages()
+    stages = reproduce.stage_functions()
     names = list(stages)
     assert names[:3] == ["notebook01", "notebook02", "notebook03"]
     assert stages["notebook02"] is notebook02.notebook02_figures
@@ -206,12 +206,13 @@ def test_notebook03_draws_the_cached_demonstrations_with_their_hash(tmp_path, mo
 
     from latentpi_lite import config
     from latentpi_lite.experiments.fetchpush import job as fetchpush_job
+    from latentpi_lite.experiments.fetchpush import settings as fs
     from latentpi_lite.experiments.teaching import notebook03 as notebook03
     from latentpi_lite.tasks import fetchpush
 
     monkeypatch.setenv(config.RESULTS_ENV_VAR, str(tmp_path / "results"))
     monkeypatch.setenv(config.FIGURES_ENV_VAR, str(tmp_path / "figures"))
-    settings = fetchpush_job.sweep_settings("quick")
+    settings = fs.sweep_settings("quick")
     rng = np.random.default_rng(0)
     for split, n_episodes in (("train", settings.data.n_train_demos), ("validation", settings.data.n_validation_demos)):
         n_steps = n_episodes * fetchpush.EPISODE_STEPS

@@ -14,13 +14,14 @@ import torch
 
 from latentpi_lite.core.train import TrainConfig
 from latentpi_lite.experiments.fetchpush import job as fetchpush_job
+from latentpi_lite.experiments.fetchpush import settings as fs
 from latentpi_lite.experiments.fetchpush import tables as fetchpush_tables
 
 
 @pytest.fixture(scope="module")
 def quick_settings():
-    settings = fetchpush_tables.sweep_settings("quick", {"train.max_epochs": 3, "train.patience": 3})
-    fetchpush_tables.ensure_demonstrations(settings)
+    settings = fs.sweep_settings("quick", {"train.max_epochs": 3, "train.patience": 3})
+    fetchpush_job.ensure_demonstrations(settings)
     return settings
 
 
@@ -60,5 +61,5 @@ def test_the_thread_count_is_checked_recorded_and_keyed_only_when_not_one(quick_
     two_settings = dataclasses.replace(quick_settings, train=dataclasses.replace(quick_settings.train, threads=2))
     two = fetchpush_tables.make_job("bc", None, 0.5, 0, two_settings)
     assert "train.threads" not in dict(one.params) and dict(two.params)["train.threads"] == 2
-    assert fetchpush_job.FetchPushSettings.from_job(two).train.threads == 2
-    assert fetchpush_job.FetchPushSettings.from_job(one).train.threads == 1
+    assert fs.FetchPushSettings.from_job(two).train.threads == 2
+    assert fs.FetchPushSettings.from_job(one).train.threads == 1

@@ -358,7 +358,7 @@ def test_sweep_options_set_defaults_for_run_jobs_and_log_each_call(dirs, monkeyp
     assert [(r.n_computed, r.n_cached) for r in inner] == [(1, 2)]
     sweep.run_jobs(jobs, counting_job, results_dir=results_dir, progress=False)
     assert len(outer) == 3, "a call after the block is not logged"
-    assert sweep._ACTIVE_OPTIONS.get() == sweep.SweepOptions()
+    assert sweep.ACTIVE_OPTIONS.get() == sweep.SweepOptions()
 
 
 def test_cached_records_reads_exactly_the_jobs_asked_for_and_computes_nothing(dirs):

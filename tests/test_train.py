@@ -9,7 +9,8 @@ import torch
 
 from latentpi_lite.tasks import synthetic
 from latentpi_lite import config
-from latentpi_lite.core.model import ModelConfig, SwitchingSkillModel
+from latentpi_lite.core.model import SwitchingSkillModel
+from latentpi_lite.core.model_config import ModelConfig
 from latentpi_lite.core.train import Trainer, TrainConfig
 
 TINY = dict(latent_dim=3, n_skills=3, integral_window=3, encoder_hidden=(16,), decoder_hidden=(16,),
@@ -241,7 +242,7 @@ def test_bf16_loss_and_gradients_agree_with_fp32(head):
 
 
 def test_precision_setting_resolves_and_is_recorded():
-    from latentpi_lite.core.train import native_bf16
+    from latentpi_lite.core.devices import native_bf16
 
     cpu = torch.device("cpu")
     assert TrainConfig(precision="auto").resolved_precision(cpu) == ("bf16" if native_bf16(cpu) else "fp32")

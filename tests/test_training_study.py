@@ -8,15 +8,18 @@ import pytest
 
 from latentpi_lite import config
 from latentpi_lite.experiments.fetchpush import study as ts
+from latentpi_lite.experiments.fetchpush import study_settings as tss
 from latentpi_lite.experiments.fetchpush import study_report as tr
+from latentpi_lite.experiments.profiles import replace_fields
 from latentpi_lite.runner import sweep
 from tests.fetchpush_tiny import TINY
 
 #: The study on tiny FetchPush settings: every part, rule and output, in seconds.
-STUDY = ts.StudySettings(recipe=ts.replace_fields(TINY, ts.RECIPE_CHANGES), checkpoints=(1, 2), weight_checkpoints=(1, 2), size_checkpoints=(1, 2),
-                         n_seeds=2, size_seeds=1, n_validation_rollouts=2, size_pool=4, n_demos_candidates=(2, 4),
-                         action_weights=(1.0, 10.0), cause_action_weights=(1.0,), variant_updates=2,
-                         profile="quick")
+STUDY = tss.StudySettings(recipe=replace_fields(TINY, tss.RECIPE_CHANGES), checkpoints=(1, 2),
+                          weight_checkpoints=(1, 2), size_checkpoints=(1, 2), n_seeds=2, size_seeds=1,
+                          n_validation_rollouts=2, size_pool=4, n_demos_candidates=(2, 4),
+                          action_weights=(1.0, 10.0), cause_action_weights=(1.0,), variant_updates=2,
+                          profile="quick")
 
 
 def fake_records(jobs, success_of):
@@ -36,20 +39,20 @@ def fake_records(jobs, success_of):
 
 def test_settings_are_checked_and_the_sizes_cover_every_candidate_row():
     assert STUDY.sizes() == (1, 2, 3, 4)                     # 25..100 % of 2 and of 4
-    full = ts.study_settings("full")
+    full = tss.study_settings("full")
     assert full.sizes() == (400, 800, 1200, 1600, 2400, 3200)
     assert full.recipe.train.learning_rate == 1e-3 and full.recipe.model.normalizer_std_floor == 0.00316
-    assert ts.study_settings("quick").profile == "quick"
-    assert ts.study_settings("paper") == full                        # one study sizes both long profiles
-    assert ts.study_settings("quick").recipe.evaluation.n_test_episodes == 2   # the pins are not quick's
+    assert tss.study_settings("quick").profile == "quick"
+    assert tss.study_settings("paper") == full                        # one study sizes both long profiles
+    assert tss.study_settings("quick").recipe.evaluation.n_test_episodes == 2   # the pins are not quick's
     assert full.checkpoints_of("variant", "batch64_bf16") == (250, 500, 1000, 1500, 2000, 3000)
     assert full.checkpoints[-1] >= 12000 and len(full.checkpoints) >= 5         # the minimum
     assert full.checkpoints_of("variant", "cosine") == (12000,)
     for bad in ({"checkpoints": (2, 1)}, {"checkpoints": ()}, {"n_seeds": 0}, {"action_weights": (0.0,)},
                 {"n_demos_candidates": (6400,)}, {"size_seeds": 0}, {"profile": "huge"},
-                {"recipe": ts.replace_fields(TINY, ts.CAUSE_CHANGES)}):   # the cause arm would repeat it
+                {"recipe": replace_fields(TINY, tss.CAUSE_CHANGES)}):   # the cause arm would repeat it
         with pytest.raises(ValueError):
-            ts.replace_fields(STUDY, bad)
+            replace_fields(STUDY, bad)
     with pytest.raises(ValueError, match="variant"):
         STUDY.part_recipe("curve", 4, 1.0, variant="cosine")
 
@@ -61,7 +64,7 @@ def test_the_size_rule_picks_the_n_whose_bc_row_is_closest_to_the_paper():
     records = fake_records(ts.size_jobs(STUDY), lambda job: [plateau[round(job.data_fraction * 4)]] * 2)
     n, distances = ts.choose_n_demos(STUDY, records)
     assert n == 4 and distances[4] < distances[2]
-    assert distances[4] == pytest.approx(np.sqrt(np.mean((np.array([55, 70, 78, 84]) - ts.PAPER_BC_ROW) ** 2)))
+    assert distances[4] == pytest.approx(np.sqrt(np.mean((np.array([55, 70, 78, 84]) - np.array(ts.paper_bc_row())) ** 2)))
     # Equal distances: the smaller N.
     flat = fake_records(ts.size_jobs(STUDY), lambda job: [50.0, 50.0])
     assert ts.choose_n_demos(STUDY, flat)[0] == 2
@@ -130,13 +133,13 @@ def test_the_stage_runs_every_part_writes_its_files_and_rereads_the_cache(tmp_pa
     records = output.records[ts.EXPERIMENT]
     parts = [record["result"]["part"] for record in records]
     assert parts.count("size") == 4 and parts.count("weight") == 2 * 2 * 2 + 2 and parts.count("curve") == 8
-    assert parts.count("variant") == len(ts.VARIANTS) * len(ts.VARIANT_METHODS) * 2
+    assert parts.count("variant") == len(tss.VARIANTS) * len(ts.VARIANT_METHODS) * 2
     latent = [r for r in records if r["job"]["method"] in ("latent_p", "latent_pi") and r["result"]["part"] == "weight"]
     assert all(set(r["result"]["encoder_gradient_norms"]) == {"initial", "final"} for r in latent)
     rows = list(csv.DictReader(io.StringIO((tmp_path / "figures" / "convergence.csv").read_text())))
     assert len(rows) == sum(len(record["result"]["checkpoints"]) for record in records)
     assert set(rows[0]) == set(tr.CSV_COLUMNS) and all(row["ema_test_success_percent"] != "" for row in rows)
-    assert {row["variant"] for row in rows if row["part"] == "variant"} == set(ts.VARIANTS)
+    assert {row["variant"] for row in rows if row["part"] == "variant"} == set(tss.VARIANTS)
     text = (tmp_path / "figures" / "convergence.md").read_text()
     assert "Chosen N =" in text and "Chosen lambda =" in text and (tmp_path / "figures" / "convergence.png.provenance.json").exists()
     first_csv = (tmp_path / "figures" / "convergence.csv").read_text()

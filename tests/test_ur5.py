@@ -409,18 +409,19 @@ def test_models_of_another_profile_are_found_where_their_job_saves_them(sequence
     """Settings of profile X asked for under profile Y: the job (run under X) saves its model in
     X's cache and the loader looks there, not in Y's (the default cache, no folder override)."""
     from latentpi_lite import config
-    from latentpi_lite.experiments.letters import figures as fig2_letters
+    from latentpi_lite.experiments.letters import settings as letters_settings
+    from latentpi_lite.experiments.letters import job as letters_job
     from latentpi_lite.experiments.ur5 import pages as experiments_ur5
 
     monkeypatch.delenv(config.RESULTS_ENV_VAR, raising=False)
     monkeypatch.setattr(config, "REPO_ROOT", tmp_path)
-    fig2 = dataclasses.replace(fig2_letters.fig2_settings("quick"), profile="full")   # quick sizes, full's name
+    fig2 = dataclasses.replace(letters_settings.fig2_settings("quick"), profile="full")   # quick sizes, full's name
     assert config.profile_name() == "quick"
     trainer = experiments_ur5.trained_letter_models(fig2, sequences, heads=("p",))["p"]
     job = experiments_ur5.fig2_job(fig2, "p", 0)
-    saved = fig2_letters.letter_model_path(job, tmp_path / "results" / "full")
+    saved = letters_job.letter_model_path(job, tmp_path / "results" / "full")
     assert saved.is_file() and trainer.model_config.head == "p"
-    assert not (tmp_path / "results" / "quick" / fig2_letters.EXPERIMENT).exists()
+    assert not (tmp_path / "results" / "quick" / letters_job.EXPERIMENT).exists()
 
 
 def test_trained_models_are_cached_and_write_deterministic_runs(arm, sequences):
@@ -428,15 +429,16 @@ def test_trained_models_are_cached_and_write_deterministic_runs(arm, sequences):
 
     from latentpi_lite.experiments.ur5 import pages as experiments_ur5
 
-    from latentpi_lite.experiments.letters import figures as fig2_letters
+    from latentpi_lite.experiments.letters import settings as letters_settings
+    from latentpi_lite.experiments.letters import job as letters_job
 
-    fig2 = fig2_letters.fig2_settings("quick")
+    fig2 = letters_settings.fig2_settings("quick")
     trainers = experiments_ur5.trained_letter_models(fig2, sequences)
     assert set(trainers) == {"pi", "p"}
     assert trainers["pi"].model_config.head == "pi" and trainers["p"].model_config.head == "p"
     assert trainers["pi"].model_config.use_lstm and trainers["pi"].model_config.obs_dim == 7
     for head in ("pi", "p"):                  # where Fig. 2's job for that head and seed keeps its model
-        assert fig2_letters.letter_model_path(experiments_ur5.fig2_job(fig2, head, 0)).is_file()
+        assert letters_job.letter_model_path(experiments_ur5.fig2_job(fig2, head, 0)).is_file()
     again = experiments_ur5.trained_letter_models(fig2, sequences)         # loaded, not trained
     for head in ("pi", "p"):
         for name, tensor in trainers[head].model.state_dict().items():
@@ -471,14 +473,14 @@ def test_chromium_lookup_and_render_arguments_fail_clearly(tmp_path, monkeypatch
 def test_robot_loop_matches_the_letter_rollout_of_the_same_model(arm, sequences):
     """Without noise the arm is the letters module's plant (the pen moves by the displacement),
     up to the IK residuals: both closed loops with the same trained model write the same letter."""
-    from latentpi_lite.experiments.letters import figures as fig2_letters
+    from latentpi_lite.experiments.letters import settings as letters_settings
     from latentpi_lite.experiments.ur5 import pages as experiments_ur5
 
-    trainers = experiments_ur5.trained_letter_models(fig2_letters.fig2_settings("quick"), sequences)
+    trainers = experiments_ur5.trained_letter_models(letters_settings.fig2_settings("quick"), sequences)
     settings = experiments_ur5.ur5_settings("quick", letters=("q",), n_steps=30, joint_noise_std=0.0)
     runs = experiments_ur5.write_runs("q", trainers, sequences, settings, arm)
     for head, trainer in trainers.items():
-        rollout = letters.rollout_letter(experiments_ur5.deployed_policy(trainer, fig2_letters.fig2_settings("quick")), sequences, "q", 30,
+        rollout = letters.rollout_letter(experiments_ur5.deployed_policy(trainer, letters_settings.fig2_settings("quick")), sequences, "q", 30,
                                          n_rollouts=1)
         deviation = np.abs(runs[head].letter_positions - rollout.positions[0]).max()
         assert deviation < 0.05, (head, deviation)          # data units; a pen step is ~1.2

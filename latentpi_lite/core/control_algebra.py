@@ -1,8 +1,37 @@
 """Linear head <=> P controller, and the integrator features on numpy latent sequences.
 
-The features follow the conventions of :mod:`latentpi_lite.core.control`; the paper's window
-integrals are computed by :func:`latentpi_lite.core.integrator.window_sums`, the same windowed sum
-the model trains with (float64 here). ``latent_history (..., T, d)`` throughout.
+The paper's window integrals are computed by :func:`latentpi_lite.core.integrator.window_sums`,
+the same windowed sum the model trains with (float64 here). ``latent_history (..., T, d)``
+throughout. The control side of the paper is this module, the loops
+(:mod:`latentpi_lite.core.control_loops`: integrator transfer functions, controllers, plants,
+closed loops, simulation, sweeps) and their stability (:mod:`latentpi_lite.core.control_stability`).
+
+Conventions shared with :mod:`latentpi_lite.core.model` and :mod:`latentpi_lite.core.integrator` (so the
+notebook's algebra is the model's):
+
+* A linear action head ``u = M z + b`` with the weight ``M`` of shape ``(action_dim, latent_dim)``
+  (the paper writes this matrix ``W`` too; here ``W`` is only the integrator's window length).
+* The paper's integrator feature ``i_t = (1/W) sum_{w=0}^{W-1} (g - z_{t-w})``.
+  At the start of a sequence (or right after a skill switch, which resets the window) fewer than
+  ``W`` past latents exist; the missing terms are **dropped, and the sum is still divided by W**.
+  This is a causal FIR filter ``(1/W) sum_w q^{-w}`` on the error ``e_t = g - z_t`` started from
+  zero state, so a reset is exactly "set the filter state to zero", and the python-control
+  transfer function of the integrator describes it with no special case at the boundary.
+* The paper's Eq. 6 scales the feature by the window: ``u = K_P e_t + W K_I i_t``, so the integral
+  term is ``K_I s_t`` with ``s_t = W i_t = sum_{w<W} e_{t-w}`` (a windowed *sum*). Sec. III-A writes
+  ``K_I i_t`` instead: the same controllers, with Sec. III-A's ``K_I`` equal to Eq. 6's times ``W``.
+  ``K_I`` here is always Eq. 6's (the weight of each error in the window). The leaky alternative
+  is the exponential average ``i_t = leak i_{t-1} + (1 - leak) e_t`` scaled by ``1/(1 - leak)``,
+  i.e. the leaky sum ``K_I sum_k leak^k e_{t-k}``; the true (unbounded) integral is
+  ``K_I sum_{k<=t} e_k``.
+* With per-step skill labels the goal is ``g_t = G[delta_t]`` and, as in the paper (Sec. III-C),
+  the integrator compares the *current* goal with past latents: ``(1/W) sum_w (g_t - z_{t-w})``.
+  ``reset=True`` (the project's convention, notebook 01's section "The reset convention") restarts
+  the window at every switch; ``reset=False`` is the no-reset ablation.
+* The latent plants are idealised linear models of what an encoder's latent does under the
+  actions (notebook 01, Sec. 3), not models of a learned latent.
+* Loop analysis is SISO: a latent of dimension ``d`` with diagonal gains is ``d`` independent
+  channels, each the scalar loop studied here. Time is in steps (``dt = 1``); gains are per step.
 """
 
 from __future__ import annotations
@@ -99,7 +128,7 @@ def window_integral(latent_history: np.ndarray, goal: np.ndarray, window: int) -
 
     The windowed sum of the errors ``g - z`` from :func:`~latentpi_lite.core.integrator.window_sums`
     (cumulative sums, no loop over time), divided by ``W``. Missing terms before the start of the
-    sequence are dropped and the divisor stays ``W`` (see :mod:`latentpi_lite.core.control`).
+    sequence are dropped and the divisor stays ``W`` (the conventions above).
     """
     from latentpi_lite.core.integrator import window_sums
 

@@ -1,7 +1,7 @@
 """Latent loops with python-control: integrators as transfer functions, controllers, plants,
 closed loops, steady state, simulation, and the sweeps notebook 01 plots.
 
-SISO, ``dt = 1`` step, gains per step (conventions: :mod:`latentpi_lite.core.control`).
+SISO, ``dt = 1`` step, gains per step (conventions: :mod:`latentpi_lite.core.control_algebra`).
 """
 
 from __future__ import annotations

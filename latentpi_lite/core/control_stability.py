@@ -3,7 +3,7 @@
 The Jury test decides stability from the characteristic polynomial's coefficients alone (no
 roots); :func:`ki_stability_limit` finds with it the largest integral gain a loop tolerates, and
 :func:`step_metrics` measures a goal step's overshoot and settling time. SISO, ``dt = 1`` step
-(conventions: :mod:`latentpi_lite.core.control`).
+(conventions: :mod:`latentpi_lite.core.control_algebra`).
 """
 
 from __future__ import annotations

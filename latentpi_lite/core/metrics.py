@@ -7,7 +7,7 @@
   latent states, per time step for Fig. 2.
 
 The statistics across seeds (mean +- std, bootstrap intervals, claim verdicts) live in
-:mod:`latentpi_lite.core.statistics` and are importable from here too.
+:mod:`latentpi_lite.core.statistics`.
 
 Every function checks its input where it enters and raises ``ValueError`` naming the offending
 value or shape.
@@ -18,12 +18,10 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg
 
-from latentpi_lite.core.statistics import (CLAIM_DIRECTIONS, VERDICTS, bootstrap_ci, bootstrap_difference,
-                                           as_finite_array, claim_verdict, format_mean_std, mean_std)
+from latentpi_lite.core.statistics import as_finite_array
 
 __all__ = ["success_rate", "robustness_auc", "frechet_distance_from_stats", "gaussian_frechet_distance",
-           "frechet_distance_per_step", "mean_std", "format_mean_std", "bootstrap_ci",
-           "bootstrap_difference", "claim_verdict", "VERDICTS", "CLAIM_DIRECTIONS"]
+           "frechet_distance_per_step"]
 
 
 # --------------------------------------------------------------------------- task metrics

@@ -10,7 +10,7 @@ Read this file beside Section III of the paper. Per time step ``t`` of a demonst
   covariance ``Sigma_delta(z) = diag(softplus(.) + floor)^2``;
 * integrator feature (Sec. III-A, unnumbered; the paper's Eq. 1 is the MDN mixture), computed by
   :mod:`latentpi_lite.core.integrator` (the same code behind :class:`SkillPolicy` and
-  :func:`latentpi_lite.core.control.window_integral`)::
+  :func:`latentpi_lite.core.control_algebra.window_integral`)::
 
       i_t(delta) = (1/W) sum_{w=0}^{W-1} (g_delta - z_{t-w})
 
@@ -54,123 +54,27 @@ Shapes used throughout: ``B`` sequences, ``T`` time steps, ``S`` latent samples,
 ``actions (B, T, m)``, ``mask (B, T)`` bool (True = a real step; padding comes after the real steps),
 latents ``(..., B, T, d)``.
 
-This file holds :class:`ModelConfig` and :class:`SwitchingSkillModel`; its networks are in
-:mod:`latentpi_lite.core.networks`, the input checks in :mod:`latentpi_lite.core.inputs`, the
-integrator in :mod:`latentpi_lite.core.integrator` and the deployed policy in
-:mod:`latentpi_lite.core.policy` (all importable from here).
+This file holds :class:`SwitchingSkillModel`; its settings are
+:class:`~latentpi_lite.core.model_config.ModelConfig` (:mod:`latentpi_lite.core.model_config`), its
+networks are in :mod:`latentpi_lite.core.networks`, the input checks in
+:mod:`latentpi_lite.core.inputs`, the integrator in :mod:`latentpi_lite.core.integrator` and the
+deployed policy in :mod:`latentpi_lite.core.policy`.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
-from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
 import torch
 from torch import nn
 from torch.nn import functional as F
 
 from latentpi_lite.core.inputs import as_float_tensor, check_sequences
-from latentpi_lite.core.integrator import integral_feature, switch_starts, window_sums
+from latentpi_lite.core.integrator import switch_starts, window_sums
+from latentpi_lite.core.model_config import LATENT_HEADS, MIXTURE_HEADS, ModelConfig
 from latentpi_lite.core.networks import (GaussianDecoder, GaussianEncoder, LatentPIHead,
                                          LinearMixtureHead, ObservationNormalizer)
-from latentpi_lite.core.policy import SkillPolicy
-
-__all__ = ["HEADS", "ModelConfig", "SwitchingSkillModel", "SkillPolicy", "check_sequences",
-           "window_sums", "integral_feature", "GaussianEncoder", "GaussianDecoder", "LatentPIHead",
-           "LinearMixtureHead", "ObservationNormalizer"]
-
-HEADS = ("pi", "p", "mdn", "bc")
-_LATENT_HEADS = ("pi", "p")          # trained on the ELBO (decoder + KL terms)
-_MIXTURE_HEADS = ("pi", "p", "mdn")  # have a skill library and a switcher
-
-
-@dataclass(frozen=True)
-class ModelConfig:
-    """Architecture of :class:`SwitchingSkillModel`. Defaults: the predecessor's FetchPush model."""
-
-    obs_dim: int                                  # size of one observation (FetchPush: 28)
-    act_dim: int                                  # size of one action (FetchPush: 3, gripper dropped)
-    head: str = "pi"                              # "pi" | "p" | "mdn" | "bc" (see the module docstring)
-    latent_dim: int = 16                          # d, the predecessor's FetchPush latent size
-    n_skills: int = 20                            # C, the paper's best FetchPush library size
-    integral_window: int = 5                      # W of i_t (Sec. III-A); not published, a tenth of a 50-step episode
-    encoder_hidden: tuple[int, ...] = (256, 256)  # widths of the encoder MLP layers (tanh)
-    decoder_hidden: tuple[int, ...] = (256,)      # widths of the decoder MLP layers (tanh)
-    use_lstm: bool = False                        # an LSTM after the encoder MLP (the letter task needs it)
-    lstm_hidden: int = 256                        # LSTM state size when use_lstm
-    action_std_floor: float = 0.01                # floor on each action std: 1% of the [-1, 1] action range
-    latent_std_floor: float = 1e-4                # floor on the encoder std (the predecessor's +1e-4)
-    n_latent_samples: int = 1                     # S, reparameterised samples of z per step in the ELBO
-    decoder_std_floor: float = 1e-3               # floor on the decoder's std s (normalised obs units)
-    normalizer_std_floor: float = 0.0             # floor on the observation normaliser's std (raw units);
-                                                  # 0: none (see ObservationNormalizer)
-    categorical_obs_dims: int = 0                 # k: the last k obs dims are a one-hot, decoded as a
-                                                  # categorical (the predecessor's "predicts the letter")
-    kl_latent_weight: float = 1.0                 # beta on KL(q(z|o) || p(z)); 1 = the paper's ELBO
-    window_reset_in_training: bool = False        # restart the window at the switcher's skill changes
-                                                  # in the ELBO too (False: Sec. III-C, no reset)
-    action_weight: float = 1.0                    # lambda on the action likelihood (action - kl_skill);
-                                                  # 1 = the paper's ELBO
-
-    def __post_init__(self) -> None:
-        for name in ("obs_dim", "act_dim", "latent_dim", "n_skills", "integral_window",
-                     "lstm_hidden", "n_latent_samples"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-                raise ValueError(f"{name} must be an int >= 1, got {value!r}")
-        if not isinstance(self.head, str) or self.head not in HEADS:
-            raise ValueError(f"head must be one of {HEADS}, got {self.head!r}")
-        for name in ("encoder_hidden", "decoder_hidden"):
-            widths = getattr(self, name)
-            # A bare int (encoder_hidden=8) or a string would otherwise fail deep inside tuple().
-            if not isinstance(widths, (tuple, list)):
-                raise ValueError(f"{name} must be a tuple of layer widths such as (256, 256), got {widths!r}")
-            if any(isinstance(w, bool) or not isinstance(w, (int, np.integer)) or w < 1 for w in widths):
-                raise ValueError(f"{name} must be positive ints, got {tuple(widths)!r}")
-            object.__setattr__(self, name, tuple(int(w) for w in widths))
-        for name in ("use_lstm", "window_reset_in_training"):
-            if not isinstance(getattr(self, name), (bool, np.bool_)):
-                raise ValueError(f"{name} must be a bool, got {getattr(self, name)!r}")
-            object.__setattr__(self, name, bool(getattr(self, name)))
-        for name in ("action_std_floor", "latent_std_floor", "decoder_std_floor"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not (isinstance(value, (int, float)) and math.isfinite(value)
-                                               and value > 0):
-                raise ValueError(f"{name} must be a positive float, got {value!r}")
-        floor = self.normalizer_std_floor
-        if isinstance(floor, bool) or not (isinstance(floor, (int, float)) and math.isfinite(floor) and floor >= 0):
-            raise ValueError(f"normalizer_std_floor must be a float >= 0, got {floor!r}")
-        k = self.categorical_obs_dims
-        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 0 <= k <= self.obs_dim:
-            raise ValueError(f"categorical_obs_dims must be an int in 0..obs_dim={self.obs_dim}, got {k!r}")
-        if k == 1:
-            raise ValueError("categorical_obs_dims=1 is a one-class categorical; use 0 or >= 2")
-        weight = self.kl_latent_weight
-        if isinstance(weight, bool) or not (isinstance(weight, (int, float)) and math.isfinite(weight)
-                                            and weight >= 0):
-            raise ValueError(f"kl_latent_weight must be a finite float >= 0, got {weight!r}")
-        weight = self.action_weight
-        if isinstance(weight, bool) or not (isinstance(weight, (int, float)) and math.isfinite(weight)
-                                            and weight > 0):
-            raise ValueError(f"action_weight must be a finite float > 0, got {weight!r}")
-
-    def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
-
-    @classmethod
-    def from_dict(cls, values: dict[str, Any]) -> "ModelConfig":
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(values) - known
-        if unknown:
-            raise ValueError(f"unknown ModelConfig fields {sorted(unknown)}")
-        values = dict(values)
-        for name in ("encoder_hidden", "decoder_hidden"):
-            if name in values:
-                values[name] = tuple(values[name])
-        return cls(**values)
 
 
 # --------------------------------------------------------------------------- the model
@@ -183,8 +87,8 @@ class SwitchingSkillModel(nn.Module):
         self.cfg = cfg
         self.normalizer = ObservationNormalizer(cfg.obs_dim, cfg.normalizer_std_floor)
         self.encoder = GaussianEncoder(cfg)
-        self.decoder = GaussianDecoder(cfg) if cfg.head in _LATENT_HEADS else None
-        if cfg.head in _MIXTURE_HEADS:
+        self.decoder = GaussianDecoder(cfg) if cfg.head in LATENT_HEADS else None
+        if cfg.head in MIXTURE_HEADS:
             self.switcher = nn.Linear(cfg.latent_dim, cfg.n_skills)        # the predecessor's selector
             self.action_std_head = nn.Linear(cfg.latent_dim, cfg.n_skills * cfg.act_dim)
             self.skills: nn.Module = (LinearMixtureHead(cfg) if cfg.head == "mdn"
@@ -294,22 +198,63 @@ class SwitchingSkillModel(nn.Module):
         valid = mask.to(obs.dtype)
         latent_mean, latent_std, _ = self.encode(obs)
         if cfg.head == "bc":
-            squared_error = ((self.action_means(latent_mean) - actions) ** 2).sum(-1) * valid
-            return {"squared_error": squared_error, "elbo": -squared_error}
+            return self._regression_terms(latent_mean, actions, valid)
         if cfg.head == "mdn":
-            means, stds = self.action_distribution(latent_mean, mask)
-            joint = self.skill_joint_log_prob(self.skill_log_prior(latent_mean), actions, means, stds)
-            mixture = joint.logsumexp(dim=-1) * valid
-            return {"action_mixture": mixture, "elbo": mixture}
+            return self._mixture_terms(latent_mean, actions, mask, valid)
+        return self._latent_terms(obs, actions, mask, valid, latent_mean, latent_std, noise, generator)
 
+    # The helpers below build the graph in one fixed order (samples, reconstruction, skill terms, KL):
+    # backward sums gradients in that order, so it fixes the trained numbers (docs/decisions.md, 'Core').
+    def _regression_terms(self, latent_mean: torch.Tensor, actions: torch.Tensor, valid: torch.Tensor
+                          ) -> dict[str, torch.Tensor]:
+        """``bc``: ``squared_error (B, T)`` of the regressed action and ``elbo = -squared_error``."""
+        squared_error = ((self.action_means(latent_mean) - actions) ** 2).sum(-1) * valid
+        return {"squared_error": squared_error, "elbo": -squared_error}
+
+    def _mixture_terms(self, latent_mean: torch.Tensor, actions: torch.Tensor, mask: torch.Tensor,
+                       valid: torch.Tensor) -> dict[str, torch.Tensor]:
+        """``mdn``: the mixture log-likelihood ``action_mixture (B, T)`` at the encoder mean, and
+        ``elbo = action_mixture``."""
+        means, stds = self.action_distribution(latent_mean, mask)
+        joint = self.skill_joint_log_prob(self.skill_log_prior(latent_mean), actions, means, stds)
+        mixture = joint.logsumexp(dim=-1) * valid
+        return {"action_mixture": mixture, "elbo": mixture}
+
+    def _latent_terms(self, obs: torch.Tensor, actions: torch.Tensor, mask: torch.Tensor,
+                      valid: torch.Tensor, latent_mean: torch.Tensor, latent_std: torch.Tensor,
+                      noise: torch.Tensor | None, generator: torch.Generator | None
+                      ) -> dict[str, torch.Tensor]:
+        """``pi``/``p``: the ELBO's terms (see :meth:`elbo_terms`), each ``(B, T)``."""
+        latent = self._sample_latents(latent_mean, latent_std, noise, generator)    # (S, B, T, d)
+        reconstruction = self._reconstruction(obs, latent)
+        action, kl_skill, log_mixture = self._skill_terms(latent, actions, mask)
+        kl_latent = (0.5 * (latent_mean ** 2 + latent_std ** 2 - 1) - latent_std.log()).sum(-1)
+        terms = {
+            "reconstruction": reconstruction,
+            "action": action,
+            "kl_latent": kl_latent,
+            "kl_skill": kl_skill,
+            "action_mixture": log_mixture[..., 0].mean(0),
+        }
+        terms = {name: value * valid for name, value in terms.items()}
+        terms["elbo"] = self._weighted_elbo(terms)
+        return terms
+
+    def _sample_latents(self, latent_mean: torch.Tensor, latent_std: torch.Tensor,
+                        noise: torch.Tensor | None, generator: torch.Generator | None) -> torch.Tensor:
+        """``z = mu + sigma noise``: ``(S, B, T, d)``, ``noise`` drawn from ``generator`` when None."""
         if noise is None:
-            noise = torch.randn((cfg.n_latent_samples, *latent_mean.shape), generator=generator,
+            noise = torch.randn((self.cfg.n_latent_samples, *latent_mean.shape), generator=generator,
                                 device=latent_mean.device, dtype=latent_mean.dtype)
         if noise.ndim != 4 or noise.shape[1:] != latent_mean.shape:
             raise ValueError(f"noise must have shape (S, B, T, d) = (S, {', '.join(map(str, latent_mean.shape))}),"
                              f" got {tuple(noise.shape)}")
-        latent = latent_mean + latent_std * noise                          # (S, B, T, d)
+        return latent_mean + latent_std * noise
 
+    def _reconstruction(self, obs: torch.Tensor, latent: torch.Tensor) -> torch.Tensor:
+        """``E_q log p(o_t | z_t)`` of the raw observations ``obs (B, T, obs_dim)`` over the samples
+        ``latent (S, B, T, d)``: ``(B, T)``; categorical dims as ``log softmax(logits)[class]``."""
+        cfg = self.cfg
         decoded_mean, decoded_std = self.decoder(latent)
         obs_normalised = self.normalizer(obs)
         # log density of the raw observation: the normalisation's Jacobian is -sum log(std).
@@ -323,10 +268,16 @@ class SwitchingSkillModel(nn.Module):
             # log p(class | z) of the observed one-hot (raw 0/1 values): a probability, <= 0.
             log_class = F.log_softmax(decoded_mean[..., n_gaussian:], dim=-1)
             reconstruction = reconstruction + (obs[..., n_gaussian:] * log_class).sum(-1).mean(0)
+        return reconstruction
 
+    def _skill_terms(self, latent: torch.Tensor, actions: torch.Tensor, mask: torch.Tensor
+                     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Over the samples ``latent (S, B, T, d)``, with the exact posterior ``q``: ``action``
+        ``E_q sum_delta q(delta) log N(u; ...)`` and ``kl_skill`` ``E_q KL(q(delta|.) || p(delta|z))``,
+        each ``(B, T)``, and ``log sum_delta p(delta|z) N(u; ...)`` per sample ``(S, B, T, 1)``."""
         log_prior = self.skill_log_prior(latent)                           # (S, B, T, C)
         starts = None
-        if cfg.window_reset_in_training:
+        if self.cfg.window_reset_in_training:
             # The deployed policy's restarts: where argmax p(delta | z) changes (no gradient flows
             # through the choice; it only decides which latents each window sums).
             starts = switch_starts(log_prior.detach().argmax(dim=-1))      # (S, B, T)
@@ -338,24 +289,18 @@ class SwitchingSkillModel(nn.Module):
         log_normal = joint - log_prior
         action = (posterior * log_normal).sum(-1).mean(0)
         kl_skill = (posterior * (log_posterior - log_prior)).sum(-1).mean(0)
+        return action, kl_skill, log_mixture
 
-        kl_latent = (0.5 * (latent_mean ** 2 + latent_std ** 2 - 1) - latent_std.log()).sum(-1)
-        terms = {
-            "reconstruction": reconstruction,
-            "action": action,
-            "kl_latent": kl_latent,
-            "kl_skill": kl_skill,
-            "action_mixture": log_mixture[..., 0].mean(0),
-        }
-        terms = {name: value * valid for name, value in terms.items()}
+    def _weighted_elbo(self, terms: dict[str, torch.Tensor]) -> torch.Tensor:
+        """``reconstruction + lambda (action - kl_skill) - kl_latent_weight * kl_latent`` (Eq. 5 at
+        weights 1)."""
+        cfg = self.cfg
         if cfg.action_weight == 1:
             # Kept apart: the paper's ELBO keeps its floating-point graph (why: docs/decisions.md, 'Core').
-            terms["elbo"] = (terms["reconstruction"] + terms["action"]
-                             - cfg.kl_latent_weight * terms["kl_latent"] - terms["kl_skill"])
-        else:
-            terms["elbo"] = (terms["reconstruction"] + cfg.action_weight * (terms["action"] - terms["kl_skill"])
-                             - cfg.kl_latent_weight * terms["kl_latent"])
-        return terms
+            return (terms["reconstruction"] + terms["action"]
+                    - cfg.kl_latent_weight * terms["kl_latent"] - terms["kl_skill"])
+        return (terms["reconstruction"] + cfg.action_weight * (terms["action"] - terms["kl_skill"])
+                - cfg.kl_latent_weight * terms["kl_latent"])
 
     def loss(self, obs: torch.Tensor, actions: torch.Tensor, mask: torch.Tensor,
              noise: torch.Tensor | None = None, generator: torch.Generator | None = None
@@ -409,7 +354,7 @@ class SwitchingSkillModel(nn.Module):
 
         Categorical dims (``cfg.categorical_obs_dims``) come out as class probabilities.
         """
-        if self.cfg.head not in _LATENT_HEADS:
+        if self.cfg.head not in LATENT_HEADS:
             raise ValueError(f"head {self.cfg.head!r} has no latent goals or decoder (use 'pi' or 'p')")
         decoded_mean, _ = self.decoder(self.skills.goals)
         decoded = self.normalizer.inverse(decoded_mean)
@@ -419,7 +364,7 @@ class SwitchingSkillModel(nn.Module):
         return decoded
 
     def _require_mixture(self) -> None:
-        if self.cfg.head not in _MIXTURE_HEADS:
+        if self.cfg.head not in MIXTURE_HEADS:
             raise ValueError(f"head {self.cfg.head!r} has no skills (use 'pi', 'p' or 'mdn')")
 
     def _device(self) -> torch.device:

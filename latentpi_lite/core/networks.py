@@ -1,6 +1,6 @@
 """The model's networks: observation normaliser, Gaussian encoder and decoder, skill heads.
 
-Each is a ``torch.nn.Module`` built from a :class:`~latentpi_lite.core.model.ModelConfig`;
+Each is a ``torch.nn.Module`` built from a :class:`~latentpi_lite.core.model_config.ModelConfig`;
 :class:`~latentpi_lite.core.model.SwitchingSkillModel` composes them. Shapes as in
 :mod:`latentpi_lite.core.model`: ``d`` latent dim, ``m`` action dim, ``C`` skills.
 """
@@ -8,14 +8,12 @@ Each is a ``torch.nn.Module`` built from a :class:`~latentpi_lite.core.model.Mod
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
 
 import torch
 from torch import nn
 from torch.nn import functional as F
 
-if TYPE_CHECKING:
-    from latentpi_lite.core.model import ModelConfig
+from latentpi_lite.core.model_config import ModelConfig
 
 
 def _mlp(sizes: list[int], activation: type[nn.Module] = nn.Tanh) -> nn.Sequential:

@@ -1,19 +1,36 @@
-"""Deployment: a batched, stateful policy over a trained :class:`~latentpi_lite.core.model.SwitchingSkillModel`."""
+"""Deployment: a batched, stateful policy over a trained :class:`~latentpi_lite.core.model.SwitchingSkillModel`.
+
+The policy knows the model by what it uses (:class:`SkillModel`), so it imports nothing of the model.
+"""
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 import torch
 
 from latentpi_lite.core.inputs import as_float_tensor
 from latentpi_lite.core.integrator import RollingWindow
+from latentpi_lite.core.model_config import ModelConfig
 
-if TYPE_CHECKING:
-    from latentpi_lite.core.model import SwitchingSkillModel
 
-#: What the policy uses of a :class:`SwitchingSkillModel`.
+class SkillModel(Protocol):
+    """What :class:`SkillPolicy` uses of a :class:`~latentpi_lite.core.model.SwitchingSkillModel`
+    (a ``torch.nn.Module``); shapes as in :mod:`latentpi_lite.core.model`."""
+
+    cfg: ModelConfig
+
+    def encode(self, obs: torch.Tensor, lstm_state: tuple | None = None
+               ) -> tuple[torch.Tensor, torch.Tensor, tuple | None]: ...
+
+    def skill_log_prior(self, latent: torch.Tensor) -> torch.Tensor: ...
+
+    def action_means(self, latent: torch.Tensor, latent_sums: torch.Tensor | None = None,
+                     counts: torch.Tensor | None = None) -> torch.Tensor: ...
+
+
+#: The attributes of :class:`SkillModel`, checked when a policy is built.
 _MODEL_INTERFACE = ("cfg", "encode", "skill_log_prior", "action_means")
 
 
@@ -29,17 +46,16 @@ class SkillPolicy:
     ``mdn`` returns its component mean (robomimic's tiny-std evaluation); ``bc`` regresses.
 
     The window is an :class:`~latentpi_lite.core.integrator.RollingWindow`, the step-wise form of
-    the integrator the model trains with; :meth:`SwitchingSkillModel.predict` is the same policy
-    for whole sequences.
+    the integrator the model trains with;
+    :meth:`~latentpi_lite.core.model.SwitchingSkillModel.predict` is the same policy for whole
+    sequences.
 
     After each ``act``: ``last_latent (B, d)``, ``last_skill (B,)`` int64 (zeros for ``bc``) and
     ``last_skill_probs (B, C)`` (None for ``bc``) as numpy arrays, for analysis (e.g. Frechet
     distances in latent space). Same observations -> same actions (no sampling).
     """
 
-    def __init__(self, model: SwitchingSkillModel, reset_window_on_switch: bool = True) -> None:
-        # Checked by interface, not class: importing the model here would close an import cycle
-        # (model.py re-exports this class).
+    def __init__(self, model: SkillModel, reset_window_on_switch: bool = True) -> None:
         if not isinstance(model, torch.nn.Module) or not all(hasattr(model, name) for name in _MODEL_INTERFACE):
             raise ValueError(f"model must be a SwitchingSkillModel, got {type(model).__name__}")
         self.model = model.eval()

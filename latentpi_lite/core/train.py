@@ -33,7 +33,11 @@ import numpy as np
 import torch
 
 from latentpi_lite import config, provenance
-from latentpi_lite.core.model import ModelConfig, SkillPolicy, SwitchingSkillModel, check_sequences
+from latentpi_lite.core.devices import check_device, native_bf16
+from latentpi_lite.core.inputs import check_sequences
+from latentpi_lite.core.model import SwitchingSkillModel
+from latentpi_lite.core.model_config import ModelConfig
+from latentpi_lite.core.policy import SkillPolicy
 
 _FORMAT = "latentpi_lite.trainer/1"
 SELECT_BY = ("loss", "action")
@@ -157,52 +161,6 @@ def learning_rate_factor(schedule: str, update: int, n_updates: int, warmup_frac
     return 0.5 * (1.0 + math.cos(math.pi * (update - n_warmup) / remaining))
 
 
-def native_bf16(device: torch.device) -> bool:
-    """Whether ``device`` computes bfloat16 natively: CUDA with bf16 support, or a CPU whose flags
-    include ``amx_bf16`` or ``avx512_bf16`` (Linux ``/proc/cpuinfo``; elsewhere: no)."""
-    if device.type == "cuda":
-        return bool(torch.cuda.is_bf16_supported())
-    if device.type != "cpu":
-        return False
-    try:
-        flags = Path("/proc/cpuinfo").read_text().split()
-    except OSError:
-        return False
-    return "amx_bf16" in flags or "avx512_bf16" in flags
-
-
-def available_devices() -> list[str]:
-    """The torch devices this machine can train on: ``["cpu", "cuda:0", ...]``."""
-    devices = ["cpu"] + [f"cuda:{index}" for index in range(torch.cuda.device_count())]
-    if getattr(torch.backends, "mps", None) is not None and torch.backends.mps.is_available():
-        devices.append("mps")
-    return devices
-
-
-def check_device(name: str) -> torch.device:
-    """``torch.device(name)`` if this machine has it, else ``ValueError`` naming it and the available ones."""
-    try:
-        device = torch.device(name)
-    except (RuntimeError, TypeError) as error:
-        raise ValueError(f"TrainConfig.device {name!r} is not a torch device; available: "
-                         f"{', '.join(available_devices())} (or 'auto')") from error
-    if device.type == "cpu":
-        return device
-    if device.type == "cuda":
-        count = torch.cuda.device_count() if torch.cuda.is_available() else 0
-        if count and (device.index is None or device.index < count):
-            return device
-        what = "no CUDA device" if not count else f"{count} CUDA device(s), cuda:0..cuda:{count - 1}"
-    elif device.type == "mps":
-        if "mps" in available_devices():
-            return device
-        what = "no MPS device"
-    else:
-        what = f"no support for {device.type!r} in this package"
-    raise ValueError(f"TrainConfig.device {name!r} is not available: this machine has {what}; "
-                     f"available: {', '.join(available_devices())} (or 'auto': CUDA when present, else cpu)")
-
-
 @dataclass
 class TrainHistory:
     """Per-epoch losses (per valid step) and the outcome of one :meth:`Trainer.fit`."""
@@ -225,6 +183,30 @@ class TrainHistory:
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
+
+
+@dataclass
+class _Run:
+    """What one :meth:`Trainer.fit` carries from epoch to epoch."""
+
+    obs: torch.Tensor                                    # (N, T, obs_dim), checked, on the device
+    actions: torch.Tensor                                # (N, T, act_dim)
+    mask: torch.Tensor                                   # (N, T) bool
+    train_index: torch.Tensor                            # rows trained on
+    val_index: torch.Tensor                              # rows held out
+    optimiser: torch.optim.Optimizer
+    shuffle_generator: torch.Generator                   # minibatch order
+    noise_generator: torch.Generator                     # latent samples of the training ELBO
+    use_bf16: bool                                       # the training steps' arithmetic
+    n_epochs: int                                        # planned epochs
+    n_updates: int                                       # planned updates (the schedule's span)
+    wanted: set[int]                                     # update counts to snapshot
+    history: TrainHistory
+    average: Any                                         # the parameter average (AveragedModel) or None
+    kept_model: torch.nn.Module                          # validated and kept: the model or its average
+    best_state: dict[str, torch.Tensor]                  # the kept epoch's parameters
+    n_updates_done: int = 0
+    epochs_without_gain: int = 0
 
 
 class Trainer:
@@ -263,6 +245,26 @@ class Trainer:
             return self._fit(obs, actions, mask, progress, snapshots)
 
     def _fit(self, obs: Any, actions: Any, mask: Any, progress: bool, snapshots: Sequence[int]) -> TrainHistory:
+        """The epochs of :meth:`fit`: one epoch's updates, validation, keeping the best, stopping."""
+        run = self._start_run(obs, actions, mask, snapshots)
+        start = time.perf_counter()
+        iterator = range(run.n_epochs)
+        if progress:
+            from tqdm.auto import tqdm
+            iterator = tqdm(iterator, desc=f"train {self.model_config.head}")
+        for epoch in iterator:
+            self._train_epoch(run)
+            val_terms = self._validate(run)
+            if progress:
+                iterator.set_postfix(train=run.history.train_loss[-1], val=run.history.val_loss[-1])
+            if not self._keep_if_best(run, val_terms, epoch) and self._out_of_patience(run):
+                run.history.stopped_early = True
+                break
+        return self._finish_run(run, start)
+
+    def _start_run(self, obs: Any, actions: Any, mask: Any, snapshots: Sequence[int]) -> _Run:
+        """Checks the data, splits it (seeded), fits the normaliser and builds the optimiser, the
+        generators and the parameter average."""
         cfg, tc = self.model_config, self.train_config
         wanted = _check_snapshots(snapshots)
         self.snapshots, self.ema_snapshots = {}, {}
@@ -283,8 +285,6 @@ class Trainer:
         use_bf16 = tc.resolved_precision(self.device) == "bf16"     # validation stays fp32
         per_epoch = math.ceil(len(train_index) / tc.batch_size)
         n_epochs = tc.max_epochs if not tc.max_updates else min(tc.max_epochs, math.ceil(tc.max_updates / per_epoch))
-        n_updates = n_epochs * per_epoch                    # planned (the schedule's span)
-        n_updates_done = 0
         history = TrainHistory(n_train=len(train_index), n_val=n_val, val_indices=val_index.tolist(),
                                precision="bf16" if use_bf16 else "fp32", threads=torch.get_num_threads())
         average = None
@@ -293,65 +293,78 @@ class Trainer:
 
             average = AveragedModel(self.model, multi_avg_fn=get_ema_multi_avg_fn(tc.ema_decay), use_buffers=True)
         kept_model = self.model if average is None else average.module     # validated and kept
-        best_state = copy.deepcopy(kept_model.state_dict())
-        start = time.perf_counter()
-        epochs_without_gain = 0
-        iterator = range(n_epochs)
-        if progress:
-            from tqdm.auto import tqdm
-            iterator = tqdm(iterator, desc=f"train {cfg.head}")
-        for epoch in iterator:
-            self.model.train()
-            permutation = train_index[torch.randperm(len(train_index), generator=shuffle_generator)
-                                      .to(self.device)]
-            epoch_terms: list[tuple[int, dict[str, float]]] = []
-            for batch_index in permutation.split(tc.batch_size):
-                batch_obs, batch_actions, batch_mask = _crop(obs[batch_index], actions[batch_index],
-                                                             mask[batch_index])
-                with torch.autocast(device_type=self.device.type, dtype=torch.bfloat16, enabled=use_bf16):
-                    loss, terms = self.model.loss(batch_obs, batch_actions, batch_mask,
-                                                  generator=noise_generator)
-                optimiser.zero_grad(set_to_none=True)
-                loss.backward()
-                torch.nn.utils.clip_grad_norm_(self.model.parameters(), tc.grad_clip_norm)
-                if tc.schedule != "constant":
-                    for group in optimiser.param_groups:
-                        group["lr"] = tc.learning_rate * learning_rate_factor(
-                            tc.schedule, min(n_updates_done, n_updates - 1), n_updates, tc.warmup_fraction)
-                optimiser.step()
-                if average is not None:
-                    average.update_parameters(self.model)
-                n_updates_done += 1
-                if n_updates_done in wanted:
-                    self.snapshots[n_updates_done] = _cpu_state(self.model)
-                    if average is not None:
-                        self.ema_snapshots[n_updates_done] = _cpu_state(average.module)
-                epoch_terms.append((int(batch_mask.sum()), terms))
-            history.learning_rates.append(float(optimiser.param_groups[0]["lr"]))
-            history.train_terms.append(_weighted_mean(epoch_terms))
-            history.train_loss.append(-history.train_terms[-1]["elbo"])
+        return _Run(obs=obs, actions=actions, mask=mask, train_index=train_index, val_index=val_index,
+                    optimiser=optimiser, shuffle_generator=shuffle_generator, noise_generator=noise_generator,
+                    use_bf16=use_bf16, n_epochs=n_epochs, n_updates=n_epochs * per_epoch, wanted=wanted,
+                    history=history, average=average, kept_model=kept_model,
+                    best_state=copy.deepcopy(kept_model.state_dict()))
 
-            monitor = val_index if n_val else train_index
-            val_terms = self.evaluate(obs[monitor], actions[monitor], mask[monitor], model=kept_model)
-            history.val_terms.append(val_terms)
-            history.val_loss.append(-val_terms["elbo"])
-            if progress:
-                iterator.set_postfix(train=history.train_loss[-1], val=history.val_loss[-1])
-            score = _selection_score(val_terms, tc.select_by)
-            if score < history.best_val_loss:
-                history.best_val_loss, history.best_epoch = score, epoch
-                best_state = copy.deepcopy(kept_model.state_dict())
-                epochs_without_gain = 0
-            else:
-                epochs_without_gain += 1
-                if epochs_without_gain >= tc.patience:
-                    history.stopped_early = True
-                    break
-        self.model.load_state_dict(best_state)
+    def _train_epoch(self, run: _Run) -> None:
+        """One pass over the shuffled training sequences: an Adam update per minibatch (with the
+        schedule, the average and the snapshots); appends the epoch's terms to the history."""
+        tc, history = self.train_config, run.history
+        self.model.train()
+        permutation = run.train_index[torch.randperm(len(run.train_index), generator=run.shuffle_generator)
+                                      .to(self.device)]
+        epoch_terms: list[tuple[int, dict[str, float]]] = []
+        for batch_index in permutation.split(tc.batch_size):
+            batch_obs, batch_actions, batch_mask = _crop(run.obs[batch_index], run.actions[batch_index],
+                                                         run.mask[batch_index])
+            with torch.autocast(device_type=self.device.type, dtype=torch.bfloat16, enabled=run.use_bf16):
+                loss, terms = self.model.loss(batch_obs, batch_actions, batch_mask,
+                                              generator=run.noise_generator)
+            run.optimiser.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(self.model.parameters(), tc.grad_clip_norm)
+            if tc.schedule != "constant":
+                for group in run.optimiser.param_groups:
+                    group["lr"] = tc.learning_rate * learning_rate_factor(
+                        tc.schedule, min(run.n_updates_done, run.n_updates - 1), run.n_updates, tc.warmup_fraction)
+            run.optimiser.step()
+            if run.average is not None:
+                run.average.update_parameters(self.model)
+            run.n_updates_done += 1
+            if run.n_updates_done in run.wanted:
+                self.snapshots[run.n_updates_done] = _cpu_state(self.model)
+                if run.average is not None:
+                    self.ema_snapshots[run.n_updates_done] = _cpu_state(run.average.module)
+            epoch_terms.append((int(batch_mask.sum()), terms))
+        history.learning_rates.append(float(run.optimiser.param_groups[0]["lr"]))
+        history.train_terms.append(_weighted_mean(epoch_terms))
+        history.train_loss.append(-history.train_terms[-1]["elbo"])
+
+    def _validate(self, run: _Run) -> dict[str, float]:
+        """The kept model's terms on the validation sequences (the training ones when none are
+        held out), appended to the history."""
+        monitor = run.val_index if run.history.n_val else run.train_index
+        val_terms = self.evaluate(run.obs[monitor], run.actions[monitor], run.mask[monitor], model=run.kept_model)
+        run.history.val_terms.append(val_terms)
+        run.history.val_loss.append(-val_terms["elbo"])
+        return val_terms
+
+    def _keep_if_best(self, run: _Run, val_terms: dict[str, float], epoch: int) -> bool:
+        """Whether this epoch beats the best selection score so far; if so its parameters are kept."""
+        score = _selection_score(val_terms, self.train_config.select_by)
+        if score < run.history.best_val_loss:
+            run.history.best_val_loss, run.history.best_epoch = score, epoch
+            run.best_state = copy.deepcopy(run.kept_model.state_dict())
+            run.epochs_without_gain = 0
+            return True
+        return False
+
+    def _out_of_patience(self, run: _Run) -> bool:
+        """Counts an epoch without gain; True once ``patience`` of them ran in a row."""
+        run.epochs_without_gain += 1
+        return run.epochs_without_gain >= self.train_config.patience
+
+    def _finish_run(self, run: _Run, start: float) -> TrainHistory:
+        """Restores the kept parameters, times the run and stores its history."""
+        history = run.history
+        self.model.load_state_dict(run.best_state)
         self.model.eval()
         history.wall_time_s = time.perf_counter() - start
         n_epochs = len(history.train_loss)
-        history.samples_per_s = n_epochs * len(train_index) / max(history.wall_time_s, 1e-9)
+        history.samples_per_s = n_epochs * len(run.train_index) / max(history.wall_time_s, 1e-9)
         self.history = history
         return history
 

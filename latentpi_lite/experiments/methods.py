@@ -1,8 +1,9 @@
 """The method registry: one entry per compared method, the one place its name maps to anything.
 
 A method's ``name`` (``"latent_pi"``) is what sweep jobs, result records and the report use; the
-entry says which model head implements it (:attr:`latentpi_lite.core.model.ModelConfig.head`), how
-tables, curves and pages label it, and which FetchPush settings it ignores (left out of its jobs'
+entry says which model head implements it
+(:attr:`latentpi_lite.core.model_config.ModelConfig.head`), how tables, curves and pages label
+it, and which FetchPush settings it ignores (left out of its jobs'
 params, so changing one re-runs only the methods that read it).
 
 ======================= ========= =========== ======================== ============================

@@ -7,7 +7,7 @@ one table keyed by (paper row label, our method name) and our column values, :fu
 claims in the paper's order.
 
 The file fills our tables; it does not shape them. Each table's rows (the method registry) and
-columns (C values or data fractions) are :func:`latentpi_lite.experiments.fetchpush.tables.table_shape`;
+columns (C values or data fractions) are :func:`latentpi_lite.experiments.fetchpush.layout.table_shape`;
 the file must hold exactly those rows and columns, nothing missing and nothing extra, and exactly
 the bytes whose sha256 is :data:`PAPER_TABLES_SHA256`. A file that breaks either rule, or is
 malformed, raises a ``ValueError`` that names the path and the entry (and the row or column, or
@@ -54,9 +54,9 @@ def paper_tables_path() -> Path:
 
 def table_shapes() -> dict[str, Shape]:
     """Our tables' shapes, table -> (rows, columns), from the tables' own definition."""
-    from latentpi_lite.experiments.fetchpush import tables as fetchpush_tables
+    from latentpi_lite.experiments.fetchpush import layout
 
-    return {table: fetchpush_tables.table_shape(table) for table in TABLE_ENTRIES}
+    return {table: layout.table_shape(table) for table in TABLE_ENTRIES}
 
 
 def _column_text(column: Any) -> str:

@@ -25,6 +25,7 @@ import numpy as np
 from latentpi_lite import config, provenance
 from latentpi_lite.core import statistics
 from latentpi_lite.experiments.fetchpush import tables as ef
+from latentpi_lite.experiments.fetchpush import layout
 from latentpi_lite.experiments.methods import LABELS as METHOD_LABELS  # "latent_pi" -> "latent PI", ...
 from latentpi_lite.pipeline.verdicts import (  # re-exported: notebooks and tests read them from here
     ALPHA, CLAIM_TEXTS, NOT_EVALUATED, ON_PAR_MARGIN_POINTS, POWER, TABLE_LABELS, VERDICTS, ClaimResult,
@@ -152,8 +153,8 @@ def _cells_section(values: TableValues) -> list[str]:
     lines = ["## Every cell: the paper's value and ours", "",
              "Ours: mean ± sample std over model seeds, and the 95 % bootstrap interval of our mean. "
              "\"in CI\": the paper's mean lies inside that interval.", ""]
-    for table in ef.TABLES:
-        lines += [f"### {ef.TABLE_SPECS[table]['title']}", "",
+    for table in layout.TABLES:
+        lines += [f"### {layout.TABLE_SPECS[table]['title']}", "",
                   "| method | column | paper | ours | ours − paper | our 95 % CI | in CI |", "|---|---|---|---|---|---|---|"]
         for cell in ef.table_cells(table):
             ours = values[table][(cell.method, cell.column)]
@@ -206,8 +207,8 @@ def _setup_section(fp, letters) -> list[str]:
             "The noise now goes only on channels that carry information, in units of their training std, on "
             "a grid calibrated on BC alone (one constant channel used to decide the robustness AUC); Table III "
             "and claim 6 are new.",
-            "* Settings: `latentpi_lite.experiments.fetchpush.job.FetchPushSettings` and "
-            "`latentpi_lite.experiments.letters.job.Fig2Settings`; the measurements behind them: "
+            "* Settings: `latentpi_lite.experiments.fetchpush.settings.FetchPushSettings` and "
+            "`latentpi_lite.experiments.letters.settings.Fig2Settings`; the measurements behind them: "
             "`docs/decisions.md`, 'Experiments'.", ""]
 
 

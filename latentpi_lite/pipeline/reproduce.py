@@ -42,7 +42,7 @@ BACKENDS = ("loky", "dask", "ray")
 RUN_PROVENANCE = "reproduce_run.provenance.json"
 
 
-def _stages() -> dict[str, Callable[..., Any] | None]:
+def stage_functions() -> dict[str, Callable[..., Any] | None]:
     """Stage name -> ``function(profile, command=..., n_jobs=...) -> StageOutput``, in run order
     (``report`` is run by :func:`_run_report`: it receives the other stages' records)."""
     from latentpi_lite.experiments.fetchpush import calibration as fetchpush_noise_grid
@@ -101,27 +101,31 @@ def _run_report(profile: str, command: str, produced: dict[str, dict[str, dict]]
     """The ``report`` stage: hand the FetchPush and Fig. 2 records (and the stage runs) to the report."""
     from latentpi_lite.experiments.fetchpush import table3 as fetchpush_table3
     from latentpi_lite.experiments.fetchpush import tables as fetchpush_tables
+    from latentpi_lite.experiments.fetchpush import settings as fs
+    from latentpi_lite.experiments.fetchpush import job as fj
     from latentpi_lite.experiments.letters import figures as fig2_letters
+    from latentpi_lite.experiments.letters import settings as letters_settings
+    from latentpi_lite.experiments.letters import job as letters_job
     from latentpi_lite.experiments.stage import StageOutput
     from latentpi_lite.pipeline import report
     from latentpi_lite.runner import sweep
 
-    fetchpush_settings = fetchpush_tables.sweep_settings(profile)
-    letter_settings = fig2_letters.fig2_settings(profile)
+    fetchpush_settings = fs.sweep_settings(profile)
+    letter_settings = letters_settings.fig2_settings(profile)
     fetchpush_records = _complete_records(fetchpush_tables.table_jobs(fetchpush_settings),
                                           produced.get(fetchpush_tables.EXPERIMENT, {}),
-                                          fetchpush_tables.check_fetchpush_result)
+                                          fj.check_fetchpush_result)
     # Table III's models (more seeds than Tables I-II's cells, whose first seeds they share): without
     # every one of them (table_3 not run), claim 6 is judged from the seeds the tables hold
     try:
         disturbance_records = _complete_records(fetchpush_table3.table_3_jobs(fetchpush_settings),
                                                 produced.get(fetchpush_tables.EXPERIMENT, {}),
-                                                fetchpush_tables.check_fetchpush_result)
+                                                fj.check_fetchpush_result)
     except sweep.MissingResultsError as error:
         warnings.warn(f"claim 6 judged from Tables I-II's seeds only (Table III incomplete: {error})", stacklevel=2)
         disturbance_records = []
     letter_records = _complete_records(fig2_letters.fig2_jobs(letter_settings),
-                                       produced.get(fig2_letters.EXPERIMENT, {}), fig2_letters.check_letter_result)
+                                       produced.get(letters_job.EXPERIMENT, {}), letters_job.check_letter_result)
     files = report.write_report(fetchpush_records, letter_records, fetchpush_settings, letter_settings,
                                 in_stage_order(stage_runs), profile, command=command,
                                 disturbance_records=disturbance_records)
@@ -155,7 +159,7 @@ def build_parser() -> argparse.ArgumentParser:
                           "study's plateau budget, hours (writes figures/paper/). Default: "
                           "$LATENTPI_PROFILE, else $LATENTPI_QUICK (1 quick, 0 full), else quick.")
     rep.add_argument("--only", default=None, metavar="NAMES",
-                     help=f"comma-separated stages to run; valid: {', '.join(_stages())}")
+                     help=f"comma-separated stages to run; valid: {', '.join(stage_functions())}")
     rep.add_argument("--jobs", type=int, default=1, metavar="N",
                      help="parallel sweep jobs (joblib n_jobs; -1 = one per core or cluster worker)")
     rep.add_argument("--backend", choices=BACKENDS, default="loky",
@@ -186,13 +190,14 @@ def code_experiments() -> dict[str, tuple[int, tuple[str, ...]]]:
     from latentpi_lite.experiments.fetchpush import table3 as fetchpush_table3
     from latentpi_lite.experiments.fetchpush import tables as fetchpush_tables
     from latentpi_lite.experiments.letters import figures as fig2_letters
+    from latentpi_lite.experiments.letters import job as letters_job
     from latentpi_lite.experiments.fetchpush import study as training_study
 
     return {fetchpush_tables.EXPERIMENT: (fetchpush_tables.CODE_VERSION, fetchpush_tables.CODE_ROOTS),
             fetchpush_table3.REFERENCE_EXPERIMENT: (fetchpush_tables.CODE_VERSION,
                                                     fetchpush_table3.REFERENCE_CODE_ROOTS),
             training_study.EXPERIMENT: (training_study.CODE_VERSION, training_study.CODE_ROOTS),
-            fig2_letters.EXPERIMENT: (fig2_letters.CODE_VERSION, fig2_letters.CODE_ROOTS)}
+            letters_job.EXPERIMENT: (fig2_letters.CODE_VERSION, fig2_letters.CODE_ROOTS)}
 
 
 def _code_versions_command(args: argparse.Namespace) -> int:
@@ -256,7 +261,7 @@ def _usage_errors(args: argparse.Namespace) -> str | None:
 
 def in_stage_order(stages: dict[str, Any]) -> dict[str, Any]:
     """``stages`` (name -> anything) in run order (JSON files sort their keys)."""
-    order = list(_stages())
+    order = list(stage_functions())
     return dict(sorted(stages.items(), key=lambda item: order.index(item[0]) if item[0] in order else len(order)))
 
 
@@ -364,7 +369,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     problem = _usage_errors(args)
     if problem:
         parser.error(problem)
-    stages = _stages()
+    stages = stage_functions()
     try:
         selected = parse_only(args.only, list(stages))
     except ValueError as error:

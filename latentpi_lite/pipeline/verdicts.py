@@ -35,6 +35,7 @@ import numpy as np
 
 from latentpi_lite.core import statistics
 from latentpi_lite.experiments.fetchpush import tables as ef
+from latentpi_lite.experiments.fetchpush import layout
 from latentpi_lite.experiments.methods import LABELS as METHOD_LABELS  # "latent_pi" -> "latent PI", ...
 from latentpi_lite.experiments.paper import claims as paper_claims
 
@@ -197,9 +198,9 @@ TableValues = dict[str, dict[tuple[str, float], np.ndarray]]
 
 def fetchpush_table_values(records: Sequence[dict], settings) -> TableValues:
     """Per-seed values of every cell of the four tables from the FetchPush sweep's records
-    (``settings``: the :class:`~latentpi_lite.experiments.fetchpush.tables.FetchPushSettings` behind them)."""
+    (``settings``: the :class:`~latentpi_lite.experiments.fetchpush.settings.FetchPushSettings` behind them)."""
     values: TableValues = {}
-    for table in ef.TABLES:
+    for table in layout.TABLES:
         data = ef.build_table(table, records, settings)
         methods = {cell.row: cell.method for cell in ef.table_cells(table)}
         values[table] = {(methods[row], column): np.array([per_seed[s] for s in sorted(per_seed)])
@@ -215,7 +216,7 @@ def paper_mean(table: str, method: str, column: float) -> float:
 
 def _compare(values: TableValues, table: str, column: float, a: str, b: str, direction: str,
              margin: float = 0.0) -> Comparison:
-    label = ef.column_label(table, column) + ("" if ef.TABLE_SPECS[table]["axis"] == "n_skills" else " data")
+    label = ef.column_label(table, column) + ("" if layout.TABLE_SPECS[table]["axis"] == "n_skills" else " data")
     paper_diff = paper_mean(table, a, column) - paper_mean(table, b, column)
     return Comparison(f"{TABLE_LABELS[table]}, {label}", METHOD_LABELS[a], METHOD_LABELS[b], direction,
                       margin, values[table][(a, column)].tolist(), values[table][(b, column)].tolist(),
@@ -252,16 +253,17 @@ def fetchpush_claims(values: TableValues) -> list[ClaimResult]:
 def letter_comparisons(results, space: str) -> list[Comparison]:
     """P's distance > PI's distance (PI closer to the data) per letter, noise kind and level > 0.
 
-    ``results`` is a :class:`latentpi_lite.experiments.letters.figures.Fig2Results`; values are each model
+    ``results`` is a :class:`latentpi_lite.experiments.letters.stats.Fig2Results`; values are each model
     seed's Fréchet distance averaged over the letter's steps. The paper gives no numbers (a figure only).
     """
-    from latentpi_lite.experiments.letters import figures as exl
+    from latentpi_lite.experiments.letters import stats as letters_stats
+    from latentpi_lite.experiments.letters import settings as letters_settings
 
     comparisons = []
     for letter in results.letters:
-        for kind in exl.NOISE_KINDS:
-            p_values = exl.mean_over_time(results, space, letter, kind, "latent_p")     # (S, L)
-            pi_values = exl.mean_over_time(results, space, letter, kind, "latent_pi")
+        for kind in letters_settings.NOISE_KINDS:
+            p_values = letters_stats.mean_over_time(results, space, letter, kind, "latent_p")     # (S, L)
+            pi_values = letters_stats.mean_over_time(results, space, letter, kind, "latent_pi")
             for index, level in enumerate(results.levels[kind]):
                 if level == 0:
                     continue
@@ -370,9 +372,9 @@ def judge_all(fetchpush_records: Sequence[dict], letter_records: Sequence[dict],
 
     Claim 6 reads the disturbance evaluation from ``fetchpush_records`` and ``disturbance_records`` together.
     """
-    from latentpi_lite.experiments.letters import figures as exl
+    from latentpi_lite.experiments.letters import stats as letters_stats
 
     values = fetchpush_table_values(fetchpush_records, fetchpush_settings)
-    letter_results = exl.collect_fig2(list(letter_records))
+    letter_results = letters_stats.collect_fig2(list(letter_records))
     return (fetchpush_claims(values) + [letter_claim(letter_results)]
             + [disturbance_claim([*fetchpush_records, *disturbance_records])]), values

@@ -20,7 +20,7 @@ import time
 from contextlib import contextmanager
 from typing import Any, Callable, Iterator
 
-from latentpi_lite.runner.claims import _pid_alive
+from latentpi_lite.runner.claims import pid_alive
 
 logger = logging.getLogger("latentpi_lite.runner.sweep")
 
@@ -49,7 +49,7 @@ def stop_local_workers(wait_s: float = 0.0) -> set[int]:
     pids = {pid for pid in dict(getattr(executor, "_processes", None) or {}) if isinstance(pid, int)}
     executor.shutdown(wait=False, kill_workers=True)
     deadline = time.monotonic() + wait_s
-    while any(_pid_alive(pid) for pid in pids) and time.monotonic() < deadline:
+    while any(pid_alive(pid) for pid in pids) and time.monotonic() < deadline:
         time.sleep(0.02)
     return pids
 
@@ -140,9 +140,9 @@ class SweepOptions:
     scheduler_address: str | None = None
 
 
-_ACTIVE_OPTIONS: contextvars.ContextVar[SweepOptions] = contextvars.ContextVar("sweep_options",
+ACTIVE_OPTIONS: contextvars.ContextVar[SweepOptions] = contextvars.ContextVar("sweep_options",
                                                                                default=SweepOptions())
-_ACTIVE_LOGS: contextvars.ContextVar[tuple[list, ...]] = contextvars.ContextVar("sweep_logs", default=())
+ACTIVE_LOGS: contextvars.ContextVar[tuple[list, ...]] = contextvars.ContextVar("sweep_logs", default=())
 
 
 @contextmanager
@@ -160,20 +160,20 @@ def sweep_options(n_jobs: int | None = None, backend: str | None = None,
             fetchpush_tables.table_1a("full")
         print(sum(results.n_computed for results in log))
     """
-    current = _ACTIVE_OPTIONS.get()
+    current = ACTIVE_OPTIONS.get()
     options = SweepOptions(
         n_jobs=current.n_jobs if n_jobs is None else n_jobs,
         backend=current.backend if backend is None else backend,
         scheduler_address=current.scheduler_address if scheduler_address is None else scheduler_address,
     )
     log: list[Any] = []
-    options_token = _ACTIVE_OPTIONS.set(options)
-    logs_token = _ACTIVE_LOGS.set((*_ACTIVE_LOGS.get(), log))
+    options_token = ACTIVE_OPTIONS.set(options)
+    logs_token = ACTIVE_LOGS.set((*ACTIVE_LOGS.get(), log))
     try:
         with stop_workers_on_interrupt():
             yield log
     finally:
-        _ACTIVE_LOGS.reset(logs_token)
-        _ACTIVE_OPTIONS.reset(options_token)
+        ACTIVE_LOGS.reset(logs_token)
+        ACTIVE_OPTIONS.reset(options_token)
 
 

@@ -9,7 +9,7 @@ record. A claim is stale, and broken, when its owner died (its pid is gone on th
 it was not refreshed for :data:`CLAIM_TIMEOUT_S`, or when it is empty or unreadable and older
 than :data:`EMPTY_CLAIM_GRACE_S`. An interrupted run removes the claims that it and its local
 workers hold (:func:`release_claims`); loky workers also exit on their own when the process
-that started them dies (:func:`_exit_with_parent`).
+that started them dies (:func:`exit_with_parent`).
 """
 
 from __future__ import annotations
@@ -28,8 +28,9 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Collection, Iterable, Iterator
 
-from latentpi_lite.runner.jobs import _is_int, utc_now
-from latentpi_lite.provenance import _error_naming, default_file_mode
+from latentpi_lite import validate
+from latentpi_lite.runner.jobs import utc_now
+from latentpi_lite.provenance import error_naming, default_file_mode
 
 logger = logging.getLogger("latentpi_lite.runner.sweep")
 
@@ -55,7 +56,7 @@ def claim_path(record_path: Path) -> Path:
     return record_path.with_suffix(".claim")
 
 
-def _pid_alive(pid: int) -> bool:
+def pid_alive(pid: int) -> bool:
     """Whether process ``pid`` runs on this host (a zombie counts as dead)."""
     try:
         os.kill(pid, 0)
@@ -72,7 +73,7 @@ def _pid_alive(pid: int) -> bool:
 
 def _is_complete(owner: dict) -> bool:
     """Whether a claim's contents name an owner: an int ``pid`` and a non-empty ``host``."""
-    return _is_int(owner.get("pid")) and isinstance(owner.get("host"), str) and bool(owner["host"])
+    return validate.is_int(owner.get("pid")) and isinstance(owner.get("host"), str) and bool(owner["host"])
 
 
 def describe_owner(owner: dict | None) -> str:
@@ -84,7 +85,7 @@ def describe_owner(owner: dict | None) -> str:
     return f"pid {owner['pid']} on {owner['host']} since {owner.get('started_utc', '?')}"
 
 
-def _read_claim(path: Path) -> dict | None:
+def read_claim(path: Path) -> dict | None:
     """The claim's owner ``{"pid", "host", "started_utc"}``; ``{}`` if being written or unreadable,
     ``None`` if there is no claim."""
     try:
@@ -113,7 +114,7 @@ def claim_stale_reason(path: Path, owner: dict, timeout_s: float = CLAIM_TIMEOUT
             return f"it is empty or unreadable and {age_s:.0f} s old (grace {EMPTY_CLAIM_GRACE_S:.0f} s)"
         return None
     pid, host = owner.get("pid"), owner.get("host")
-    if host == socket.gethostname() and _is_int(pid) and not _pid_alive(int(pid)):
+    if host == socket.gethostname() and validate.is_int(pid) and not pid_alive(int(pid)):
         return f"its owner, pid {pid} on {host}, is not running"
     return None
 
@@ -167,34 +168,34 @@ def _write_claim(path: Path) -> dict | None:
             return owner if _create_in_place(path, data) else None
         return owner
     except OSError as error:
-        raise _error_naming(path, error) from error
+        raise error_naming(path, error) from error
     finally:
         if tmp is not None:
             with contextlib.suppress(OSError):
                 os.unlink(tmp)
 
 
-def _try_claim(path: Path, timeout_s: float) -> dict | None:
+def try_claim(path: Path, timeout_s: float) -> dict | None:
     """Take the claim (its owner dict), or find a live one (``None``); a stale one is broken."""
     for _ in range(3):
         owner = _write_claim(path)
         if owner is not None:
             return owner
-        held_by = _read_claim(path)
+        held_by = read_claim(path)
         if held_by is None:
             continue                                       # released meanwhile: try again
         reason = claim_stale_reason(path, held_by, timeout_s)
         if reason is None:
             return None
-        if _read_claim(path) == held_by:                   # not re-claimed since it was read
+        if read_claim(path) == held_by:                   # not re-claimed since it was read
             logger.warning("breaking the stale claim %s held by %s: %s", path, describe_owner(held_by), reason)
             path.unlink(missing_ok=True)
     return None
 
 
-def _release_claim(path: Path, owner: dict) -> bool:
+def release_claim(path: Path, owner: dict) -> bool:
     """Remove the claim at ``path`` if ``owner`` still holds it (True if removed)."""
-    if _read_claim(path) != owner:
+    if read_claim(path) != owner:
         return False
     path.unlink(missing_ok=True)
     return True
@@ -213,14 +214,14 @@ def release_claims(paths: Iterable[Path], owner_pids: Collection[int]) -> list[P
     host, pids = socket.gethostname(), {int(pid) for pid in owner_pids}
 
     def ours(pid: int) -> bool:
-        return pid in pids or not _pid_alive(pid)
+        return pid in pids or not pid_alive(pid)
 
     removed, names_by_folder = [], {}
     for path in paths:
         names_by_folder.setdefault(path.parent, set()).add(path.name)
-        owner = _read_claim(path)
+        owner = read_claim(path)
         if owner and _is_complete(owner) and owner["host"] == host and ours(int(owner["pid"])) \
-                and _release_claim(path, owner):
+                and release_claim(path, owner):
             removed.append(path)
     for folder, names in names_by_folder.items():
         try:
@@ -233,7 +234,7 @@ def release_claims(paths: Iterable[Path], owner_pids: Collection[int]) -> list[P
                 continue
             with contextlib.suppress(OSError):
                 pid = int(match["pid"])
-                if pid in pids or (not _pid_alive(pid)
+                if pid in pids or (not pid_alive(pid)
                                    and time.time() - (folder / entry).stat().st_mtime > EMPTY_CLAIM_GRACE_S):
                     os.unlink(folder / entry)
     if removed:
@@ -243,7 +244,7 @@ def release_claims(paths: Iterable[Path], owner_pids: Collection[int]) -> list[P
 
 
 @contextmanager
-def _claim_heartbeat(path: Path, timeout_s: float, owner: dict | None = None) -> Iterator[None]:
+def claim_heartbeat(path: Path, timeout_s: float, owner: dict | None = None) -> Iterator[None]:
     """Refresh the claim's mtime every ``timeout_s / 5`` while the job runs, then remove the claim
     (only if ``owner`` still holds it, when given: another run may have taken it since)."""
     stop = threading.Event()
@@ -265,13 +266,13 @@ def _claim_heartbeat(path: Path, timeout_s: float, owner: dict | None = None) ->
         if owner is None:
             path.unlink(missing_ok=True)
         else:
-            _release_claim(path, owner)
+            release_claim(path, owner)
 
 
 _PARENT_WATCH: dict[str, int] = {}
 
 
-def _exit_with_parent(parent_pid: int) -> None:
+def exit_with_parent(parent_pid: int) -> None:
     """In a worker started by the sweep's process: exit as soon as that process is gone.
 
     A loky worker otherwise outlives a parent killed by SIGKILL for minutes (loky's idle timeout).

@@ -3,7 +3,7 @@
 A job's key holds ``Job.code_version`` (:mod:`latentpi_lite.runner.jobs`). An experiment names
 its version (an int, ``CODE_VERSION``) and the modules its job functions live in; the
 *fingerprint* is the sha256 of every package module those modules import (statically, at module
-level or inside functions, followed transitively through ``config``, ``core``, ``tasks`` and
+level or inside functions, followed transitively through ``config``, ``validate``, ``core``, ``tasks`` and
 ``experiments``; the runner and the pipeline do not compute results and are not followed), each
 module read as its syntax tree with docstrings dropped (comments and layout never reach the tree),
 so a typo fix in a comment or docstring keeps the cache and any change of code changes it.
@@ -38,7 +38,7 @@ PACKAGE = "latentpi_lite"
 PACKAGE_DIR = Path(__file__).resolve().parents[1]
 REGISTRY_PATH = PACKAGE_DIR / "data" / "code_versions.json"
 #: Sub-packages (and top-level modules) whose code can change what a job computes: followed.
-COMPUTING = ("config", "core", "tasks", "experiments")
+COMPUTING = ("config", "validate", "core", "tasks", "experiments")
 _SOURCE_VERSION = re.compile(r"^source-v[0-9]+-[0-9a-f]{64}$")
 
 logger = logging.getLogger(__name__)

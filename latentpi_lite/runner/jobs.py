@@ -15,7 +15,7 @@ A result file (a *record*, ``<results_dir>/<experiment>/<key>.json``) holds::
 
 A record is used only if it is complete, current and its ``result`` passes the caller's
 ``check_result`` (keys, types, finite values, ranges; see :mod:`latentpi_lite.core.schema`);
-:func:`_read_valid_record` logs anything else with its path.
+:func:`read_valid_record` logs anything else with its path.
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from latentpi_lite import config
+from latentpi_lite import config, validate
 from latentpi_lite.runner.code_versions import is_source_version
 
 logger = logging.getLogger("latentpi_lite.runner.sweep")
@@ -47,13 +47,9 @@ ResultCheck = Callable[[dict, dict], list]
 """``check_result(job_fields, result) -> problems``: strings, empty when the result is sound.
 ``job_fields`` is the record's ``"job"`` entry (:func:`job_fields` of the job)."""
 
-_SAFE_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.\-]*$")
+SAFE_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.\-]*$")
 _SHA256 = re.compile(r"^[0-9a-f]{64}$")
 _SCALARS = (str, int, float, bool, type(None))
-
-
-def _is_int(value: Any) -> bool:
-    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
 
 
 # --------------------------------------------------------------------------- jobs
@@ -112,21 +108,21 @@ class Job:
     def __post_init__(self) -> None:
         for name in ("experiment", "task", "method"):
             value = getattr(self, name)
-            if not isinstance(value, str) or not _SAFE_NAME.match(value):
+            if not isinstance(value, str) or not SAFE_NAME.match(value):
                 raise ValueError(
                     f"Job.{name} must be a non-empty name of letters, digits, '_', '-', '.', got {value!r}"
                 )
-        if self.n_skills is not None and not (_is_int(self.n_skills) and self.n_skills >= 1):
+        if self.n_skills is not None and not (validate.is_int(self.n_skills) and self.n_skills >= 1):
             raise ValueError(f"Job.n_skills must be None or an int >= 1, got {self.n_skills!r}")
         if isinstance(self.data_fraction, bool) or not isinstance(self.data_fraction, (int, float, np.number)):
             raise ValueError(f"Job.data_fraction must be a number in (0, 1], got {self.data_fraction!r}")
         if not 0.0 < float(self.data_fraction) <= 1.0:
             raise ValueError(f"Job.data_fraction must be in (0, 1], got {self.data_fraction!r}")
-        if not (_is_int(self.seed) and self.seed >= 0):
+        if not (validate.is_int(self.seed) and self.seed >= 0):
             raise ValueError(f"Job.seed must be an int >= 0, got {self.seed!r}")
         if self.profile not in config.PROFILE_NAMES:
             raise ValueError(f"Job.profile must be one of {config.PROFILE_NAMES}, got {self.profile!r}")
-        if not ((_is_int(self.code_version) and self.code_version >= 0) or is_source_version(self.code_version)):
+        if not ((validate.is_int(self.code_version) and self.code_version >= 0) or is_source_version(self.code_version)):
             raise ValueError("Job.code_version must be an int >= 0 or 'source-v<int>-<sha256 hex>', "
                              f"got {self.code_version!r}")
         # Normalise so that equal settings give equal keys: 1 and 1.0 are the same data fraction,
@@ -135,7 +131,7 @@ class Job:
         object.__setattr__(self, "seed", int(self.seed))
         if self.n_skills is not None:
             object.__setattr__(self, "n_skills", int(self.n_skills))
-        if _is_int(self.code_version):
+        if validate.is_int(self.code_version):
             object.__setattr__(self, "code_version", int(self.code_version))
         object.__setattr__(self, "params", self._normalise_pairs(self.params, "params"))
         inputs = self._normalise_pairs(self.inputs, "inputs")
@@ -189,7 +185,7 @@ def _check_job(job: Any) -> None:
     if not type(job).__dataclass_params__.frozen:
         raise ValueError(f"job type {type(job).__name__} must be declared @dataclass(frozen=True)")
     experiment = getattr(job, "experiment", None)
-    if not isinstance(experiment, str) or not _SAFE_NAME.match(experiment):
+    if not isinstance(experiment, str) or not SAFE_NAME.match(experiment):
         raise ValueError(
             f"job {job!r} needs an 'experiment' field that is a folder name (letters, digits, '_', '-', '.')"
         )
@@ -261,7 +257,8 @@ def _to_jsonable(obj: Any) -> Any:
     raise TypeError(f"{type(obj).__name__} is not JSON-serialisable: {obj!r}")
 
 
-def _record_json(record: dict) -> str:
+def record_json(record: dict) -> str:
+    """A record as the cache writes it: indented, sorted-key JSON with a final newline."""
     return json.dumps(record, indent=2, sort_keys=True, default=_to_jsonable) + "\n"
 
 
@@ -280,7 +277,7 @@ def result_problems(fields: dict, result: Any, check_result: ResultCheck | None)
         return [f"result could not be checked: {type(error).__name__}: {error}"]
 
 
-def _read_valid_record(path: Path, expected_key: str | None = None, expected_fields: dict | None = None,
+def read_valid_record(path: Path, expected_key: str | None = None, expected_fields: dict | None = None,
                        check_result: ResultCheck | None = None, log: bool = True) -> dict | None:
     """The record at ``path`` if it is complete, current and sound, else ``None`` (the reason
     logged unless ``log`` is False: a re-read of a file already reported)."""

@@ -26,15 +26,15 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Callable, Iterable
 
-from latentpi_lite import config, provenance
+from latentpi_lite import config, provenance, validate
 
-from latentpi_lite.runner.backends import (_ACTIVE_LOGS, _ACTIVE_OPTIONS, SweepOptions, Terminated, cluster_backend,
+from latentpi_lite.runner.backends import (ACTIVE_LOGS, ACTIVE_OPTIONS, SweepOptions, Terminated, cluster_backend,
                                              stop_local_workers, stop_workers_on_interrupt, sweep_options)
-from latentpi_lite.runner.claims import (CLAIM_TIMEOUT_S, _claim_heartbeat, _exit_with_parent, _read_claim,
-                                           _release_claim, _try_claim, claim_path, claim_stale_reason,
+from latentpi_lite.runner.claims import (CLAIM_TIMEOUT_S, claim_heartbeat, exit_with_parent, read_claim,
+                                           release_claim, try_claim, claim_path, claim_stale_reason,
                                            describe_owner, release_claims)
-from latentpi_lite.runner.jobs import (_SAFE_NAME, RESULT_SCHEMA_VERSION, Job, ResultCheck, _is_int, _read_valid_record,
-                                         _record_json, utc_now, input_hash, job_fields, job_key, result_path,
+from latentpi_lite.runner.jobs import (SAFE_NAME, RESULT_SCHEMA_VERSION, Job, ResultCheck, read_valid_record,
+                                         record_json, utc_now, input_hash, job_fields, job_key, result_path,
                                          result_problems)
 
 __all__ = ["CLAIM_TIMEOUT_S", "RESULT_SCHEMA_VERSION", "Job", "JobFailedError", "MissingResultsError", "ResultCheck",
@@ -60,7 +60,7 @@ def _job_environment(job: Any):
     profile = getattr(job, "profile", None)
     with config.profile_scope(profile) if profile in config.PROFILE_NAMES else contextlib.nullcontext():
         seed = getattr(job, "seed", None)
-        if _is_int(seed) and seed >= 0:
+        if validate.is_int(seed) and seed >= 0:
             config.set_seed(int(seed))
         yield
 
@@ -89,24 +89,24 @@ def _run_and_store(job: Any, job_fn: Callable[[Any], dict], path: Path, key: str
     not cancel the others of the sweep.
     """
     if parent_pid is not None:
-        _exit_with_parent(parent_pid)
+        exit_with_parent(parent_pid)
     fields = job_fields(job)
     claim = claim_path(path)
 
     def written_by_other() -> dict | None:
-        return _read_valid_record(path, key, fields, check_result, log=False) if path.exists() else None
+        return read_valid_record(path, key, fields, check_result, log=False) if path.exists() else None
 
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         record = written_by_other()
         owner = None
         if record is None:
-            owner = _try_claim(claim, claim_timeout_s)
+            owner = try_claim(claim, claim_timeout_s)
             if owner is None:
-                return {"key": key, "claimed": _read_claim(claim) or {}}
+                return {"key": key, "claimed": read_claim(claim) or {}}
             record = written_by_other()           # finished by another run just before our claim
             if record is not None:
-                _release_claim(claim, owner)
+                release_claim(claim, owner)
         if record is not None:
             return {"key": key, "record": record, "by_other": True}
     except Exception as exc:  # noqa: BLE001 -- e.g. an unwritable results folder
@@ -114,7 +114,7 @@ def _run_and_store(job: Any, job_fn: Callable[[Any], dict], path: Path, key: str
     started = utc_now()
     start = time.perf_counter()
     try:
-        with _claim_heartbeat(claim, claim_timeout_s, owner):
+        with claim_heartbeat(claim, claim_timeout_s, owner):
             with _job_environment(job):
                 result = job_fn(job)
                 if not isinstance(result, dict):
@@ -133,7 +133,7 @@ def _run_and_store(job: Any, job_fn: Callable[[Any], dict], path: Path, key: str
                         command=f"sweep.run_jobs({_callable_name(job_fn)})"
                     ),
                 }
-                text = _record_json(record)
+                text = record_json(record)
             # Check what a later run will read (the JSON round trip), before it can be cached.
             stored = json.loads(text)
             problems = result_problems(stored["job"], stored["result"], check_result)
@@ -207,7 +207,7 @@ def run_jobs(jobs: Iterable[Any], job_fn: Callable[[Any], dict], results_dir: st
     from tqdm.auto import tqdm
 
     jobs = list(jobs)
-    options = _ACTIVE_OPTIONS.get()
+    options = ACTIVE_OPTIONS.get()
     n_jobs = options.n_jobs if n_jobs is None else n_jobs
     backend = options.backend if backend is None else backend
     scheduler_address = options.scheduler_address if scheduler_address is None else scheduler_address
@@ -244,7 +244,7 @@ def run_jobs(jobs: Iterable[Any], job_fn: Callable[[Any], dict], results_dir: st
         if key in records or key in pending:
             continue
         path = root / job.experiment / f"{key}.json"
-        record = _read_valid_record(path, expected_key=key, expected_fields=job_fields(job),
+        record = read_valid_record(path, expected_key=key, expected_fields=job_fields(job),
                                     check_result=check_result)
         if record is not None:
             records[key] = record
@@ -291,7 +291,7 @@ def run_jobs(jobs: Iterable[Any], job_fn: Callable[[Any], dict], results_dir: st
                            n_cached=n_cached + len(by_other), wall_time_s=wall_time_s,
                            n_by_other_runs=len(by_other))
     logger.info("sweep %s", results.summary())
-    for log in _ACTIVE_LOGS.get():
+    for log in ACTIVE_LOGS.get():
         log.append(results)
     return results
 
@@ -343,7 +343,7 @@ def _wait_for_claims(claimed: dict[str, Any], root: Path, check_result: ResultCh
     while waiting:
         for key, job in list(waiting.items()):
             path = root / job.experiment / f"{key}.json"
-            record = _read_valid_record(path, key, job_fields(job), check_result, log=False) \
+            record = read_valid_record(path, key, job_fields(job), check_result, log=False) \
                 if path.exists() else None
             if record is not None:
                 records[key] = record
@@ -352,7 +352,7 @@ def _wait_for_claims(claimed: dict[str, Any], root: Path, check_result: ResultCh
                 del waiting[key]
                 continue
             claim = claim_path(path)
-            owner = _read_claim(claim)
+            owner = read_claim(claim)
             if owner is None or claim_stale_reason(claim, owner, claim_timeout_s) is not None:
                 free[key] = waiting.pop(key)
                 continue
@@ -381,7 +381,7 @@ def load_results(results_dir: str | os.PathLike | None, experiment: str, strict:
     system. Note: this returns *all* cached jobs of the experiment, including ones from earlier
     settings; to get exactly a given set of jobs, call :func:`run_jobs` on them (all cache hits).
     """
-    if not isinstance(experiment, str) or not _SAFE_NAME.match(experiment):
+    if not isinstance(experiment, str) or not SAFE_NAME.match(experiment):
         raise ValueError(f"experiment must be a folder name (letters, digits, '_', '-', '.'), got {experiment!r}")
     root = Path(results_dir) if results_dir is not None else config.results_dir()
     folder = root / experiment
@@ -389,7 +389,7 @@ def load_results(results_dir: str | os.PathLike | None, experiment: str, strict:
         raise ValueError(f"no results for experiment {experiment!r}: {folder} is not a folder")
     records, bad = [], []
     for path in sorted(folder.glob("*.json")):
-        record = _read_valid_record(path, check_result=check_result)
+        record = read_valid_record(path, check_result=check_result)
         if record is not None:
             records.append(record)
             continue
@@ -421,7 +421,7 @@ def cached_records(jobs: Iterable[Any], results_dir: str | os.PathLike | None = 
     records, missing = [], []
     for job in jobs:
         path = result_path(job, root)
-        record = _read_valid_record(path, expected_key=job_key(job), expected_fields=job_fields(job),
+        record = read_valid_record(path, expected_key=job_key(job), expected_fields=job_fields(job),
                                     check_result=check_result)
         if record is None:
             missing.append(path)

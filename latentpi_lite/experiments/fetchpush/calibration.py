@@ -35,8 +35,10 @@ from typing import Sequence
 import numpy as np
 
 from latentpi_lite import config, provenance
-from latentpi_lite.core import metrics
+from latentpi_lite.core import metrics, statistics
 from latentpi_lite.experiments.fetchpush import tables as ef
+from latentpi_lite.experiments.fetchpush import settings as fs
+from latentpi_lite.experiments.fetchpush import job as fj
 from latentpi_lite.experiments.profiles import replace_fields
 from latentpi_lite.experiments.stage import StageOutput
 from latentpi_lite.runner import sweep
@@ -111,10 +113,10 @@ def calibrate_noise_grid(candidate_levels, bc_success_percent, n_levels: int = N
     no grid within ``tolerance`` of the target) is returned in ``problems`` beside the nearest
     grid, not raised, so a run on tiny settings still reports. Bad input raises ValueError.
     """
-    candidates = fetchpush._check_noise_levels(candidate_levels)
+    candidates = fetchpush.check_noise_levels(candidate_levels)
     if candidates[0] != 0.0:
         raise ValueError(f"candidate_levels must start at 0, got {candidate_levels!r}")
-    success = np.atleast_2d(metrics.as_finite_array(bc_success_percent, "bc_success_percent"))
+    success = np.atleast_2d(statistics.as_finite_array(bc_success_percent, "bc_success_percent"))
     if success.ndim != 2 or success.shape[1] != len(candidates) or np.any(success < 0) or np.any(success > 100):
         raise ValueError(f"bc_success_percent must be (n_seeds, {len(candidates)}) rates in [0, 100], "
                          f"got shape {success.shape}, values in [{success.min()}, {success.max()}]")
@@ -158,11 +160,11 @@ def calibrate_noise_grid(candidate_levels, bc_success_percent, n_levels: int = N
 # The stage: BC on the candidates (cached sweep jobs), the rule, the files
 # --------------------------------------------------------------------------------------------
 
-def calibration_jobs(settings: ef.FetchPushSettings, candidates=CANDIDATE_NOISE_LEVELS) -> list[sweep.Job]:
+def calibration_jobs(settings: fs.FetchPushSettings, candidates=CANDIDATE_NOISE_LEVELS) -> list[sweep.Job]:
     """BC at 100 % of the data, one job per seed, with the profile's settings but the candidate
     grid (no disturbances): otherwise the models of Table Ib's BC row."""
     calibration = replace_fields(settings, {"evaluation.noise_levels": tuple(candidates)})
-    inputs = ef.job_inputs(calibration)
+    inputs = fj.job_inputs(calibration)
     return [ef.make_job("bc", None, 1.0, seed, calibration.for_method("bc"), inputs) for seed in range(settings.n_seeds)]
 
 
@@ -172,7 +174,7 @@ def bc_candidate_success(records: Sequence[dict]) -> np.ndarray:
     return np.array([record["result"]["success_percent_per_level"] for record in ordered])
 
 
-def render_markdown(choice: NoiseGridChoice, per_seed: np.ndarray, settings: ef.FetchPushSettings) -> str:
+def render_markdown(choice: NoiseGridChoice, per_seed: np.ndarray, settings: fs.FetchPushSettings) -> str:
     """The rule, the chosen grid beside the profile's, any problem, and BC's curve on the candidates."""
     current = tuple(settings.evaluation.noise_levels)
     same = np.allclose(current, choice.levels) if len(current) == len(choice.levels) else False
@@ -195,7 +197,7 @@ def render_markdown(choice: NoiseGridChoice, per_seed: np.ndarray, settings: ef.
     lines += ["", "| noise level | BC success (%) | in the grid |", "|---|---|---|"]
     for index, level in enumerate(choice.candidates):
         in_grid = "yes" if any(np.isclose(level, chosen) for chosen in choice.levels) else ""
-        lines.append(f"| {level:g} | {metrics.format_mean_std(per_seed[:, index].tolist())} | {in_grid} |")
+        lines.append(f"| {level:g} | {statistics.format_mean_std(per_seed[:, index].tolist())} | {in_grid} |")
     return "\n".join(lines) + "\n"
 
 
@@ -206,14 +208,14 @@ def render_csv(choice: NoiseGridChoice, per_seed: np.ndarray) -> str:
     writer.writerow(["noise_level", "mean", "std", "n_seeds", *(f"seed_{seed}" for seed in range(len(per_seed))),
                      "in_grid"])
     for index, level in enumerate(choice.candidates):
-        mean, std = metrics.mean_std(per_seed[:, index].tolist())
+        mean, std = statistics.mean_std(per_seed[:, index].tolist())
         writer.writerow([f"{level:g}", f"{mean:.4f}", "" if np.isnan(std) else f"{std:.4f}", len(per_seed),
                          *(f"{value:.4f}" for value in per_seed[:, index]),
                          int(any(np.isclose(level, chosen) for chosen in choice.levels))])
     return buffer.getvalue()
 
 
-def write_noise_grid(choice: NoiseGridChoice, per_seed: np.ndarray, settings: ef.FetchPushSettings,
+def write_noise_grid(choice: NoiseGridChoice, per_seed: np.ndarray, settings: fs.FetchPushSettings,
                      command: str | None = None, wall_time_s: float | None = None) -> list[Path]:
     """Write ``fetchpush_noise_grid.md`` and ``.csv`` into ``figures_dir()`` with provenance."""
     details = {"settings": settings.as_params() | {"n_seeds": settings.n_seeds},
@@ -234,10 +236,10 @@ def noise_grid(profile: str, command: str | None = None, n_jobs: int | None = No
     """The calibration stage: BC's jobs on ``candidates`` (cached), :func:`calibrate_noise_grid`,
     the two files. Trains and evaluates BC only."""
     started = time.perf_counter()
-    settings = ef.sweep_settings(profile)
-    ef.ensure_demonstrations(settings)
-    records = sweep.run_jobs(calibration_jobs(settings, candidates), ef.run_fetchpush_job, n_jobs=n_jobs,
-                             check_result=ef.check_fetchpush_result)
+    settings = fs.sweep_settings(profile)
+    fj.ensure_demonstrations(settings)
+    records = sweep.run_jobs(calibration_jobs(settings, candidates), fj.run_fetchpush_job, n_jobs=n_jobs,
+                             check_result=fj.check_fetchpush_result)
     per_seed = bc_candidate_success(records)
     choice = calibrate_noise_grid(candidates, per_seed)
     files = write_noise_grid(choice, per_seed, settings, command=command, wall_time_s=time.perf_counter() - started)

@@ -24,7 +24,7 @@ def random_policy_curve(noise_levels, n_episodes: int, n_seeds: int) -> dict[str
     ``{"levels": (L,), "success": (n_seeds, L)}``. It never reads its observation, so observation
     noise cannot change its outcome: each seed is rolled out once, clean, and its success holds at
     every level."""
-    levels = fetchpush._check_noise_levels(noise_levels)
+    levels = fetchpush.check_noise_levels(noise_levels)
     success = [fetchpush.evaluate(RandomPolicy(seed), n_episodes, fetchpush.DEFAULT_TEST_SEED).success_percent
                for seed in range(int(n_seeds))]
     return {"levels": levels, "success": np.repeat(np.array(success)[:, None], len(levels), axis=1)}

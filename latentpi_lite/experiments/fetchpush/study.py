@@ -21,7 +21,7 @@ Every job trains one model for ``max(checkpoints)`` updates (no early stopping) 
 parameters after each checkpoint's number of updates on the test episodes (clean, the tables'
 episodes) and on validation rollouts, with the held-out action error; it also evaluates the
 parameters the trainer keeps (``TrainConfig.select_by``), so the selection rules can be compared
-(:mod:`.training_study_report`). Records are ordinary sweep records (cached, resumable, small JSON).
+(:mod:`latentpi_lite.experiments.fetchpush.study_report`). Records are ordinary sweep records (cached, resumable, small JSON).
 """
 
 from __future__ import annotations
@@ -37,9 +37,11 @@ import numpy as np
 from latentpi_lite import config
 from latentpi_lite.core import schema
 from latentpi_lite.experiments.fetchpush import job as fj
+from latentpi_lite.experiments.fetchpush import settings as fs
+from latentpi_lite.experiments.fetchpush import study_settings as tss
 from latentpi_lite.experiments import methods
 from latentpi_lite.experiments import paper
-from latentpi_lite.experiments.profiles import PROFILES, replace_fields, resolve
+from latentpi_lite.experiments.profiles import replace_fields
 from latentpi_lite.runner import code_versions, sweep
 from latentpi_lite.tasks import fetchpush
 
@@ -51,157 +53,17 @@ CODE_VERSION = 1
 #: The module whose code (and what it imports) computes the study's jobs.
 CODE_ROOTS = ("latentpi_lite.experiments.fetchpush.study",)
 
-PARTS = ("size", "weight", "curve", "variant")
-#: The variant part: latent PI trained as in the curve part but for one change each, to
-#: compare a schedule and a batch size with the constant-rate, batch-16 curves. ``cosine`` runs
-#: ``max(checkpoints)`` planned updates and is evaluated at the end only (its intermediate
-#: parameters are mid-decay); ``batch64_bf16`` takes 4x the sequences per update, evaluated after
-#: the same numbers of training sequences as the curve checkpoints up to the last.
-VARIANTS = {"cosine": {"train.schedule": "cosine", "train.warmup_fraction": 0.05},
-            "batch64_bf16": {"train.batch_size": 64, "train.precision": "bf16"}}
 VARIANT_METHODS = (("latent_pi", 20),)
 #: Validation rollouts start here: inside VALIDATION_SEEDS, past the validation demonstrations'
 #: first seeds, disjoint from the test episodes (TEST_SEEDS).
 VALIDATION_ROLLOUT_SEED = fetchpush.VALIDATION_SEEDS.start + 50_000
-DATA_FRACTIONS = (0.25, 0.50, 0.75, 1.00)
 #: The curve part's methods and C (the paper's reported C).
 CURVE_METHODS = tuple((name, method.reported_n_skills) for name, method in methods.METHODS.items())
 WEIGHT_METHODS = (("latent_p", 20), ("latent_pi", 20))
-_STUDY_PREFIX = "study."
-
-
-#: What the study's recipe changes in the profile's FetchPush settings: the learning rate the issue's
-#: 1600-demonstration pilots used (BC 70 % at 1e-3 against 63 % at 3e-3), and a floor on the
-#: observation normaliser's std of sqrt(1e-5) = 3.16 mm, the predecessor's BatchNorm variance eps:
-#: six channels are below it (block and goal heights, the locked fingers and their velocities).
-#: And an average of the parameters (EMA, decay 0.999 per update: about the last 1000 updates),
-#: because at a constant rate BC's success swung by up to 18 points between checkpoints 4000
-#: updates apart (first size-part runs; see docs/decisions.md).
-#: The study evaluates clean episodes only, so the noise grid is pinned (it is in the jobs' params
-#: through the recipe): recalibrating the tables' grid must not re-key the study's cached jobs.
-RECIPE_CHANGES = {"train.learning_rate": 1e-3, "model.normalizer_std_floor": 0.00316, "train.ema_decay": 0.999}
-#: And, outside the quick profile, the full profile's values when the study ran, pinned so that
-#: setting the profiles from its results (their budget, N, lambda, grid) does not re-key its cached
-#: jobs (every part sets N, lambda and the epochs itself; the study evaluates clean episodes only).
-PINNED = {"evaluation.noise_levels": (0.0, 0.025, 0.05, 0.075, 0.1), "evaluation.n_test_episodes": 100,
-          "data.n_train_demos": 400, "data.n_validation_demos": 50, "model.action_weight": 10.0,
-          "train.max_epochs": 40, "train.patience": 40, "train.max_updates": 0, "train.select_by": "action",
-          "train.batch_size": 16, "train.schedule": "constant", "train.warmup_fraction": 0.0,
-          "train.precision": "fp32"}
-#: The weight part's second arm (the cause test): latent P at these lambdas without the floor.
-CAUSE_CHANGES = {"model.normalizer_std_floor": 0.0}
+#: The weight part's second arm (the cause test, :data:`~.study_settings.CAUSE_CHANGES`): latent P.
 CAUSE_METHODS = (("latent_p", 20),)
-
-
-def _counts(values: Any, what: str, minimum: int = 1) -> tuple[int, ...]:
-    values = tuple(values)
-    if not values or any(isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < minimum
-                         for v in values) or list(values) != sorted(set(values)):
-        raise ValueError(f"{what} must be increasing ints >= {minimum}, got {values!r}")
-    return tuple(int(v) for v in values)
-
-
-@dataclass(frozen=True)
-class StudySettings:
-    """What the study trains and how it evaluates (the full profile's values; why: docs/decisions.md,
-    'Training study').
-
-    ``recipe``: the FetchPush settings every model starts from (model, optimiser, evaluation); the
-    study sets ``data.n_train_demos`` (``size_pool`` in the size part, the chosen N after it),
-    ``model.action_weight`` (the weight part's grid, then the chosen one) and the epochs (enough
-    for ``max(checkpoints)`` updates, no early stopping).
-    """
-
-    recipe: fj.FetchPushSettings = dataclasses.field(
-        default_factory=lambda: fj.sweep_settings("full", RECIPE_CHANGES | PINNED))
-    checkpoints: tuple[int, ...] = (1000, 2000, 4000, 6000, 8000, 12000)
-    size_checkpoints: tuple[int, ...] = (1000, 2000, 4000, 8000, 12000, 16000)
-    weight_checkpoints: tuple[int, ...] = (2000, 4000, 8000)
-    variant_updates: int = 12000                          # the variants' budget, in batch-16 updates
-    n_seeds: int = 3
-    n_validation_rollouts: int = 50
-    size_pool: int = 3200                                  # BC's sizes are nested subsets of these
-    size_seeds: int = 2
-    n_demos_candidates: tuple[int, ...] = (1600, 3200)
-    action_weights: tuple[float, ...] = (1.0, 10.0, 100.0)
-    cause_action_weights: tuple[float, ...] = (10.0,)              # CAUSE_CHANGES arm
-    profile: str = "full"
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.recipe, fj.FetchPushSettings):
-            raise ValueError(f"StudySettings.recipe must be FetchPushSettings, got {self.recipe!r}")
-        object.__setattr__(self, "checkpoints", _counts(self.checkpoints, "checkpoints"))
-        object.__setattr__(self, "weight_checkpoints", _counts(self.weight_checkpoints, "weight_checkpoints"))
-        object.__setattr__(self, "size_checkpoints", _counts(self.size_checkpoints, "size_checkpoints"))
-        object.__setattr__(self, "n_demos_candidates", _counts(self.n_demos_candidates, "n_demos_candidates"))
-        for name in ("n_seeds", "size_seeds", "n_validation_rollouts", "size_pool", "variant_updates"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-                raise ValueError(f"StudySettings.{name} must be an int >= 1, got {value!r}")
-        if max(self.n_demos_candidates) > self.size_pool:
-            raise ValueError(f"n_demos_candidates {self.n_demos_candidates} exceed size_pool={self.size_pool}")
-        for name in ("action_weights", "cause_action_weights"):
-            weights = tuple(float(w) for w in getattr(self, name))
-            if any(not math.isfinite(w) or w <= 0 for w in weights) or (not weights and name == "action_weights"):
-                raise ValueError(f"{name} must be positive numbers, got {getattr(self, name)!r}")
-            object.__setattr__(self, name, weights)
-        if self.cause_action_weights and all(getattr(self.recipe.model, name.split(".", 1)[1]) == value
-                                             for name, value in CAUSE_CHANGES.items()):
-            raise ValueError(f"the recipe already has {CAUSE_CHANGES}: the cause arm would repeat it "
-                             "(set cause_action_weights=())")
-        if self.profile not in PROFILES:
-            raise ValueError(f"StudySettings.profile must be one of {PROFILES}, got {self.profile!r}")
-
-    def sizes(self) -> tuple[int, ...]:
-        """BC's training-set sizes: every candidate N at every data fraction, increasing."""
-        return tuple(sorted({fj.n_episodes_for_fraction(f, n) for n in self.n_demos_candidates
-                             for f in DATA_FRACTIONS}))
-
-    def part_recipe(self, part: str, n_demos: int | None = None, action_weight: float | None = None,
-                    variant: str | None = None, cause: bool = False) -> fj.FetchPushSettings:
-        """The FetchPush settings of one part's jobs (``n_demos`` / ``action_weight``: the choices;
-        ``variant``: a key of :data:`VARIANTS`, variant part only)."""
-        if part not in PARTS:
-            raise ValueError(f"part must be one of {PARTS}, got {part!r}")
-        changes: dict[str, Any] = {"data.n_train_demos": self.size_pool if part == "size" else int(n_demos)}
-        if action_weight is not None:
-            changes["model.action_weight"] = float(action_weight)
-        if (part == "variant") != (variant is not None):
-            raise ValueError(f"a variant ({sorted(VARIANTS)}) is needed by, and only by, the variant part")
-        if variant is not None:
-            changes |= VARIANTS[variant]
-        if cause:
-            changes |= CAUSE_CHANGES
-        return replace_fields(self.recipe, changes)
-
-    def checkpoints_of(self, part: str, variant: str | None = None) -> tuple[int, ...]:
-        """The update counts a part's jobs are evaluated after (in their own batch size's updates)."""
-        if part == "variant":
-            if variant == "cosine":
-                return (self.variant_updates,)
-            scale = VARIANTS[variant]["train.batch_size"] // self.recipe.train.batch_size
-            return tuple(sorted({max(1, c // scale) for c in self.checkpoints if c <= self.variant_updates}))
-        return {"weight": self.weight_checkpoints, "size": self.size_checkpoints}.get(part, self.checkpoints)
-
-
-#: Per profile, the fields that differ from the full profile. Quick: a few updates on the quick
-#: recipe's 8 demonstrations, every part and rule exercised.
-OVERRIDES = {
-    "quick": {"profile": "quick", "checkpoints": (1, 2, 4), "weight_checkpoints": (1, 2), "n_seeds": 2,
-              "size_checkpoints": (1, 2), "size_seeds": 2, "variant_updates": 4,
-              "n_validation_rollouts": 2, "size_pool": 8, "n_demos_candidates": (4, 8),
-              "action_weights": (10.0, 100.0), "cause_action_weights": (10.0,)},
-    "full": {},
-}
-
-
-def study_settings(profile: str, overrides: dict[str, Any] | None = None) -> StudySettings:
-    """The study's settings for ``profile``: its recipe is the profile's FetchPush settings with
-    :data:`RECIPE_CHANGES` (and :data:`PINNED` outside quick). The study sizes both the full and
-    the paper profile, so ``"paper"`` gets the full profile's study (:func:`study_results_dir`)."""
-    profile = "full" if profile == "paper" else profile
-    base = StudySettings(recipe=fj.sweep_settings(profile, RECIPE_CHANGES | ({} if profile == "quick" else PINNED)))
-    return replace_fields(resolve(base, OVERRIDES, profile), overrides or {})
+#: The prefix of the study's own params in a job (``study.part``, ``study.checkpoints``, ...).
+STUDY_PREFIX = "study."
 
 
 # --------------------------------------------------------------------------------------------
@@ -209,26 +71,26 @@ def study_settings(profile: str, overrides: dict[str, Any] | None = None) -> Stu
 # --------------------------------------------------------------------------------------------
 
 def make_job(part: str, method: str, n_skills: int | None, data_fraction: float, seed: int,
-             recipe: fj.FetchPushSettings, study: StudySettings, inputs: dict | None = None,
+             recipe: fs.FetchPushSettings, study: tss.StudySettings, inputs: dict | None = None,
              variant: str | None = None) -> sweep.Job:
     """One study job: ``recipe``'s job params plus the study's (``study.part``, checkpoints, rollouts)."""
     params = recipe.job_params(method) | {
-        f"{_STUDY_PREFIX}part": part, f"{_STUDY_PREFIX}checkpoints": study.checkpoints_of(part, variant),
-        f"{_STUDY_PREFIX}n_validation_rollouts": study.n_validation_rollouts}
+        f"{STUDY_PREFIX}part": part, f"{STUDY_PREFIX}checkpoints": study.checkpoints_of(part, variant),
+        f"{STUDY_PREFIX}n_validation_rollouts": study.n_validation_rollouts}
     return sweep.Job(experiment=EXPERIMENT, task=TASK, method=method, n_skills=n_skills,
                      data_fraction=float(data_fraction), seed=seed, profile=study.profile, params=params,
                      inputs=fj.job_inputs(recipe) if inputs is None else inputs,
                      code_version=code_versions.code_version(EXPERIMENT, CODE_VERSION, CODE_ROOTS))
 
 
-def size_jobs(study: StudySettings) -> list[sweep.Job]:
+def size_jobs(study: tss.StudySettings) -> list[sweep.Job]:
     recipe = study.part_recipe("size")
     inputs = fj.job_inputs(recipe)
     return [make_job("size", "bc", None, size / study.size_pool, seed, recipe, study, inputs)
             for size in study.sizes() for seed in range(study.size_seeds)]
 
 
-def weight_jobs(study: StudySettings, n_demos: int) -> list[sweep.Job]:
+def weight_jobs(study: tss.StudySettings, n_demos: int) -> list[sweep.Job]:
     jobs = []
     for weight in study.action_weights:
         recipe = study.part_recipe("weight", n_demos, weight)
@@ -242,16 +104,16 @@ def weight_jobs(study: StudySettings, n_demos: int) -> list[sweep.Job]:
     return jobs
 
 
-def curve_jobs(study: StudySettings, n_demos: int, action_weight: float) -> list[sweep.Job]:
+def curve_jobs(study: tss.StudySettings, n_demos: int, action_weight: float) -> list[sweep.Job]:
     recipe = study.part_recipe("curve", n_demos, action_weight)
     inputs = fj.job_inputs(recipe)
     return [make_job("curve", method, c, 1.0, seed, recipe, study, inputs)
             for method, c in CURVE_METHODS for seed in range(study.n_seeds)]
 
 
-def variant_jobs(study: StudySettings, n_demos: int, action_weight: float) -> list[sweep.Job]:
+def variant_jobs(study: tss.StudySettings, n_demos: int, action_weight: float) -> list[sweep.Job]:
     jobs = []
-    for variant in VARIANTS:
+    for variant in tss.VARIANTS:
         recipe = study.part_recipe("variant", n_demos, action_weight, variant)
         inputs = fj.job_inputs(recipe)
         jobs += [make_job("variant", method, c, 1.0, seed, recipe, study, inputs, variant)
@@ -259,14 +121,14 @@ def variant_jobs(study: StudySettings, n_demos: int, action_weight: float) -> li
     return jobs
 
 
-def split_job(job: sweep.Job) -> tuple[fj.FetchPushSettings, dict[str, Any]]:
+def split_job(job: sweep.Job) -> tuple[fs.FetchPushSettings, dict[str, Any]]:
     """A study job's FetchPush settings and its study params (without the prefix)."""
     params = dict(job.params)
-    study = {name[len(_STUDY_PREFIX):]: value for name, value in params.items() if name.startswith(_STUDY_PREFIX)}
+    study = {name[len(STUDY_PREFIX):]: value for name, value in params.items() if name.startswith(STUDY_PREFIX)}
     if set(study) != {"part", "checkpoints", "n_validation_rollouts"}:
         raise ValueError(f"job {job!r} is not a training-study job (study params {sorted(study)})")
-    rest = tuple((n, v) for n, v in job.params if not n.startswith(_STUDY_PREFIX))
-    return fj.FetchPushSettings.from_job(dataclasses.replace(job, params=rest)), study
+    rest = tuple((n, v) for n, v in job.params if not n.startswith(STUDY_PREFIX))
+    return fs.FetchPushSettings.from_job(dataclasses.replace(job, params=rest)), study
 
 
 def encoder_gradient_norms(model, obs, actions, mask) -> dict[str, float]:
@@ -401,7 +263,7 @@ def check_study_result(fields: dict, result: dict) -> list[str]:
     if problems:
         return problems
     params = dict(fields["params"])
-    wanted = list(params[f"{_STUDY_PREFIX}checkpoints"])
+    wanted = list(params[f"{STUDY_PREFIX}checkpoints"])
     if result["checkpoints"] != wanted:
         problems.append(f"result.checkpoints {result['checkpoints']} differ from the job's {wanted}")
     for name in ("test_success_percent", "validation_rollout_success_percent", "validation_action_mse"):
@@ -411,8 +273,8 @@ def check_study_result(fields: dict, result: dict) -> list[str]:
     for name in ("ema_test_success_percent", "ema_validation_rollout_success_percent", "ema_validation_action_mse"):
         if len(result[name]) != n_average:
             problems.append(f"result.{name} has {len(result[name])} values; the job's average gives {n_average}")
-    if result["part"] != params[f"{_STUDY_PREFIX}part"]:
-        problems.append(f"result.part {result['part']!r} is not the job's {params[f'{_STUDY_PREFIX}part']!r}")
+    if result["part"] != params[f"{STUDY_PREFIX}part"]:
+        problems.append(f"result.part {result['part']!r} is not the job's {params[f'{STUDY_PREFIX}part']!r}")
     return problems + _derived_problems(fields, params, result)
 
 
@@ -454,7 +316,7 @@ def _result(records: list[dict], job: sweep.Job) -> dict:
     key = sweep.job_key(job)
     if key not in by_key:
         raise ValueError(f"training study: no result for {job.method} seed {job.seed} "
-                         f"({dict(job.params)[_STUDY_PREFIX + 'part']} part); run it first")
+                         f"({dict(job.params)[STUDY_PREFIX + 'part']} part); run it first")
     return by_key[key]["result"]
 
 
@@ -465,7 +327,7 @@ def plateau(result: dict) -> float:
     return float(result["kept_test_success_percent"])
 
 
-def bc_sizes(study: StudySettings, records: list[dict]) -> dict[int, list[float]]:
+def bc_sizes(study: tss.StudySettings, records: list[dict]) -> dict[int, list[float]]:
     """``{size: [plateau per seed]}`` of the size part."""
     out: dict[int, list[float]] = {}
     for job in size_jobs(study):
@@ -478,17 +340,10 @@ def paper_bc_row() -> tuple[float, ...]:
     """The paper's Table Ib BC row (25, 50, 75, 100 % of the data), in %: the size rule's target,
     read from the paper's file (:mod:`latentpi_lite.experiments.paper`) when asked for."""
     row = paper.method_values("table_1b", "bc")
-    return tuple(row[fraction][0] for fraction in DATA_FRACTIONS)
+    return tuple(row[fraction][0] for fraction in tss.DATA_FRACTIONS)
 
 
-def __getattr__(name: str):
-    """``PAPER_BC_ROW``: :func:`paper_bc_row`, computed on access (the paper's file is not read at import)."""
-    if name == "PAPER_BC_ROW":
-        return paper_bc_row()
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def choose_n_demos(study: StudySettings, records: list[dict]) -> tuple[int, dict[int, float]]:
+def choose_n_demos(study: tss.StudySettings, records: list[dict]) -> tuple[int, dict[int, float]]:
     """The candidate N whose BC row (plateaus at 25 / 50 / 75 / 100 % of N, seed means) is closest
     to :func:`paper_bc_row` by root mean square; ties go to the smaller N. Returns N and
     ``{candidate: rms}``."""
@@ -496,12 +351,12 @@ def choose_n_demos(study: StudySettings, records: list[dict]) -> tuple[int, dict
     distances = {}
     target = np.array(paper_bc_row())
     for n in study.n_demos_candidates:
-        row = [means[fj.n_episodes_for_fraction(f, n)] for f in DATA_FRACTIONS]
+        row = [means[fj.n_episodes_for_fraction(f, n)] for f in tss.DATA_FRACTIONS]
         distances[n] = float(np.sqrt(np.mean((np.array(row) - target) ** 2)))
     return min(distances, key=lambda n: (distances[n], n)), distances
 
 
-def choose_action_weight(study: StudySettings, records: list[dict], n_demos: int
+def choose_action_weight(study: tss.StudySettings, records: list[dict], n_demos: int
                          ) -> tuple[float, dict[float, float]]:
     """The lambda with the highest mean validation-rollout success at the last weight checkpoint,
     over latent P and latent PI and every seed; ties go to the smaller lambda. Returns it and
@@ -528,10 +383,10 @@ class StudyResults:
     records: dict[str, list[dict]]
 
     def all_records(self) -> list[dict]:
-        return [record for part in PARTS for record in self.records.get(part, [])]
+        return [record for part in tss.PARTS for record in self.records.get(part, [])]
 
 
-def run_study(study: StudySettings, n_jobs: int | None = None, progress: bool = True,
+def run_study(study: tss.StudySettings, n_jobs: int | None = None, progress: bool = True,
               with_variants: bool = True) -> StudyResults:
     """The parts in order, each rule applied to the part before (cached, resumable). Runs under
     the study's profile (``config.profile_scope``): its demonstrations and results cache are the
@@ -540,8 +395,8 @@ def run_study(study: StudySettings, n_jobs: int | None = None, progress: bool = 
         return _run_study(study, n_jobs, progress, with_variants)
 
 
-def _run_study(study: StudySettings, n_jobs: int | None, progress: bool, with_variants: bool) -> StudyResults:
-    def run(recipe: fj.FetchPushSettings, make_jobs) -> list[dict]:
+def _run_study(study: tss.StudySettings, n_jobs: int | None, progress: bool, with_variants: bool) -> StudyResults:
+    def run(recipe: fs.FetchPushSettings, make_jobs) -> list[dict]:
         fj.ensure_demonstrations(recipe)              # first: the jobs' keys name the files' hashes
         return list(sweep.run_jobs(make_jobs(), run_study_job, n_jobs=n_jobs, progress=progress,
                                    check_result=check_study_result))

@@ -4,7 +4,7 @@ the ``convergence`` stage of ``reproduce``.
 :func:`curve_rows` flattens every study record to one row per model and checkpoint;
 :func:`selection_rules` compares ways of picking the kept parameters by the test success they
 give; :func:`plateau_budgets` says, per method, the fewest updates within ``tolerance`` points of
-its plateau (what the profiles are sized from). The runs themselves: :mod:`.training_study`.
+its plateau (what the profiles are sized from). The runs themselves: :mod:`.study` (its settings: :mod:`.study_settings`).
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ import numpy as np
 from latentpi_lite import config, provenance
 from latentpi_lite.experiments import methods, paper
 from latentpi_lite.experiments.fetchpush import study as ts
+from latentpi_lite.experiments.fetchpush import study_settings as tss
 from latentpi_lite.experiments.stage import StageOutput
 
 CSV_COLUMNS = ("part", "variant", "method", "label", "n_skills", "seed", "n_train_episodes", "action_weight",
@@ -33,7 +34,7 @@ def paper_full_data() -> dict[str, float]:
 
 
 def _variant(params: dict[str, Any]) -> str:
-    for name, changes in ts.VARIANTS.items():
+    for name, changes in tss.VARIANTS.items():
         if params["study.part"] == "variant" and all(params.get(k) == v for k, v in changes.items()):
             return name
     return ""
@@ -165,7 +166,7 @@ def weight_table(records: list[dict]) -> dict[tuple[str, float, float], dict[str
     return {key: {name: float(np.mean(values)) for name, values in cell.items()} for key, cell in out.items()}
 
 
-def plot_study(study: ts.StudySettings, results: ts.StudyResults):
+def plot_study(study: tss.StudySettings, results: ts.StudyResults):
     """Three panels: success against updates (curve part, variants as markers), BC's plateau
     against the number of demonstrations (size part, the paper's BC row at the chosen N), and
     validation success against the action weight (weight part)."""
@@ -208,7 +209,7 @@ def plot_study(study: ts.StudySettings, results: ts.StudyResults):
     ax.plot(xs, [np.mean(sizes[x]) for x in xs], color=colours["bc"], marker="o", label="BC plateau (ours)")
     for x in xs:
         ax.scatter([x] * len(sizes[x]), sizes[x], color=colours["bc"], s=10, alpha=0.5)
-    paper_x = [round(f * results.n_demos) for f in ts.DATA_FRACTIONS]
+    paper_x = [round(f * results.n_demos) for f in tss.DATA_FRACTIONS]
     ax.plot(paper_x, ts.paper_bc_row(), color="black", ls="--", marker="x", label=f"paper BC row at N = {results.n_demos}")
     ax.set_xlabel("training demonstrations")
     ax.set_ylabel("clean test success (%)")
@@ -220,7 +221,7 @@ def plot_study(study: ts.StudySettings, results: ts.StudyResults):
     table = weight_table(results.records["weight"])
     floor = study.recipe.model.normalizer_std_floor
     arms = [(method, floor, "-", "") for method, _ in ts.WEIGHT_METHODS]
-    arms += [(method, ts.CAUSE_CHANGES["model.normalizer_std_floor"], "--", ", no normaliser floor")
+    arms += [(method, tss.CAUSE_CHANGES["model.normalizer_std_floor"], "--", ", no normaliser floor")
              for method, _ in ts.CAUSE_METHODS]
     for method, arm_floor, style, suffix in arms:
         weights = sorted(w for m, w, f in table if m == method and f == arm_floor)
@@ -240,7 +241,7 @@ def plot_study(study: ts.StudySettings, results: ts.StudyResults):
     return figure
 
 
-def render_markdown(study: ts.StudySettings, results: ts.StudyResults, tolerance: float = 3.0) -> str:
+def render_markdown(study: tss.StudySettings, results: ts.StudyResults, tolerance: float = 3.0) -> str:
     """The study's findings as Markdown: the two choices with their evidence, the selection rules,
     the plateau budgets and the seconds per update."""
     lines = ["# FetchPush training study", "",
@@ -325,16 +326,16 @@ def render_markdown(study: ts.StudySettings, results: ts.StudyResults, tolerance
 
 
 def convergence(profile: str, command: str | None = None, n_jobs: int | None = None,
-                study: ts.StudySettings | None = None, progress: bool = True) -> StageOutput:
+                study: tss.StudySettings | None = None, progress: bool = True) -> StageOutput:
     """The ``convergence`` stage: run (or read) the study, write ``convergence.csv``, ``.png``
     and ``.md`` into ``figures_dir()`` with provenance."""
     started = time.perf_counter()
-    study = ts.study_settings(profile) if study is None else study
+    study = tss.study_settings(profile) if study is None else study
     with config.profile_scope(study.profile):      # the paper profile reads the full profile's study
         return _write_outputs(study, ts.run_study(study, n_jobs=n_jobs, progress=progress), command, started)
 
 
-def _write_outputs(study: ts.StudySettings, results: ts.StudyResults, command: str | None,
+def _write_outputs(study: tss.StudySettings, results: ts.StudyResults, command: str | None,
                    started: float) -> StageOutput:
     import matplotlib.pyplot as plt
 

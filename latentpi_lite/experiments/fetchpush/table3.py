@@ -5,7 +5,7 @@ Table III measures the disturbances themselves (:mod:`latentpi_lite.tasks.fetchp
 kinds, units, :data:`fetchpush.DISTURBANCE_LEVELS`). Its cells are exactly Table Ib's at 100 % of
 the data (BC, MDN (10), latent P (20), latent PI (20); ``table_3_seeds`` seeds, of which Table Ib
 shows the first ``n_seeds``), so the same jobs serve
-both: :func:`~.fetchpush_tables.table_job` gives those cells the disturbance grid, and their
+both: :func:`~latentpi_lite.experiments.fetchpush.tables.table_job` gives those cells the disturbance grid, and their
 results carry ``disturbance_success_percent`` and ``disturbance_levels`` (``{kind: [per level]}``).
 The scripted expert (memoryless state feedback, nominal settings, :class:`fetchpush.ExpertPolicy`)
 is the reference row, one deterministic run, cached as its own job in :data:`REFERENCE_EXPERIMENT`.
@@ -25,8 +25,12 @@ from typing import Iterable, Mapping
 import numpy as np
 
 from latentpi_lite import config, provenance
-from latentpi_lite.core import metrics, schema
+from latentpi_lite.core import schema, statistics
 from latentpi_lite.experiments.fetchpush import tables as ef
+from latentpi_lite.experiments.fetchpush import layout
+from latentpi_lite.experiments.fetchpush import settings as fs
+from latentpi_lite.experiments.fetchpush import protocol as fetchpush_protocol
+from latentpi_lite.experiments.fetchpush import job as fj
 from latentpi_lite.experiments import methods
 from latentpi_lite.experiments.stage import StageOutput
 from latentpi_lite.runner import code_versions, sweep
@@ -60,21 +64,21 @@ def _level_label(kind: str, level: float) -> str:
 
 def rows() -> list[tuple[str, str, int | None]]:
     """``(row label, method, C)`` of the trained rows, in Table Ib's order."""
-    return [(methods.LABELS[name] + (f" ({c})" if c else ""), name, c) for name, c in ef.DATA_FRACTION_SKILLS.items()]
+    return [(methods.LABELS[name] + (f" ({c})" if c else ""), name, c) for name, c in layout.DATA_FRACTION_SKILLS.items()]
 
 
-def table_3_jobs(settings: ef.FetchPushSettings) -> list[sweep.Job]:
+def table_3_jobs(settings: fs.FetchPushSettings) -> list[sweep.Job]:
     """The trained models' jobs: Table Ib's at 100 % of the data (with the disturbance grid)."""
-    inputs = ef.job_inputs(settings)
+    inputs = fj.job_inputs(settings)
     return [ef.table_job(method, c, 1.0, seed, settings, inputs)
             for _, method, c in rows() for seed in range(settings.table_3_seeds)]
 
 
-def expert_job(settings: ef.FetchPushSettings,
+def expert_job(settings: fs.FetchPushSettings,
                levels: Mapping[str, tuple[float, ...]] = fetchpush.DISTURBANCE_LEVELS) -> sweep.Job:
     """The scripted expert's job: the test-episode count and the grid, the robot model's hash."""
     params = {"evaluation.n_test_episodes": settings.evaluation.n_test_episodes,
-              ef.DISTURBANCE_PARAM: ef.disturbance_param(levels)}
+              fetchpush_protocol.DISTURBANCE_PARAM: fetchpush_protocol.disturbance_param(levels)}
     return sweep.Job(experiment=REFERENCE_EXPERIMENT, task=ef.TASK, method=EXPERT_METHOD, n_skills=None,
                      data_fraction=1.0, seed=0, profile=settings.profile, params=params,
                      inputs={"robot_model": fetchpush.robot_model_sha256()},
@@ -88,7 +92,7 @@ def run_expert_job(job: sweep.Job) -> dict:
     ``test_seed``, ``eval_wall_time_s``."""
     if job.input_hash("robot_model") != fetchpush.robot_model_sha256():
         raise ValueError(f"job {job!r}: the robot model changed since the job was listed")
-    _, grid = ef.split_disturbances(job)
+    _, grid = fetchpush_protocol.split_disturbances(job)
     n_episodes = int(job.param("evaluation.n_test_episodes"))
     started = time.perf_counter()
     clean = fetchpush.evaluate(fetchpush.ExpertPolicy(), n_episodes, fetchpush.DEFAULT_TEST_SEED)
@@ -102,8 +106,8 @@ def run_expert_job(job: sweep.Job) -> dict:
 
 
 EXPERT_SCHEMA = {"success_percent": schema.Number(0, 100), "clean_success": schema.ListOf(bool),
-                 "disturbance_levels": ef.PROTOCOL_SCHEMA["disturbance_levels"],
-                 "disturbance_success_percent": ef.PROTOCOL_SCHEMA["disturbance_success_percent"],
+                 "disturbance_levels": fetchpush_protocol.PROTOCOL_SCHEMA["disturbance_levels"],
+                 "disturbance_success_percent": fetchpush_protocol.PROTOCOL_SCHEMA["disturbance_success_percent"],
                  "test_seed": schema.Number(0, integer=True), "eval_wall_time_s": schema.Number(0)}
 
 
@@ -119,7 +123,7 @@ def check_expert_result(fields: dict, result: dict) -> list[str]:
         problems.append(f"{n_episodes} clean episodes; the job runs {params['evaluation.n_test_episodes']}")
     elif abs(result["success_percent"] - 100 * sum(result["clean_success"]) / n_episodes) > 1e-6:
         problems.append(f"result.success_percent {result['success_percent']} is not the clean episodes' rate")
-    return problems + ef.protocol_problems(params, result)
+    return problems + fetchpush_protocol.protocol_problems(params, result)
 
 
 # --------------------------------------------------------------------------------------------
@@ -136,13 +140,13 @@ class Table3Data:
     values: dict[tuple[str, str], dict[int, list[float]]]         # (row, kind) -> {seed: [% per level]}
 
 
-def build_table_3(records: Iterable[dict], expert_record: dict, settings: ef.FetchPushSettings,
+def build_table_3(records: Iterable[dict], expert_record: dict, settings: fs.FetchPushSettings,
                   levels: Mapping[str, tuple[float, ...]] = fetchpush.DISTURBANCE_LEVELS) -> Table3Data:
     """Aggregate the trained rows' records and the expert's into Table III; ValueError names any
     missing seed or a result whose grid is not ``levels``."""
     levels = fetchpush.check_disturbance_levels(levels)
     by_key = {record["key"]: record for record in records}
-    inputs = ef.job_inputs(settings)
+    inputs = fj.job_inputs(settings)
     clean: dict[str, dict[int, float]] = {}
     values: dict[tuple[str, str], dict[int, list[float]]] = {}
 
@@ -165,7 +169,7 @@ def build_table_3(records: Iterable[dict], expert_record: dict, settings: ef.Fet
     return Table3Data([label for label, _, _ in rows()] + [EXPERT_ROW], dict(levels), clean, values)
 
 
-def render_markdown(table: Table3Data, settings: ef.FetchPushSettings) -> str:
+def render_markdown(table: Table3Data, settings: fs.FetchPushSettings) -> str:
     """One Markdown table per kind: each row's clean success and its success at every level."""
     lines = ["# Table III (beyond the paper): FetchPush success rate (%) under disturbances", "",
              f"Each cell: mean ± std over {settings.table_3_seeds} seeds (sample std, ddof = 1); the scripted expert "
@@ -179,8 +183,8 @@ def render_markdown(table: Table3Data, settings: ef.FetchPushSettings) -> str:
         lines += [f"## {KIND_TITLES[kind]}", "", "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
         for row in table.rows:
             per_seed = table.values[(row, kind)]
-            cells = [metrics.format_mean_std(list(table.clean[row].values()))]
-            cells += [metrics.format_mean_std([rates[index] for rates in per_seed.values()])
+            cells = [statistics.format_mean_std(list(table.clean[row].values()))]
+            cells += [statistics.format_mean_std([rates[index] for rates in per_seed.values()])
                       for index in range(len(kind_levels))]
             lines.append(f"| {row} | " + " | ".join(cells) + " |")
         lines.append("")
@@ -199,7 +203,7 @@ def render_csv(table: Table3Data) -> str:
                      *(f"seed_{seed}" for seed in range(n_seeds))])
 
     def line(row: str, kind: str, level: float, unit: str, per_seed: dict[int, float]) -> None:
-        mean, std = metrics.mean_std(list(per_seed.values()))
+        mean, std = statistics.mean_std(list(per_seed.values()))
         writer.writerow([TABLE, row, kind, f"{level:g}", unit, f"{mean:.4f}", "" if np.isnan(std) else f"{std:.4f}",
                          len(per_seed), *(f"{per_seed[seed]:.4f}" if seed in per_seed else "" for seed in range(n_seeds))])
 
@@ -212,7 +216,7 @@ def render_csv(table: Table3Data) -> str:
     return buffer.getvalue()
 
 
-def write_table_3(records: Iterable[dict], expert_record: dict, settings: ef.FetchPushSettings,
+def write_table_3(records: Iterable[dict], expert_record: dict, settings: fs.FetchPushSettings,
                   command: str | None = None, wall_time_s: float | None = None) -> list[Path]:
     """Write ``table_3.md`` and ``table_3.csv`` into ``figures_dir()`` with provenance; return the paths."""
     data = build_table_3(records, expert_record, settings)
@@ -231,10 +235,10 @@ def table_3(profile: str, command: str | None = None, n_jobs: int | None = None)
     """Table III: run (or read) Table Ib's 100 % cells with the disturbance grid and the scripted
     expert's job, then write ``table_3.md`` and ``.csv``."""
     started = time.perf_counter()
-    settings = ef.sweep_settings(profile)
-    ef.ensure_demonstrations(settings)
-    records = sweep.run_jobs(table_3_jobs(settings), ef.run_fetchpush_job, n_jobs=n_jobs,
-                             check_result=ef.check_fetchpush_result)
+    settings = fs.sweep_settings(profile)
+    fj.ensure_demonstrations(settings)
+    records = sweep.run_jobs(table_3_jobs(settings), fj.run_fetchpush_job, n_jobs=n_jobs,
+                             check_result=fj.check_fetchpush_result)
     expert = sweep.run_jobs([expert_job(settings)], run_expert_job, n_jobs=1, progress=False,
                             check_result=check_expert_result)
     files = write_table_3(records, expert[0], settings, command=command, wall_time_s=time.perf_counter() - started)

@@ -2,13 +2,13 @@
 
 One function per table/figure (:func:`table_1a`, :func:`table_1b`, :func:`table_2a`,
 :func:`table_2b`, :func:`noise_curves_figure`); ``python -m latentpi_lite reproduce --only table_1a``
-calls them, notebook 04 calls them cell by cell (Table III: :mod:`.fetchpush_table3`; the noise
-grid's calibration: :mod:`.fetchpush_noise_grid`). Each one
+calls them, notebook 04 calls them cell by cell (Table III: :mod:`.table3`; the noise grid's
+calibration: :mod:`.calibration`). Each one
 
-1. makes sure the demonstration files exist (:func:`ensure_demonstrations`: collected once per
+1. makes sure the demonstration files exist (:func:`.job.ensure_demonstrations`: collected once per
    profile under ``config.results_dir() / "fetchpush_demos"``, written atomically);
 2. lists its cells as :class:`latentpi_lite.runner.sweep.Job` s (:func:`table_jobs`) and runs them
-   through :func:`latentpi_lite.runner.sweep.run_jobs` with :func:`run_fetchpush_job` (cached,
+   through :func:`latentpi_lite.runner.sweep.run_jobs` with :func:`.job.run_fetchpush_job` (cached,
    resumable, parallel);
 3. writes ``figures/<table>.md`` and ``.csv`` (ours ``mean ± std`` over seeds beside the paper's, the
    per-seed values in the CSV) with provenance beside each.
@@ -18,13 +18,13 @@ several tables (latent PI with C = 20 on 100 % of the data is in all five; BC on
 IIb and III) is one job, trained and evaluated once: :func:`table_job` is the job of a cell, and
 gives Table III's cells (Table Ib's at 100 % of the data) the disturbance grid as well. A job's
 cache key holds its settings, the content hashes of both demonstration files and of the robot
-model (:func:`job_inputs`) and :data:`CODE_VERSION`; a cached result is used only if it passes
-:func:`check_fetchpush_result`.
+model (:func:`.job.job_inputs`) and :data:`CODE_VERSION`; a cached result is used only if it passes
+:func:`.job.check_fetchpush_result`.
 
-What one job does, its settings and the demonstration cache: :mod:`.fetchpush_job`; what it
-measures besides clean success (the noise protocol, the disturbances): :mod:`.fetchpush_protocol`;
-the notebooks' plots and statistics: :mod:`.fetchpush_notebook`; the methods: :mod:`.methods`.
-Their public names are importable from here too.
+The settings and profiles: :mod:`.settings`; what one job does and the demonstration cache:
+:mod:`.job`; what it measures besides clean success (the noise protocol, the disturbances):
+:mod:`.protocol`; the notebooks' plots and statistics: :mod:`.figures`; the methods:
+:mod:`latentpi_lite.experiments.methods`.
 """
 
 from __future__ import annotations
@@ -38,22 +38,18 @@ from typing import Iterable, Mapping
 
 import numpy as np
 
-from latentpi_lite.core import metrics
+from latentpi_lite.core import statistics
 from latentpi_lite.experiments import methods
-from latentpi_lite.experiments.fetchpush.job import (  # noqa: F401  (re-exported: one place to import from)
-    DEMOS_FOLDER, INPUT_NAMES, OVERRIDES, FetchPushData, FetchPushEvaluation, RESULT_SCHEMA, FetchPushSettings,
-    check_fetchpush_result, check_job_inputs, demonstration_hash, demonstrations_path, ensure_demonstrations,
-    job_inputs, load_job_demonstrations, model_config, n_episodes_for_fraction, run_fetchpush_job,
-    sweep_settings, train_config, train_model, validation_action_error)
-from latentpi_lite.experiments.fetchpush.figures import (  # noqa: F401  (re-exported)
-    RandomPolicy, demonstration_statistics, plot_demonstration_actions, plot_demonstration_paths,
-    plot_noise_curves, random_policy_curve)
-from latentpi_lite.experiments.fetchpush.protocol import (  # noqa: F401  (re-exported)
-    DISTURBANCE_PARAM, NOISE_UNITS, PROTOCOL_SCHEMA, disturbance_param, evaluate_policy, protocol_problems,
-    split_disturbances)
+from latentpi_lite.experiments.fetchpush import figures as fetchpush_figures
+from latentpi_lite.experiments.fetchpush import job as fj
+from latentpi_lite.experiments.fetchpush import protocol
+from latentpi_lite.experiments.fetchpush import settings as fs
 from latentpi_lite import config, provenance
 from latentpi_lite.runner import code_versions, sweep
 from latentpi_lite.experiments import paper
+from latentpi_lite.experiments.fetchpush import layout
+from latentpi_lite.experiments.fetchpush.layout import (DATA_FRACTION_SKILLS, DATA_FRACTIONS, SKILL_COUNTS, TABLE_SPECS,
+                                                       TABLES)
 from latentpi_lite.experiments.stage import StageOutput
 from latentpi_lite.tasks import fetchpush
 
@@ -62,23 +58,10 @@ TASK = "fetchpush"
 
 CODE_VERSION = 2
 """Part of every job's key (:func:`make_job`) while the code is the registered one: bump it by hand
-when :func:`run_fetchpush_job` (or what it calls: training, the policy, the evaluation) changes what
+when :func:`.job.run_fetchpush_job` (or what it calls: training, the policy, the evaluation) changes what
 it computes, then register it (:mod:`latentpi_lite.runner.code_versions`)."""
 #: The modules whose code (and everything they import in the package) computes the jobs.
 CODE_ROOTS = ("latentpi_lite.experiments.fetchpush.job",)
-
-#: Kept for tests and notebooks; views of :data:`latentpi_lite.experiments.methods.METHODS`.
-METHOD_HEADS = {name: method.head for name, method in methods.METHODS.items()}
-METHOD_UNUSED_FIELDS = {name: method.unused_settings for name, method in methods.METHODS.items()}
-
-SKILL_COUNTS = (5, 10, 20, 100)            # Table Ia / IIa columns
-DATA_FRACTIONS = (0.25, 0.50, 0.75, 1.00)  # Table Ib / IIb columns
-#: Table Ib / IIb rows: each method at the C the paper reports (BC has no skills).
-DATA_FRACTION_SKILLS = {name: method.reported_n_skills for name, method in methods.METHODS.items()}
-
-TABLES = ("table_1a", "table_1b", "table_2a", "table_2b")
-
-
 
 class _PaperValues(Mapping):
     """table -> :func:`latentpi_lite.experiments.paper.table_values` of it, read when first looked up."""
@@ -100,72 +83,27 @@ class _PaperValues(Mapping):
 PAPER_VALUES: Mapping[str, dict[tuple[str, str], dict[float, tuple[float, float]]]] = _PaperValues()
 
 
-#: What each table reports, over which axis, and whether methods without skills (BC) have a row
-#: (Table Ia: no; Table IIa: yes, the same value in every column).
-TABLE_SPECS = {
-    "table_1a": {"metric": "success_percent", "axis": "n_skills", "skill_free_row": False,
-                 "title": "Table Ia: FetchPush success rate (%) vs number of skills C (100 % of the data)"},
-    "table_1b": {"metric": "success_percent", "axis": "data_fraction", "skill_free_row": True,
-                 "title": "Table Ib: FetchPush success rate (%) vs fraction of the training data"},
-    "table_2a": {"metric": "robustness_auc", "axis": "n_skills", "skill_free_row": True,
-                 "title": "Table IIa: robustness AUC (%) vs number of skills C (100 % of the data)"},
-    "table_2b": {"metric": "robustness_auc", "axis": "data_fraction", "skill_free_row": True,
-                 "title": "Table IIb: robustness AUC (%) vs fraction of the training data"},
-}
-
-
-def _table_spec(table: str) -> dict:
-    if table not in TABLE_SPECS:
-        raise ValueError(f"table must be one of {TABLES}, got {table!r}")
-    return TABLE_SPECS[table]
-
-
-def table_rows(table: str) -> list[tuple[str, str]]:
-    """A table's rows ``(paper row label, method)``: the methods of the registry
-    (:data:`methods.METHODS`) in its order, those without skills only where the table has a row for
-    them; over the data fraction (Ib, IIb) a label carries the C the method is reported at: ``"MDN (10)"``."""
-    spec = _table_spec(table)
-    rows = []
-    for method in methods.METHODS.values():
-        if not (method.has_skills or spec["skill_free_row"]):
-            continue
-        suffix = f" ({method.reported_n_skills})" if method.has_skills and spec["axis"] == "data_fraction" else ""
-        rows.append((method.paper_row + suffix, method.name))
-    return rows
-
-
-def table_columns(table: str) -> tuple[float, ...]:
-    """A table's columns: :data:`SKILL_COUNTS` (Ia, IIa) or :data:`DATA_FRACTIONS` (Ib, IIb)."""
-    return SKILL_COUNTS if _table_spec(table)["axis"] == "n_skills" else DATA_FRACTIONS
-
-
-def table_shape(table: str) -> tuple[list[tuple[str, str]], tuple[float, ...]]:
-    """A table's rows (:func:`table_rows`) and columns (:func:`table_columns`): what the paper's
-    file must hold for it (:mod:`latentpi_lite.experiments.paper` checks)."""
-    return table_rows(table), table_columns(table)
-
-
 # --------------------------------------------------------------------------------------------
 # Jobs
 # --------------------------------------------------------------------------------------------
 
 def make_job(method: str, n_skills: int | None, data_fraction: float, seed: int,
-             settings: FetchPushSettings, inputs: dict[str, str | None] | None = None,
+             settings: fs.FetchPushSettings, inputs: dict[str, str | None] | None = None,
              disturbances: Mapping[str, tuple[float, ...]] | None = None) -> sweep.Job:
     """The :class:`sweep.Job` of one trained model (``n_skills`` is None for BC).
 
-    ``inputs``: the content hashes of the files it reads, default :func:`job_inputs` (pass them
+    ``inputs``: the content hashes of the files it reads, default :func:`.job.job_inputs` (pass them
     when listing many jobs, so they are looked up once). ``disturbances``: ``{kind: levels}`` the
-    job also evaluates (the param :data:`DISTURBANCE_PARAM`); None or empty: none. The tables
+    job also evaluates (the param :data:`.protocol.DISTURBANCE_PARAM`); None or empty: none. The tables
     list their cells with :func:`table_job`, which sets it for Table III's cells.
     """
     if methods.get(method).has_skills == (n_skills is None):
         raise ValueError(f"method {method!r} with n_skills={n_skills!r}: BC has no skills (None), "
                          "the others need an int")
-    inputs = job_inputs(settings) if inputs is None else inputs
+    inputs = fj.job_inputs(settings) if inputs is None else inputs
     params = settings.job_params(method)
     if disturbances:
-        params[DISTURBANCE_PARAM] = disturbance_param(disturbances)
+        params[protocol.DISTURBANCE_PARAM] = protocol.disturbance_param(disturbances)
     return sweep.Job(experiment=EXPERIMENT, task=TASK, method=method, n_skills=n_skills,
                      data_fraction=float(data_fraction), seed=seed, profile=settings.profile,
                      params=params, inputs=inputs,
@@ -178,9 +116,9 @@ def is_disturbance_cell(method: str, n_skills: int | None, data_fraction: float)
 
 
 def table_job(method: str, n_skills: int | None, data_fraction: float, seed: int,
-              settings: FetchPushSettings, inputs: dict[str, str | None] | None = None) -> sweep.Job:
+              settings: fs.FetchPushSettings, inputs: dict[str, str | None] | None = None) -> sweep.Job:
     """The job every table lists for this cell: :func:`make_job` with the method's budget
-    (:meth:`FetchPushSettings.for_method`) and the disturbance grid
+    (:meth:`.settings.FetchPushSettings.for_method`) and the disturbance grid
     :data:`fetchpush.DISTURBANCE_LEVELS` for Table III's cells (:func:`is_disturbance_cell`), so
     those models are trained once for Tables I, II and III and no other job runs the grid."""
     disturbances = fetchpush.DISTURBANCE_LEVELS if is_disturbance_cell(method, n_skills, data_fraction) else None
@@ -204,8 +142,8 @@ class Cell:
 
 
 def table_cells(table: str) -> list[Cell]:
-    """The cells of a table, row by row (:func:`table_rows`), column by column (:func:`table_columns`)."""
-    rows, columns = table_shape(table)
+    """The cells of a table, row by row, column by column (:func:`.layout.table_shape`)."""
+    rows, columns = layout.table_shape(table)
     cells = []
     for row, method in rows:
         for column in columns:
@@ -217,11 +155,11 @@ def table_cells(table: str) -> list[Cell]:
     return cells
 
 
-def table_jobs(settings: FetchPushSettings, tables: Iterable[str] = TABLES) -> list[sweep.Job]:
+def table_jobs(settings: fs.FetchPushSettings, tables: Iterable[str] = TABLES) -> list[sweep.Job]:
     """The distinct jobs behind ``tables`` (a cell shared by several tables is listed once)."""
     if isinstance(tables, str):
         tables = [tables]
-    inputs = job_inputs(settings)
+    inputs = fj.job_inputs(settings)
     jobs: dict[str, sweep.Job] = {}
     for table in tables:
         for cell in table_cells(table):
@@ -231,12 +169,12 @@ def table_jobs(settings: FetchPushSettings, tables: Iterable[str] = TABLES) -> l
     return list(jobs.values())
 
 
-def run_tables(settings: FetchPushSettings, tables: Iterable[str] = TABLES, n_jobs: int | None = None,
+def run_tables(settings: fs.FetchPushSettings, tables: Iterable[str] = TABLES, n_jobs: int | None = None,
                progress: bool = True) -> sweep.SweepResults:
     """Collect the demonstrations if needed, then run (or read from the cache) every job of ``tables``."""
-    ensure_demonstrations(settings)             # once, here: workers only read the files
-    return sweep.run_jobs(table_jobs(settings, tables), run_fetchpush_job, n_jobs=n_jobs, progress=progress,
-                          check_result=check_fetchpush_result)
+    fj.ensure_demonstrations(settings)             # once, here: workers only read the files
+    return sweep.run_jobs(table_jobs(settings, tables), fj.run_fetchpush_job, n_jobs=n_jobs, progress=progress,
+                          check_result=fj.check_fetchpush_result)
 
 
 @dataclass
@@ -252,13 +190,13 @@ class TableData:
     paper: dict[tuple[str, float], tuple[float, float]]     # (row, column) -> (mean, std)
 
 
-def build_table(table: str, records: Iterable[dict], settings: FetchPushSettings) -> TableData:
+def build_table(table: str, records: Iterable[dict], settings: fs.FetchPushSettings) -> TableData:
     """Aggregate sweep records into one table; ValueError names any cell with no or missing seeds."""
     spec = TABLE_SPECS[table] if table in TABLE_SPECS else None
     if spec is None:
         raise ValueError(f"table must be one of {TABLES}, got {table!r}")
     by_key = {record["key"]: record for record in records}
-    inputs = job_inputs(settings)
+    inputs = fj.job_inputs(settings)
     values: dict[tuple[str, float], dict[int, float]] = {}
     paper = {}
     for cell in table_cells(table):
@@ -281,7 +219,7 @@ def column_label(table: str, column: float) -> str:
     return f"C = {int(column)}" if TABLE_SPECS[table]["axis"] == "n_skills" else f"{100 * column:.0f} %"
 
 
-def render_markdown(table: TableData, settings: FetchPushSettings) -> str:
+def render_markdown(table: TableData, settings: fs.FetchPushSettings) -> str:
     """A Markdown table, each cell ``ours mean ± std (paper mean ± std)``, and a note on the setup."""
     header = ["method", *(column_label(table.name, column) for column in table.columns)]
     lines = [f"# {table.title}", "",
@@ -290,7 +228,7 @@ def render_markdown(table: TableData, settings: FetchPushSettings) -> str:
     for row in table.rows:
         cells = []
         for column in table.columns:
-            ours = metrics.format_mean_std(list(table.values[(row, column)].values()))
+            ours = statistics.format_mean_std(list(table.values[(row, column)].values()))
             paper_mean, paper_std = table.paper[(row, column)]
             cells.append(f"**{ours}** ({paper_mean:.2f} ± {paper_std:.2f})")
         lines.append(f"| {row} | " + " | ".join(cells) + " |")
@@ -316,7 +254,7 @@ def render_csv(table: TableData) -> str:
     for row in table.rows:
         for column in table.columns:
             per_seed = table.values[(row, column)]
-            mean, std = metrics.mean_std(list(per_seed.values()))
+            mean, std = statistics.mean_std(list(per_seed.values()))
             paper_mean, paper_std = table.paper[(row, column)]
             writer.writerow([table.name, table.metric, row, column, f"{mean:.4f}",
                              "" if np.isnan(std) else f"{std:.4f}", len(per_seed), paper_mean, paper_std,
@@ -324,7 +262,7 @@ def render_csv(table: TableData) -> str:
     return buffer.getvalue()
 
 
-def write_table(table: str, records: Iterable[dict], settings: FetchPushSettings, command: str | None = None,
+def write_table(table: str, records: Iterable[dict], settings: fs.FetchPushSettings, command: str | None = None,
                 wall_time_s: float | None = None) -> list[Path]:
     """Write ``<table>.md`` and ``<table>.csv`` into ``figures_dir()`` with provenance; return the paths."""
     data = build_table(table, records, settings)
@@ -339,7 +277,7 @@ def write_table(table: str, records: Iterable[dict], settings: FetchPushSettings
 
 def _table_stage(table: str, profile: str, command: str | None, n_jobs: int | None) -> StageOutput:
     started = time.perf_counter()
-    settings = sweep_settings(profile)
+    settings = fs.sweep_settings(profile)
     records = run_tables(settings, [table], n_jobs=n_jobs)
     files = write_table(table, records, settings, command=command, wall_time_s=time.perf_counter() - started)
     return StageOutput(files, {EXPERIMENT: list(records)})
@@ -364,7 +302,7 @@ def table_2b(profile: str, command: str | None = None, n_jobs: int | None = None
     """Table IIb: robustness AUC vs data fraction; also writes ``fetchpush_noise_curves.png`` and
     ``.csv`` (whose right panel needs Table Ia's latent PI models: computed here if not cached yet)."""
     output = _table_stage("table_2b", profile, command, n_jobs)
-    curve_files, curve_records = noise_curves_figure(sweep_settings(profile), command=command, n_jobs=n_jobs)
+    curve_files, curve_records = noise_curves_figure(fs.sweep_settings(profile), command=command, n_jobs=n_jobs)
     merged = {record["key"]: record for record in output.records[EXPERIMENT] + curve_records}
     return StageOutput(output.files + curve_files, {EXPERIMENT: list(merged.values())})
 
@@ -373,7 +311,7 @@ def table_2b(profile: str, command: str | None = None, n_jobs: int | None = None
 # Success-vs-noise curves
 # --------------------------------------------------------------------------------------------
 
-def noise_curves(records: Iterable[dict], settings: FetchPushSettings
+def noise_curves(records: Iterable[dict], settings: fs.FetchPushSettings
                  ) -> dict[str, dict[str, np.ndarray]]:
     """Per-seed success-vs-noise curves of the Table Ib models at 100 % data and of latent PI at
     every C: ``{label: {"levels": (L,), "success": (n_seeds, L)}}``."""
@@ -381,7 +319,7 @@ def noise_curves(records: Iterable[dict], settings: FetchPushSettings
     wanted = [(methods.LABELS[m] + (f" (C={c})" if c else ""), m, c) for m, c in DATA_FRACTION_SKILLS.items()]
     wanted += [(f"{methods.LABELS['latent_pi']} (C={c})", "latent_pi", c)
                for c in SKILL_COUNTS if c != DATA_FRACTION_SKILLS["latent_pi"]]
-    inputs = job_inputs(settings)
+    inputs = fj.job_inputs(settings)
     curves = {}
     for label, method, n_skills in wanted:
         rows = []
@@ -407,15 +345,15 @@ def noise_curves_csv(curves: dict[str, dict[str, np.ndarray]]) -> str:
     for label, curve in curves.items():
         for index, level in enumerate(curve["levels"]):
             per_seed = [float(value) for value in curve["success"][:, index]]
-            mean, std = metrics.mean_std(per_seed)
+            mean, std = statistics.mean_std(per_seed)
             writer.writerow([label, f"{level:g}", f"{mean:.4f}", "" if np.isnan(std) else f"{std:.4f}", len(per_seed),
                              *(f"{value:.4f}" for value in per_seed), *([""] * (n_seeds - len(per_seed)))])
     return buffer.getvalue()
 
 
-def noise_curves_figure(settings: FetchPushSettings, command: str | None = None, n_jobs: int | None = None
+def noise_curves_figure(settings: fs.FetchPushSettings, command: str | None = None, n_jobs: int | None = None
                         ) -> tuple[list[Path], list[dict]]:
-    """Run (or read) the jobs behind the curves, and roll out :class:`RandomPolicy` (one per seed,
+    """Run (or read) the jobs behind the curves, and roll out :class:`.figures.RandomPolicy` (one per seed,
     on the same test episodes); write ``fetchpush_noise_curves.png`` (with the random policy's
     line) and ``fetchpush_noise_curves.csv`` (every curve, the random policy's too). Returns the
     two paths and the jobs' records."""
@@ -424,11 +362,11 @@ def noise_curves_figure(settings: FetchPushSettings, command: str | None = None,
     started = time.perf_counter()
     records = run_tables(settings, ("table_1a", "table_1b"), n_jobs=n_jobs, progress=False)
     curves = noise_curves(records, settings)
-    random_curve = random_policy_curve(settings.evaluation.noise_levels, settings.evaluation.n_test_episodes,
-                                       settings.n_seeds)
-    figure = plot_noise_curves(curves, random_curve)
+    random_curve = fetchpush_figures.random_policy_curve(settings.evaluation.noise_levels,
+                                                         settings.evaluation.n_test_episodes, settings.n_seeds)
+    figure = fetchpush_figures.plot_noise_curves(curves, random_curve)
     details = {"settings": settings.as_params() | {"n_seeds": settings.n_seeds},
-               "noise_units": NOISE_UNITS, "noise_channel_floor": fetchpush.NOISE_CHANNEL_FLOOR}
+               "noise_units": protocol.NOISE_UNITS, "noise_channel_floor": fetchpush.NOISE_CHANNEL_FLOOR}
     path = provenance.save_figure(figure, "fetchpush_noise_curves.png", command=command,
                                   wall_time_s=time.perf_counter() - started, **details)
     plt.close(figure)

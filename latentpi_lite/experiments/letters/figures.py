@@ -5,15 +5,15 @@ over time between the distribution of generated trajectories and that of the tra
 trajectories, the top row sweeping observation noise and the bottom row plant (actuation) noise,
 latent PI (blue) against latent P (orange). Settings not published (noise levels, numbers of
 rollouts and models, the latent size for the letters, the integral window) are ours
-(:class:`Fig2Settings`). One is a deviation from the paper: the latent KL term is weighted by
+(:class:`.settings.Fig2Settings`). One is a deviation from the paper: the latent KL term is weighted by
 ``kl_latent_weight = 0.1`` (the paper weights every ELBO term 1); why: docs/decisions.md,
 'Experiments'.
 
 The pipeline, one sweep job per (head, model seed) through :func:`latentpi_lite.runner.sweep.run_jobs`:
 
-1. :func:`fig2_jobs` lists the jobs; :func:`letter_job` (:mod:`.fig2_job`) trains one model and
+1. :func:`fig2_jobs` lists the jobs; :func:`.job.letter_job` trains one model and
    measures its Frechet curves for every letter and noise level.
-2. :func:`collect_fig2` (:mod:`.fig2_stats`) stacks the cached records into arrays
+2. :func:`.stats.collect_fig2` stacks the cached records into arrays
    ``(n_seeds, n_levels, T)``; the statistics read those.
 3. :func:`write_fig2_files` draws ``fig2_frechet.png`` (latent, whitened per model) and
    ``fig2_frechet_position.png`` (the paper's 2 x 4 layout) and their companions
@@ -21,11 +21,9 @@ The pipeline, one sweep job per (head, model seed) through :func:`latentpi_lite.
    level with bootstrap 95 % intervals), writes the CSV behind each figure, a summary CSV (PI vs P
    per letter, noise kind and level, with bootstrap CIs over seeds), the legibility table
    ``fig2_legibility.{csv,md}`` and the noise-free letters ``fig2_generated.npz``
-   (:mod:`.fig2_legibility`), each with provenance.
+   (:mod:`.legibility`), each with provenance.
 
 :func:`fig2` does all three (the ``reproduce`` stage ``fig2``); notebook 05 calls the same steps.
-The public names of :mod:`.fig2_job`, :mod:`.fig2_stats` and :mod:`.fig2_legibility` are
-importable from here too.
 """
 
 from __future__ import annotations
@@ -39,15 +37,9 @@ import numpy as np
 
 from latentpi_lite.experiments import methods
 from latentpi_lite.experiments.letters import legibility as fig2_legibility
-from latentpi_lite.experiments.letters.job import (  # noqa: F401  (re-exported: one place to import from)
-    COMPARED_METHODS, EXPERIMENT, LETTER_RESULT_SCHEMA, N_EXAMPLE_ROLLOUTS, NOISE_KINDS, RESULT_SCHEMA, SPACES,
-    Fig2Settings, check_letter_result, fig2_settings, letter_job, letter_model_configs, letter_model_path,
-    positional_spread, train_letter_model)
-from latentpi_lite.experiments.letters.stats import (  # noqa: F401  (re-exported)
-    Fig2Results, collect_fig2, compare_heads, curve_table, mean_over_time, noise_growth, path_length,
-    spread_growth, stress_growth, writing_extent, _check_space)
-from latentpi_lite.experiments.letters.legibility import (  # noqa: F401  (re-exported)
-    ablation_variant, generated_letters, legibility_markdown, legibility_rows, legibility_summary)
+from latentpi_lite.experiments.letters import job as letters_job
+from latentpi_lite.experiments.letters import settings as letters_settings
+from latentpi_lite.experiments.letters import stats as letters_stats
 from latentpi_lite import config, provenance
 from latentpi_lite.runner import code_versions, sweep
 from latentpi_lite.tasks import letters
@@ -55,14 +47,14 @@ from latentpi_lite.tasks.letters.reading import check_letters_file
 from latentpi_lite.experiments.stage import StageOutput
 
 #: The figures' (and notebook 05's) labels; a view of :data:`latentpi_lite.experiments.methods.METHODS`.
-METHOD_LABELS = methods.labels(COMPARED_METHODS)
+METHOD_LABELS = methods.labels(letters_job.COMPARED_METHODS)
 METHOD_COLOURS = {"latent_pi": "Blues", "latent_p": "Oranges"}  # the paper: PI blue, P orange
 FIGURE_NAMES = {"latent": "fig2_frechet.png", "position": "fig2_frechet_position.png"}
 DIFFERENCE_NAMES = {"latent": "fig2_frechet_difference.png", "position": "fig2_frechet_position_difference.png"}
 
 CODE_VERSION = 2
 """Part of every Fig. 2 job's key (and of the UR5 model cache's) while the code is the registered
-one: bump it by hand when :func:`letter_job` (or what it calls: the letter preprocessing, training,
+one: bump it by hand when :func:`.job.letter_job` (or what it calls: the letter preprocessing, training,
 rollouts, the Frechet distance) changes what it computes (:mod:`latentpi_lite.runner.code_versions`)."""
 #: The module whose code (and what it imports) computes the Fig. 2 jobs.
 CODE_ROOTS = ("latentpi_lite.experiments.letters.job",)
@@ -79,26 +71,36 @@ def letters_data_sha256() -> str:
     return sweep.input_hash(path, letters.sha256_of_file)
 
 
-def fig2_jobs(settings: Fig2Settings) -> list[sweep.Job]:
-    """One :class:`~latentpi_lite.runner.sweep.Job` per (head, seed): P first, then PI, seeds in order.
+def fig2_job(settings: letters_settings.Fig2Settings, method: str, seed: int,
+             inputs: dict[str, str] | None = None) -> sweep.Job:
+    """The :class:`~latentpi_lite.runner.sweep.Job` that trains ``method``'s model (one of
+    :data:`.job.COMPARED_METHODS`) for ``seed`` (one of ``settings.seeds``); ValueError for another.
 
-    Each job's key holds the settings, the letter data file's sha256 and :data:`CODE_VERSION`.
+    Its key holds the settings, the letter data file's sha256 (``inputs``, default
+    :func:`letters_data_sha256`) and :data:`CODE_VERSION`.
     """
+    if method not in letters_job.COMPARED_METHODS or seed not in settings.seeds:
+        raise ValueError(f"Fig. 2's settings train no {method!r} model for seed {seed!r} (methods "
+                         f"{letters_job.COMPARED_METHODS}, seeds {settings.seeds})")
+    inputs = {"letters_data": letters_data_sha256()} if inputs is None else inputs
+    return sweep.Job(experiment=letters_job.EXPERIMENT, task="letters", method=method,
+                     n_skills=settings.model.n_skills, data_fraction=1.0, seed=seed, profile=settings.profile,
+                     params=settings.job_params(), inputs=inputs,
+                     code_version=code_versions.code_version(letters_job.EXPERIMENT, CODE_VERSION, CODE_ROOTS))
+
+
+def fig2_jobs(settings: letters_settings.Fig2Settings) -> list[sweep.Job]:
+    """Every Fig. 2 job (:func:`fig2_job`), one per (head, seed): P first, then PI, seeds in order."""
     inputs = {"letters_data": letters_data_sha256()}
-    return [
-        sweep.Job(experiment=EXPERIMENT, task="letters", method=method, n_skills=settings.model.n_skills,
-                  data_fraction=1.0, seed=seed, profile=settings.profile, params=settings.job_params(), inputs=inputs,
-                  code_version=code_versions.code_version(EXPERIMENT, CODE_VERSION, CODE_ROOTS))
-        for method in ("latent_p", "latent_pi") for seed in settings.seeds
-    ]
+    return [fig2_job(settings, method, seed, inputs) for method in ("latent_p", "latent_pi") for seed in settings.seeds]
 
 
-def run_fig2_jobs(settings: Fig2Settings, n_jobs: int | None = None, progress: bool = True,
+def run_fig2_jobs(settings: letters_settings.Fig2Settings, n_jobs: int | None = None, progress: bool = True,
                   results_dir: str | Path | None = None) -> sweep.SweepResults:
     """Run (or read from the cache) every job of :func:`fig2_jobs`; cached results are checked
-    with :func:`check_letter_result`."""
-    return sweep.run_jobs(fig2_jobs(settings), letter_job, results_dir=results_dir, n_jobs=n_jobs,
-                          progress=progress, check_result=check_letter_result)
+    with :func:`.job.check_letter_result`."""
+    return sweep.run_jobs(fig2_jobs(settings), letters_job.letter_job, results_dir=results_dir, n_jobs=n_jobs,
+                          progress=progress, check_result=letters_job.check_letter_result)
 
 
 # --------------------------------------------------------------------------------- writing
@@ -123,7 +125,7 @@ def rows_to_csv(rows: list[dict[str, Any]]) -> str:
     return buffer.getvalue()
 
 
-def plot_fig2(results: Fig2Results, space: str = "latent"):
+def plot_fig2(results: letters_stats.Fig2Results, space: str = "latent"):
     """The figure: rows = noise kinds, columns = letters, one line per head and level.
 
     Lines are the geometric mean over model seeds, shading its geometric spread
@@ -136,11 +138,11 @@ def plot_fig2(results: Fig2Results, space: str = "latent"):
     import matplotlib.pyplot as plt
     from matplotlib.lines import Line2D
 
-    _check_space(space)
-    figure, axes = plt.subplots(len(NOISE_KINDS), len(results.letters),
+    letters_stats.check_space(space)
+    figure, axes = plt.subplots(len(letters_settings.NOISE_KINDS), len(results.letters),
                                 figsize=(3.4 * len(results.letters), 5.6), squeeze=False,
                                 sharex="col", sharey="row")
-    for row, kind in enumerate(NOISE_KINDS):
+    for row, kind in enumerate(letters_settings.NOISE_KINDS):
         levels = results.levels[kind]
         shades = np.linspace(0.35, 0.95, len(levels))
         lowest = np.inf
@@ -188,22 +190,22 @@ def _label_panel(axis, row: int, column: int, letter: str, xlabel: str, ylabel: 
     (noise kind x letter) grid."""
     if row == 0:
         axis.set_title(f"letter '{letter}'")
-    if row == len(NOISE_KINDS) - 1:
+    if row == len(letters_settings.NOISE_KINDS) - 1:
         axis.set_xlabel(xlabel)
     if column == 0:
         axis.set_ylabel(ylabel)
 
 
-def plot_difference(results: Fig2Results, space: str = "latent", n_resamples: int = 10_000):
+def plot_difference(results: letters_stats.Fig2Results, space: str = "latent", n_resamples: int = 10_000):
     """The companion of :func:`plot_fig2`: per letter (columns) and noise kind (rows), P - PI of the
     mean-over-time distance against the noise level, mean over seeds with its percentile
-    bootstrap 95 % interval (:func:`compare_heads`); above 0 = PI closer to the data (the paper's claim)."""
+    bootstrap 95 % interval (:func:`.stats.compare_heads`); above 0 = PI closer to the data (the paper's claim)."""
     import matplotlib.pyplot as plt
 
-    rows = compare_heads(results, space, n_resamples=n_resamples)
-    figure, axes = plt.subplots(len(NOISE_KINDS), len(results.letters),
+    rows = letters_stats.compare_heads(results, space, n_resamples=n_resamples)
+    figure, axes = plt.subplots(len(letters_settings.NOISE_KINDS), len(results.letters),
                                 figsize=(3.0 * len(results.letters), 5.0), squeeze=False, sharey="row")
-    for row_index, kind in enumerate(NOISE_KINDS):
+    for row_index, kind in enumerate(letters_settings.NOISE_KINDS):
         for column, letter in enumerate(results.letters):
             axis = axes[row_index, column]
             cells = [row for row in rows if row["letter"] == letter and row["noise_kind"] == kind]
@@ -228,7 +230,7 @@ def plot_difference(results: Fig2Results, space: str = "latent", n_resamples: in
     return figure
 
 
-def plot_validation_curves(results: Fig2Results):
+def plot_validation_curves(results: letters_stats.Fig2Results):
     """Each model's validation curves (the trainer's held-out sequences, per epoch): -ELBO per step
     and the action log-likelihood ``action_mixture``, one line per seed, PI blue and P orange; a
     dot marks the epoch of the copy the rollout selection kept (none where it kept the trainer's
@@ -352,7 +354,7 @@ def _leaves(path: np.ndarray, window) -> bool:
     return bool(np.any((path[:, 0] < x0) | (path[:, 0] > x1) | (path[:, 1] < y0) | (path[:, 1] > y1)))
 
 
-def plot_letter_examples(results: Fig2Results, sequences: letters.LetterSequences,
+def plot_letter_examples(results: letters_stats.Fig2Results, sequences: letters.LetterSequences,
                          n_data: int = 5, level_index: int = -1):
     """x-y pen paths: a few data samples per letter, then each head's rollouts (first seed).
 
@@ -365,11 +367,11 @@ def plot_letter_examples(results: Fig2Results, sequences: letters.LetterSequence
     members = {letter: np.flatnonzero(sequences.labels == sequences.letter_key.index(letter))[:n_data]
                for letter in results.letters}
     data = {letter: [sequences.positions[m, :sequences.lengths[m]] for m in rows] for letter, rows in members.items()}
-    noise_free = {(letter, method): results.examples[(letter, NOISE_KINDS[0], method)][0, 0]
+    noise_free = {(letter, method): results.examples[(letter, letters_settings.NOISE_KINDS[0], method)][0, 0]
                   for letter in results.letters for method in results.methods}
     windows = _letter_windows(data, pad=0.15)
     figure, axes = _letter_axes(1 + len(results.methods), windows, title_in=1.0)   # room for 3-line titles
-    colours = dict(zip(NOISE_KINDS, ("tab:green", "tab:red")))
+    colours = dict(zip(letters_settings.NOISE_KINDS, ("tab:green", "tab:red")))
     for column, letter in enumerate(results.letters):
         axis = axes[0, column]
         for path in data[letter]:
@@ -378,7 +380,7 @@ def plot_letter_examples(results: Fig2Results, sequences: letters.LetterSequence
         for row, method in enumerate(results.methods, start=1):
             axis = axes[row, column]
             farthest, outside = 0.0, False
-            for kind in NOISE_KINDS:
+            for kind in letters_settings.NOISE_KINDS:
                 for path in results.examples[(letter, kind, method)][level_index]:      # (T, 3) each
                     axis.plot(path[:, 0], path[:, 1], color=colours[kind], lw=0.8, alpha=0.7)
                     outside |= _leaves(path, windows[letter])
@@ -388,9 +390,9 @@ def plot_letter_examples(results: Fig2Results, sequences: letters.LetterSequence
             notes += [f"noisy: up to {farthest:.0f} units away"] if outside else []
             axis.set_title("\n".join([f"{METHOD_LABELS[method]} (seed {results.seeds[method][0]})"] + notes),
                            fontsize=8)
-    levels = {kind: results.levels[kind][level_index] for kind in NOISE_KINDS}
+    levels = {kind: results.levels[kind][level_index] for kind in letters_settings.NOISE_KINDS}
     handles = [_line("0.45", "data samples"), _line("black", "model, no noise")]
-    handles += [_line(colours[kind], f"model, {kind} noise σ = {levels[kind]:g}") for kind in NOISE_KINDS]
+    handles += [_line(colours[kind], f"model, {kind} noise σ = {levels[kind]:g}") for kind in letters_settings.NOISE_KINDS]
     figure.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=8, frameon=False)
     figure.suptitle("Letters written by the models in closed loop (x-y pen path, one scale in every panel)\n"
                     "paths may leave the frame: 'up to N units away' is where the farthest noisy one ends, from the start",
@@ -399,18 +401,18 @@ def plot_letter_examples(results: Fig2Results, sequences: letters.LetterSequence
     return figure
 
 
-def write_fig2_files(results: Fig2Results, command: str | None = None,
+def write_fig2_files(results: letters_stats.Fig2Results, command: str | None = None,
                      wall_time_s: float | None = None) -> list[Path]:
     """Both figures, the CSV behind each, a summary CSV (PI vs P) and ``fig2_writing_extent.csv``
-    (:func:`writing_extent`: how well the noise-free rollouts write), all with provenance."""
+    (:func:`.stats.writing_extent`: how well the noise-free rollouts write), all with provenance."""
     import matplotlib.pyplot as plt
 
     written = []
-    extra = {"experiment": EXPERIMENT, "seeds": {m: list(s) for m, s in results.seeds.items()},
-             "levels": {kind: results.levels[kind].tolist() for kind in NOISE_KINDS},
+    extra = {"experiment": letters_job.EXPERIMENT, "seeds": {m: list(s) for m, s in results.seeds.items()},
+             "levels": {kind: results.levels[kind].tolist() for kind in letters_settings.NOISE_KINDS},
              "job_keys": sorted(record["key"] for record in results.records),
              "jobs_wall_time_s": round(results.wall_time_s, 3)}
-    for space in SPACES:
+    for space in letters_job.SPACES:
         figure = plot_fig2(results, space)
         written.append(provenance.save_figure(figure, FIGURE_NAMES[space], command=command,
                                               wall_time_s=wall_time_s, **extra))
@@ -421,11 +423,11 @@ def write_fig2_files(results: Fig2Results, command: str | None = None,
                                                   wall_time_s=wall_time_s, **extra))
             plt.close(figure)
         csv_path = config.figures_dir() / FIGURE_NAMES[space].replace(".png", ".csv")
-        provenance.atomic_write_text(csv_path, rows_to_csv(curve_table(results, space)))
+        provenance.atomic_write_text(csv_path, rows_to_csv(letters_stats.curve_table(results, space)))
         provenance.write_provenance(csv_path, command=command, wall_time_s=wall_time_s, **extra)
         written.append(csv_path)
     if all(len(results.seeds.get(method, ())) >= 2 for method in ("latent_pi", "latent_p")):
-        summary = [row for space in SPACES for row in compare_heads(results, space)]
+        summary = [row for space in letters_job.SPACES for row in letters_stats.compare_heads(results, space)]
         summary_path = config.figures_dir() / "fig2_frechet_summary.csv"
         provenance.atomic_write_text(summary_path, rows_to_csv(summary))
         provenance.write_provenance(summary_path, command=command, wall_time_s=wall_time_s, **extra)
@@ -437,7 +439,7 @@ def write_fig2_files(results: Fig2Results, command: str | None = None,
         raise ValueError(f"the letter data ({sequences.source}, sha256 {sequences.sha256}) is not what the "
                          f"models were trained on ({trained_on}); run the jobs again (run_fig2_jobs)")
     extent_path = config.figures_dir() / "fig2_writing_extent.csv"
-    provenance.atomic_write_text(extent_path, rows_to_csv(writing_extent(results, sequences)))
+    provenance.atomic_write_text(extent_path, rows_to_csv(letters_stats.writing_extent(results, sequences)))
     provenance.write_provenance(extent_path, command=command, wall_time_s=wall_time_s, **extra)
     written.append(extent_path)
     written += fig2_legibility.write_legibility_files(results, sequences, rows_to_csv, command=command,
@@ -453,12 +455,12 @@ def write_fig2_files(results: Fig2Results, command: str | None = None,
 
 
 def fig2(profile: str, command: str | None = None, n_jobs: int | None = None, progress: bool = True,
-         settings: Fig2Settings | None = None) -> StageOutput:
+         settings: letters_settings.Fig2Settings | None = None) -> StageOutput:
     """The ``reproduce`` stage: run (or read) the jobs of ``profile``'s settings (or of ``settings``),
     write Fig. 2's files (and notebook 05's two figures); returns their paths and the jobs' records."""
     started = time.perf_counter()
-    settings = fig2_settings(profile) if settings is None else settings
+    settings = letters_settings.fig2_settings(profile) if settings is None else settings
     records = run_fig2_jobs(settings, n_jobs=n_jobs, progress=progress)
-    results = collect_fig2(list(records))
+    results = letters_stats.collect_fig2(list(records))
     files = write_fig2_files(results, command=command, wall_time_s=time.perf_counter() - started)
-    return StageOutput(files, {EXPERIMENT: list(records)})
+    return StageOutput(files, {letters_job.EXPERIMENT: list(records)})

@@ -1,19 +1,19 @@
-"""One Fig. 2 job: its settings, the letter model it trains, and the curves it measures.
+"""One Fig. 2 job: the letter model it trains, and the curves it measures.
 
 :func:`letter_job` trains one model (MLP + LSTM encoder shared by all heads; head ``pi`` or
 ``p``) on all demonstrations of the four letters, one model for all of them conditioned on the
 letter's one-hot (the predecessor's setup: the skills are shared across letters and every skill
 sees ~270 sequences instead of 57-83), keeping the parameters that write closest to its
-validation letters (:mod:`.letters_training`), then, per letter, rolls out ``n_rollouts``
+validation letters (:mod:`latentpi_lite.experiments.letters.training`), then, per letter, rolls out ``n_rollouts``
 closed-loop letters at every noise level in one policy batch
 (:func:`latentpi_lite.tasks.letters.rollout_letter`) and computes the per-step Frechet curves in
 the model's latent space, whitened by its own training latents so that two models' numbers
 compare (:func:`latentpi_lite.tasks.letters.latent_whitening`), and in the 3-D position space
 (:func:`latentpi_lite.tasks.letters.frechet_curves`). :func:`check_letter_result` checks a
-cached result. Which jobs Fig. 2 lists, and their keys: :mod:`.fig2_letters`.
+cached result. Which jobs Fig. 2 lists, and their keys: :mod:`latentpi_lite.experiments.letters.figures`.
 
-Settings: :class:`Fig2Settings`, sizes per profile from :func:`fig2_settings` (why each value:
-docs/decisions.md, 'Experiments').
+Its settings: :class:`~latentpi_lite.experiments.letters.settings.Fig2Settings`, sizes per profile
+from :func:`~latentpi_lite.experiments.letters.settings.fig2_settings`.
 """
 
 from __future__ import annotations
@@ -21,18 +21,17 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from latentpi_lite.core import schema
-from latentpi_lite.core.model import ModelConfig
+from latentpi_lite.core.model_config import ModelConfig
 from latentpi_lite.core.train import TrainConfig
 from latentpi_lite.experiments import methods
 from latentpi_lite.experiments.letters import training as letters_training
-from latentpi_lite.experiments.profiles import PROFILES, replace_fields, resolve
+from latentpi_lite.experiments.letters import settings as letters_settings
 from latentpi_lite.runner import sweep
 from latentpi_lite.tasks import letters
 
@@ -41,168 +40,8 @@ EXPERIMENT = "fig2_letters"
 #: The compared methods (:data:`latentpi_lite.experiments.methods.METHODS`), in the figures' and
 #: CSVs' order: latent PI, then latent P.
 COMPARED_METHODS = ("latent_pi", "latent_p")
-NOISE_KINDS = ("observation", "plant")
 SPACES = ("latent", "position")
 N_EXAMPLE_ROLLOUTS = 3                                        # rollouts kept per level for drawing
-
-
-def _letter_model() -> ModelConfig:
-    """The full profile's letter model (MLP + LSTM encoder); each job sets the head and the data's
-    dimensions (:func:`letter_model_configs`)."""
-    n_letters = len(letters.PAPER_LETTERS)
-    return ModelConfig(obs_dim=3 + n_letters, act_dim=3, head="pi",
-                       latent_dim=16,              # d; the predecessor's 128 exceeds the 57-83 samples per letter
-                       n_skills=10,                # C, the predecessor's letter model
-                       integral_window=10,         # W (unpublished): 50 ms at 200 Hz, ~1/20 of a letter
-                       encoder_hidden=(64, 64),    # MLP widths (predecessor: 256, 256)
-                       decoder_hidden=(64,), use_lstm=True, lstm_hidden=64,
-                       decoder_std_floor=0.01,     # floor on the decoder's position std (normalised units)
-                       kl_latent_weight=0.1,       # beta on KL(q(z|o) || N(0, I)); 1 = the paper (a deviation)
-                       window_reset_in_training=True,  # the window restarts at skill switches in the ELBO,
-                                                       # as at deployment (a deviation from Sec. III-C)
-                       categorical_obs_dims=n_letters)
-
-
-def _letter_train() -> TrainConfig:
-    """The full profile's optimiser and budget; each job sets its seed (why these: docs/decisions.md,
-    'Letters: training and legibility')."""
-    return TrainConfig(learning_rate=3e-3, batch_size=16,
-                       max_epochs=200, patience=200,    # 3200 Adam updates, the whole cosine (no early stop)
-                       schedule="cosine", warmup_fraction=0.05,
-                       precision="fp32",                # bf16 gained 1.11x at batch 16 on this CPU
-                       device="auto")
-
-
-#: Fields each job sets itself (or derives from the data): left out of a job's params.
-_PER_JOB = {"model": ("head", "obs_dim", "act_dim", "categorical_obs_dims"), "train": ("seed", "device")}
-
-
-@dataclass(frozen=True)
-class Fig2Settings:
-    """Every setting of the Fig. 2 sweep. Sizes differ by profile (:func:`fig2_settings`).
-
-    Noise levels are standard deviations in normalised units: a fraction of each channel's
-    half-range (positions for observation noise, per-step displacements for plant noise; see
-    :mod:`latentpi_lite.tasks.letters`). Level 0 is run once and is the first point of both rows.
-    In data units (the four letters' scales): a pen step is ~1.1 units long and a letter spans ~40
-    units; sigma_obs = 0.01 is (0.9, 0.58, 0.36) units on (x, y, force), about one pen step;
-    sigma_plant = 0.1 adds (0.30, 0.32, 0.27) units per step.
-
-    Each job also runs one *stress* level per kind (``observation_stress_level``,
-    ``plant_stress_level``), where the noise must dominate any model's own bias. It is not drawn
-    in Fig. 2; it checks that the distances grow with noise even where the grid's moderate levels
-    first lower them (see :func:`latentpi_lite.experiments.letters.stats.stress_growth`).
-
-    ``kl_latent_weight``, ``decoder_std_floor`` and the categorical letter code are the model
-    settings that make the letters trainable on this budget; the first is a deviation from the
-    paper's ELBO (all weights 1). At deployment the PI window restarts at every skill switch, as
-    the paper says (``reset_window_on_switch``; each PI job also writes its noise-free letters the
-    other way, a labelled ablation). Why these, the budget, schedule and selection rule, and the
-    noise levels: docs/decisions.md, 'Experiments' and 'Letters: training and legibility'.
-    """
-
-    letters: tuple[str, ...] = letters.PAPER_LETTERS
-    observation_levels: tuple[float, ...] = (0.01, 0.03, 0.1)    # sigma_obs > 0, ~x3 apart
-    plant_levels: tuple[float, ...] = (0.02, 0.05, 0.1)          # sigma_plant > 0, ~x2 apart
-    n_rollouts: int = 64                      # N rollouts per letter and level (one batch per letter)
-    seeds: tuple[int, ...] = (0, 1, 2, 3, 4)  # model seeds per head (also seed the rollout noise)
-    model: ModelConfig = dataclasses.field(default_factory=_letter_model)   # head, obs dims: set per job
-    train: TrainConfig = dataclasses.field(default_factory=_letter_train)   # seed: set per job
-    letter_as_categorical: bool = True        # decode the letter one-hot as a categorical (predecessor)
-    reset_window_on_switch: bool = True       # deployment: restart the PI window at skill switches (the
-                                              # paper, Sec. I); False: the no-reset ablation
-    selection: str = "rollout"                # which parameters are kept (experiments.letters_training)
-    snapshot_every_epochs: int = 10           # candidates for selection="rollout": a copy every 10 epochs
-    observation_stress_level: float = 1.0     # one more level per kind, off the figure: 10x the grid's
-    plant_stress_level: float = 1.0           # largest (see the class docstring)
-    profile: str = "full"                     # the profile these settings were resolved for (names the jobs)
-
-    def __post_init__(self) -> None:
-        for name in ("observation_levels", "plant_levels"):
-            levels = tuple(float(level) for level in getattr(self, name))
-            if not levels or any(not math.isfinite(level) or level <= 0 for level in levels):
-                raise ValueError(f"{name} must be positive finite noise stds (0 is added), got {levels!r}")
-            if list(levels) != sorted(set(levels)):
-                raise ValueError(f"{name} must be strictly increasing, got {levels!r}")
-            object.__setattr__(self, name, levels)
-        unknown = [letter for letter in self.letters if not isinstance(letter, str) or len(letter) != 1]
-        if not self.letters or unknown:
-            raise ValueError(f"letters must be single letters, got {self.letters!r}")
-        if isinstance(self.n_rollouts, bool) or not isinstance(self.n_rollouts, (int, np.integer)) or self.n_rollouts < 2:
-            raise ValueError(f"n_rollouts must be an int >= 2 (a covariance needs 2 samples), got {self.n_rollouts!r}")
-        if not self.seeds or len(set(self.seeds)) != len(self.seeds) or any(
-                isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 0 for s in self.seeds):
-            raise ValueError(f"seeds must be distinct ints >= 0, got {self.seeds!r}")
-        object.__setattr__(self, "letters", tuple(self.letters))
-        object.__setattr__(self, "seeds", tuple(int(s) for s in self.seeds))
-        if not isinstance(self.model, ModelConfig) or not self.model.use_lstm:
-            raise ValueError(f"model must be a ModelConfig with use_lstm=True (the letter encoder), got {self.model!r}")
-        if not isinstance(self.train, TrainConfig):
-            raise ValueError(f"train must be a TrainConfig, got {self.train!r}")
-        for name in ("letter_as_categorical", "reset_window_on_switch"):
-            if not isinstance(getattr(self, name), bool):
-                raise ValueError(f"{name} must be a bool, got {getattr(self, name)!r}")
-        if self.selection not in letters_training.SELECTIONS:
-            raise ValueError(f"selection must be one of {letters_training.SELECTIONS}, got {self.selection!r}")
-        every = self.snapshot_every_epochs
-        if isinstance(every, bool) or not isinstance(every, (int, np.integer)) or every < 1:
-            raise ValueError(f"snapshot_every_epochs must be an int >= 1, got {every!r}")
-        for kind in NOISE_KINDS:
-            stress = getattr(self, f"{kind}_stress_level")
-            largest = self.levels(kind)[-1]
-            if not (isinstance(stress, (int, float)) and math.isfinite(stress) and stress > largest):
-                raise ValueError(f"{kind}_stress_level must be a finite float above the grid's largest "
-                                 f"level {largest}, got {stress!r}")
-        if self.profile not in PROFILES:
-            raise ValueError(f"Fig2Settings.profile must be one of {PROFILES}, got {self.profile!r}")
-
-    def levels(self, kind: str) -> tuple[float, ...]:
-        """The levels of one noise kind, zero first: ``(0.0, *observation_levels)``."""
-        if kind not in NOISE_KINDS:
-            raise ValueError(f"noise kind must be one of {NOISE_KINDS}, got {kind!r}")
-        return (0.0, *(self.observation_levels if kind == "observation" else self.plant_levels))
-
-    def job_params(self) -> dict[str, Any]:
-        """What a job needs besides head and seed (all of it enters the cache key): this class's own
-        fields and the model and training parts as dotted names (``"model.integral_window"``), less
-        what each job sets itself (head, seed, the data's dimensions, the device)."""
-        own = {name: getattr(self, name) for name in (
-            "letters", "observation_levels", "plant_levels", "n_rollouts", "letter_as_categorical",
-            "reset_window_on_switch", "observation_stress_level", "plant_stress_level", "selection",
-            "snapshot_every_epochs")}
-        parts = {"model": self.model.to_dict(), "train": self.train.to_dict()}
-        for part, names in _PER_JOB.items():
-            for name in names:
-                parts[part].pop(name)
-        return own | {f"{part}.{name}": value for part, fields in parts.items() for name, value in fields.items()}
-
-    @classmethod
-    def from_job(cls, job: sweep.Job) -> "Fig2Settings":
-        """The settings one job was made with (its seed only)."""
-        return replace_fields(cls(seeds=(job.seed,), profile=job.profile), dict(job.params))
-
-    def stress_level(self, kind: str) -> float:
-        """The off-figure stress level of one noise kind."""
-        if kind not in NOISE_KINDS:
-            raise ValueError(f"noise kind must be one of {NOISE_KINDS}, got {kind!r}")
-        return float(getattr(self, f"{kind}_stress_level"))
-
-
-#: Per profile, the fields that differ from the defaults (the full profile: 5 seeds per head, 64
-#: rollouts per letter and level, 200 epochs of a 64-wide MLP + LSTM encoder). Quick: 16-wide
-#: networks, 3 epochs, 2 seeds, 24 rollouts; the noise levels, model settings and every code path
-#: are the same.
-OVERRIDES = {
-    "quick": {"profile": "quick", "n_rollouts": 24, "seeds": (0, 1), "model.encoder_hidden": (16, 16),
-              "model.lstm_hidden": 16, "model.decoder_hidden": (16,), "train.max_epochs": 3, "train.patience": 3},
-    "full": {},
-}
-
-
-def fig2_settings(profile: str, overrides: dict[str, Any] | None = None) -> Fig2Settings:
-    """The settings of ``profile`` ("quick" or "full"); ``overrides`` replace single fields, dotted
-    names for the parts (``{"train.max_epochs": 200}``)."""
-    return replace_fields(resolve(Fig2Settings(), OVERRIDES, profile), overrides or {})
 
 
 # --------------------------------------------------------------------------------- the job
@@ -228,7 +67,7 @@ def positional_spread(positions: np.ndarray) -> float:
     return float(positions.var(axis=0, ddof=1).sum(axis=-1).mean())
 
 
-def letter_model_configs(settings: "Fig2Settings", sequences: letters.LetterSequences, head: str,
+def letter_model_configs(settings: letters_settings.Fig2Settings, sequences: letters.LetterSequences, head: str,
                          seed: int) -> tuple[ModelConfig, TrainConfig]:
     """The letter model (MLP + LSTM encoder) and optimiser of Fig. 2 for ``head`` and ``seed``.
 
@@ -247,7 +86,7 @@ def letter_model_path(job: sweep.Job, results_dir: str | Path | None = None) -> 
     return sweep.result_path(job, results_dir).parent / "models" / f"{sweep.job_key(job)}.pt"
 
 
-def train_letter_model(settings: "Fig2Settings", sequences: letters.LetterSequences, head: str, seed: int):
+def train_letter_model(settings: letters_settings.Fig2Settings, sequences: letters.LetterSequences, head: str, seed: int):
     """Fit Fig. 2's ``head`` model for ``seed`` on every sequence and keep the parameters
     ``settings.selection`` picks (:func:`~latentpi_lite.experiments.letters.training.fit_letter_model`);
     returns the :class:`~latentpi_lite.core.train.Trainer` (``trainer.selection`` says what was kept)."""
@@ -262,7 +101,7 @@ def letter_job(job: sweep.Job) -> dict[str, Any]:
     """Train one model and measure Fig. 2's curves for all its letters and noise levels.
 
     ``job.method`` is ``latent_pi`` or ``latent_p``; ``job.params`` are
-    :meth:`Fig2Settings.job_params`. Uses one torch thread (jobs run in parallel processes).
+    :meth:`letters_settings.Fig2Settings.job_params`. Uses one torch thread (jobs run in parallel processes).
 
     Training: ``Trainer.fit(observations, actions, action_mask)``. The trainer's mask weights
     every loss term and marks the steps the encoder sees; ``action_mask`` (valid states minus the
@@ -285,7 +124,7 @@ def letter_job(job: sweep.Job) -> dict[str, Any]:
 
     if job.method not in COMPARED_METHODS:
         raise ValueError(f"job.method must be one of {sorted(COMPARED_METHODS)}, got {job.method!r}")
-    settings = Fig2Settings.from_job(job)
+    settings = letters_settings.Fig2Settings.from_job(job)
     threads = torch.get_num_threads()
     torch.set_num_threads(settings.train.threads)   # the jobs train and evaluate on this count
     try:
@@ -339,8 +178,8 @@ def letter_job(job: sweep.Job) -> dict[str, Any]:
             bias = {space: {} for space in SPACES}
             examples, spread = {}, {}
             stress = {space: {kind: float(np.nanmean(curves_by_group[group_index[f"{kind}_stress"]][space]))
-                              for kind in NOISE_KINDS} for space in SPACES}
-            for kind in NOISE_KINDS:
+                              for kind in letters_settings.NOISE_KINDS} for space in SPACES}
+            for kind in letters_settings.NOISE_KINDS:
                 members = [0] + [g for g, (name, _, _) in enumerate(groups) if name == kind]
                 for space in SPACES:
                     curves[space][kind] = _rounded(np.stack([curves_by_group[g][space] for g in members]))
@@ -350,13 +189,13 @@ def letter_job(job: sweep.Job) -> dict[str, Any]:
             per_letter[letter] = {
                 "n_steps": n_steps,
                 "n_data_sequences": int(rows.sum()),
-                "levels": {kind: list(settings.levels(kind)) for kind in NOISE_KINDS},
+                "levels": {kind: list(settings.levels(kind)) for kind in letters_settings.NOISE_KINDS},
                 "curves": curves,
                 "bias": bias,                          # the squared mean term of each curve
                 "examples": examples,
                 "spread": spread,
                 "stress": stress,                      # mean-over-time distance at the stress level
-                "stress_levels": {kind: settings.stress_level(kind) for kind in NOISE_KINDS},
+                "stress_levels": {kind: settings.stress_level(kind) for kind in letters_settings.NOISE_KINDS},
                 "data_spread": float(positional_spread(sequences.positions[rows, :n_steps])),
                 "skills_used_zero_noise": sorted(set(rollouts.skills[group_of_rollout == 0][0].tolist())),
             }
@@ -405,7 +244,7 @@ _POSITIVE_INT = schema.Number(1, integer=True)
 
 
 def _per_kind(spec: Any) -> schema.MapOf:
-    return schema.MapOf(spec, keys=NOISE_KINDS)
+    return schema.MapOf(spec, keys=letters_settings.NOISE_KINDS)
 
 
 def _per_space(spec: Any) -> schema.MapOf:
@@ -459,13 +298,13 @@ def check_letter_result(fields: dict, result: dict) -> list[str]:
     if result["data"]["sha256"] != inputs.get("letters_data"):
         problems.append(f"result.data.sha256 {result['data']['sha256']} is not the job's letter data "
                         f"{inputs.get('letters_data')}")
-    levels = {kind: [0.0, *params[f"{kind}_levels"]] for kind in NOISE_KINDS}
+    levels = {kind: [0.0, *params[f"{kind}_levels"]] for kind in letters_settings.NOISE_KINDS}
     for letter, entry in result["letters"].items():
         where = f"result.letters.{letter}"
         if entry["levels"] != levels:
             problems.append(f"{where}.levels {entry['levels']} differ from the job's {levels}")
             continue
-        for kind in NOISE_KINDS:
+        for kind in letters_settings.NOISE_KINDS:
             n_levels, n_steps = len(levels[kind]), entry["n_steps"]
             for space in SPACES:
                 for part in ("curves", "bias"):
@@ -499,7 +338,7 @@ def _letter_consistency_problems(result: dict) -> list[str]:
         where = f"result.letters.{letter}"
         per_kind = {f"{part}.{space}": entry[part][space] for part in ("curves", "bias") for space in SPACES}
         per_kind |= {part: entry[part] for part in ("examples", "spread")}
-        first, *others = NOISE_KINDS
+        first, *others = letters_settings.NOISE_KINDS
         for name, rows in per_kind.items():
             problems += [f"{where}.{name}: the zero-noise row differs between {first} and {kind}"
                          for kind in others if rows[first][:1] != rows[kind][:1]]

@@ -12,8 +12,9 @@ from typing import Any
 
 import numpy as np
 
-from latentpi_lite.core import metrics
-from latentpi_lite.experiments.letters.job import COMPARED_METHODS, EXPERIMENT, NOISE_KINDS, SPACES
+from latentpi_lite.core import statistics
+from latentpi_lite.experiments.letters.job import COMPARED_METHODS, EXPERIMENT, SPACES
+from latentpi_lite.experiments.letters.settings import NOISE_KINDS
 from latentpi_lite.tasks import letters
 
 
@@ -184,7 +185,8 @@ def writing_extent(results: Fig2Results, sequences: letters.LetterSequences) -> 
     return rows
 
 
-def _check_space(space: str) -> None:
+def check_space(space: str) -> None:
+    """ValueError unless ``space`` is one of :data:`~latentpi_lite.experiments.letters.job.SPACES`."""
     if space not in SPACES:
         raise ValueError(f"space must be one of {SPACES}, got {space!r}")
 
@@ -193,7 +195,7 @@ def curve_table(results: Fig2Results, space: str) -> list[dict[str, Any]]:
     """Long-form rows behind one figure, per step: mean, std (ddof=1), geometric mean and count
     over seeds, and the mean of the squared-bias term (``bias_mean``; at sigma = 0, where the
     rollouts have no spread, the distance is this bias plus the data's own spread)."""
-    _check_space(space)
+    check_space(space)
     rows = []
     for letter in results.letters:
         for kind in NOISE_KINDS:
@@ -226,12 +228,12 @@ def compare_heads(results: Fig2Results, space: str, n_resamples: int = 10_000,
     """PI against P per letter, noise kind and level (the paper's claim: PI lies below P).
 
     Per row: the mean-over-time distance of each head (mean over seeds), ``p_minus_pi``
-    with a percentile bootstrap CI over seeds (:func:`latentpi_lite.core.metrics.bootstrap_difference`;
+    with a percentile bootstrap CI over seeds (:func:`latentpi_lite.core.statistics.bootstrap_difference`;
     positive = PI closer to the data), ``fraction_steps_pi_below`` (steps where PI's seed-mean
     curve is below P's) and ``verdict`` of the claim "P - PI > 0"
-    (:func:`latentpi_lite.core.metrics.claim_verdict`). Needs >= 2 seeds per head.
+    (:func:`latentpi_lite.core.statistics.claim_verdict`). Needs >= 2 seeds per head.
     """
-    _check_space(space)
+    check_space(space)
     missing = [method for method in ("latent_pi", "latent_p") if method not in results.methods]
     if missing:
         raise ValueError(f"compare_heads needs both heads; missing {missing}")
@@ -243,7 +245,7 @@ def compare_heads(results: Fig2Results, space: str, n_resamples: int = 10_000,
             pi_curve = results.curves[(space, letter, kind, "latent_pi")].mean(axis=0)  # (L, T)
             p_curve = results.curves[(space, letter, kind, "latent_p")].mean(axis=0)
             for level_index, level in enumerate(results.levels[kind]):
-                difference = metrics.bootstrap_difference(
+                difference = statistics.bootstrap_difference(
                     p_over_time[:, level_index], pi_over_time[:, level_index],
                     n_resamples=n_resamples, seed=seed)
                 valid = np.isfinite(pi_curve[level_index]) & np.isfinite(p_curve[level_index])
@@ -255,7 +257,7 @@ def compare_heads(results: Fig2Results, space: str, n_resamples: int = 10_000,
                     "ci_low": difference["ci_low"], "ci_high": difference["ci_high"],
                     "fraction_steps_pi_below": float(np.mean(
                         pi_curve[level_index][valid] < p_curve[level_index][valid])),
-                    "verdict": metrics.claim_verdict(difference, direction="greater"),
+                    "verdict": statistics.claim_verdict(difference, direction="greater"),
                 })
     return rows
 
@@ -279,7 +281,7 @@ def noise_growth(results: Fig2Results, space: str) -> list[dict[str, Any]]:
 def stress_growth(results: Fig2Results, space: str) -> list[dict[str, Any]]:
     """Per letter, kind and head: the mean-over-time distance (mean over seeds) without noise, at
     the grid's largest level and at the stress level, and ``stress_over_zero``, their ratio."""
-    _check_space(space)
+    check_space(space)
     rows = []
     for letter in results.letters:
         for kind in NOISE_KINDS:

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from latentpi_lite.core.model import ModelConfig
+from latentpi_lite.core.model_config import ModelConfig
 from latentpi_lite.core.train import TrainConfig, Trainer
 from latentpi_lite.tasks import letters
 

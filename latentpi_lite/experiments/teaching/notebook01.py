@@ -13,8 +13,10 @@ import time
 import numpy as np
 
 from latentpi_lite import provenance
-from latentpi_lite.core import control
+from latentpi_lite.core import control_stability
+from latentpi_lite.core.control_loops import LatentController, LatentPlant
 from latentpi_lite.experiments.stage import StageOutput
+from latentpi_lite.experiments.teaching import control_plots
 
 KP, KI = 0.5, 0.05                 # the loops' proportional and integral gains (per step)
 WINDOWS = (1, 2, 5, 10, 20)        # integral windows W compared
@@ -26,18 +28,18 @@ GRIDS = {"quick": {"n_frequencies": 200, "n_ki_values": 81, "n_pole_ki_values": 
          "full": {"n_frequencies": 1000, "n_ki_values": 401, "n_pole_ki_values": 101}}
 
 
-def plants() -> list[control.LatentPlant]:
+def plants() -> list[LatentPlant]:
     """The two latent plants: a unit-gain integrator and a first-order lag with pole 0.8."""
-    return [control.LatentPlant("integrator", gain=1.0), control.LatentPlant("lag", gain=1.0, pole=0.8)]
+    return [LatentPlant("integrator", gain=1.0), LatentPlant("lag", gain=1.0, pole=0.8)]
 
 
-def step_controllers() -> list[control.LatentController]:
+def step_controllers() -> list[LatentController]:
     """The controllers of the step-response figure: P, window PI (W = 3, 10), leaky PI, true PI."""
-    return [control.LatentController(KP),
-            control.LatentController(KP, KI, "window", window=3),
-            control.LatentController(KP, KI, "window", window=10),
-            control.LatentController(KP, KI, "leaky", leak=LEAK),
-            control.LatentController(KP, KI, "true")]
+    return [LatentController(KP),
+            LatentController(KP, KI, "window", window=3),
+            LatentController(KP, KI, "window", window=10),
+            LatentController(KP, KI, "leaky", leak=LEAK),
+            LatentController(KP, KI, "true")]
 
 
 def ki_values(grid: dict[str, int]) -> np.ndarray:
@@ -54,12 +56,13 @@ def pole_ki_values(grid: dict[str, int]) -> np.ndarray:
 
 def step_table(steps: int = STEP_WINDOW) -> list[dict]:
     """The numbers behind ``01_step_responses.png``'s goal step, one row per plant and controller:
-    ``{"plant", "controller", "final", "overshoot", "settling_step"}`` (:func:`control.step_metrics`,
-    2 % band; ``settling_step`` None: not settled within ``steps``)."""
+    ``{"plant", "controller", "final", "overshoot", "settling_step"}``
+    (:func:`~latentpi_lite.core.control_stability.step_metrics`, 2 % band; ``settling_step`` None:
+    not settled within ``steps``)."""
     rows = []
     for plant in plants():
         for controller in step_controllers():
-            metrics = control.step_metrics(plant, controller, steps)
+            metrics = control_stability.step_metrics(plant, controller, steps)
             rows.append({"plant": plant.kind, "controller": controller.label, "final": metrics.final,
                          "overshoot": metrics.overshoot, "settling_step": metrics.settling_step})
     return rows
@@ -67,48 +70,51 @@ def step_table(steps: int = STEP_WINDOW) -> list[dict]:
 
 def stability_limits(windows=WINDOWS) -> dict[str, dict[object, float]]:
     """``{plant kind: {W or "true": the largest stable K_I}}`` at ``K_P = KP``
-    (:func:`control.ki_stability_limit`, the Jury test)."""
+    (:func:`~latentpi_lite.core.control_stability.ki_stability_limit`, the Jury test)."""
     limits = {}
     for plant in plants():
-        row = {window: control.ki_stability_limit(plant, control.LatentController(KP, KI, "window", window=window))
+        row = {window: control_stability.ki_stability_limit(plant, LatentController(KP, KI, "window",
+                                                                                    window=window))
                for window in windows}
-        row["true"] = control.ki_stability_limit(plant, control.LatentController(KP, KI, "true"))
+        row["true"] = control_stability.ki_stability_limit(plant, LatentController(KP, KI, "true"))
         limits[plant.kind] = row
     return limits
 
 
 def linear_vs_p_figure(grid: dict[str, int]):
     """``01_linear_vs_p.png``: a linear head ``u = M z + b`` as a P controller, with a bias in and off range(M)."""
-    return control.plot_linear_vs_p(weight=[[1.0], [0.5]], bias_in_range=[-0.5, -0.25], bias_off_range=[-0.5, 0.5])
+    return control_plots.plot_linear_vs_p(weight=[[1.0], [0.5]], bias_in_range=[-0.5, -0.25],
+                                          bias_off_range=[-0.5, 0.5])
 
 
 def integrator_bode_figure(grid: dict[str, int]):
     """``01_integrator_bode.png``: the window integrators' (W = 2, 5, 10) and the leaky one's Bode plots."""
-    return control.plot_integrator_bode(windows=(2, 5, 10), leak=LEAK, n_points=grid["n_frequencies"])
+    return control_plots.plot_integrator_bode(windows=(2, 5, 10), leak=LEAK, n_points=grid["n_frequencies"])
 
 
 def step_responses_figure(grid: dict[str, int]):
     """``01_step_responses.png``: step and load-disturbance responses on both plants."""
-    return control.plot_step_responses(plants(), step_controllers(), steps=2 * STEP_WINDOW,
-                                       disturbance_at=STEP_WINDOW, disturbance=0.5)
+    return control_plots.plot_step_responses(plants(), step_controllers(), steps=2 * STEP_WINDOW,
+                                             disturbance_at=STEP_WINDOW, disturbance=0.5)
 
 
 def stability_figure(grid: dict[str, int]):
     """``01_stability.png``: the W = 5 loop's poles, and the spectral radius against ``K_I`` per window."""
-    return control.plot_stability(plants(), KP, ki_values(grid), windows=WINDOWS, pole_window=5,
-                                  pole_ki_values=pole_ki_values(grid))
+    return control_plots.plot_stability(plants(), KP, ki_values(grid), windows=WINDOWS, pole_window=5,
+                                        pole_ki_values=pole_ki_values(grid))
 
 
 def steady_state_figure(grid: dict[str, int]):
     """``01_steady_state.png``: constant-disturbance offsets and ramp tracking per window."""
-    return control.plot_steady_state(plants(), KP, KI, windows=WINDOWS, steps=800, ramp_rate=0.01, ramp_window=10,
-                                     ramp_steps=150)
+    return control_plots.plot_steady_state(plants(), KP, KI, windows=WINDOWS, steps=800, ramp_rate=0.01,
+                                           ramp_window=10, ramp_steps=150)
 
 
 def skill_switch_figure(grid: dict[str, int]):
     """``01_skill_switch.png``: two skills in sequence, with and without the integrator reset."""
-    return control.plot_skill_switch(plants()[0], control.LatentController(KP, KI, "window", window=10),
-                                     goal_table=[[1.0, -0.5], [-0.5, 1.0]], skill_labels=np.repeat([0, 1], [40, 60]))
+    return control_plots.plot_skill_switch(plants()[0], LatentController(KP, KI, "window", window=10),
+                                           goal_table=[[1.0, -0.5], [-0.5, 1.0]],
+                                           skill_labels=np.repeat([0, 1], [40, 60]))
 
 
 #: File name -> the function drawing it, in the notebook's order.

@@ -18,11 +18,12 @@ from typing import Any
 
 import numpy as np
 
-from latentpi_lite.core.model import ModelConfig
+from latentpi_lite.core.model_config import ModelConfig
 from latentpi_lite.core.train import Trainer, TrainConfig
 from latentpi_lite.experiments import methods
 from latentpi_lite.experiments.profiles import resolve
 from latentpi_lite.experiments.stage import StageOutput
+from latentpi_lite.experiments.teaching import synthetic_plots
 from latentpi_lite import config, provenance
 from latentpi_lite.tasks import synthetic
 
@@ -152,7 +153,8 @@ def summary(settings: Notebook02Config, results: dict[str, Any]) -> dict[str, An
 def elbo_figure(settings: Notebook02Config, results: dict[str, Any]):
     """``02_elbo_curves.png``: the negative ELBO (nats per demonstrated step) over epochs, train and
     validation, with the kept epoch marked."""
-    return synthetic.plot_training_curves({head: trainer.history for head, trainer in results["trainers"].items()})
+    return synthetic_plots.plot_training_curves({head: trainer.history
+                                                 for head, trainer in results["trainers"].items()})
 
 
 def segmentation_figure(settings: Notebook02Config, results: dict[str, Any]):
@@ -162,19 +164,19 @@ def segmentation_figure(settings: Notebook02Config, results: dict[str, Any]):
     labels = {head: seg["labels"] for head, seg in segmentation.items()}
     accuracy = {head: seg["accuracy"] for head, seg in segmentation.items()}
     chance = max(seg["chance"] for seg in segmentation.values())     # the larger of the heads' chance levels
-    return synthetic.plot_segmentation(demos.skills, labels, demos.mask, accuracy=accuracy, chance=chance)
+    return synthetic_plots.plot_segmentation(demos.skills, labels, demos.mask, accuracy=accuracy, chance=chance)
 
 
 def goals_figure(settings: Notebook02Config, results: dict[str, Any]):
     """``02_goals.png``: the decoded goals beside the true ones and the demonstrations."""
-    return synthetic.plot_goals(settings.task, results["demos"], results["goals"])
+    return synthetic_plots.plot_goals(settings.task, results["demos"], results["goals"])
 
 
 def offsets_figure(settings: Notebook02Config, results: dict[str, Any]):
     """``02_offsets.png``: distance to skill 2's goal under the constant disturbance, per controller,
     with the closed-form rest offsets."""
-    return synthetic.plot_offsets(settings.task, results["runs"], settings.task.goals[2],
-                                  final_offsets=offsets(settings, results))
+    return synthetic_plots.plot_offsets(settings.task, results["runs"], settings.task.goals[2],
+                                        final_offsets=offsets(settings, results))
 
 
 #: File name -> the function drawing it, in the notebook's order.

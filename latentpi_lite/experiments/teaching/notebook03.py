@@ -16,6 +16,7 @@ from pathlib import Path
 
 from latentpi_lite import config, provenance
 from latentpi_lite.experiments.fetchpush import job as fetchpush_job
+from latentpi_lite.experiments.fetchpush import settings as fs
 from latentpi_lite.experiments.fetchpush import figures as fetchpush_notebook
 from latentpi_lite.experiments.stage import StageOutput
 from latentpi_lite.tasks import fetchpush
@@ -23,7 +24,7 @@ from latentpi_lite.tasks import fetchpush
 N_PLOTTED = 8            # demonstrations drawn in each figure (the first ones of the training file)
 
 
-def train_demonstrations(settings: fetchpush_job.FetchPushSettings) -> tuple[fetchpush.Demonstrations, Path]:
+def train_demonstrations(settings: fs.FetchPushSettings) -> tuple[fetchpush.Demonstrations, Path]:
     """The training demonstrations of ``settings`` and their file (collected on the first call,
     afterwards only checked: :func:`~latentpi_lite.experiments.fetchpush.job.ensure_demonstrations`)."""
     path = fetchpush_job.ensure_demonstrations(settings)["train"]
@@ -65,7 +66,7 @@ def notebook03_figures(profile: str, command: str | None = None, n_jobs: int | N
     import matplotlib.pyplot as plt
 
     started = time.perf_counter()
-    demos, demos_path = train_demonstrations(fetchpush_job.sweep_settings(profile))
+    demos, demos_path = train_demonstrations(fs.sweep_settings(profile))
     shown = demonstrations_record(demos_path)
     written = []
     for name, draw in FIGURES.items():

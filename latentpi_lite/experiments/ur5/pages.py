@@ -38,6 +38,8 @@ import numpy as np
 from latentpi_lite import config
 from latentpi_lite.experiments import methods
 from latentpi_lite.experiments.letters import figures as fig2_letters
+from latentpi_lite.experiments.letters import settings as letters_settings
+from latentpi_lite.experiments.letters import job as letters_job
 from latentpi_lite.experiments.profiles import PROFILES, replace_fields, resolve
 from latentpi_lite.experiments.stage import StageOutput
 from latentpi_lite.tasks import letters, ur5
@@ -99,13 +101,10 @@ def letter_sequences() -> letters.LetterSequences:
     return letters.to_padded_sequences(letters.load_character_trajectories(), letters.PAPER_LETTERS)
 
 
-def fig2_job(fig2: fig2_letters.Fig2Settings, head: str, seed: int):
-    """Fig. 2's sweep job that trains ``head``'s model for ``seed``."""
-    method = methods.by_head(head).name
-    for job in fig2_letters.fig2_jobs(fig2):
-        if job.method == method and job.seed == seed:
-            return job
-    raise ValueError(f"Fig. 2's settings train no {head!r} model for seed {seed} (seeds {fig2.seeds})")
+def fig2_job(fig2: letters_settings.Fig2Settings, head: str, seed: int):
+    """Fig. 2's sweep job that trains ``head``'s model for ``seed``
+    (:func:`~latentpi_lite.experiments.letters.figures.fig2_job`)."""
+    return fig2_letters.fig2_job(fig2, methods.by_head(head).name, seed)
 
 
 @contextlib.contextmanager
@@ -125,13 +124,13 @@ def _results_env(results_dir: str | Path | None):
             os.environ[config.RESULTS_ENV_VAR] = saved
 
 
-def trained_letter_models(fig2: fig2_letters.Fig2Settings, sequences: letters.LetterSequences | None = None,
+def trained_letter_models(fig2: letters_settings.Fig2Settings, sequences: letters.LetterSequences | None = None,
                           seed: int = 0, heads: tuple[str, ...] = HEADS,
                           results_dir: str | Path | None = None) -> dict[str, Any]:
     """``{head: Trainer}``: Fig. 2's models for ``seed``, loaded from where its jobs keep them
-    (:func:`~latentpi_lite.experiments.letters.figures.letter_model_path`). Where a model is missing
+    (:func:`~latentpi_lite.experiments.letters.job.letter_model_path`). Where a model is missing
     or cannot be loaded (truncated, foreign; named in a warning), that Fig. 2 job is run
-    (:func:`~latentpi_lite.experiments.letters.figures.letter_job` through the sweep runner, one torch
+    (:func:`~latentpi_lite.experiments.letters.job.letter_job` through the sweep runner, one torch
     thread; its record is cached for Fig. 2 too) and its model loaded: a model is trained once.
     ``sequences`` is accepted for callers that hold them; the job reads the data itself.
     ``results_dir`` None: the cache of ``fig2.profile`` (:func:`config.results_dir` under it)."""
@@ -149,7 +148,7 @@ def trained_letter_models(fig2: fig2_letters.Fig2Settings, sequences: letters.Le
     trainers = {}
     for head in heads:
         job = fig2_job(fig2, head, seed)
-        path = fig2_letters.letter_model_path(job, results_dir)
+        path = letters_job.letter_model_path(job, results_dir)
         if path.is_file():
             try:
                 trainers[head] = Trainer.load(path, device="cpu")
@@ -159,15 +158,15 @@ def trained_letter_models(fig2: fig2_letters.Fig2Settings, sequences: letters.Le
         # The job's record without its model (or with a broken one) is stale: run the job again.
         sweep.result_path(job, results_dir).unlink(missing_ok=True)
         with _results_env(results_dir):             # the job saves its model beside its record
-            sweep.run_jobs([job], fig2_letters.letter_job, results_dir=results_dir, n_jobs=1, progress=False,
-                           check_result=fig2_letters.check_letter_result)
+            sweep.run_jobs([job], letters_job.letter_job, results_dir=results_dir, n_jobs=1, progress=False,
+                           check_result=letters_job.check_letter_result)
         trainers[head] = Trainer.load(path, device="cpu")
     return trainers
 
 
 # ----------------------------------------------------------------------------------- the writing
 
-def deployed_policy(trainer, fig2: fig2_letters.Fig2Settings):
+def deployed_policy(trainer, fig2: letters_settings.Fig2Settings):
     """The trainer's :class:`~latentpi_lite.core.policy.SkillPolicy` as Fig. 2 deploys it (its
     ``reset_window_on_switch`` setting)."""
     return trainer.policy(reset_window_on_switch=fig2.reset_window_on_switch)
@@ -178,7 +177,7 @@ def write_runs(letter: str, trainers: dict[str, Any], sequences: letters.LetterS
     """``{head: WritingRun}``: the arm writes ``letter`` with each trained model, the same joint
     noise draws for every head; the reference is :func:`latentpi_lite.tasks.ur5.reference_letter`'s medoid."""
     arm = ur5.load_ur5() if arm is None else arm
-    fig2 = fig2_letters.fig2_settings(settings.profile)
+    fig2 = letters_settings.fig2_settings(settings.profile)
     reference = ur5.reference_letter(sequences, letter)
     n_steps = len(reference) if settings.n_steps is None else min(settings.n_steps, len(reference))
     workspace = ur5.LetterWorkspace.centred_on(sequences)
@@ -230,7 +229,7 @@ def ur5_pages(profile: str, command: str | None = None, n_jobs: int | None = Non
     started = time.perf_counter()
     settings = ur5_settings(profile) if settings is None else settings
     sequences = letter_sequences()
-    trainers = trained_letter_models(fig2_letters.fig2_settings(profile), sequences, seed=settings.model_seed)
+    trainers = trained_letter_models(letters_settings.fig2_settings(profile), sequences, seed=settings.model_seed)
     arm = ur5.load_ur5()
     still_png = ur5.chromium_available()
     if not still_png:

@@ -41,7 +41,7 @@ from latentpi_lite.tasks.fetchpush.env import (
     robot_model_sha256,
     shared_batch,
 )
-from latentpi_lite.tasks.fetchpush.expert import ExpertSettings, ScriptedExpert, _stack_settings, expert_actions
+from latentpi_lite.tasks.fetchpush.expert import ExpertSettings, ScriptedExpert, stack_settings, expert_actions
 from latentpi_lite.tasks.fetchpush.disturbances import (
     DISTURBANCE_KINDS,
     DISTURBANCE_LEVELS,
@@ -58,7 +58,7 @@ from latentpi_lite.tasks.fetchpush.evaluation import (
     EvaluationResult,
     ExpertPolicy,
     ZeroPolicy,
-    _check_noise_levels,
+    check_noise_levels,
     episode_noise,
     evaluate,
     evaluate_disturbances,

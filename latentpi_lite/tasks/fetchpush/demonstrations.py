@@ -17,12 +17,13 @@ from pathlib import Path
 
 import numpy as np
 
+from latentpi_lite import validate
 from latentpi_lite.provenance import atomic_write_bytes, package_versions
 from latentpi_lite.tasks.fetchpush.env import (
-    ACTION_DIM, ENV_ID, EPISODE_STEPS, OBS_DIM, TRAIN_SEEDS, FetchPushBatch, SeedRange, _check_count,
-    _check_seed, shared_batch,
+    ACTION_DIM, ENV_ID, EPISODE_STEPS, OBS_DIM, TRAIN_SEEDS, FetchPushBatch, SeedRange,
+    check_seed, shared_batch,
 )
-from latentpi_lite.tasks.fetchpush.expert import ExpertSettings, _stack_settings, expert_actions
+from latentpi_lite.tasks.fetchpush.expert import ExpertSettings, stack_settings, expert_actions
 
 FORMAT_VERSION = 1               # of the demonstration .npz; bump when its fields change
 
@@ -96,7 +97,7 @@ def run_expert_episodes(seeds, envs: FetchPushBatch | None = None):
     seeds = np.asarray(seeds, dtype=np.int64)
     envs = shared_batch(len(seeds)) if envs is None else envs
     settings = [ExpertSettings.for_episode(int(s)) for s in seeds]
-    stacked = _stack_settings(settings)
+    stacked = stack_settings(settings)
     observations = np.zeros((len(seeds), EPISODE_STEPS, OBS_DIM))
     actions = np.zeros((len(seeds), EPISODE_STEPS, ACTION_DIM))
     obs = envs.reset(seeds)
@@ -118,10 +119,10 @@ def collect_demonstrations(n_episodes: int, seed: int = TRAIN_SEEDS.start,
     ``seed_range`` (ValueError otherwise); at most ``max_attempts`` (default ``2 n + 10``) seeds are
     tried before a RuntimeError.
     """
-    n_episodes = _check_count(n_episodes, "n_episodes")
-    seed = _check_seed(seed)
-    batch_size = _check_count(batch_size, "batch_size")
-    max_attempts = 2 * n_episodes + 10 if max_attempts is None else _check_count(max_attempts, "max_attempts")
+    n_episodes = validate.check_count(n_episodes, "n_episodes")
+    seed = check_seed(seed)
+    batch_size = validate.check_count(batch_size, "batch_size")
+    max_attempts = 2 * n_episodes + 10 if max_attempts is None else validate.check_count(max_attempts, "max_attempts")
     seed_range.check(seed, 1)
     envs = shared_batch(min(batch_size, n_episodes))
     kept_obs, kept_actions, kept_seeds, kept_settings, rejected = [], [], [], [], []

@@ -34,6 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
+from latentpi_lite import validate
+
 
 ENV_ID = "FetchPush-v4"
 EPISODE_STEPS = 50            # FetchPush-v4's TimeLimit; success is read at the last of them
@@ -102,16 +104,11 @@ N_TEST_EPISODES = 100
 """Test episodes per trained model when a caller gives none: the paper's granularity (1 %)."""
 
 
-def _check_seed(seed, what: str = "seed") -> int:
+def check_seed(seed, what: str = "seed") -> int:
+    """``int(seed)`` if it is an int >= 0 (an env seed), else ValueError naming ``what``."""
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"{what} must be a non-negative int, got {seed!r}")
     return int(seed)
-
-
-def _check_count(n, what: str) -> int:
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
-        raise ValueError(f"{what} must be an int >= 1, got {n!r}")
-    return int(n)
 
 
 def make_env(**kwargs):
@@ -236,7 +233,7 @@ class FetchPushBatch:
     def __init__(self, n_envs: int):
         from gymnasium_robotics.utils import rotations
 
-        n_envs = _check_count(n_envs, "n_envs")
+        n_envs = validate.check_count(n_envs, "n_envs")
         self._mat2euler = rotations.mat2euler
         self.steppers = [_FastStepper(make_env()) for _ in range(n_envs)]
         threshold = self.steppers[0].unwrapped.distance_threshold
@@ -263,7 +260,7 @@ class FetchPushBatch:
             raise ValueError(f"seeds must have shape (B,) with 1 <= B <= {self.n_envs}, got {seeds.shape}")
         self.active = len(seeds)
         for stepper, seed in zip(self.steppers, seeds):
-            stepper.reset(_check_seed(int(seed)))
+            stepper.reset(check_seed(int(seed)))
         return self._read()
 
     def step(self, actions: np.ndarray) -> np.ndarray:
@@ -296,7 +293,7 @@ _SHARED_BATCHES: dict[int, FetchPushBatch] = {}
 
 def shared_batch(n_envs: int) -> FetchPushBatch:
     """A process-wide :class:`FetchPushBatch` of ``n_envs`` envs, made once (making envs is slow)."""
-    n_envs = _check_count(n_envs, "n_envs")
+    n_envs = validate.check_count(n_envs, "n_envs")
     if n_envs not in _SHARED_BATCHES:
         _SHARED_BATCHES[n_envs] = FetchPushBatch(n_envs)
     return _SHARED_BATCHES[n_envs]

@@ -20,14 +20,15 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from latentpi_lite import validate
 from latentpi_lite.tasks.fetchpush.disturbances import (
     DISTURBANCE_LEVELS, Disturbance, check_disturbance_levels, episode_directions,
 )
 from latentpi_lite.tasks.fetchpush.env import (
-    ACTION_DIM, DEFAULT_TEST_SEED, EPISODE_STEPS, OBS_DIM, FetchPushBatch, _check_count, _check_seed,
+    ACTION_DIM, DEFAULT_TEST_SEED, EPISODE_STEPS, OBS_DIM, FetchPushBatch, check_seed,
     N_TEST_EPISODES, shared_batch,
 )
-from latentpi_lite.tasks.fetchpush.expert import ExpertSettings, _stack_settings, expert_actions
+from latentpi_lite.tasks.fetchpush.expert import ExpertSettings, stack_settings, expert_actions
 
 #: Observation-noise grid of the robustness tables, the same for every method: the std of the
 #: Gaussian added to each channel of :func:`noise_channel_scale`, in units of that channel's
@@ -64,7 +65,7 @@ class ExpertPolicy:
         self._stacked: dict[str, np.ndarray] = {}
 
     def reset(self, batch_size: int) -> None:
-        self._stacked = _stack_settings([self.settings] * batch_size)
+        self._stacked = stack_settings([self.settings] * batch_size)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs, dtype=np.float64)
@@ -182,9 +183,9 @@ def evaluate(policy: BatchPolicy, n_episodes: int | None = None, seed: int = DEF
 
     if not isinstance(policy, BatchPolicy):
         raise ValueError(f"policy must have reset(batch_size) and act(obs), got {type(policy).__name__}")
-    n_episodes = N_TEST_EPISODES if n_episodes is None else _check_count(n_episodes, "n_episodes")
-    seed = _check_seed(seed)
-    batch_size = _check_count(batch_size, "batch_size")
+    n_episodes = N_TEST_EPISODES if n_episodes is None else validate.check_count(n_episodes, "n_episodes")
+    seed = check_seed(seed)
+    batch_size = validate.check_count(batch_size, "batch_size")
     obs_noise_std = float(obs_noise_std)
     if not np.isfinite(obs_noise_std) or obs_noise_std < 0:
         raise ValueError(f"obs_noise_std must be a finite number >= 0, got {obs_noise_std!r}")
@@ -254,9 +255,9 @@ def evaluate_noise_curve(policy: BatchPolicy, noise_levels=NOISE_LEVELS, n_episo
                          noise_scale=None) -> list[EvaluationResult]:
     """:func:`evaluate` at each noise level of ``noise_levels`` (same episodes for every level;
     ``noise_scale``: the per-channel unit, as in :func:`evaluate`)."""
-    levels = _check_noise_levels(noise_levels)
-    n_episodes = N_TEST_EPISODES if n_episodes is None else _check_count(n_episodes, "n_episodes")
-    envs = shared_batch(min(_check_count(batch_size, "batch_size"), n_episodes))
+    levels = check_noise_levels(noise_levels)
+    n_episodes = N_TEST_EPISODES if n_episodes is None else validate.check_count(n_episodes, "n_episodes")
+    envs = shared_batch(min(validate.check_count(batch_size, "batch_size"), n_episodes))
     return [evaluate(policy, n_episodes, seed, float(std), batch_size, envs=envs, noise_scale=noise_scale)
             for std in levels]
 
@@ -268,14 +269,16 @@ def evaluate_disturbances(policy: BatchPolicy, levels=DISTURBANCE_LEVELS, n_epis
     ``{kind: [result per level]}`` (``levels``: ``{kind: (level, ...)}``, default
     :data:`DISTURBANCE_LEVELS`; the same episodes and directions for every kind and level)."""
     levels = check_disturbance_levels(levels)
-    n_episodes = N_TEST_EPISODES if n_episodes is None else _check_count(n_episodes, "n_episodes")
-    envs = shared_batch(min(_check_count(batch_size, "batch_size"), n_episodes))
+    n_episodes = N_TEST_EPISODES if n_episodes is None else validate.check_count(n_episodes, "n_episodes")
+    envs = shared_batch(min(validate.check_count(batch_size, "batch_size"), n_episodes))
     return {kind: [evaluate(policy, n_episodes, seed, 0.0, batch_size, envs=envs,
                             disturbance=Disturbance(kind, level)) for level in kind_levels]
             for kind, kind_levels in levels.items()}
 
 
-def _check_noise_levels(noise_levels) -> np.ndarray:
+def check_noise_levels(noise_levels) -> np.ndarray:
+    """``noise_levels`` as a float array ``(L,)`` if they are >= 2 finite, non-negative, strictly
+    increasing stds, else ValueError naming them."""
     levels = np.asarray(noise_levels, dtype=float)
     if levels.ndim != 1 or len(levels) < 2 or not np.all(np.isfinite(levels)) or np.any(levels < 0) \
             or np.any(np.diff(levels) <= 0):

@@ -13,7 +13,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from latentpi_lite.tasks.fetchpush.env import ENV_ACTION_DIM, OBS_DIM, _check_seed, policy_observation
+from latentpi_lite.tasks.fetchpush.env import ENV_ACTION_DIM, OBS_DIM, check_seed, policy_observation
 
 _EXPERT_STREAM = 0xE4E7          # ... and of the per-episode expert-settings seed
 
@@ -53,7 +53,7 @@ class ExpertSettings:
     @classmethod
     def for_episode(cls, env_seed: int) -> "ExpertSettings":
         """The varied settings of the demonstration on env seed ``env_seed`` (deterministic)."""
-        return cls.sample(np.random.default_rng([_check_seed(env_seed, "env_seed"), _EXPERT_STREAM]))
+        return cls.sample(np.random.default_rng([check_seed(env_seed, "env_seed"), _EXPERT_STREAM]))
 
     @classmethod
     def names(cls) -> tuple[str, ...]:
@@ -63,7 +63,7 @@ class ExpertSettings:
         return np.array([getattr(self, name) for name in self.names()])
 
 
-def _stack_settings(settings: list[ExpertSettings]) -> dict[str, np.ndarray]:
+def stack_settings(settings: list[ExpertSettings]) -> dict[str, np.ndarray]:
     return {name: np.array([getattr(s, name) for s in settings]) for name in ExpertSettings.names()}
 
 
@@ -152,7 +152,7 @@ class ScriptedExpert:
 
     def __init__(self, settings: ExpertSettings | None = None):
         self.settings = settings if settings is not None else ExpertSettings()
-        self._stacked = _stack_settings([self.settings])
+        self._stacked = stack_settings([self.settings])
 
     def act(self, obs_dict: dict) -> np.ndarray:
         obs = policy_observation(obs_dict)

@@ -135,7 +135,7 @@ def rollout_letter(policy, sequences: LetterSequences, letter: str, n_steps: int
     rollouts' latents cover the same ``T`` steps as the data's. With both stds zero every
     rollout is the same (the policy is deterministic: argmax skill, mean action).
     """
-    from latentpi_lite.core.model import SkillPolicy    # here: torch loads only when a rollout runs
+    from latentpi_lite.core.policy import SkillPolicy   # here: torch loads only when a rollout runs
 
     if not isinstance(policy, SkillPolicy):
         raise ValueError(f"policy must be a SkillPolicy, got {type(policy).__name__}")

@@ -109,7 +109,7 @@ class ReplayPolicy:
     """Plays back given normalised displacements, ignoring what it sees (a test and teaching aid).
 
     ``actions (T, 3)`` normalised units (e.g. ``sequences.actions[i]``); step ``t`` of every
-    rollout in the batch gets ``actions[t]``. Same protocol as :class:`latentpi_lite.core.model.SkillPolicy`.
+    rollout in the batch gets ``actions[t]``. Same protocol as :class:`latentpi_lite.core.policy.SkillPolicy`.
     """
 
     def __init__(self, actions: Any, obs_dim: int | None = None) -> None:

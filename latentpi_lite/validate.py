@@ -1,0 +1,28 @@
+"""Checks of the values that enter the package: settings, job fields, command-line numbers.
+
+Part of the foundation (numpy only): every layer may use it. ``is_*`` answer a question;
+``check_*`` raise ``ValueError`` naming the value, where the input enters.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+
+def is_int(value: Any) -> bool:
+    """Whether ``value`` is an int (Python or numpy), and not a bool."""
+    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
+
+
+def is_count(value: Any, minimum: int = 1) -> bool:
+    """Whether ``value`` is an int (not a bool) of at least ``minimum``."""
+    return is_int(value) and value >= minimum
+
+
+def check_count(value: Any, what: str, minimum: int = 1) -> int:
+    """``int(value)`` if it :func:`is_count`, else ValueError naming ``what`` and the value."""
+    if not is_count(value, minimum):
+        raise ValueError(f"{what} must be an int >= {minimum}, got {value!r}")
+    return int(value)
