@@ -22,6 +22,8 @@ from typing import Any
 
 from latentpi_lite import config
 
+from latentpi_lite import context
+
 _VERSIONED_PACKAGES = (
     "latentpi_lite", "numpy", "scipy", "torch", "control", "mujoco", "gymnasium",
     "gymnasium-robotics", "matplotlib", "meshcat",
@@ -147,11 +149,12 @@ def machine() -> dict[str, Any]:
 
 
 def provenance_record(command: str | None = None, wall_time_s: float | None = None,
-                      **extra: Any) -> dict[str, Any]:
-    """What a written file carries beside it. ``command`` defaults to this process's argv."""
+                      profile: str | None = None, **extra: Any) -> dict[str, Any]:
+    """What a written file carries beside it. ``command`` defaults to this process's argv,
+    ``profile`` to the ambient one (:func:`latentpi_lite.context.profile_name`)."""
     return {
         "command": command if command is not None else " ".join([Path(sys.argv[0]).name, *sys.argv[1:]]),
-        "profile": config.profile_name(),
+        "profile": profile if profile is not None else context.profile_name(),
         "git": git_commit(),
         "date_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         "wall_time_s": None if wall_time_s is None else round(float(wall_time_s), 3),
@@ -177,8 +180,9 @@ def write_provenance(path: str | os.PathLike, command: str | None = None,
 
 
 def save_figure(fig, name: str, command: str | None = None, wall_time_s: float | None = None,
-                dpi: int = 120, **extra: Any) -> Path:
-    """Save a matplotlib figure atomically into :func:`config.figures_dir` with provenance.
+                dpi: int = 120, figures_dir: str | os.PathLike | None = None, **extra: Any) -> Path:
+    """Save a matplotlib figure atomically into ``figures_dir`` (default the ambient
+    :func:`latentpi_lite.context.figures_dir`) with provenance.
 
     ``name`` is a file name such as ``"01_step_responses.png"``; returns the written path.
     """
@@ -186,7 +190,7 @@ def save_figure(fig, name: str, command: str | None = None, wall_time_s: float |
 
     if Path(name).name != name:
         raise ValueError(f"figure name must be a bare file name, got {name!r}")
-    path = config.figures_dir() / name
+    path = (context.figures_dir() if figures_dir is None else Path(figures_dir)) / name
     buffer = io.BytesIO()
     fig.savefig(buffer, format=path.suffix.lstrip(".") or "png", dpi=dpi, bbox_inches="tight",
                 metadata={"Software": None} if path.suffix == ".png" else None)

@@ -1,8 +1,8 @@
 """The package's shape: no import cycles, layers import only downwards, modules stay readable.
 
 The layers are ``core`` < ``tasks`` < ``runner`` < ``experiments`` < ``pipeline``; the top-level
-modules (``config``: profiles, folders, seeds; ``provenance``: atomic writes and provenance
-records) are the foundation every layer uses and import no layer. The runner (jobs, keys, the
+modules (``config``: profile names, seeds, folder checks; ``context``: the run context, the one
+reader of the environment; ``provenance``: atomic writes and provenance records) are the foundation every layer uses and import no layer. The runner (jobs, keys, the
 cache, claims, backends) is task-agnostic: it imports the foundation only, nothing of core or tasks.
 
 Imports are read from the source (every ``import`` and ``from ... import``, at module level, inside

@@ -7,23 +7,25 @@ import torch
 
 from latentpi_lite import config, provenance
 
+from latentpi_lite import context
+
 
 def test_is_quick_reads_the_variable(monkeypatch):
     monkeypatch.delenv("LATENTPI_PROFILE", raising=False)
     monkeypatch.setenv("LATENTPI_QUICK", "0")
-    assert not config.is_quick() and config.profile_name() == "full"
+    assert not context.is_quick() and context.profile_name() == "full"
     monkeypatch.setenv("LATENTPI_QUICK", "1")
-    assert config.is_quick() and config.profile_name() == "quick"
+    assert context.is_quick() and context.profile_name() == "quick"
     monkeypatch.delenv("LATENTPI_QUICK")
-    assert config.is_quick() and config.profile_name() == "quick"      # unset: quick, full is chosen
+    assert context.is_quick() and context.profile_name() == "quick"      # unset: quick, full is chosen
     monkeypatch.setenv("LATENTPI_QUICK", "maybe")
     with pytest.raises(ValueError, match="maybe"):
-        config.is_quick()
+        context.is_quick()
 
 
 def test_set_profile_rejects_unknown_names():
     with pytest.raises(ValueError, match="medium"):
-        config.set_profile("medium")
+        context.set_profile("medium")
 
 
 def test_the_paper_profile_is_named_by_its_own_variable_and_set_profile_keeps_both_consistent(monkeypatch, tmp_path):
@@ -31,22 +33,22 @@ def test_the_paper_profile_is_named_by_its_own_variable_and_set_profile_keeps_bo
     monkeypatch.setenv("LATENTPI_PROFILE", "paper")
     monkeypatch.delenv(config.RESULTS_ENV_VAR)
     monkeypatch.setattr(config, "REPO_ROOT", tmp_path)
-    assert config.profile_name() == "paper" and not config.is_quick()
-    assert config.results_dir() == tmp_path / "results" / "paper"
+    assert context.profile_name() == "paper" and not context.is_quick()
+    assert context.results_dir() == tmp_path / "results" / "paper"
     monkeypatch.setenv("LATENTPI_PROFILE", "huge")
     with pytest.raises(ValueError, match="LATENTPI_PROFILE='huge'"):
-        config.profile_name()
+        context.profile_name()
     for name in config.PROFILE_NAMES:
-        config.set_profile(name)
-        assert config.profile_name() == name
-    config.set_profile("quick")
+        context.set_profile(name)
+        assert context.profile_name() == name
+    context.set_profile("quick")
     assert "LATENTPI_PROFILE" not in os.environ
-    with config.profile_scope("paper"):
-        assert config.profile_name() == "paper"
-    assert config.profile_name() == "quick" and "LATENTPI_PROFILE" not in os.environ
-    with pytest.raises(RuntimeError), config.profile_scope("full"):
+    with context.profile_scope("paper"):
+        assert context.profile_name() == "paper"
+    assert context.profile_name() == "quick" and "LATENTPI_PROFILE" not in os.environ
+    with pytest.raises(RuntimeError), context.profile_scope("full"):
         raise RuntimeError("restored on errors too")
-    assert config.profile_name() == "quick"
+    assert context.profile_name() == "quick"
 
 
 def test_set_seed_repeats_every_generator():
@@ -74,7 +76,7 @@ def test_output_folders_are_checked(tmp_path, monkeypatch):
     assert [p.name for p in (tmp_path / "new" / "deep").iterdir()] == []        # the probe is gone
     monkeypatch.setenv(config.RESULTS_ENV_VAR, str(tmp_path / "file"))
     with pytest.raises(ValueError, match=r"\$LATENTPI_RESULTS_DIR '.*file' exists and is not a folder"):
-        config.results_dir()
+        context.results_dir()
 
 
 def test_atomic_write_leaves_no_temporary_files(tmp_path):

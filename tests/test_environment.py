@@ -9,6 +9,8 @@ import pytest
 
 from latentpi_lite import config
 
+from latentpi_lite import context
+
 FETCH_MUJOCO_MAX = (3, 12)  # gymnasium-robotics 1.4.2's Fetch envs fail from mujoco 3.12 on
 
 
@@ -51,7 +53,7 @@ def test_installed_versions_match_the_lock():
 
 
 def test_quick_mode_is_on_in_tests():
-    assert config.is_quick(), "conftest.py must set LATENTPI_QUICK=1 so nbval kernels inherit it"
+    assert context.is_quick(), "conftest.py must set LATENTPI_QUICK=1 so nbval kernels inherit it"
 
 
 @pytest.mark.parametrize("notebook", sorted((config.REPO_ROOT / "notebooks").glob("*.ipynb")),

@@ -55,7 +55,7 @@ def in_results(tiny_results, monkeypatch):
 # ----------------------------------------------------------------------------- noise grid, AUC
 
 def test_noise_grid_starts_clean_and_increases():
-    levels = np.asarray(fetchpush.NOISE_LEVELS)
+    levels = np.asarray(fs.sweep_settings("full").evaluation.noise_levels)
     assert levels[0] == 0.0 and np.all(np.diff(levels) > 0) and len(levels) >= 4
     assert fs.sweep_settings("quick").evaluation.noise_levels[0] == 0.0
     with pytest.raises(ValueError, match="start at 0"):

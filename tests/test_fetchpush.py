@@ -302,9 +302,9 @@ def test_noise_curve_uses_the_same_episodes_at_each_level():
 
 # ------------------------------------------------------------------------------ robustness AUC
 
-def test_noise_grid_is_documented_shape():
-    levels = np.array(fp.NOISE_LEVELS)
-    assert levels[0] == 0.0 and np.all(np.diff(levels) > 0)
+def test_tasks_hold_no_noise_grid():
+    # the grid is calibration data the experiments pass down (experiments/fetchpush/calibrated.py)
+    assert not hasattr(fp, "NOISE_LEVELS")
     assert fp.N_TEST_EPISODES == 100           # the paper's granularity, when a caller gives none
 
 

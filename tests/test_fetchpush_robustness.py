@@ -142,6 +142,30 @@ def test_the_calibration_stage_on_the_quick_profile(folders):
     assert (again.n_computed, again.n_cached) == (0, settings.n_seeds)      # cached, as sweep jobs
 
 
+def test_calibrating_writes_the_grid_into_a_copy_of_the_data_and_the_settings_read_it(folders):
+    import shutil
+
+    from latentpi_lite.experiments.fetchpush import calibrated
+
+    candidates = (0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4)
+    path = shutil.copy(calibrated.CALIBRATION_PATH, folders / "calibration.json")
+    before, package = path.read_text(), calibrated.CALIBRATION_PATH.read_text()
+    with pytest.raises(ValueError, match="refusing to change fetchpush.noise_levels|rule was not met"):
+        ng.calibrate("quick", path=path, command="test", candidates=candidates)
+    assert path.read_text() == before                                      # refused: nothing written
+    assert ng.calibrate("quick", path=path, allow_change=True, command="test", candidates=candidates) == path
+    settings = fs.sweep_settings("quick")
+    choice = ng.calibrate_noise_grid(candidates, ng.bc_candidate_success(
+        sweep.run_jobs(ng.calibration_jobs(settings, candidates), fj.run_fetchpush_job, progress=False,
+                       check_result=fj.check_fetchpush_result)))
+    assert fs.sweep_settings("full", calibration_path=path).evaluation.noise_levels == choice.levels
+    entry = json.loads(path.read_text())["entries"]["fetchpush.noise_levels"]
+    assert entry["provenance"]["profile"] == "quick" and entry["provenance"]["command"] == "test"
+    assert entry["provenance"]["measured"]["target_ratio"] == pytest.approx(ng.paper_bc_ratio())
+    assert calibrated.CALIBRATION_PATH.read_text() == package              # the package's data untouched
+    assert fs.sweep_settings("full").evaluation.noise_levels == (0.0, 0.14, 0.26, 0.4, 0.54)
+
+
 # ----------------------------------------------------------------------------- Table III
 
 def hand_made_records(settings, value):

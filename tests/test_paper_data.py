@@ -146,7 +146,7 @@ def test_our_rows_are_the_registrys_methods_and_the_columns_the_tables():
 
 
 def test_the_cells_do_not_read_the_file(tmp_path, monkeypatch):
-    monkeypatch.setenv(paper.PAPER_TABLES_ENV_VAR, str(_truncated(tmp_path)))
+    monkeypatch.setattr(paper, "PAPER_TABLES_PATH", _truncated(tmp_path))
     assert [cell.method for cell in ef.table_cells("table_1a")][::4] == ["mdn", "latent_p", "latent_pi"]
     with pytest.raises(ValueError, match="truncated.json: cannot read"):
         ef.PAPER_VALUES["table_1a"]
@@ -186,14 +186,24 @@ def test_the_files_order_does_not_order_our_rows_or_columns(tmp_path, monkeypatc
 
 
 def _run(args: list[str], env: dict[str, str], timeout: float) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, *args], cwd=REPO, env=env, capture_output=True, text=True, timeout=timeout)
+    return subprocess.run([sys.executable, *args], cwd=env["LATENTPI_TEST_COPY"], env=env, capture_output=True,
+                          text=True, timeout=timeout)
 
 
 @pytest.fixture
 def truncated_env(tmp_path) -> dict[str, str]:
-    """The environment of a process that finds a truncated paper file (and writes under ``tmp_path``)."""
+    """The environment of a process that imports a copy of the package (under ``tmp_path/copy``,
+    first on its path) whose paper file is truncated, and writes under ``tmp_path``."""
+    import shutil
+
+    copy = tmp_path / "copy"
+    shutil.copytree(REPO / "latentpi_lite", copy / "latentpi_lite",
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    truncated = copy / "latentpi_lite" / "data" / paper.PAPER_TABLES_PATH.name
+    truncated.write_text(paper.PAPER_TABLES_PATH.read_text()[:400])
     env = dict(os.environ)
-    env[paper.PAPER_TABLES_ENV_VAR] = str(_truncated(tmp_path))
+    env["LATENTPI_TEST_COPY"] = str(copy)
+    env["PYTHONPATH"] = os.pathsep.join([str(copy), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
     env[config.FIGURES_ENV_VAR] = str(tmp_path / "figures")
     env[config.RESULTS_ENV_VAR] = str(tmp_path / "results")
     env[config.QUICK_ENV_VAR] = "1"
@@ -218,7 +228,8 @@ def test_help_and_every_import_work_with_a_truncated_file(truncated_env):
     imports = _run(["-c", code], truncated_env, 600)
     assert imports.returncode == 0, imports.stderr
     assert "modules imported" in imports.stdout
-    assert f"refused: {Path(truncated_env[paper.PAPER_TABLES_ENV_VAR]).resolve()}: cannot read" in imports.stdout
+    truncated = Path(truncated_env["LATENTPI_TEST_COPY"]) / "latentpi_lite" / "data" / paper.PAPER_TABLES_PATH.name
+    assert f"refused: {truncated.resolve()}: cannot read" in imports.stdout
 
 
 def test_a_stage_that_needs_no_paper_values_runs_with_a_truncated_file(truncated_env):

@@ -99,17 +99,19 @@ def test_output_env_vars_must_name_folders(tmp_path, monkeypatch, capsys, variab
 
 def test_only_a_full_profile_reproduce_writes_the_committed_figures(tmp_path, monkeypatch):
     from latentpi_lite import config
+    from latentpi_lite import context
 
     monkeypatch.delenv(config.FIGURES_ENV_VAR, raising=False)
     monkeypatch.setattr(config, "REPO_ROOT", tmp_path)
     monkeypatch.setattr(config, "COMMITTED_FIGURES_DIR", tmp_path / "figures")
     monkeypatch.setenv(config.QUICK_ENV_VAR, "1")
-    assert config.figures_dir() == tmp_path / "figures" / "quick"
+    assert context.figures_dir() == tmp_path / "figures" / "quick"
     monkeypatch.setenv(config.QUICK_ENV_VAR, "0")
-    assert config.figures_dir() == tmp_path / "figures" / "full"      # notebooks, library calls
+    assert context.figures_dir() == tmp_path / "figures" / "full"      # notebooks, library calls
     args = reproduce.build_parser().parse_args(["reproduce"])
-    reproduce._prepare_outputs(args, reproduce.build_parser(), "full")
-    assert config.figures_dir() == tmp_path / "figures"               # reproduce --profile full
+    ctx = reproduce._prepare_outputs(args, reproduce.build_parser(), "full")
+    assert ctx.figures_dir == tmp_path / "figures"                     # reproduce --profile full
+    assert context.figures_dir() == tmp_path / "figures" / "full"      # nothing exported yet
 
 
 def test_a_failed_stage_is_reported_and_the_later_stages_still_run(tmp_path, monkeypatch, capsys):

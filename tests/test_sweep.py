@@ -14,6 +14,8 @@ import numpy as np
 import pytest
 
 from latentpi_lite import config
+
+from latentpi_lite import context
 from latentpi_lite.runner import sweep
 from latentpi_lite.runner import jobs as sweep_jobs
 from latentpi_lite.runner.sweep import Job
@@ -29,7 +31,7 @@ def counting_job(job):
         "seed_squared": job.seed ** 2,
         "draw": np.random.rand(),                       # global numpy RNG, seeded by the runner
         "outcomes": np.arange(job.seed + 1) % 2 == 0,   # numpy arrays are converted
-        "profile_seen": config.profile_name(),
+        "profile_seen": context.profile_name(),
     }
 
 
@@ -119,7 +121,7 @@ def test_job_params_and_round_trip_through_a_record():
     job = Job("e", "t", "m", None, 0.75, 2, "quick", params={"b": 1, "a": [1, 2]})
     assert job.params == (("a", (1, 2)), ("b", 1))
     assert job.param("a") == (1, 2) and job.param("zzz", default=None) is None
-    assert job.profile == config.profile_name() == "quick"          # conftest sets quick mode
+    assert job.profile == context.profile_name() == "quick"          # conftest sets quick mode
     with pytest.raises(KeyError, match="zzz"):
         job.param("zzz")
     fields = json.loads(json.dumps(sweep.job_fields(job)))

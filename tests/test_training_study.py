@@ -147,3 +147,25 @@ def test_the_stage_runs_every_part_writes_its_files_and_rereads_the_cache(tmp_pa
     assert again.all_records() == records
     tr.convergence("quick", command="test", n_jobs=1, study=STUDY, progress=False)
     assert (tmp_path / "figures" / "convergence.csv").read_text() == first_csv
+    # calibrating (asked for explicitly) writes N, lambda and the budgets into a copy of the data
+    import json
+    import shutil
+
+    from latentpi_lite.experiments.fetchpush import calibrated
+    from latentpi_lite.experiments.fetchpush import settings as fs
+
+    path = shutil.copy(calibrated.CALIBRATION_PATH, tmp_path / "calibration.json")
+    before, package = path.read_text(), calibrated.CALIBRATION_PATH.read_text()
+    with pytest.raises(ValueError, match="refusing to change"):
+        tr.calibrate("quick", path=path, command="test", n_jobs=1, study=STUDY, progress=False)
+    assert path.read_text() == before
+    tr.calibrate("quick", path=path, allow_change=True, command="test", n_jobs=1, study=STUDY, progress=False)
+    values = tr.calibrated_values(again)
+    read = fs.sweep_settings("full", calibration_path=path)
+    assert read.data.n_train_demos == again.n_demos and read.model.action_weight == again.action_weight
+    assert read.method_updates == values["fetchpush.method_updates"]
+    assert [name for name, _ in read.method_updates] == ["bc", "mdn", "latent_p", "latent_pi"]
+    assert read.evaluation.noise_levels == fs.sweep_settings("full").evaluation.noise_levels    # not the study's
+    entry = json.loads(path.read_text())["entries"]["fetchpush.method_updates"]
+    assert entry["provenance"]["figure"] == "figures/convergence.md" and entry["provenance"]["profile"] == "quick"
+    assert calibrated.CALIBRATION_PATH.read_text() == package

@@ -409,6 +409,7 @@ def test_models_of_another_profile_are_found_where_their_job_saves_them(sequence
     """Settings of profile X asked for under profile Y: the job (run under X) saves its model in
     X's cache and the loader looks there, not in Y's (the default cache, no folder override)."""
     from latentpi_lite import config
+    from latentpi_lite import context
     from latentpi_lite.experiments.letters import settings as letters_settings
     from latentpi_lite.experiments.letters import job as letters_job
     from latentpi_lite.experiments.ur5 import pages as experiments_ur5
@@ -416,7 +417,7 @@ def test_models_of_another_profile_are_found_where_their_job_saves_them(sequence
     monkeypatch.delenv(config.RESULTS_ENV_VAR, raising=False)
     monkeypatch.setattr(config, "REPO_ROOT", tmp_path)
     fig2 = dataclasses.replace(letters_settings.fig2_settings("quick"), profile="full")   # quick sizes, full's name
-    assert config.profile_name() == "quick"
+    assert context.profile_name() == "quick"
     trainer = experiments_ur5.trained_letter_models(fig2, sequences, heads=("p",))["p"]
     job = experiments_ur5.fig2_job(fig2, "p", 0)
     saved = letters_job.letter_model_path(job, tmp_path / "results" / "full")

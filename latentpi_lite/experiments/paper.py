@@ -25,10 +25,9 @@ from pathlib import Path
 from typing import Any, Sequence
 
 DATA_DIR = Path(__file__).resolve().parents[1] / "data"
-PAPER_TABLES_PATH = DATA_DIR / "paper_tables.json"
-#: Names another file to read instead of :data:`PAPER_TABLES_PATH` (a copy; it must still have
+#: The file read when a function's ``path`` is None (another file, e.g. a copy, must still have
 #: the pinned hash).
-PAPER_TABLES_ENV_VAR = "LATENTPI_PAPER_TABLES"
+PAPER_TABLES_PATH = DATA_DIR / "paper_tables.json"
 #: The sha256 of the transcription: a file with other bytes is refused.
 PAPER_TABLES_SHA256 = "d460934a0f1310c0d53593c553f2f086bb2a39c0c30086425356d4c58991dfaa"
 
@@ -44,12 +43,6 @@ N_CLAIMS = 5
 
 #: One table's shape: its rows ``(paper row label, our method)`` and its column values, in order.
 Shape = tuple[Sequence[tuple[str, str]], Sequence[float]]
-
-
-def paper_tables_path() -> Path:
-    """The file read by default: ``$LATENTPI_PAPER_TABLES`` if set, else :data:`PAPER_TABLES_PATH`."""
-    named = os.environ.get(PAPER_TABLES_ENV_VAR, "").strip()
-    return Path(named) if named else PAPER_TABLES_PATH
 
 
 def table_shapes() -> dict[str, Shape]:
@@ -121,10 +114,10 @@ def _parse_version(path: Path, version: tuple[int, int, int]) -> tuple[dict[str,
 
 
 def paper_tables(path: str | os.PathLike | None = None) -> dict[str, Any]:
-    """The parsed JSON file (default :func:`paper_tables_path`), checked on every call: our four
+    """The parsed JSON file (default :data:`PAPER_TABLES_PATH`), checked on every call: our four
     tables' rows and columns exactly (:func:`table_shapes`), finite (mean, std) pairs in %, five
     claims, then the pinned sha256 :data:`PAPER_TABLES_SHA256`."""
-    path = Path(paper_tables_path() if path is None else path).resolve()
+    path = Path(PAPER_TABLES_PATH if path is None else path).resolve()
     data, found = _parse(path)
     for table, shape in table_shapes().items():
         _check_table(path, table, TABLE_ENTRIES[table], data.get(TABLE_ENTRIES[table]), shape)

@@ -22,7 +22,9 @@ from typing import Any
 
 import numpy as np
 
-from latentpi_lite import config, provenance
+from latentpi_lite import provenance
+
+from latentpi_lite import context
 from latentpi_lite.core import statistics
 from latentpi_lite.experiments.fetchpush import tables as ef
 from latentpi_lite.experiments.fetchpush import layout
@@ -345,7 +347,7 @@ def write_report(fetchpush_records: Sequence[dict], letter_records: Sequence[dic
     wall_time_s = time.perf_counter() - started
     written = []
     for name, content in (("report.md", text), ("report_claims.json", None)):
-        path = config.figures_dir() / name
+        path = context.figures_dir() / name
         if content is None:
             provenance.atomic_write_json(path, claims_to_json(claims))
         else:

@@ -1,6 +1,7 @@
 """``python -m latentpi_lite reproduce``: regenerate the paper's tables and figures into figures/.
 
-The profile is read once, here, and passed to every stage as a value. Each stage is one function
+The run context (:class:`latentpi_lite.context.RunContext`: profile, folders, jobs, backend) is
+built once, here (:func:`_prepare_outputs`), and its profile passed to every stage as a value. Each stage is one function
 of :mod:`latentpi_lite.experiments`, ``stage(profile, command, n_jobs) -> StageOutput``: it writes
 its files (with provenance) and returns them with the sweep records it produced. The last stage,
 ``report``, receives those records (a producer that did not run in this invocation is read from
@@ -36,6 +37,9 @@ from typing import Any
 from tqdm.auto import tqdm
 
 from latentpi_lite import config, provenance
+
+from latentpi_lite import context
+from latentpi_lite.context import RunContext
 from latentpi_lite.runner.jobs import utc_now
 
 BACKENDS = ("loky", "dask", "ray")
@@ -65,7 +69,8 @@ def stage_functions() -> dict[str, Callable[..., Any] | None]:
         # figures/convergence.{csv,png,md}
         "convergence": training_study_report.convergence,
         # the observation-noise grid calibrated on BC alone (figures/fetchpush_noise_grid.{md,csv});
-        # the grid the tables use is fetchpush.NOISE_LEVELS, set from it by hand
+        # the grid the tables use is calibration data (latentpi_lite/data/calibration.json), written
+        # only by calibration.calibrate (--calibrate), never by this stage
         "noise_grid": fetchpush_noise_grid.noise_grid,
         # FetchPush: the four tables share one results cache (a shared cell is one job);
         # table_2b also writes fetchpush_noise_curves.png
@@ -267,7 +272,7 @@ def in_stage_order(stages: dict[str, Any]) -> dict[str, Any]:
 
 def read_run_provenance(figures_dir: Path | None = None) -> dict[str, Any]:
     """The last ``reproduce_run.provenance.json`` ({} if none or unreadable: it is rewritten)."""
-    path = (config.figures_dir() if figures_dir is None else figures_dir) / RUN_PROVENANCE
+    path = (context.figures_dir() if figures_dir is None else figures_dir) / RUN_PROVENANCE
     try:
         record = json.loads(path.read_text())
     except (OSError, ValueError):
@@ -284,13 +289,13 @@ def read_run_provenance(figures_dir: Path | None = None) -> dict[str, Any]:
     return record
 
 
-def _write_run_provenance(command: str, run_wall_time_s: float, this_run: dict[str, dict]) -> Path:
-    previous = read_run_provenance()
+def _write_run_provenance(ctx: RunContext, run_wall_time_s: float, this_run: dict[str, dict]) -> Path:
+    previous = read_run_provenance(ctx.figures_dir)
     stages = dict(previous.get("stages", {})) if isinstance(previous.get("stages"), dict) else {}
     stages.update(this_run)
-    record = provenance.provenance_record(command=command, wall_time_s=run_wall_time_s,
-                                          stages_run=list(this_run), stages=stages)
-    return provenance.atomic_write_json(config.figures_dir() / RUN_PROVENANCE, record)
+    record = provenance.provenance_record(command=ctx.command, wall_time_s=run_wall_time_s,
+                                          stages_run=list(this_run), stages=stages, profile=ctx.profile)
+    return provenance.atomic_write_json(ctx.figures_dir / RUN_PROVENANCE, record)
 
 
 def _summary_table(this_run: dict[str, dict]) -> str:
@@ -332,21 +337,29 @@ def _run_stage(stage: Callable[[], Any]) -> tuple[Any, list[str], str | None]:
     return output, caught, None
 
 
-def _prepare_outputs(args: argparse.Namespace, parser: argparse.ArgumentParser, profile: str) -> None:
-    """Resolve and probe every output folder before any work: one clear error, then exit 2."""
+def _prepare_outputs(args: argparse.Namespace, parser: argparse.ArgumentParser, profile: str,
+                     command: str | None = None) -> RunContext:
+    """The run context (built once, here): resolve and probe every output folder before any work
+    (one clear error, then exit 2). ``--profile full`` and ``paper`` write the committed figures
+    (:data:`config.COMMITTED_FIGURES_DIR`) unless ``$LATENTPI_FIGURES_DIR`` names another folder."""
     try:
+        results = None
         if args.results is not None:
             if not str(args.results).strip():
                 raise ValueError("--results: an empty path is not a folder (omit it for results/<profile>/)")
-            results = config.check_writable(Path(args.results).expanduser(), "--results")
-            os.environ[config.RESULTS_ENV_VAR] = str(results.resolve())   # workers inherit it
-        if profile in ("full", "paper") and config.FIGURES_ENV_VAR not in os.environ:
-            committed = config.COMMITTED_FIGURES_DIR
-            os.environ[config.FIGURES_ENV_VAR] = str(committed if profile == "full" else committed / "paper")
-        config.check_writable(config.figures_dir(), f"the figures folder (${config.FIGURES_ENV_VAR})")
-        config.check_writable(config.results_dir(), f"the results cache (${config.RESULTS_ENV_VAR})")
+            results = config.check_writable(Path(args.results).expanduser(), "--results").resolve()
+        committed = None
+        if profile in ("full", "paper"):
+            committed = config.COMMITTED_FIGURES_DIR if profile == "full" else config.COMMITTED_FIGURES_DIR / "paper"
+        ctx = RunContext.from_environment(profile=profile, results_dir=results, default_figures_dir=committed,
+                                          command=command, n_jobs=args.jobs, backend=args.backend,
+                                          scheduler_address=args.scheduler_address)
+        config.check_writable(ctx.figures_dir, f"the figures folder (${config.FIGURES_ENV_VAR})")
+        config.check_writable(ctx.results_dir,
+                              "--results" if args.results is not None else f"the results cache (${config.RESULTS_ENV_VAR})")
     except ValueError as error:
         parser.error(str(error))
+    return ctx
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -362,10 +375,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     # else quick. It is passed to every stage; the environment carries it to the workers (and
     # their provenance). A bad environment value is a usage error, like a bad option.
     try:
-        profile = args.profile if args.profile is not None else config.profile_name()
+        profile = args.profile if args.profile is not None else RunContext.from_environment().profile
     except ValueError as error:
         parser.error(str(error))
-    config.set_profile(profile)
     problem = _usage_errors(args)
     if problem:
         parser.error(problem)
@@ -374,11 +386,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         selected = parse_only(args.only, list(stages))
     except ValueError as error:
         parser.error(str(error))
-    _prepare_outputs(args, parser, profile)
     command = "python -m latentpi_lite " + " ".join(argv if argv is not None else sys.argv[1:])
+    ctx = _prepare_outputs(args, parser, profile, command)
+    # The stages' writers and the sweep's workers not handed ctx yet find it in the environment.
+    context.export_environment(ctx)
     print(f"latentpi reproduce: profile={profile}, stages={selected}, "
-          f"backend={args.backend}, jobs={args.jobs}, output={config.figures_dir()}, "
-          f"results={config.results_dir()}")
+          f"backend={args.backend}, jobs={args.jobs}, output={ctx.figures_dir}, "
+          f"results={ctx.results_dir}")
     this_run: dict[str, dict] = {}
     produced: dict[str, dict[str, dict]] = {}      # experiment -> key -> record, from this run's stages
     run_start = time.perf_counter()
@@ -387,10 +401,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         bar.set_postfix_str(name)
         if name == "report":
             try:
-                _write_run_provenance(command, time.perf_counter() - run_start, this_run)
-                stage_runs = dict(read_run_provenance().get("stages", {}))   # earlier runs' stages too
+                _write_run_provenance(ctx, time.perf_counter() - run_start, this_run)
+                stage_runs = dict(read_run_provenance(ctx.figures_dir).get("stages", {}))   # earlier runs' stages too
             except OSError:         # the final write tries again and, failing, says so after the summary
-                stage_runs = dict(read_run_provenance().get("stages", {}), **this_run)
+                stage_runs = dict(read_run_provenance(ctx.figures_dir).get("stages", {}), **this_run)
             run = lambda: _run_report(profile, command, produced, stage_runs)  # noqa: E731
         else:
             run = lambda: stages[name](profile, command=command, n_jobs=None)  # noqa: E731 (options decide)
@@ -424,18 +438,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     bar.close()
     total = time.perf_counter() - run_start
     try:
-        _write_run_provenance(command, total, this_run)
+        _write_run_provenance(ctx, total, this_run)
         not_written = None
     except OSError as error:        # e.g. a full disk: the summary is still printed, then the error
         not_written = error
     print(_summary_table(this_run))
     n_files = sum(len(entry["files"]) for entry in this_run.values())
     failed = [name for name, entry in this_run.items() if entry["error"]]
-    print(f"done in {total:.1f} s; {n_files} files in {config.figures_dir()}"
+    print(f"done in {total:.1f} s; {n_files} files in {ctx.figures_dir}"
           + (f"; FAILED stages: {', '.join(failed)}" if failed else ""))
     if not_written is not None:
         reason = not_written.strerror or str(not_written)
-        print(f"ERROR: could not write the run record {config.figures_dir() / RUN_PROVENANCE}: {reason}",
+        print(f"ERROR: could not write the run record {ctx.figures_dir / RUN_PROVENANCE}: {reason}",
               file=sys.stderr)
         return 1
     return 1 if failed else 0

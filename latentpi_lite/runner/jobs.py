@@ -35,6 +35,8 @@ from typing import Any, Callable
 import numpy as np
 
 from latentpi_lite import config, validate
+
+from latentpi_lite import context
 from latentpi_lite.runner.code_versions import is_source_version
 
 logger = logging.getLogger("latentpi_lite.runner.sweep")
@@ -238,8 +240,8 @@ def input_hash(path: str | os.PathLike, hash_file: Callable[[Path], str]) -> str
 
 
 def result_path(job: Any, results_dir: str | os.PathLike | None = None) -> Path:
-    """``<results_dir>/<experiment>/<key>.json`` (``results_dir`` defaults to :func:`config.results_dir`)."""
-    root = Path(results_dir) if results_dir is not None else config.results_dir()
+    """``<results_dir>/<experiment>/<key>.json`` (``results_dir`` defaults to :func:`context.results_dir`)."""
+    root = Path(results_dir) if results_dir is not None else context.results_dir()
     return root / job.experiment / f"{job_key(job)}.json"
 
 

@@ -16,6 +16,7 @@ name. ``job_fn`` must be picklable: a module-level function.
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import logging
 import os
@@ -27,6 +28,8 @@ from pathlib import Path
 from typing import Any, Callable, Iterable
 
 from latentpi_lite import config, provenance, validate
+
+from latentpi_lite import context
 
 from latentpi_lite.runner.backends import (ACTIVE_LOGS, ACTIVE_OPTIONS, SweepOptions, Terminated, cluster_backend,
                                              stop_local_workers, stop_workers_on_interrupt, sweep_options)
@@ -58,7 +61,7 @@ def _job_environment(job: Any):
     and order it runs. ``job_fn`` should still seed what it uses.
     """
     profile = getattr(job, "profile", None)
-    with config.profile_scope(profile) if profile in config.PROFILE_NAMES else contextlib.nullcontext():
+    with context.profile_scope(profile) if profile in config.PROFILE_NAMES else contextlib.nullcontext():
         seed = getattr(job, "seed", None)
         if validate.is_int(seed) and seed >= 0:
             config.set_seed(int(seed))
@@ -66,6 +69,8 @@ def _job_environment(job: Any):
 
 
 def _callable_name(fn: Callable) -> str:
+    while isinstance(fn, functools.partial):         # e.g. a job function with its folder bound
+        fn = fn.func
     name = getattr(fn, "__qualname__", None)
     return f"{getattr(fn, '__module__', '?')}.{name}" if name else repr(fn)
 
@@ -130,7 +135,8 @@ def _run_and_store(job: Any, job_fn: Callable[[Any], dict], path: Path, key: str
                     "started_utc": started,
                     "finished_utc": utc_now(),
                     "provenance": provenance.provenance_record(
-                        command=f"sweep.run_jobs({_callable_name(job_fn)})"
+                        command=f"sweep.run_jobs({_callable_name(job_fn)})",
+                        profile=getattr(job, "profile", None),      # the job's, whatever this process's
                     ),
                 }
                 text = record_json(record)
@@ -179,7 +185,7 @@ def run_jobs(jobs: Iterable[Any], job_fn: Callable[[Any], dict], results_dir: st
                  duplicates are computed once
     job_fn       module-level (picklable) ``job_fn(job) -> dict`` of JSON-able values (numpy
                  scalars/arrays are converted): metrics, per-episode outcomes, timings, device
-    results_dir  cache root; default :func:`config.results_dir`
+    results_dir  cache root; default :func:`context.results_dir`
     n_jobs       joblib's ``n_jobs`` (``1``: in this process, ``-1``: one per core); None: the
                  active :func:`sweep_options` (default 1)
     backend      joblib backend name: ``"loky"``, ``"threading"``, ``"multiprocessing"``, or a
@@ -222,17 +228,17 @@ def run_jobs(jobs: Iterable[Any], job_fn: Callable[[Any], dict], results_dir: st
     if isinstance(claim_timeout_s, bool) or not isinstance(claim_timeout_s, (int, float)) \
             or not claim_timeout_s > 0:
         raise ValueError(f"claim_timeout_s must be a positive number of seconds, got {claim_timeout_s!r}")
-    root = Path(results_dir) if results_dir is not None else config.results_dir()
+    root = Path(results_dir) if results_dir is not None else context.results_dir()
     if root.exists() and not root.is_dir():
         raise ValueError(f"results_dir {root} exists and is not a folder")
     if backend == "threading" and n_jobs != 1:
         # Threads share os.environ: jobs cannot each switch the profile. (Nor do the global
         # generators give per-job numbers: job_fn must use its own seeded generators.)
-        active = config.profile_name()
+        active = context.profile_name()
         other = sorted({job.profile for job in jobs if getattr(job, "profile", None) not in (None, active)})
         if other:
             raise ValueError(
-                f"backend 'threading' runs jobs in this process's {config.profile_name()!r} profile; "
+                f"backend 'threading' runs jobs in this process's {context.profile_name()!r} profile; "
                 f"jobs with profile {other} need a process backend such as 'loky'"
             )
 
@@ -383,7 +389,7 @@ def load_results(results_dir: str | os.PathLike | None, experiment: str, strict:
     """
     if not isinstance(experiment, str) or not SAFE_NAME.match(experiment):
         raise ValueError(f"experiment must be a folder name (letters, digits, '_', '-', '.'), got {experiment!r}")
-    root = Path(results_dir) if results_dir is not None else config.results_dir()
+    root = Path(results_dir) if results_dir is not None else context.results_dir()
     folder = root / experiment
     if not folder.is_dir():
         raise ValueError(f"no results for experiment {experiment!r}: {folder} is not a folder")
@@ -417,7 +423,7 @@ def cached_records(jobs: Iterable[Any], results_dir: str | os.PathLike | None = 
     failing ``check_result``) raises :class:`MissingResultsError` naming the first few, so a
     reader never silently works from part of a sweep.
     """
-    root = Path(results_dir) if results_dir is not None else config.results_dir()
+    root = Path(results_dir) if results_dir is not None else context.results_dir()
     records, missing = [], []
     for job in jobs:
         path = result_path(job, root)

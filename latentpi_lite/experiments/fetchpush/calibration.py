@@ -17,9 +17,11 @@ mean curve by a stated rule:
 :func:`noise_grid` is the stage (cached through the FetchPush sweep: the calibration jobs are BC
 jobs whose grid is the candidates); it writes ``figures/fetchpush_noise_grid.md`` and ``.csv``
 with provenance. ``python -m latentpi_lite.experiments.fetchpush.calibration --profile full`` runs
-it alone. The chosen grid is then written into ``fetchpush.NOISE_LEVELS`` by hand, so the tables
-evaluate every method on a grid fixed beforehand (why: docs/decisions.md, 'FetchPush: the noise
-protocol').
+it alone. The chosen grid is package data, ``latentpi_lite/data/calibration.json`` (entry
+``fetchpush.noise_levels``, read by :mod:`.calibrated`), so the tables evaluate every method on a
+grid fixed beforehand (why: docs/decisions.md, 'FetchPush: the noise protocol'). Only
+:func:`calibrate` (``--calibrate``) writes it there, refusing a changed grid unless told
+(``--allow-change``): the stage itself never changes the data under the committed results.
 """
 
 from __future__ import annotations
@@ -35,7 +37,10 @@ from typing import Sequence
 import numpy as np
 
 from latentpi_lite import config, provenance
+
+from latentpi_lite import context
 from latentpi_lite.core import metrics, statistics
+from latentpi_lite.experiments.fetchpush import calibrated
 from latentpi_lite.experiments.fetchpush import tables as ef
 from latentpi_lite.experiments.fetchpush import settings as fs
 from latentpi_lite.experiments.fetchpush import job as fj
@@ -192,7 +197,7 @@ def render_markdown(choice: NoiseGridChoice, per_seed: np.ndarray, settings: fs.
              f"* BC's AUC / clean success over it: {choice.auc_ratio:.3f} (target {choice.target_ratio:.3f})",
              f"* BC at the first nonzero level: {choice.first_level_fraction:.2f} of its clean success "
              f"({choice.bc_mean[0]:.1f} % clean)",
-             f"* The profile's grid now: {list(current)} ({'the same' if same else 'differs: set fetchpush.NOISE_LEVELS'})"]
+             f"* The profile's grid now: {list(current)} ({'the same' if same else 'differs: `calibrate` writes it into the calibration data'})"]
     lines += [f"* Problem: {problem}" for problem in choice.problems]
     lines += ["", "| noise level | BC success (%) | in the grid |", "|---|---|---|"]
     for index, level in enumerate(choice.candidates):
@@ -225,7 +230,7 @@ def write_noise_grid(choice: NoiseGridChoice, per_seed: np.ndarray, settings: fs
                "noise_channel_floor": fetchpush.NOISE_CHANNEL_FLOOR}
     written = []
     for suffix, text in ((".md", render_markdown(choice, per_seed, settings)), (".csv", render_csv(choice, per_seed))):
-        path = provenance.atomic_write_text(config.figures_dir() / f"{FILE_STEM}{suffix}", text)
+        path = provenance.atomic_write_text(context.figures_dir() / f"{FILE_STEM}{suffix}", text)
         provenance.write_provenance(path, command=command, wall_time_s=wall_time_s, **details)
         written.append(path)
     return written
@@ -246,16 +251,53 @@ def noise_grid(profile: str, command: str | None = None, n_jobs: int | None = No
     return StageOutput(files, {ef.EXPERIMENT: list(records)})
 
 
+def calibrate(profile: str, path: str | Path | None = None, allow_change: bool = False,
+              command: str | None = None, n_jobs: int | None = None,
+              candidates: Sequence[float] = CANDIDATE_NOISE_LEVELS) -> Path:
+    """Run the :func:`noise_grid` stage (cached) and write the grid it chose into the calibration
+    file at ``path`` (default the package's, :data:`.calibrated.CALIBRATION_PATH`) with its
+    provenance. Refuses (ValueError) a grid that differs from the file's, or one the rule could not
+    meet, unless ``allow_change``. Returns the path."""
+    output = noise_grid(profile, command=command, n_jobs=n_jobs, candidates=candidates)
+    choice = calibrate_noise_grid(candidates, bc_candidate_success(output.records[ef.EXPERIMENT]))
+    if choice.problems and not allow_change:
+        raise ValueError(f"the noise grid's rule was not met ({'; '.join(choice.problems)}): not written "
+                         "(allow_change=True writes it anyway)")
+    settings = fs.sweep_settings(profile)
+    stage = {"stage": "noise_grid (latentpi_lite.experiments.fetchpush.calibration)",
+             "rule": f"{N_GRID_LEVELS} levels from 0, inner ones the candidates nearest even spacing; first nonzero "
+                     f"level keeps >= {MIN_FIRST_LEVEL_FRACTION} of BC's clean success; of those, BC's AUC / clean "
+                     "nearest the paper's (Table IIb / Table Ib at 100 %)",
+             "profile": profile, "figure": f"figures/{FILE_STEM}.md",
+             "records": f"results/{profile}/{ef.EXPERIMENT} (BC, 100 % of the data, {settings.n_seeds} seeds, "
+                        f"{len(choice.candidates)} candidate levels)",
+             "measured": {"bc_auc_over_clean": choice.auc_ratio, "target_ratio": choice.target_ratio,
+                          "first_level_fraction": choice.first_level_fraction,
+                          "bc_clean_success_percent": choice.bc_mean[0]},
+             "problems": list(choice.problems),
+             "units": "noise std in units of each noised channel's training std"}
+    return calibrated.write_values({"fetchpush.noise_levels": choice.levels}, {"fetchpush.noise_levels": stage},
+                                   path=path, allow_change=allow_change, command=command)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m latentpi_lite.experiments.fetchpush.calibration [--profile P] [--jobs N]``."""
     parser = argparse.ArgumentParser(description="Calibrate FetchPush's observation-noise grid on BC.")
     parser.add_argument("--profile", choices=config.PROFILE_NAMES, default=None,
                         help="default: $LATENTPI_PROFILE / $LATENTPI_QUICK (quick unless set)")
     parser.add_argument("--jobs", type=int, default=1, help="parallel sweep jobs (default 1)")
+    parser.add_argument("--calibrate", action="store_true",
+                        help="also write the chosen grid into latentpi_lite/data/calibration.json")
+    parser.add_argument("--allow-change", action="store_true",
+                        help="with --calibrate: write a grid that differs from the file's (re-keys the tables' jobs)")
     args = parser.parse_args(argv)
-    profile = args.profile if args.profile is not None else config.profile_name()
-    config.set_profile(profile)
-    output = noise_grid(profile, command="python -m latentpi_lite.experiments.fetchpush.calibration", n_jobs=args.jobs)
+    profile = context.RunContext.from_environment(profile=args.profile).profile     # built once, here
+    context.set_profile(profile)
+    command = "python -m latentpi_lite.experiments.fetchpush.calibration"
+    if args.calibrate:
+        print(calibrate(profile, allow_change=args.allow_change, command=command, n_jobs=args.jobs))
+        return 0
+    output = noise_grid(profile, command=command, n_jobs=args.jobs)
     print("\n".join(str(path) for path in output.files))
     return 0
 

@@ -8,7 +8,7 @@ for selection), and rolls it out on the fixed test episodes (``fetchpush.DEFAULT
 same for every method) at every level of the noise grid. Table I reads the clean success rate,
 Table II the robustness AUC (:func:`latentpi_lite.core.metrics.robustness_auc` over the grid).
 
-The demonstrations are collected once per profile under ``config.results_dir() / "fetchpush_demos"``
+The demonstrations are collected once per profile under ``context.results_dir() / "fetchpush_demos"``
 (:func:`ensure_demonstrations`, written atomically); a job's key names them by content hash, with
 the robot model (:func:`job_inputs`). Which jobs the tables list, and their keys, is
 :mod:`latentpi_lite.experiments.fetchpush.tables`. Its settings: a
@@ -32,6 +32,7 @@ from latentpi_lite.experiments.fetchpush import protocol as protocol
 from latentpi_lite.experiments.fetchpush import settings as fs
 from latentpi_lite.experiments import methods
 from latentpi_lite import config
+from latentpi_lite import context
 from latentpi_lite.runner import sweep
 from latentpi_lite.tasks import fetchpush
 
@@ -51,7 +52,7 @@ def demonstrations_path(split: str, n_episodes: int) -> Path:
     """``<results_dir>/fetchpush_demos/<split>_<n>eps_v<format>.npz``; ``split`` is train or validation."""
     if split not in ("train", "validation"):
         raise ValueError(f"split must be 'train' or 'validation', got {split!r}")
-    return config.results_dir() / DEMOS_FOLDER / f"{split}_{int(n_episodes)}eps_v{fetchpush.FORMAT_VERSION}.npz"
+    return context.results_dir() / DEMOS_FOLDER / f"{split}_{int(n_episodes)}eps_v{fetchpush.FORMAT_VERSION}.npz"
 
 
 def _split_range(split: str) -> fetchpush.SeedRange:

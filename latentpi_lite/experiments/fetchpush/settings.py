@@ -17,6 +17,7 @@ from latentpi_lite import validate
 from latentpi_lite.core.model_config import ModelConfig
 from latentpi_lite.core.train import TrainConfig
 from latentpi_lite.experiments import methods
+from latentpi_lite.experiments.fetchpush import calibrated
 from latentpi_lite.experiments.profiles import PROFILES, replace_fields, resolve
 from latentpi_lite.runner import sweep
 from latentpi_lite.tasks import fetchpush
@@ -26,7 +27,8 @@ from latentpi_lite.tasks import fetchpush
 class FetchPushData:
     """The demonstrations a job trains on (successful scripted-expert episodes)."""
 
-    n_train_demos: int = 3200              # episodes from TRAIN_SEEDS for training (= 100 % of the data)
+    #: episodes from TRAIN_SEEDS for training (= 100 % of the data): the training study's N (calibration data)
+    n_train_demos: int = dataclasses.field(default_factory=lambda: calibrated.load().n_train_demos)
     n_validation_demos: int = 50           # episodes from VALIDATION_SEEDS, for the held-out action error
 
     def __post_init__(self) -> None:
@@ -48,7 +50,9 @@ class FetchPushEvaluation:
     """
 
     n_test_episodes: int = 100                                  # per model and level (the paper's granularity)
-    noise_levels: tuple[float, ...] = fetchpush.NOISE_LEVELS     # noise stds in training-std units, from 0
+    #: noise stds in training-std units, from 0: the noise_grid stage's grid (calibration data,
+    #: :mod:`.calibrated`; the rule: :mod:`.calibration`)
+    noise_levels: tuple[float, ...] = dataclasses.field(default_factory=lambda: calibrated.load().noise_levels)
 
     def __post_init__(self) -> None:
         if not validate.is_count(self.n_test_episodes):
@@ -64,7 +68,8 @@ def _full_model() -> ModelConfig:
     """The full profile's model: the head and C are set per job (:func:`~latentpi_lite.experiments.fetchpush.job.model_config`)."""
     return ModelConfig(obs_dim=fetchpush.OBS_DIM, act_dim=fetchpush.ACTION_DIM, head="pi", n_skills=20,
                        latent_dim=16, integral_window=3, encoder_hidden=(256, 256), decoder_hidden=(256,),
-                       action_std_floor=0.2, n_latent_samples=1, kl_latent_weight=1.0, action_weight=100.0,
+                       action_std_floor=0.2, n_latent_samples=1, kl_latent_weight=1.0,
+                       action_weight=calibrated.load().action_weight,     # the training study's lambda
                        window_reset_in_training=True, normalizer_std_floor=0.00316)
 
 
@@ -80,9 +85,9 @@ def _full_train() -> TrainConfig:
 FULL_UPDATES = 6000
 PAPER_UPDATES = 12000
 #: The full profile's budget per method, by the training study's rule (the first checkpoint within
-#: 3 points of the method's best seed mean over 1 k ... 12 k updates; figures/convergence.md).
-FULL_METHOD_UPDATES: tuple[tuple[str, int], ...] = (("bc", 8000), ("mdn", 8000), ("latent_p", 6000),
-                                                    ("latent_pi", 6000))
+#: 3 points of the method's best seed mean over 1 k ... 12 k updates; figures/convergence.md): the
+#: package's calibration data (:mod:`.calibrated`, entry ``fetchpush.method_updates``).
+FULL_METHOD_UPDATES: tuple[tuple[str, int], ...] = calibrated.load().method_updates
 
 
 #: Model and training fields that are properties of a job, not of the settings (its method, C, seed)
@@ -112,7 +117,8 @@ class FetchPushSettings:
     profile: str = "full"                  # the profile these settings were resolved for (names the jobs)
     #: ((method, Adam updates), ...): the table jobs' train.max_updates per method (:meth:`for_method`);
     #: a method not listed keeps train.max_updates. Not in any job's params: a job carries the value it got.
-    method_updates: tuple[tuple[str, int], ...] = FULL_METHOD_UPDATES
+    method_updates: tuple[tuple[str, int], ...] = dataclasses.field(
+        default_factory=lambda: calibrated.load().method_updates)
 
     def __post_init__(self) -> None:
         for name, kind in (("model", ModelConfig), ("train", TrainConfig), ("data", FetchPushData),
@@ -198,13 +204,24 @@ OVERRIDES = {
 }
 
 
-def sweep_settings(profile: str, overrides: dict[str, Any] | None = None) -> FetchPushSettings:
+def calibrated_fields(calibration: calibrated.Calibration) -> dict[str, Any]:
+    """The full profile's calibrated fields (dotted names) as ``calibration`` gives them."""
+    return {"evaluation.noise_levels": calibration.noise_levels, "data.n_train_demos": calibration.n_train_demos,
+            "model.action_weight": calibration.action_weight, "method_updates": calibration.method_updates}
+
+
+def sweep_settings(profile: str, overrides: dict[str, Any] | None = None,
+                   calibration_path=None) -> FetchPushSettings:
     """The settings of ``profile`` ("quick", "full" or "paper"), with ``overrides`` (dotted names,
     e.g. ``{"model.integral_window": 5}``) on top.
 
     ``full``: 3 seeds per cell (75 jobs), each method at its budget in :data:`FULL_METHOD_UPDATES`,
     sized for about an hour on the project's 2-core machine with ``--jobs 2``; ``paper``: the
     paper's 5 seeds (125 jobs) at the training study's plateau, :data:`PAPER_UPDATES`. Why each value: docs/decisions.md,
-    'Experiments' and 'Training study'.
+    'Experiments' and 'Training study'. The calibrated defaults (grid, N, lambda, budgets) come
+    from the package's calibration file, or from ``calibration_path`` (:mod:`.calibrated`).
     """
-    return replace_fields(resolve(FetchPushSettings(), OVERRIDES, profile), overrides or {})
+    base = FetchPushSettings()
+    if calibration_path is not None:
+        base = replace_fields(base, calibrated_fields(calibrated.load(calibration_path)))
+    return replace_fields(resolve(base, OVERRIDES, profile), overrides or {})

@@ -35,6 +35,8 @@ from typing import Any
 import numpy as np
 
 from latentpi_lite import config
+
+from latentpi_lite import context
 from latentpi_lite.core import schema
 from latentpi_lite.experiments.fetchpush import job as fj
 from latentpi_lite.experiments.fetchpush import settings as fs
@@ -389,9 +391,9 @@ class StudyResults:
 def run_study(study: tss.StudySettings, n_jobs: int | None = None, progress: bool = True,
               with_variants: bool = True) -> StudyResults:
     """The parts in order, each rule applied to the part before (cached, resumable). Runs under
-    the study's profile (``config.profile_scope``): its demonstrations and results cache are the
+    the study's profile (``context.profile_scope``): its demonstrations and results cache are the
     full profile's when called from the paper profile."""
-    with config.profile_scope(study.profile):
+    with context.profile_scope(study.profile):
         return _run_study(study, n_jobs, progress, with_variants)
 
 

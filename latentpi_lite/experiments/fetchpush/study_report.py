@@ -4,7 +4,9 @@ the ``convergence`` stage of ``reproduce``.
 :func:`curve_rows` flattens every study record to one row per model and checkpoint;
 :func:`selection_rules` compares ways of picking the kept parameters by the test success they
 give; :func:`plateau_budgets` says, per method, the fewest updates within ``tolerance`` points of
-its plateau (what the profiles are sized from). The runs themselves: :mod:`.study` (its settings: :mod:`.study_settings`).
+its plateau (what the profiles are sized from). :func:`calibrate` writes the study's choices (N,
+lambda, the budgets) into the package's calibration data, when asked only: the ``convergence``
+stage never does. The runs themselves: :mod:`.study` (its settings: :mod:`.study_settings`).
 """
 
 from __future__ import annotations
@@ -16,8 +18,11 @@ from typing import Any
 
 import numpy as np
 
-from latentpi_lite import config, provenance
+from latentpi_lite import provenance
+
+from latentpi_lite import context
 from latentpi_lite.experiments import methods, paper
+from latentpi_lite.experiments.fetchpush import calibrated
 from latentpi_lite.experiments.fetchpush import study as ts
 from latentpi_lite.experiments.fetchpush import study_settings as tss
 from latentpi_lite.experiments.stage import StageOutput
@@ -331,7 +336,7 @@ def convergence(profile: str, command: str | None = None, n_jobs: int | None = N
     and ``.md`` into ``figures_dir()`` with provenance."""
     started = time.perf_counter()
     study = tss.study_settings(profile) if study is None else study
-    with config.profile_scope(study.profile):      # the paper profile reads the full profile's study
+    with context.profile_scope(study.profile):      # the paper profile reads the full profile's study
         return _write_outputs(study, ts.run_study(study, n_jobs=n_jobs, progress=progress), command, started)
 
 
@@ -347,7 +352,7 @@ def _write_outputs(study: tss.StudySettings, results: ts.StudyResults, command: 
     files = []
     for name, text in (("convergence.csv", render_csv(curve_rows(results.all_records()))),
                        ("convergence.md", render_markdown(study, results))):
-        path = provenance.atomic_write_text(config.figures_dir() / name, text)
+        path = provenance.atomic_write_text(context.figures_dir() / name, text)
         provenance.write_provenance(path, command=command, wall_time_s=wall, settings=settings)
         files.append(path)
     figure = plot_study(study, results)
@@ -355,3 +360,47 @@ def _write_outputs(study: tss.StudySettings, results: ts.StudyResults, command: 
                                         settings=settings))
     plt.close(figure)
     return StageOutput(files, {ts.EXPERIMENT: results.all_records()})
+
+
+def calibrated_values(results: ts.StudyResults, tolerance: float = 3.0) -> dict[str, Any]:
+    """The study's choices as calibration entries: N, lambda and the per-method budgets (by
+    :func:`plateau_budgets`, in the method registry's order)."""
+    budgets = plateau_budgets(results.records["curve"], tolerance)
+    return {"fetchpush.n_train_demos": int(results.n_demos), "fetchpush.action_weight": float(results.action_weight),
+            "fetchpush.method_updates": tuple((name, int(budgets[name]["updates"])) for name in methods.METHODS
+                                              if name in budgets)}
+
+
+def calibrate(profile: str, path=None, allow_change: bool = False, command: str | None = None,
+              n_jobs: int | None = None, study: tss.StudySettings | None = None, progress: bool = True,
+              tolerance: float = 3.0):
+    """Run (or read) the study and write its choices (:func:`calibrated_values`) into the
+    calibration file at ``path`` (default the package's, :data:`.calibrated.CALIBRATION_PATH`),
+    with their provenance. Refuses (ValueError) a value that differs from the file's unless
+    ``allow_change`` (a changed N, lambda or budget re-keys every table job). Returns the path."""
+    study = tss.study_settings(profile) if study is None else study
+    results = ts.run_study(study, n_jobs=n_jobs, progress=progress)
+    values = calibrated_values(results, tolerance)
+    budgets = plateau_budgets(results.records["curve"], tolerance)
+    common = {"profile": study.profile, "figure": "figures/convergence.md"}
+    stages = {
+        "fetchpush.n_train_demos": common | {
+            "stage": "convergence (training study, latentpi_lite.experiments.fetchpush.study.choose_n_demos)",
+            "rule": "the candidate N whose BC row (25/50/75/100 % of N) is nearest the paper's Table Ib BC row by RMS",
+            "records": f"results/{study.profile}/{ts.EXPERIMENT} (size part)",
+            "measured": {"rms_by_candidate": {str(n): d for n, d in results.n_demos_distances.items()}}},
+        "fetchpush.action_weight": common | {
+            "stage": "convergence (training study, latentpi_lite.experiments.fetchpush.study.choose_action_weight)",
+            "rule": "highest mean validation-rollout success at the last weight checkpoint over latent P and PI "
+                    f"and {study.n_seeds} seeds, at the recipe's normaliser floor",
+            "records": f"results/{study.profile}/{ts.EXPERIMENT} (weight part)",
+            "measured": {"validation_success_percent_by_lambda": {f"{w:g}": s for w, s in
+                                                                  results.action_weight_scores.items()}}},
+        "fetchpush.method_updates": common | {
+            "stage": "convergence (training study, latentpi_lite.experiments.fetchpush.study_report.plateau_budgets)",
+            "rule": f"per method, the first checkpoint whose seed mean (parameter average) is within {tolerance:g} "
+                    "points of the method's best seed mean",
+            "records": f"results/{study.profile}/{ts.EXPERIMENT} (curve part)",
+            "measured": {"plateau_percent": {name: budget["plateau"] for name, budget in budgets.items()}}},
+    }
+    return calibrated.write_values(values, stages, path=path, allow_change=allow_change, command=command)

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from latentpi_lite import validate
+from latentpi_lite.experiments.fetchpush import calibrated
 from latentpi_lite.experiments.fetchpush import job as fj
 from latentpi_lite.experiments.fetchpush import settings as fs
 from latentpi_lite.experiments.profiles import PROFILES, replace_fields, resolve
@@ -42,11 +43,9 @@ RECIPE_CHANGES = {"train.learning_rate": 1e-3, "model.normalizer_std_floor": 0.0
 #: And, outside the quick profile, the full profile's values when the study ran, pinned so that
 #: setting the profiles from its results (their budget, N, lambda, grid) does not re-key its cached
 #: jobs (every part sets N, lambda and the epochs itself; the study evaluates clean episodes only).
-PINNED = {"evaluation.noise_levels": (0.0, 0.025, 0.05, 0.075, 0.1), "evaluation.n_test_episodes": 100,
-          "data.n_train_demos": 400, "data.n_validation_demos": 50, "model.action_weight": 10.0,
-          "train.max_epochs": 40, "train.patience": 40, "train.max_updates": 0, "train.select_by": "action",
-          "train.batch_size": 16, "train.schedule": "constant", "train.warmup_fraction": 0.0,
-          "train.precision": "fp32"}
+#: Kept in the package's calibration data as the study's pinned earlier recipe (entry
+#: ``training_study.pinned``, :mod:`.calibrated`), which no calibration rewrites.
+PINNED = calibrated.load().study_pinned_copy()
 #: The weight part's second arm (the cause test): latent P at these lambdas without the floor.
 CAUSE_CHANGES = {"model.normalizer_std_floor": 0.0}
 

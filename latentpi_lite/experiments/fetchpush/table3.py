@@ -24,7 +24,9 @@ from typing import Iterable, Mapping
 
 import numpy as np
 
-from latentpi_lite import config, provenance
+from latentpi_lite import provenance
+
+from latentpi_lite import context
 from latentpi_lite.core import schema, statistics
 from latentpi_lite.experiments.fetchpush import tables as ef
 from latentpi_lite.experiments.fetchpush import layout
@@ -225,7 +227,7 @@ def write_table_3(records: Iterable[dict], expert_record: dict, settings: fs.Fet
                "disturbance_units": fetchpush.DISTURBANCE_UNITS, "test_seed": fetchpush.DEFAULT_TEST_SEED}
     written = []
     for suffix, text in ((".md", render_markdown(data, settings)), (".csv", render_csv(data))):
-        path = provenance.atomic_write_text(config.figures_dir() / f"{TABLE}{suffix}", text)
+        path = provenance.atomic_write_text(context.figures_dir() / f"{TABLE}{suffix}", text)
         provenance.write_provenance(path, command=command, wall_time_s=wall_time_s, **details)
         written.append(path)
     return written

@@ -6,7 +6,7 @@ calls them, notebook 04 calls them cell by cell (Table III: :mod:`.table3`; the 
 calibration: :mod:`.calibration`). Each one
 
 1. makes sure the demonstration files exist (:func:`.job.ensure_demonstrations`: collected once per
-   profile under ``config.results_dir() / "fetchpush_demos"``, written atomically);
+   profile under ``context.results_dir() / "fetchpush_demos"``, written atomically);
 2. lists its cells as :class:`latentpi_lite.runner.sweep.Job` s (:func:`table_jobs`) and runs them
    through :func:`latentpi_lite.runner.sweep.run_jobs` with :func:`.job.run_fetchpush_job` (cached,
    resumable, parallel);
@@ -44,7 +44,8 @@ from latentpi_lite.experiments.fetchpush import figures as fetchpush_figures
 from latentpi_lite.experiments.fetchpush import job as fj
 from latentpi_lite.experiments.fetchpush import protocol
 from latentpi_lite.experiments.fetchpush import settings as fs
-from latentpi_lite import config, provenance
+from latentpi_lite import provenance
+from latentpi_lite import context
 from latentpi_lite.runner import code_versions, sweep
 from latentpi_lite.experiments import paper
 from latentpi_lite.experiments.fetchpush import layout
@@ -268,7 +269,7 @@ def write_table(table: str, records: Iterable[dict], settings: fs.FetchPushSetti
     data = build_table(table, records, settings)
     written = []
     for suffix, text in ((".md", render_markdown(data, settings)), (".csv", render_csv(data))):
-        path = provenance.atomic_write_text(config.figures_dir() / f"{table}{suffix}", text)
+        path = provenance.atomic_write_text(context.figures_dir() / f"{table}{suffix}", text)
         provenance.write_provenance(path, command=command, wall_time_s=wall_time_s,
                                     settings=settings.as_params() | {"n_seeds": settings.n_seeds})
         written.append(path)
@@ -370,7 +371,7 @@ def noise_curves_figure(settings: fs.FetchPushSettings, command: str | None = No
     path = provenance.save_figure(figure, "fetchpush_noise_curves.png", command=command,
                                   wall_time_s=time.perf_counter() - started, **details)
     plt.close(figure)
-    table_path = provenance.atomic_write_text(config.figures_dir() / "fetchpush_noise_curves.csv",
+    table_path = provenance.atomic_write_text(context.figures_dir() / "fetchpush_noise_curves.csv",
                                               noise_curves_csv(curves | {RANDOM_POLICY_LABEL: random_curve}))
     provenance.write_provenance(table_path, command=command, wall_time_s=time.perf_counter() - started, **details)
     return [path, table_path], list(records)

@@ -28,6 +28,7 @@ The pipeline, one sweep job per (head, model seed) through :func:`latentpi_lite.
 
 from __future__ import annotations
 
+import functools
 import io
 import time
 from pathlib import Path
@@ -40,7 +41,8 @@ from latentpi_lite.experiments.letters import legibility as fig2_legibility
 from latentpi_lite.experiments.letters import job as letters_job
 from latentpi_lite.experiments.letters import settings as letters_settings
 from latentpi_lite.experiments.letters import stats as letters_stats
-from latentpi_lite import config, provenance
+from latentpi_lite import provenance
+from latentpi_lite import context
 from latentpi_lite.runner import code_versions, sweep
 from latentpi_lite.tasks import letters
 from latentpi_lite.tasks.letters.reading import check_letters_file
@@ -99,8 +101,10 @@ def run_fig2_jobs(settings: letters_settings.Fig2Settings, n_jobs: int | None = 
                   results_dir: str | Path | None = None) -> sweep.SweepResults:
     """Run (or read from the cache) every job of :func:`fig2_jobs`; cached results are checked
     with :func:`.job.check_letter_result`."""
-    return sweep.run_jobs(fig2_jobs(settings), letters_job.letter_job, results_dir=results_dir, n_jobs=n_jobs,
-                          progress=progress, check_result=letters_job.check_letter_result)
+    root = context.results_dir() if results_dir is None else Path(results_dir)
+    return sweep.run_jobs(fig2_jobs(settings), functools.partial(letters_job.letter_job, results_dir=root),
+                          results_dir=root, n_jobs=n_jobs, progress=progress,
+                          check_result=letters_job.check_letter_result)
 
 
 # --------------------------------------------------------------------------------- writing
@@ -422,13 +426,13 @@ def write_fig2_files(results: letters_stats.Fig2Results, command: str | None = N
             written.append(provenance.save_figure(figure, DIFFERENCE_NAMES[space], command=command,
                                                   wall_time_s=wall_time_s, **extra))
             plt.close(figure)
-        csv_path = config.figures_dir() / FIGURE_NAMES[space].replace(".png", ".csv")
+        csv_path = context.figures_dir() / FIGURE_NAMES[space].replace(".png", ".csv")
         provenance.atomic_write_text(csv_path, rows_to_csv(letters_stats.curve_table(results, space)))
         provenance.write_provenance(csv_path, command=command, wall_time_s=wall_time_s, **extra)
         written.append(csv_path)
     if all(len(results.seeds.get(method, ())) >= 2 for method in ("latent_pi", "latent_p")):
         summary = [row for space in letters_job.SPACES for row in letters_stats.compare_heads(results, space)]
-        summary_path = config.figures_dir() / "fig2_frechet_summary.csv"
+        summary_path = context.figures_dir() / "fig2_frechet_summary.csv"
         provenance.atomic_write_text(summary_path, rows_to_csv(summary))
         provenance.write_provenance(summary_path, command=command, wall_time_s=wall_time_s, **extra)
         written.append(summary_path)
@@ -438,7 +442,7 @@ def write_fig2_files(results: letters_stats.Fig2Results, command: str | None = N
     if trained_on != [sequences.sha256]:
         raise ValueError(f"the letter data ({sequences.source}, sha256 {sequences.sha256}) is not what the "
                          f"models were trained on ({trained_on}); run the jobs again (run_fig2_jobs)")
-    extent_path = config.figures_dir() / "fig2_writing_extent.csv"
+    extent_path = context.figures_dir() / "fig2_writing_extent.csv"
     provenance.atomic_write_text(extent_path, rows_to_csv(letters_stats.writing_extent(results, sequences)))
     provenance.write_provenance(extent_path, command=command, wall_time_s=wall_time_s, **extra)
     written.append(extent_path)

@@ -97,8 +97,10 @@ def train_letter_model(settings: letters_settings.Fig2Settings, sequences: lette
         reset_window_on_switch=settings.reset_window_on_switch)
 
 
-def letter_job(job: sweep.Job) -> dict[str, Any]:
-    """Train one model and measure Fig. 2's curves for all its letters and noise levels.
+def letter_job(job: sweep.Job, results_dir: str | Path | None = None) -> dict[str, Any]:
+    """Train one model and measure Fig. 2's curves for all its letters and noise levels; the model
+    is saved under ``results_dir`` (:func:`letter_model_path`; the sweep binds it with
+    ``functools.partial(letter_job, results_dir=...)``).
 
     ``job.method`` is ``latent_pi`` or ``latent_p``; ``job.params`` are
     :meth:`letters_settings.Fig2Settings.job_params`. Uses one torch thread (jobs run in parallel processes).
@@ -136,7 +138,7 @@ def letter_job(job: sweep.Job) -> dict[str, Any]:
         sequences = letters.to_padded_sequences(dataset, settings.letters)
         trainer = train_letter_model(settings, sequences, methods.get(job.method).head, job.seed)
         history = trainer.history
-        trainer.save(letter_model_path(job))           # the UR5 pages deploy these models
+        trainer.save(letter_model_path(job, results_dir))           # the UR5 pages deploy these models
         trained = time.perf_counter()
         trainer.model.cpu()        # rollouts step one batch at a time: the CPU is the faster place
 

@@ -20,7 +20,9 @@ from typing import Any
 
 import numpy as np
 
-from latentpi_lite import config, provenance
+from latentpi_lite import provenance
+
+from latentpi_lite import context
 from latentpi_lite.experiments import methods
 from latentpi_lite.experiments.letters.stats import Fig2Results
 from latentpi_lite.tasks import letters
@@ -147,7 +149,7 @@ def write_legibility_files(results: Fig2Results, sequences: letters.LetterSequen
     classifier, report = letters.validated_classifier(sequences)
     rows = legibility_rows(results, sequences, classifier, report)
     extra = {**extra, "classifier": report}
-    directory = config.figures_dir()
+    directory = context.figures_dir()
     written = []
     for name, text in (("fig2_legibility.csv", rows_to_csv(rows)),
                        ("fig2_legibility.md", legibility_markdown(rows, report))):

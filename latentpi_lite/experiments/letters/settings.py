@@ -89,7 +89,7 @@ class Fig2Settings:
     letter_as_categorical: bool = True        # decode the letter one-hot as a categorical (predecessor)
     reset_window_on_switch: bool = True       # deployment: restart the PI window at skill switches (the
                                               # paper, Sec. I); False: the no-reset ablation
-    selection: str = "rollout"                # which parameters are kept (experiments.letters_training)
+    selection: str = "rollout"                # which parameters are kept (experiments.letters.training)
     snapshot_every_epochs: int = 10           # candidates for selection="rollout": a copy every 10 epochs
     observation_stress_level: float = 1.0     # one more level per kind, off the figure: 10x the grid's
     plant_stress_level: float = 1.0           # largest (see the class docstring)

@@ -22,11 +22,10 @@ pose from the sensor and the predicted displacement from the model". Here (simul
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
+import functools
 import logging
 import math
-import os
 import time
 import warnings
 from dataclasses import dataclass
@@ -35,7 +34,8 @@ from typing import Any
 
 import numpy as np
 
-from latentpi_lite import config
+
+from latentpi_lite import context
 from latentpi_lite.experiments import methods
 from latentpi_lite.experiments.letters import figures as fig2_letters
 from latentpi_lite.experiments.letters import settings as letters_settings
@@ -107,23 +107,6 @@ def fig2_job(fig2: letters_settings.Fig2Settings, head: str, seed: int):
     return fig2_letters.fig2_job(fig2, methods.by_head(head).name, seed)
 
 
-@contextlib.contextmanager
-def _results_env(results_dir: str | Path | None):
-    """``$LATENTPI_RESULTS_DIR`` = ``results_dir`` inside the block (unchanged when None)."""
-    if results_dir is None:
-        yield
-        return
-    saved = os.environ.get(config.RESULTS_ENV_VAR)
-    os.environ[config.RESULTS_ENV_VAR] = str(results_dir)
-    try:
-        yield
-    finally:
-        if saved is None:
-            os.environ.pop(config.RESULTS_ENV_VAR, None)
-        else:
-            os.environ[config.RESULTS_ENV_VAR] = saved
-
-
 def trained_letter_models(fig2: letters_settings.Fig2Settings, sequences: letters.LetterSequences | None = None,
                           seed: int = 0, heads: tuple[str, ...] = HEADS,
                           results_dir: str | Path | None = None) -> dict[str, Any]:
@@ -133,7 +116,7 @@ def trained_letter_models(fig2: letters_settings.Fig2Settings, sequences: letter
     (:func:`~latentpi_lite.experiments.letters.job.letter_job` through the sweep runner, one torch
     thread; its record is cached for Fig. 2 too) and its model loaded: a model is trained once.
     ``sequences`` is accepted for callers that hold them; the job reads the data itself.
-    ``results_dir`` None: the cache of ``fig2.profile`` (:func:`config.results_dir` under it)."""
+    ``results_dir`` None: the cache of ``fig2.profile`` (:func:`context.results_dir` under it)."""
     from latentpi_lite.core.train import Trainer
     from latentpi_lite.runner import sweep
 
@@ -143,8 +126,8 @@ def trained_letter_models(fig2: letters_settings.Fig2Settings, sequences: letter
     if results_dir is None:
         # the job's own profile's cache, where its worker (run under that profile) saves the model,
         # even when the caller runs under another profile
-        with config.profile_scope(fig2.profile):
-            results_dir = config.results_dir()
+        results_dir = context.RunContext.from_environment(profile=fig2.profile).results_dir
+    results_dir = Path(results_dir)
     trainers = {}
     for head in heads:
         job = fig2_job(fig2, head, seed)
@@ -157,9 +140,9 @@ def trained_letter_models(fig2: letters_settings.Fig2Settings, sequences: letter
                 logger.warning("running Fig. 2's %s job again: %s", head, error)
         # The job's record without its model (or with a broken one) is stale: run the job again.
         sweep.result_path(job, results_dir).unlink(missing_ok=True)
-        with _results_env(results_dir):             # the job saves its model beside its record
-            sweep.run_jobs([job], letters_job.letter_job, results_dir=results_dir, n_jobs=1, progress=False,
-                           check_result=letters_job.check_letter_result)
+        # the job saves its model beside its record
+        sweep.run_jobs([job], functools.partial(letters_job.letter_job, results_dir=results_dir), results_dir=results_dir,
+                       n_jobs=1, progress=False, check_result=letters_job.check_letter_result)
         trainers[head] = Trainer.load(path, device="cpu")
     return trainers
 
@@ -242,7 +225,7 @@ def ur5_pages(profile: str, command: str | None = None, n_jobs: int | None = Non
         letter_started = time.perf_counter()
         runs = write_runs(letter, trainers, sequences, settings, arm)
         written += ur5.write_page(
-            runs, arm_drawings(settings, tuple(runs)), f"06_ur5_{letter}.html", arm=arm,
+            runs, arm_drawings(settings, tuple(runs)), f"06_ur5_{letter}.html", directory=context.figures_dir(), arm=arm,
             command=command, still_png=still_png, letter=letter, settings=dataclasses.asdict(settings),
             summary=run_summary(runs), still_titles=still_titles(runs),
             models={head: {"model_config": trainer.model_config.to_dict(),

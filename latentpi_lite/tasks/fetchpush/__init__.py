@@ -6,7 +6,7 @@ module                    holds
 :mod:`.env`               constants (``OBS_FIELDS``, ``EPISODE_STEPS``, ...), env-seed ranges,
                           ``make_env``, the lockstep :class:`FetchPushBatch`, the robot-model hash
 :mod:`.expert`            :class:`ExpertSettings`, :func:`expert_actions`, :class:`ScriptedExpert`
-:mod:`.evaluation`        :data:`NOISE_LEVELS`, the noise channels' scale, batch policies,
+:mod:`.evaluation`        the noise channels' scale, batch policies,
                           :func:`evaluate`, noise curves, disturbance sweeps
 :mod:`.disturbances`      :class:`Disturbance` (actuation bias and drift, sensor offset), Table III's levels
 :mod:`.demonstrations`    :class:`Demonstrations`: collect, save, load, hash
@@ -53,7 +53,6 @@ from latentpi_lite.tasks.fetchpush.disturbances import (
 )
 from latentpi_lite.tasks.fetchpush.evaluation import (
     NOISE_CHANNEL_FLOOR,
-    NOISE_LEVELS,
     BatchPolicy,
     EvaluationResult,
     ExpertPolicy,
@@ -78,7 +77,7 @@ from latentpi_lite.tasks.fetchpush.measure import measure_expert
 
 __all__ = [
     "ACTION_DIM", "DEFAULT_TEST_SEED", "DISTURBANCE_KINDS", "DISTURBANCE_LEVELS", "DISTURBANCE_UNITS",
-    "ENV_ACTION_DIM", "ENV_ID", "EPISODE_STEPS", "FORMAT_VERSION", "NOISE_CHANNEL_FLOOR", "NOISE_LEVELS",
+    "ENV_ACTION_DIM", "ENV_ID", "EPISODE_STEPS", "FORMAT_VERSION", "NOISE_CHANNEL_FLOOR",
     "OBS_DIM", "OBS_FIELDS", "ROBOT_MODEL_FILES", "SEED_RANGES", "SENSOR_OFFSET_CHANNELS",
     "SUCCESS_DISTANCE_M", "TEST_SEEDS", "TRAIN_SEEDS", "VALIDATION_SEEDS",
     "BatchPolicy", "Demonstrations", "Disturbance", "EvaluationResult", "ExpertPolicy", "ExpertSettings",

@@ -7,7 +7,8 @@ the 28-D vector the policy sees and never to the simulator; it is drawn per epis
 standard-normal draws are scaled for every noise level (common random numbers make the curve
 smooth). ``noise_scale`` sets the per-channel unit of the noise: the robustness protocol
 (:func:`noise_channel_scale`) puts it on the channels whose training std exceeds
-:data:`NOISE_CHANNEL_FLOOR`, in units of that std, and :data:`NOISE_LEVELS` is its grid.
+:data:`NOISE_CHANNEL_FLOOR`, in units of that std, and the caller passes the levels (the experiments' grid is calibration
+data: :mod:`latentpi_lite.experiments.fetchpush.calibrated`).
 :func:`evaluate_noise_curve` runs :func:`evaluate` at each level, :func:`evaluate_disturbances` at
 each level of each disturbance kind (:mod:`.disturbances`). Policies follow :class:`BatchPolicy`;
 :class:`ExpertPolicy` and :class:`ZeroPolicy` are two reference ones.
@@ -29,14 +30,6 @@ from latentpi_lite.tasks.fetchpush.env import (
     N_TEST_EPISODES, shared_batch,
 )
 from latentpi_lite.tasks.fetchpush.expert import ExpertSettings, stack_settings, expert_actions
-
-#: Observation-noise grid of the robustness tables, the same for every method: the std of the
-#: Gaussian added to each channel of :func:`noise_channel_scale`, in units of that channel's
-#: training std. Set from the calibration on BC alone (the ``noise_grid`` stage,
-#: :mod:`latentpi_lite.experiments.fetchpush.calibration`, full profile: BC's AUC / clean 0.669
-#: against the paper's 0.664; figures/fetchpush_noise_grid.md; the rule: docs/decisions.md,
-#: 'FetchPush: the noise protocol').
-NOISE_LEVELS: tuple[float, ...] = (0.0, 0.14, 0.26, 0.4, 0.54)
 
 #: Channels whose std over the training demonstrations is at most this (raw units: metres,
 #: metres per step, radians) get no observation noise: they carry no information to perturb
@@ -142,8 +135,8 @@ def episode_noise(seed: int, n_episodes: int, obs_noise_std: float) -> np.ndarra
 def noise_channel_scale(train_observations: np.ndarray, floor: float = NOISE_CHANNEL_FLOOR) -> np.ndarray:
     """The robustness protocol's per-channel noise unit ``(28,)``: each channel's std over
     ``train_observations`` (``(N, 28)``, every step of the training demonstrations) where it
-    exceeds ``floor``, else 0 (no noise). Times a level of :data:`NOISE_LEVELS`, the std of the
-    noise on that channel."""
+    exceeds ``floor``, else 0 (no noise). Times a noise level (e.g. of the experiments' calibrated
+    grid), the std of the noise on that channel."""
     observations = np.asarray(train_observations, dtype=np.float64)
     if observations.ndim != 2 or observations.shape[1] != OBS_DIM or len(observations) < 2:
         raise ValueError(f"train_observations must have shape (N >= 2, {OBS_DIM}), got {observations.shape}")
@@ -250,7 +243,7 @@ def evaluate(policy: BatchPolicy, n_episodes: int | None = None, seed: int = DEF
     )
 
 
-def evaluate_noise_curve(policy: BatchPolicy, noise_levels=NOISE_LEVELS, n_episodes: int | None = None,
+def evaluate_noise_curve(policy: BatchPolicy, noise_levels, n_episodes: int | None = None,
                          seed: int = DEFAULT_TEST_SEED, batch_size: int = 25,
                          noise_scale=None) -> list[EvaluationResult]:
     """:func:`evaluate` at each noise level of ``noise_levels`` (same episodes for every level;

@@ -19,7 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from latentpi_lite import config, provenance
+from latentpi_lite import provenance
+
 from latentpi_lite.tasks.ur5.browser import chromium_version, read_png, render_page_png
 from latentpi_lite.tasks.ur5.kinematics import Ur5Arm, load_ur5
 from latentpi_lite.tasks.ur5.scene import ArmDrawing, WritingScene, meshcat_visualizer
@@ -53,13 +54,13 @@ def plot_trails(runs: dict[str, WritingRun], colours: dict[str, str] | None = No
     return fig
 
 
-def export_page(visualizer, name: str, *, command: str | None = None,
-                wall_time_s: float | None = None, directory: Path | None = None, **extra: Any) -> Path:
+def export_page(visualizer, name: str, *, directory: str | Path, command: str | None = None,
+                wall_time_s: float | None = None, **extra: Any) -> Path:
     """Write ``visualizer.static_html()`` (self-contained: opens from disk, no server) atomically
-    to ``figures_dir()/name`` (or ``directory``) with provenance beside it; returns the path."""
+    to ``directory/name`` with provenance beside it; returns the path."""
     if Path(name).name != name or not name.endswith(".html"):
         raise ValueError(f"page name must be a bare file name ending in .html, got {name!r}")
-    path = (config.figures_dir() if directory is None else Path(directory)) / name
+    path = Path(directory) / name
     html = visualizer.static_html()
     provenance.atomic_write_text(path, html)
     provenance.write_provenance(path, command=command, wall_time_s=wall_time_s,
@@ -127,13 +128,13 @@ def _compose_still(panels: list[np.ndarray], titles: list[str], path: Path) -> P
 
 
 def write_page(runs: dict[str, WritingRun], arms: Sequence[ArmDrawing], name: str, *,
-               arm: Ur5Arm | None = None, command: str | None = None, still_png: bool = True,
+               directory: str | Path, arm: Ur5Arm | None = None, command: str | None = None, still_png: bool = True,
                camera_position_m: Sequence[float] | None = None,
                camera_target_m: Sequence[float] | None = None, lift_after_m: float = 0.1,
                still_titles: dict[str, str] | None = None, still_size_px: int = 600,
                **extra: Any) -> list[Path]:
     """Draw ``runs`` (arm name -> run) on ``arms``, animate (ending with the pen lifted
-    ``lift_after_m``), export ``name`` (.html) and, with ``still_png``, ``name`` with .png: per arm a
+    ``lift_after_m``), export ``directory/name`` (.html) and, with ``still_png``, ``name`` with .png: per arm a
     ``still_size_px`` square panel of the finished letters seen from straight above
     (:func:`top_down_camera`; arms and Meshcat's controls hidden), titled ``still_titles[arm]``
     (default: the arm's label), side by side. Starts and stops its own Meshcat server. Returns the
@@ -159,7 +160,7 @@ def write_page(runs: dict[str, WritingRun], arms: Sequence[ArmDrawing], name: st
                                  [(low[0] + high[0]) / 2, high[1] + 0.03, arm.table_height_m + 1e-3])
         scene.set_camera(camera_position_m, camera_target_m)
         scene.animate(runs, lift_after_m=lift_after_m)
-        page = export_page(vis, name, command=command, wall_time_s=time.perf_counter() - start,
+        page = export_page(vis, name, directory=directory, command=command, wall_time_s=time.perf_counter() - start,
                            arms={d.name: d.label for d in arms}, **extra)
         paths.append(page)
         if still_png:
