@@ -142,6 +142,8 @@ def test_an_empty_claim_is_live_only_during_its_grace(tmp_path):
     claim older than the grace is stale, saying why. A complete live claim stays live."""
     claim = tmp_path / "abc.claim"
     claim.write_bytes(b"")
+    fresh = time.time() + 60                      # young however long this process waits for a core
+    os.utime(claim, (fresh, fresh))
     assert sweep.claim_stale_reason(claim, {}, timeout_s=3600) is None
     old = time.time() - claims.EMPTY_CLAIM_GRACE_S - 1
     os.utime(claim, (old, old))
