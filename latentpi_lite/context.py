@@ -10,13 +10,12 @@ See ``docs/decisions.md``, "Run context (issue 23)".
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import os
 from pathlib import Path
-from typing import Mapping
+from typing import Any, Mapping
 
-from latentpi_lite import config
+from latentpi_lite import config, provenance
 
 
 @dataclasses.dataclass(frozen=True)
@@ -24,7 +23,11 @@ class RunContext:
     """What a run is: ``profile`` (one of :data:`config.PROFILE_NAMES`), where figures and tables go
     (``figures_dir``) and where job records are cached (``results_dir``), the command line that
     started it (for provenance), and how sweeps run (``n_jobs``, ``backend``, ``scheduler_address``:
-    :func:`latentpi_lite.runner.sweep.run_jobs`'s arguments)."""
+    :func:`latentpi_lite.runner.sweep.run_jobs`'s arguments, :meth:`sweep_args`). ``job_log``: a
+    list each sweep run with :meth:`sweep_args` appends its results to (``reproduce`` gives each
+    stage a fresh one to count the jobs it computed), or None. Files are written through
+    :meth:`write_text` / :meth:`save_figure`: into ``figures_dir``, with provenance naming the
+    command and the profile."""
 
     profile: str
     figures_dir: Path
@@ -33,6 +36,7 @@ class RunContext:
     n_jobs: int = 1
     backend: str = "loky"
     scheduler_address: str | None = None
+    job_log: list | None = dataclasses.field(default=None, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         if self.profile not in config.PROFILE_NAMES:
@@ -43,6 +47,8 @@ class RunContext:
             raise ValueError(f"backend must be a joblib backend name, got {self.backend!r}")
         object.__setattr__(self, "figures_dir", Path(self.figures_dir))
         object.__setattr__(self, "results_dir", Path(self.results_dir))
+        if self.job_log is not None and not isinstance(self.job_log, list):
+            raise ValueError(f"job_log must be a list or None, got {self.job_log!r}")
 
     @property
     def is_quick(self) -> bool:
@@ -51,6 +57,32 @@ class RunContext:
     def replace(self, **changes) -> "RunContext":
         """A copy with ``changes`` (``dataclasses.replace``)."""
         return dataclasses.replace(self, **changes)
+
+    def sweep_args(self, **overrides: Any) -> dict[str, Any]:
+        """The keyword arguments of :func:`latentpi_lite.runner.sweep.run_jobs` this run gives every
+        sweep (``results_dir``, ``n_jobs``, ``backend``, ``scheduler_address``, ``log``), with
+        ``overrides`` (e.g. ``n_jobs=1`` for a one-job sweep)."""
+        return {"results_dir": self.results_dir, "n_jobs": self.n_jobs, "backend": self.backend,
+                "scheduler_address": self.scheduler_address, "log": self.job_log} | overrides
+
+    def provenance_args(self) -> dict[str, Any]:
+        """``{"command", "profile"}`` of this run, for :mod:`latentpi_lite.provenance`'s writers."""
+        return {"command": self.command, "profile": self.profile}
+
+    def write_text(self, name: str, text: str, wall_time_s: float | None = None, **extra: Any) -> Path:
+        """Write ``figures_dir/name`` atomically, with provenance beside it (``extra`` goes into it);
+        returns the path."""
+        if Path(name).name != name:
+            raise ValueError(f"file name must be a bare file name, got {name!r}")
+        path = provenance.atomic_write_text(self.figures_dir / name, text)
+        provenance.write_provenance(path, wall_time_s=wall_time_s, **self.provenance_args(), **extra)
+        return path
+
+    def save_figure(self, figure, name: str, wall_time_s: float | None = None, **extra: Any) -> Path:
+        """Save a matplotlib ``figure`` as ``figures_dir/name`` with provenance
+        (:func:`latentpi_lite.provenance.save_figure`); returns the path."""
+        return provenance.save_figure(figure, name, self.figures_dir, wall_time_s=wall_time_s,
+                                      **self.provenance_args(), **extra)
 
     @classmethod
     def from_environment(cls, profile: str | None = None, figures_dir: str | os.PathLike | None = None,
@@ -101,78 +133,3 @@ class RunContext:
                    figures_dir=folder(figures_dir, "figures_dir", config.FIGURES_ENV_VAR, figures_default),
                    results_dir=folder(results_dir, "results_dir", config.RESULTS_ENV_VAR, config.REPO_ROOT / "results" / profile),
                    command=command, n_jobs=n_jobs, backend=backend, scheduler_address=scheduler_address)
-
-
-# ---------------------------------------------------------------- transition: the ambient context
-#
-# The call sites that are not handed a context yet (the stages take a profile; their writers and
-# the sweep's job functions find their folders here) read the context of this process through
-# these, each from :meth:`RunContext.from_environment`. ``reproduce`` exports the context it built
-# (:func:`export_environment`), so that they and the workers it starts see that context. To be
-# replaced by a context passed down (``docs/decisions.md``, "Run context (issue 23)").
-
-
-def ambient() -> RunContext:
-    """This process's context as its environment says (:meth:`RunContext.from_environment`)."""
-    return RunContext.from_environment()
-
-
-def profile_name() -> str:
-    """The profile of :func:`ambient`."""
-    return ambient().profile
-
-
-def is_quick() -> bool:
-    """True when the profile of :func:`ambient` is quick."""
-    return profile_name() == "quick"
-
-
-def figures_dir() -> Path:
-    """Where figures and tables go (:func:`ambient`: ``$LATENTPI_FIGURES_DIR`` or ``figures/<profile>/``, created)."""
-    return ambient().figures_dir
-
-
-def results_dir() -> Path:
-    """The results cache (:func:`ambient`: ``$LATENTPI_RESULTS_DIR`` or ``results/<profile>/``, created)."""
-    return ambient().results_dir
-
-
-_EXPORTED = (config.QUICK_ENV_VAR, config.PROFILE_ENV_VAR, config.FIGURES_ENV_VAR, config.RESULTS_ENV_VAR)
-
-
-def export_environment(ctx: RunContext | None = None, *, profile: str | None = None,
-                       folders: bool = True) -> None:
-    """Write ``ctx``'s profile (and, with ``folders``, its folders) to ``os.environ``, for the
-    call sites above and the worker processes started after it. ``profile`` alone: switch the
-    profile only (``$LATENTPI_QUICK``; ``$LATENTPI_PROFILE`` for "paper" only)."""
-    name = ctx.profile if ctx is not None else profile
-    if name not in config.PROFILE_NAMES:
-        raise ValueError(f"profile {name!r}: expected one of {', '.join(config.PROFILE_NAMES)}")
-    os.environ[config.QUICK_ENV_VAR] = "1" if name == "quick" else "0"
-    if name == "paper":
-        os.environ[config.PROFILE_ENV_VAR] = name
-    else:
-        os.environ.pop(config.PROFILE_ENV_VAR, None)
-    if ctx is not None and folders:
-        os.environ[config.FIGURES_ENV_VAR] = str(ctx.figures_dir.resolve())
-        os.environ[config.RESULTS_ENV_VAR] = str(ctx.results_dir.resolve())
-
-
-def set_profile(name: str) -> None:
-    """Switch the profile of :func:`ambient` for this process and the processes it starts."""
-    export_environment(profile=name)
-
-
-@contextlib.contextmanager
-def profile_scope(name: str):
-    """Run a block under profile ``name`` (:func:`set_profile`), then restore the environment as it was."""
-    saved = {var: os.environ.get(var) for var in _EXPORTED[:2]}
-    try:
-        set_profile(name)
-        yield
-    finally:
-        for var, value in saved.items():
-            if value is None:
-                os.environ.pop(var, None)
-            else:
-                os.environ[var] = value

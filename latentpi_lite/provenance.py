@@ -22,7 +22,6 @@ from typing import Any
 
 from latentpi_lite import config
 
-from latentpi_lite import context
 
 _VERSIONED_PACKAGES = (
     "latentpi_lite", "numpy", "scipy", "torch", "control", "mujoco", "gymnasium",
@@ -150,11 +149,11 @@ def machine() -> dict[str, Any]:
 
 def provenance_record(command: str | None = None, wall_time_s: float | None = None,
                       profile: str | None = None, **extra: Any) -> dict[str, Any]:
-    """What a written file carries beside it. ``command`` defaults to this process's argv,
-    ``profile`` to the ambient one (:func:`latentpi_lite.context.profile_name`)."""
+    """What a written file carries beside it. ``command`` defaults to this process's argv;
+    ``profile``: the run's (:class:`latentpi_lite.context.RunContext`), None when it has none."""
     return {
         "command": command if command is not None else " ".join([Path(sys.argv[0]).name, *sys.argv[1:]]),
-        "profile": profile if profile is not None else context.profile_name(),
+        "profile": profile,
         "git": git_commit(),
         "date_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         "wall_time_s": None if wall_time_s is None else round(float(wall_time_s), 3),
@@ -170,19 +169,19 @@ def provenance_path(path: str | os.PathLike) -> Path:
 
 
 def write_provenance(path: str | os.PathLike, command: str | None = None,
-                     wall_time_s: float | None = None, **extra: Any) -> Path:
+                     wall_time_s: float | None = None, profile: str | None = None, **extra: Any) -> Path:
     """Write ``<path>.provenance.json`` beside ``path`` (which must exist)."""
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"no file to describe: {path}")
-    record = provenance_record(command=command, wall_time_s=wall_time_s, file=path.name, **extra)
+    record = provenance_record(command=command, wall_time_s=wall_time_s, profile=profile, file=path.name, **extra)
     return atomic_write_json(provenance_path(path), record)
 
 
-def save_figure(fig, name: str, command: str | None = None, wall_time_s: float | None = None,
-                dpi: int = 120, figures_dir: str | os.PathLike | None = None, **extra: Any) -> Path:
-    """Save a matplotlib figure atomically into ``figures_dir`` (default the ambient
-    :func:`latentpi_lite.context.figures_dir`) with provenance.
+def save_figure(fig, name: str, figures_dir: str | os.PathLike, command: str | None = None,
+                wall_time_s: float | None = None, dpi: int = 120, profile: str | None = None, **extra: Any) -> Path:
+    """Save a matplotlib figure atomically into ``figures_dir`` with provenance
+    (:meth:`latentpi_lite.context.RunContext.save_figure` fills in the folder, command and profile).
 
     ``name`` is a file name such as ``"01_step_responses.png"``; returns the written path.
     """
@@ -190,10 +189,10 @@ def save_figure(fig, name: str, command: str | None = None, wall_time_s: float |
 
     if Path(name).name != name:
         raise ValueError(f"figure name must be a bare file name, got {name!r}")
-    path = (context.figures_dir() if figures_dir is None else Path(figures_dir)) / name
+    path = Path(figures_dir) / name
     buffer = io.BytesIO()
     fig.savefig(buffer, format=path.suffix.lstrip(".") or "png", dpi=dpi, bbox_inches="tight",
                 metadata={"Software": None} if path.suffix == ".png" else None)
     atomic_write_bytes(path, buffer.getvalue())
-    write_provenance(path, command=command, wall_time_s=wall_time_s, **extra)
+    write_provenance(path, command=command, wall_time_s=wall_time_s, profile=profile, **extra)
     return path

@@ -6,6 +6,8 @@ Part of the foundation (numpy only): every layer may use it. ``is_*`` answer a q
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -26,3 +28,14 @@ def check_count(value: Any, what: str, minimum: int = 1) -> int:
     if not is_count(value, minimum):
         raise ValueError(f"{what} must be an int >= {minimum}, got {value!r}")
     return int(value)
+
+
+def folder_argument(value: Any, what: str) -> Path:
+    """``Path(value)`` for a folder argument (it need not exist yet); ValueError naming ``what``
+    if ``value`` is None, empty or not a path, or names something that is not a folder."""
+    if value is None or isinstance(value, bool) or not isinstance(value, (str, os.PathLike)) or not str(value).strip():
+        raise ValueError(f"{what} must be a folder path, got {value!r}")
+    path = Path(value)
+    if path.exists() and not path.is_dir():
+        raise ValueError(f"{what} {path} exists and is not a folder")
+    return path

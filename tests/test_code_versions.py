@@ -50,10 +50,11 @@ def test_the_current_code_lists_the_committed_fetchpush_jobs_under_their_keys(mo
     assert len(inputs) == 1, "the committed table jobs read one set of demonstration files"
     listed_inputs = dict(map(tuple, json.loads(inputs.pop())))
     # the demonstration files are not committed
-    monkeypatch.setattr(fetchpush_job, "job_inputs", lambda settings: dict(listed_inputs))
+    monkeypatch.setattr(fetchpush_job, "job_inputs", lambda settings, results_dir: dict(listed_inputs))
     settings = fs.sweep_settings("full")
-    jobs = (fetchpush_tables.table_jobs(settings) + fetchpush_table3.table_3_jobs(settings)
-            + fetchpush_noise_grid.calibration_jobs(settings))
+    results = REPO / "results" / "full"
+    jobs = (fetchpush_tables.table_jobs(settings, results) + fetchpush_table3.table_3_jobs(settings, results)
+            + fetchpush_noise_grid.calibration_jobs(settings, results))
     # every listed job is committed (3 more records are the earlier 6 k-update calibration's BC models)
     missing = {sweep.job_key(job) for job in jobs} - {record["key"] for record in records}
     assert not missing and len(jobs) >= 83
@@ -95,15 +96,16 @@ def test_unregistered_code_gets_a_source_version_and_a_malformed_registry_names_
 #: Run in a copy of the package: list one quick table job, run it, print its key, how many jobs
 #: were computed and the validation loss it reached.
 _RUN_ONE_JOB = textwrap.dedent("""
-    import json, logging
+    import json, logging, sys
     from latentpi_lite.experiments.fetchpush import job as fetchpush_job
     from latentpi_lite.experiments.fetchpush import settings as fs
     from latentpi_lite.experiments.fetchpush import tables as ft
     from latentpi_lite.runner import sweep
     settings = fs.sweep_settings("quick")
-    fetchpush_job.ensure_demonstrations(settings)
-    job = ft.table_job("bc", None, 1.0, 0, settings)
-    results = sweep.run_jobs([job], fetchpush_job.run_fetchpush_job, n_jobs=1, progress=False,
+    folder = sys.argv[1]
+    fetchpush_job.ensure_demonstrations(settings, folder)
+    job = ft.table_job("bc", None, 1.0, 0, settings, fetchpush_job.job_inputs(settings, folder))
+    results = sweep.run_jobs([job], fetchpush_job.job_function(folder), folder, n_jobs=1, progress=False,
                              check_result=fetchpush_job.check_fetchpush_result)
     print(json.dumps({"key": sweep.job_key(job), "computed": results.n_computed,
                       "loss": results[0]["result"]["best_val_loss"]}))
@@ -111,9 +113,9 @@ _RUN_ONE_JOB = textwrap.dedent("""
 
 
 def _run_in(tree: Path, results: Path) -> dict:
-    env = dict(os.environ, PYTHONPATH=str(tree), LATENTPI_RESULTS_DIR=str(results), LATENTPI_QUICK="1")
+    env = dict(os.environ, PYTHONPATH=str(tree), LATENTPI_QUICK="1")
     env.pop("LATENTPI_PROFILE", None)
-    done = subprocess.run([sys.executable, "-c", _RUN_ONE_JOB], cwd=tree, env=env, capture_output=True,
+    done = subprocess.run([sys.executable, "-c", _RUN_ONE_JOB, str(results)], cwd=tree, env=env, capture_output=True,
                           text=True, timeout=900)
     assert done.returncode == 0, done.stderr[-3000:]
     return json.loads(done.stdout.strip().splitlines()[-1])

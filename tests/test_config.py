@@ -6,49 +6,36 @@ import pytest
 import torch
 
 from latentpi_lite import config, provenance
+from latentpi_lite.context import RunContext
 
-from latentpi_lite import context
+
+def _profile(**environ) -> str:
+    return RunContext.from_environment(environ=environ).profile
 
 
-def test_is_quick_reads_the_variable(monkeypatch):
-    monkeypatch.delenv("LATENTPI_PROFILE", raising=False)
-    monkeypatch.setenv("LATENTPI_QUICK", "0")
-    assert not context.is_quick() and context.profile_name() == "full"
-    monkeypatch.setenv("LATENTPI_QUICK", "1")
-    assert context.is_quick() and context.profile_name() == "quick"
-    monkeypatch.delenv("LATENTPI_QUICK")
-    assert context.is_quick() and context.profile_name() == "quick"      # unset: quick, full is chosen
-    monkeypatch.setenv("LATENTPI_QUICK", "maybe")
+def test_the_profile_is_read_from_the_variables(tmp_path):
+    folders = {config.FIGURES_ENV_VAR: str(tmp_path / "f"), config.RESULTS_ENV_VAR: str(tmp_path / "r")}
+    assert _profile(LATENTPI_QUICK="0", **folders) == "full"
+    assert _profile(LATENTPI_QUICK="1", **folders) == "quick"
+    assert _profile(**folders) == "quick"                                    # unset: quick, full is chosen
+    assert not RunContext.from_environment(environ=dict(folders, LATENTPI_QUICK="0")).is_quick
     with pytest.raises(ValueError, match="maybe"):
-        context.is_quick()
-
-
-def test_set_profile_rejects_unknown_names():
-    with pytest.raises(ValueError, match="medium"):
-        context.set_profile("medium")
-
-
-def test_the_paper_profile_is_named_by_its_own_variable_and_set_profile_keeps_both_consistent(monkeypatch, tmp_path):
-    monkeypatch.setenv("LATENTPI_QUICK", "1")
-    monkeypatch.setenv("LATENTPI_PROFILE", "paper")
-    monkeypatch.delenv(config.RESULTS_ENV_VAR)
-    monkeypatch.setattr(config, "REPO_ROOT", tmp_path)
-    assert context.profile_name() == "paper" and not context.is_quick()
-    assert context.results_dir() == tmp_path / "results" / "paper"
-    monkeypatch.setenv("LATENTPI_PROFILE", "huge")
+        _profile(LATENTPI_QUICK="maybe", **folders)
+    assert _profile(LATENTPI_QUICK="1", LATENTPI_PROFILE="paper", **folders) == "paper"   # its own variable wins
     with pytest.raises(ValueError, match="LATENTPI_PROFILE='huge'"):
-        context.profile_name()
-    for name in config.PROFILE_NAMES:
-        context.set_profile(name)
-        assert context.profile_name() == name
-    context.set_profile("quick")
-    assert "LATENTPI_PROFILE" not in os.environ
-    with context.profile_scope("paper"):
-        assert context.profile_name() == "paper"
-    assert context.profile_name() == "quick" and "LATENTPI_PROFILE" not in os.environ
-    with pytest.raises(RuntimeError), context.profile_scope("full"):
-        raise RuntimeError("restored on errors too")
-    assert context.profile_name() == "quick"
+        _profile(LATENTPI_PROFILE="huge", **folders)
+    with pytest.raises(ValueError, match="medium"):
+        RunContext.from_environment(profile="medium", environ=folders)
+
+
+def test_the_default_folders_are_the_profiles(monkeypatch, tmp_path):
+    monkeypatch.setattr(config, "REPO_ROOT", tmp_path)
+    ctx = RunContext.from_environment(environ={"LATENTPI_PROFILE": "paper"})
+    assert ctx.profile == "paper" and not ctx.is_quick
+    assert ctx.results_dir == tmp_path / "results" / "paper" and ctx.figures_dir == tmp_path / "figures" / "paper"
+    given = RunContext.from_environment(profile="full", results_dir=tmp_path / "mine",
+                                        environ={config.RESULTS_ENV_VAR: str(tmp_path / "theirs")})
+    assert given.results_dir == tmp_path / "mine"                            # an argument wins over its variable
 
 
 def test_set_seed_repeats_every_generator():
@@ -74,9 +61,8 @@ def test_output_folders_are_checked(tmp_path, monkeypatch):
         config.check_writable("/proc", "the cache")
     assert config.check_writable(tmp_path / "new" / "deep", "the cache").is_dir()
     assert [p.name for p in (tmp_path / "new" / "deep").iterdir()] == []        # the probe is gone
-    monkeypatch.setenv(config.RESULTS_ENV_VAR, str(tmp_path / "file"))
     with pytest.raises(ValueError, match=r"\$LATENTPI_RESULTS_DIR '.*file' exists and is not a folder"):
-        context.results_dir()
+        RunContext.from_environment(environ={config.RESULTS_ENV_VAR: str(tmp_path / "file")})
 
 
 def test_atomic_write_leaves_no_temporary_files(tmp_path):
@@ -87,13 +73,12 @@ def test_atomic_write_leaves_no_temporary_files(tmp_path):
     assert [p.name for p in target.parent.iterdir()] == ["x.json"]
 
 
-def test_save_figure_writes_provenance(tmp_path, monkeypatch):
+def test_save_figure_writes_provenance(tmp_path):
     import matplotlib.pyplot as plt
 
-    monkeypatch.setenv("LATENTPI_FIGURES_DIR", str(tmp_path))
     fig, ax = plt.subplots()
     ax.plot([0, 1], [1, 0])
-    path = provenance.save_figure(fig, "00_test.png", command="pytest", wall_time_s=1.5)
+    path = provenance.save_figure(fig, "00_test.png", tmp_path, command="pytest", wall_time_s=1.5, profile="quick")
     plt.close(fig)
     record = json.loads(provenance.provenance_path(path).read_text())
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -101,7 +86,7 @@ def test_save_figure_writes_provenance(tmp_path, monkeypatch):
     for key in ("git", "date_utc", "machine", "versions"):
         assert key in record
     with pytest.raises(ValueError, match="bare file name"):
-        provenance.save_figure(fig, "../escape.png")
+        provenance.save_figure(fig, "../escape.png", tmp_path)
 
 
 def test_dirty_means_code_changed_not_the_figures_a_run_rewrites(tmp_path, monkeypatch):

@@ -9,7 +9,7 @@ import pytest
 
 from latentpi_lite import config
 
-from latentpi_lite import context
+from latentpi_lite.context import RunContext
 
 FETCH_MUJOCO_MAX = (3, 12)  # gymnasium-robotics 1.4.2's Fetch envs fail from mujoco 3.12 on
 
@@ -53,7 +53,7 @@ def test_installed_versions_match_the_lock():
 
 
 def test_quick_mode_is_on_in_tests():
-    assert context.is_quick(), "conftest.py must set LATENTPI_QUICK=1 so nbval kernels inherit it"
+    assert RunContext.from_environment().is_quick, "conftest.py must set LATENTPI_QUICK=1 so nbval kernels inherit it"
 
 
 @pytest.mark.parametrize("notebook", sorted((config.REPO_ROOT / "notebooks").glob("*.ipynb")),

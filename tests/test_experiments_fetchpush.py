@@ -17,7 +17,10 @@ import textwrap
 import numpy as np
 import pytest
 
+from pathlib import Path
+
 from latentpi_lite import config
+from latentpi_lite.context import RunContext
 from latentpi_lite.experiments import paper
 from latentpi_lite.runner import sweep
 from latentpi_lite.tasks import fetchpush
@@ -39,17 +42,21 @@ from fetchpush_tiny import TINY  # noqa: E402  (tests/ is on sys.path under pyte
 def tiny_results(tmp_path_factory):
     """A results folder holding the tiny demonstration files (collected once for this module)."""
     results = tmp_path_factory.mktemp("fetchpush_results")
-    with pytest.MonkeyPatch.context() as patch:
-        patch.setenv(config.RESULTS_ENV_VAR, str(results))
-        paths = fetchpush_job.ensure_demonstrations(TINY)
+    paths = fetchpush_job.ensure_demonstrations(TINY, results)
     return results, paths
 
 
 @pytest.fixture
-def in_results(tiny_results, monkeypatch):
+def in_results(tiny_results):
+    """``(results folder, {split: path}, the jobs' input hashes)`` of the tiny demonstrations."""
     results, paths = tiny_results
-    monkeypatch.setenv(config.RESULTS_ENV_VAR, str(results))
-    return results, paths
+    return results, paths, fetchpush_job.job_inputs(TINY, results)
+
+
+#: The input hashes of jobs that are listed, never run (no demonstration files behind them).
+NO_FILES: dict = {}
+#: A results folder that holds no demonstrations (jobs listed there name them None).
+NO_FILES_DIR = Path(__file__).parent / "no_such_results_folder"
 
 
 # ----------------------------------------------------------------------------- noise grid, AUC
@@ -75,9 +82,10 @@ def test_auc_matches_a_hand_computed_example():
 # ----------------------------------------------------------------------------- the job function
 
 def test_job_trains_evaluates_and_is_deterministic(in_results):
-    job = ef.make_job("latent_pi", 3, 1.0, seed=0, settings=TINY)
-    result = fetchpush_job.run_fetchpush_job(job)
-    again = fetchpush_job.run_fetchpush_job(job)
+    results, _, inputs = in_results
+    job = ef.make_job("latent_pi", 3, 1.0, seed=0, settings=TINY, inputs=inputs)
+    result = fetchpush_job.run_fetchpush_job(job, results)
+    again = fetchpush_job.run_fetchpush_job(job, results)
     assert result == {**again, "train_wall_time_s": result["train_wall_time_s"],
                       "eval_wall_time_s": result["eval_wall_time_s"]}        # same seed -> same numbers
     assert result["noise_levels"] == list(TINY.evaluation.noise_levels)
@@ -113,11 +121,11 @@ def test_data_fraction_takes_the_first_episodes():
 
 def test_bad_jobs_and_settings_are_refused():
     with pytest.raises(ValueError, match="method must be one of"):
-        ef.make_job("lstm", 3, 1.0, 0, TINY)
+        ef.make_job("lstm", 3, 1.0, 0, TINY, NO_FILES)
     with pytest.raises(ValueError, match="BC has no skills"):
-        ef.make_job("bc", 5, 1.0, 0, TINY)
+        ef.make_job("bc", 5, 1.0, 0, TINY, NO_FILES)
     with pytest.raises(ValueError, match="BC has no skills"):
-        ef.make_job("latent_p", None, 1.0, 0, TINY)
+        ef.make_job("latent_p", None, 1.0, 0, TINY, NO_FILES)
     with pytest.raises(ValueError, match="max_epochs"):
         replace_fields(TINY, {"train.max_epochs": 0})
     job = sweep.Job(experiment=ef.EXPERIMENT, task=ef.TASK, method="bc", n_skills=None, data_fraction=1.0,
@@ -129,44 +137,42 @@ def test_bad_jobs_and_settings_are_refused():
 # ----------------------------------------------------------------------------- dataset files
 
 def test_missing_or_corrupt_dataset_files_raise_with_the_path(tmp_path, monkeypatch, caplog):
-    monkeypatch.setenv(config.RESULTS_ENV_VAR, str(tmp_path))
-    train_path = fetchpush_job.demonstrations_path("train", TINY.data.n_train_demos)
+    train_path = fetchpush_job.demonstrations_path("train", TINY.data.n_train_demos, tmp_path)
     with pytest.raises(ValueError, match=f"{train_path}.*no such demonstration file"):
-        fetchpush_job.load_job_demonstrations("train", TINY)
-    job = ef.make_job("bc", None, 1.0, 0, TINY)
+        fetchpush_job.load_job_demonstrations("train", TINY, tmp_path)
+    job = ef.make_job("bc", None, 1.0, 0, TINY, fetchpush_job.job_inputs(TINY, tmp_path))
     with pytest.raises(ValueError, match="no such demonstration file"):
-        fetchpush_job.run_fetchpush_job(job)
+        fetchpush_job.run_fetchpush_job(job, tmp_path)
     train_path.parent.mkdir(parents=True)
     train_path.write_bytes(b"not an npz at all")
     with pytest.raises(ValueError, match=f"{train_path}.*not a readable"):
-        fetchpush_job.load_job_demonstrations("train", TINY)
+        fetchpush_job.load_job_demonstrations("train", TINY, tmp_path)
     with caplog.at_level("WARNING", logger=fetchpush_job.__name__):
-        fetchpush_job.ensure_demonstrations(TINY)                     # a corrupt file is named and collected again
+        fetchpush_job.ensure_demonstrations(TINY, tmp_path)           # a corrupt file is named and collected again
     assert f"{train_path}: not a readable" in caplog.text
     assert fetchpush.load_demonstrations(train_path).n_episodes == TINY.data.n_train_demos
     with pytest.raises(ValueError, match="split must be"):
-        fetchpush_job.demonstrations_path("test", 3)
+        fetchpush_job.demonstrations_path("test", 3, tmp_path)
 
 
-def test_a_file_with_the_wrong_episode_count_is_refused(in_results, tmp_path, monkeypatch):
-    _, paths = in_results
-    monkeypatch.setenv(config.RESULTS_ENV_VAR, str(tmp_path))
-    wrong = fetchpush_job.demonstrations_path("validation", TINY.data.n_validation_demos)
+def test_a_file_with_the_wrong_episode_count_is_refused(in_results, tmp_path):
+    _, paths, _ = in_results
+    wrong = fetchpush_job.demonstrations_path("validation", TINY.data.n_validation_demos, tmp_path)
     demos = fetchpush.load_demonstrations(paths["train"])          # 3 episodes where 1 is expected
     fetchpush.save_demonstrations(demos, wrong)
     with pytest.raises(ValueError, match="holds 3 episodes, expected 1"):
-        fetchpush_job.load_job_demonstrations("validation", TINY)
+        fetchpush_job.load_job_demonstrations("validation", TINY, tmp_path)
 
 
 def test_demonstrations_are_collected_once_from_disjoint_seed_ranges(in_results):
-    _, paths = in_results
+    results, paths, _ = in_results
     train = fetchpush.load_demonstrations(paths["train"])
     validation = fetchpush.load_demonstrations(paths["validation"])
     assert train.n_episodes == 3 and validation.n_episodes == 1
     assert all(seed in fetchpush.TRAIN_SEEDS for seed in train.seeds)
     assert all(seed in fetchpush.VALIDATION_SEEDS for seed in validation.seeds)
     before = paths["train"].stat().st_mtime_ns
-    fetchpush_job.ensure_demonstrations(TINY)                                    # exists: checked, not rewritten
+    fetchpush_job.ensure_demonstrations(TINY, results)                           # exists: checked, not rewritten
     assert paths["train"].stat().st_mtime_ns == before
 
 
@@ -187,21 +193,23 @@ KILLED_SWEEP = textwrap.dedent("""
             os.kill(os.getpid(), signal.SIGKILL)         # mid-job: trained, not yet evaluated
         return real_curve(policy, levels, n_episodes, seed, **options)
     fetchpush.evaluate_noise_curve = dies_in_evaluation
-    jobs = [ef.make_job("latent_p", 2, 1.0, seed, settings) for seed in (0, 1)]
-    sweep.run_jobs(jobs, fetchpush_job.run_fetchpush_job, n_jobs=1, progress=False)
+    results = sys.argv[3]
+    inputs = fetchpush_job.job_inputs(settings, results)
+    jobs = [ef.make_job("latent_p", 2, 1.0, seed, settings, inputs) for seed in (0, 1)]
+    sweep.run_jobs(jobs, fetchpush_job.job_function(results), results, n_jobs=1, progress=False)
 """)
 
 
 def test_resume_after_a_job_is_killed_mid_way(in_results, tmp_path):
-    results, _ = in_results
+    results, _, inputs = in_results
     experiment_dir = results / ef.EXPERIMENT
     experiment_dir.mkdir(exist_ok=True)
     for stale in experiment_dir.glob("*.json"):
         stale.unlink()
-    jobs = [ef.make_job("latent_p", 2, 1.0, seed, TINY) for seed in (0, 1)]
-    env = {**os.environ, config.RESULTS_ENV_VAR: str(results), "KILL_DURING": "1", "OMP_NUM_THREADS": "1"}
+    jobs = [ef.make_job("latent_p", 2, 1.0, seed, TINY, inputs) for seed in (0, 1)]
+    env = {**os.environ, "KILL_DURING": "1", "OMP_NUM_THREADS": "1"}
     job_json = json.dumps(sweep.job_fields(jobs[0]))
-    killed = subprocess.run([sys.executable, "-c", KILLED_SWEEP, job_json, str(experiment_dir)], env=env,
+    killed = subprocess.run([sys.executable, "-c", KILLED_SWEEP, job_json, str(experiment_dir), str(results)], env=env,
                             capture_output=True, text=True, timeout=300)
     assert killed.returncode == -9, killed.stderr[-2000:]             # SIGKILL: nothing could clean up
     written = sorted(experiment_dir.glob("*.json"))
@@ -210,29 +218,30 @@ def test_resume_after_a_job_is_killed_mid_way(in_results, tmp_path):
     assert [path.name for path in experiment_dir.glob("*.claim")] == [f"{sweep.job_key(jobs[1])}.claim"]
     first_record = written[0].read_text()
 
-    rerun = sweep.run_jobs(jobs, fetchpush_job.run_fetchpush_job, n_jobs=1, progress=False)
+    rerun = sweep.run_jobs(jobs, fetchpush_job.job_function(results), results, n_jobs=1, progress=False)
     assert (rerun.n_computed, rerun.n_cached) == (1, 1)              # only the killed job runs again
     assert not list(experiment_dir.glob("*.claim"))                 # the stale claim was broken
     assert written[0].read_text() == first_record                   # the finished one is untouched
     assert [record["job"]["seed"] for record in rerun] == [0, 1]
-    again = sweep.run_jobs(jobs, fetchpush_job.run_fetchpush_job, n_jobs=1, progress=False)
+    again = sweep.run_jobs(jobs, fetchpush_job.job_function(results), results, n_jobs=1, progress=False)
     assert (again.n_computed, again.n_cached) == (0, 2)
 
 
 # ----------------------------------------------------------------------------- tables
 
-def test_shared_cells_are_one_job():
+def test_shared_cells_are_one_job(tmp_path):
     settings = fs.sweep_settings("quick")
-    all_jobs = ef.table_jobs(settings, layout.TABLES)
+    all_jobs = ef.table_jobs(settings, tmp_path, layout.TABLES)
     keys = [sweep.job_key(job) for job in all_jobs]
     assert len(keys) == len(set(keys))
     # Ia: 3 methods x 4 C; Ib: 4 methods x 4 fractions; shared: MDN(10), P(20), PI(20) at 100 %;
     # IIa, IIb: the same models as Ia, Ib (IIa's BC row is Ib's BC at 100 %)
     assert len(all_jobs) == (12 + 16 - 3) * settings.n_seeds
-    assert set(ef.table_jobs(settings, ["table_2a", "table_2b"])) == set(all_jobs)
-    per_table = {table: {sweep.job_key(job) for job in ef.table_jobs(settings, table)} for table in layout.TABLES}
-    pi_20 = {sweep.job_key(ef.table_job("latent_pi", 20, 1.0, seed, settings)) for seed in range(settings.n_seeds)}
-    bc_100 = {sweep.job_key(ef.table_job("bc", None, 1.0, seed, settings)) for seed in range(settings.n_seeds)}
+    assert set(ef.table_jobs(settings, tmp_path, ["table_2a", "table_2b"])) == set(all_jobs)
+    per_table = {table: {sweep.job_key(job) for job in ef.table_jobs(settings, tmp_path, table)} for table in layout.TABLES}
+    inputs = fetchpush_job.job_inputs(settings, tmp_path)
+    pi_20 = {sweep.job_key(ef.table_job("latent_pi", 20, 1.0, seed, settings, inputs)) for seed in range(settings.n_seeds)}
+    bc_100 = {sweep.job_key(ef.table_job("bc", None, 1.0, seed, settings, inputs)) for seed in range(settings.n_seeds)}
     assert all(pi_20 <= keys for keys in per_table.values())
     assert bc_100 <= per_table["table_1b"] and bc_100 <= per_table["table_2a"] and bc_100 <= per_table["table_2b"]
     assert per_table["table_2a"] == per_table["table_1a"] | bc_100
@@ -244,7 +253,7 @@ def hand_made_records(table, settings, value):
     records = []
     for cell in ef.table_cells(table):
         for seed in range(settings.n_seeds):
-            job = ef.table_job(cell.method, cell.n_skills, cell.data_fraction, seed, settings)
+            job = ef.table_job(cell.method, cell.n_skills, cell.data_fraction, seed, settings, NO_FILES)
             v = value(cell, seed)
             records.append({"key": sweep.job_key(job), "job": sweep.job_fields(job),
                             "result": {"success_percent": v, "robustness_auc": v / 2,
@@ -252,8 +261,7 @@ def hand_made_records(table, settings, value):
     return records
 
 
-def test_tables_put_our_mean_and_std_beside_the_paper(tmp_path, monkeypatch):
-    monkeypatch.setenv(config.FIGURES_ENV_VAR, str(tmp_path))
+def test_tables_put_our_mean_and_std_beside_the_paper(tmp_path):
     settings = TINY                                                  # 2 seeds
     records = hand_made_records("table_1a", settings, lambda cell, seed: 50.0 + 10 * seed + cell.column / 10)
     data = ef.build_table("table_1a", records, settings)
@@ -274,7 +282,8 @@ def test_tables_put_our_mean_and_std_beside_the_paper(tmp_path, monkeypatch):
     assert float(row["our_mean"]) == 65.0 and float(row["our_std"]) == pytest.approx(np.std([60, 70], ddof=1), abs=1e-4)
     assert (float(row["paper_mean"]), float(row["paper_std"])) == (69.00, 3.30)
 
-    paths = ef.write_table("table_1a", records, command="test", settings=settings)
+    ctx = RunContext("quick", tmp_path, tmp_path / "results", command="test")
+    paths = ef.write_table("table_1a", records, settings, ctx)
     assert [p.name for p in paths] == ["table_1a.md", "table_1a.csv"]
     for path in paths:
         record = json.loads((tmp_path / f"{path.name}.provenance.json").read_text())
@@ -358,14 +367,16 @@ def test_reproduce_knows_the_table_stages_and_passes_jobs(monkeypatch):
     assert reproduce.build_parser().parse_args(["reproduce"]).jobs == 1
     seen = {}
 
-    def fake_stage(profile, command=None, n_jobs=None):   # the stage leaves n_jobs to the sweep options
-        seen.update(profile=profile, n_jobs=n_jobs, options=sweep.ACTIVE_OPTIONS.get())
+    def fake_stage(ctx):                                   # the stage passes ctx.sweep_args() to its sweeps
+        seen.update(profile=ctx.profile, sweep_args=ctx.sweep_args())
         return StageOutput([])
 
     monkeypatch.setattr(ef, "table_1a", fake_stage)
     assert reproduce.main(["reproduce", "--profile", "quick", "--only", "table_1a", "--jobs", "2",
                            "--backend", "dask"]) == 0
-    assert seen == {"profile": "quick", "n_jobs": None, "options": sweep.SweepOptions(n_jobs=2, backend="dask")}
+    assert seen["profile"] == "quick"
+    assert {k: v for k, v in seen["sweep_args"].items() if k != "results_dir"} == \
+        {"n_jobs": 2, "backend": "dask", "scheduler_address": None, "log": []}
     with pytest.raises(SystemExit):
         reproduce.main(["reproduce", "--only", "table_1a", "--jobs", "0"])
 
@@ -376,28 +387,32 @@ def test_job_params_leave_out_what_a_method_does_not_use():
     other_kl = replace_fields(TINY, {"model.kl_latent_weight": 0.5})
     other_action_weight = replace_fields(TINY, {"model.action_weight": 3.0})
     for method, n_skills in (("bc", None), ("mdn", 2), ("latent_p", 2), ("latent_pi", 2)):
-        key = sweep.job_key(ef.make_job(method, n_skills, 1.0, 0, TINY))
-        window_key = sweep.job_key(ef.make_job(method, n_skills, 1.0, 0, other_window))
-        kl_key = sweep.job_key(ef.make_job(method, n_skills, 1.0, 0, other_kl))
+        key = sweep.job_key(ef.make_job(method, n_skills, 1.0, 0, TINY, NO_FILES))
+        window_key = sweep.job_key(ef.make_job(method, n_skills, 1.0, 0, other_window, NO_FILES))
+        kl_key = sweep.job_key(ef.make_job(method, n_skills, 1.0, 0, other_kl, NO_FILES))
         assert (key != window_key) == (method == "latent_pi"), method
         assert (key != kl_key) == (method in ("latent_p", "latent_pi")), method
-        action_weight_key = sweep.job_key(ef.make_job(method, n_skills, 1.0, 0, other_action_weight))
+        action_weight_key = sweep.job_key(ef.make_job(method, n_skills, 1.0, 0, other_action_weight, NO_FILES))
         assert (key != action_weight_key) == (method in ("latent_p", "latent_pi")), method
         # Only the ELBO-trained heads get the weight; BC's and MDN's objectives have no action term.
         model_cfg = fetchpush_job.model_config(method, n_skills or 1, other_action_weight)
         assert model_cfg.action_weight == (3.0 if method in ("latent_p", "latent_pi") else 1.0), method
-        job = ef.make_job(method, n_skills, 1.0, 0, TINY)
+        job = ef.make_job(method, n_skills, 1.0, 0, TINY, NO_FILES)
         params = dict(job.params)
-        unused = set(methods.METHODS[method].unused_settings)
-        assert set(params) == {name for name in TINY.as_params() if name.split(".", 1)[1] not in unused}
+        reads = set(methods.METHODS[method].reads)
+        assert set(params) == {name for name in TINY.as_params()
+                               if name in reads or name.startswith(("data.", "evaluation."))}
         assert "model.integral_window" in params if method == "latent_pi" else "model.integral_window" not in params
-        settings = fs.FetchPushSettings.from_job(job)        # the unused fields take the defaults
+        settings = fs.FetchPushSettings.from_job(job)        # the unread fields take the defaults
         assert {name: settings.as_params()[name] for name in params} == params
-        def read(config):                                    # what the method's job trains with
-            return {name: value for name, value in dataclasses.asdict(config).items() if name not in unused}
 
-        assert read(fetchpush_job.model_config(method, n_skills, settings)) == read(fetchpush_job.model_config(method, n_skills, TINY))
-        assert read(fetchpush_job.train_config(0, settings)) == read(fetchpush_job.train_config(0, TINY))
+        def read(config, part):                              # what the method's job trains with
+            return {name: value for name, value in dataclasses.asdict(config).items() if f"{part}.{name}" in reads}
+
+        assert (read(fetchpush_job.model_config(method, n_skills, settings), "model")
+                == read(fetchpush_job.model_config(method, n_skills, TINY), "model"))
+        assert (read(fetchpush_job.train_config(method, 0, settings), "train")
+                == read(fetchpush_job.train_config(method, 0, TINY), "train"))
     with pytest.raises(ValueError, match="select_by"):
         replace_fields(TINY, {"train.select_by": "accuracy"})
     with pytest.raises(ValueError, match="action_weight"):
@@ -409,14 +424,14 @@ def test_job_params_leave_out_what_a_method_does_not_use():
 def test_only_table_3_cells_carry_the_disturbance_grid():
     """Table Ib's 100 % cells (Table III) carry the grid; every other cell's job is make_job's."""
     settings = TINY
-    jobs = ef.table_jobs(settings, layout.TABLES)
+    jobs = ef.table_jobs(settings, NO_FILES_DIR, layout.TABLES)
     with_grid = {(job.method, job.n_skills) for job in jobs if fetchpush_protocol.DISTURBANCE_PARAM in dict(job.params)}
     assert with_grid == set(layout.DATA_FRACTION_SKILLS.items())
     for job in jobs:
         grid = dict(job.params).get(fetchpush_protocol.DISTURBANCE_PARAM)
         if grid is None:
             assert job == ef.make_job(job.method, job.n_skills, job.data_fraction, job.seed,
-                                      settings.for_method(job.method))
+                                      settings.for_method(job.method), dict(job.inputs))
         else:
             assert job.data_fraction == 1.0 and dict(grid) == fetchpush.DISTURBANCE_LEVELS
             rest, levels = fetchpush_protocol.split_disturbances(job)
@@ -426,10 +441,10 @@ def test_only_table_3_cells_carry_the_disturbance_grid():
     assert ef.is_disturbance_cell("latent_pi", 20, 1.0) and not ef.is_disturbance_cell("latent_pi", 20, 0.75)
     assert not ef.is_disturbance_cell("latent_pi", 10, 1.0) and ef.is_disturbance_cell("bc", None, 1.0)
     # another grid is another key, for those cells only
-    other = ef.make_job("bc", None, 1.0, 0, settings, disturbances={"sensor_offset": (0.01,)})
-    assert sweep.job_key(other) != sweep.job_key(ef.table_job("bc", None, 1.0, 0, settings))
+    other = ef.make_job("bc", None, 1.0, 0, settings, NO_FILES, disturbances={"sensor_offset": (0.01,)})
+    assert sweep.job_key(other) != sweep.job_key(ef.table_job("bc", None, 1.0, 0, settings, NO_FILES))
     with pytest.raises(ValueError, match="unknown disturbance kinds"):
-        ef.make_job("bc", None, 1.0, 0, settings, disturbances={"wind": (0.1,)})
+        ef.make_job("bc", None, 1.0, 0, settings, NO_FILES, disturbances={"wind": (0.1,)})
 
 
 def test_each_method_trains_for_its_own_budget_in_the_tables():
@@ -457,9 +472,19 @@ def test_each_method_trains_for_its_own_budget_in_the_tables():
             replace_fields(full, {"method_updates": bad})
 
 
+def test_the_paper_budget_is_the_last_checkpoint_of_the_studys_curves():
+    """PAPER_UPDATES is a protocol choice (one budget for every method), tied to the study's curves:
+    their last checkpoint, at or past every calibrated per-method budget."""
+    from latentpi_lite.experiments.fetchpush import study_settings
+
+    assert fs.PAPER_UPDATES == max(study_settings.study_settings("full").checkpoints)
+    assert all(fs.PAPER_UPDATES >= updates for _, updates in fs.sweep_settings("full").method_updates)
+
+
 def test_a_table_3_job_evaluates_every_kind_and_level(in_results):
-    job = ef.table_job("mdn", 10, 1.0, seed=0, settings=TINY)
-    result = fetchpush_job.run_fetchpush_job(job)
+    results, _, inputs = in_results
+    job = ef.table_job("mdn", 10, 1.0, seed=0, settings=TINY, inputs=inputs)
+    result = fetchpush_job.run_fetchpush_job(job, results)
     kinds = ["actuation_bias", "actuation_drift", "sensor_offset"]
     assert list(result["disturbance_levels"]) == kinds == list(result["disturbance_success_percent"])
     for kind in kinds:

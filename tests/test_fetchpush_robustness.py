@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from latentpi_lite import config
+from latentpi_lite.context import RunContext
 from latentpi_lite.core import metrics
 from latentpi_lite.experiments.fetchpush import calibration as ng
 from latentpi_lite.experiments.fetchpush import table3 as t3
@@ -29,10 +30,18 @@ CANDIDATES = np.round(np.arange(41) * 0.01, 2)
 
 
 @pytest.fixture
-def folders(tmp_path, monkeypatch):
-    monkeypatch.setenv(config.RESULTS_ENV_VAR, str(tmp_path / "results"))
-    monkeypatch.setenv(config.FIGURES_ENV_VAR, str(tmp_path / "figures"))
+def folders(tmp_path):
     return tmp_path
+
+
+@pytest.fixture
+def ctx(tmp_path):
+    """The quick profile's run context, writing under ``tmp_path`` (command ``test``)."""
+    return RunContext("quick", tmp_path / "figures", tmp_path / "results", command="test")
+
+
+#: Jobs listed, never run: no demonstration files behind their keys.
+NO_FILES: dict = {}
 
 
 # ----------------------------------------------------------------------------- the rule, synthetic
@@ -118,9 +127,9 @@ def test_bad_calibration_input_raises():
 
 # ----------------------------------------------------------------------------- the rule, a stage
 
-def test_the_calibration_stage_on_the_quick_profile(folders):
+def test_the_calibration_stage_on_the_quick_profile(folders, ctx):
     candidates = (0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4)
-    output = ng.noise_grid("quick", command="test", candidates=candidates)
+    output = ng.noise_grid(ctx, candidates=candidates)
     settings = fs.sweep_settings("quick")
     assert [path.name for path in output.files] == ["fetchpush_noise_grid.md", "fetchpush_noise_grid.csv"]
     records = output.records[ef.EXPERIMENT]
@@ -137,12 +146,11 @@ def test_the_calibration_stage_on_the_quick_profile(folders):
     assert f"**Chosen grid: {list(choice.levels)}**" in text and "The profile's grid now" in text
     recorded = json.loads((folders / "figures" / "fetchpush_noise_grid.md.provenance.json").read_text())
     assert recorded["calibrated_noise_levels"] == list(choice.levels) and recorded["command"] == "test"
-    again = sweep.run_jobs(ng.calibration_jobs(settings, candidates), fj.run_fetchpush_job, progress=False,
-                           check_result=fj.check_fetchpush_result)
+    again = ng.run_calibration(settings, ctx, candidates)
     assert (again.n_computed, again.n_cached) == (0, settings.n_seeds)      # cached, as sweep jobs
 
 
-def test_calibrating_writes_the_grid_into_a_copy_of_the_data_and_the_settings_read_it(folders):
+def test_calibrating_writes_the_grid_into_a_copy_of_the_data_and_the_settings_read_it(folders, ctx):
     import shutil
 
     from latentpi_lite.experiments.fetchpush import calibrated
@@ -151,13 +159,11 @@ def test_calibrating_writes_the_grid_into_a_copy_of_the_data_and_the_settings_re
     path = shutil.copy(calibrated.CALIBRATION_PATH, folders / "calibration.json")
     before, package = path.read_text(), calibrated.CALIBRATION_PATH.read_text()
     with pytest.raises(ValueError, match="refusing to change fetchpush.noise_levels|rule was not met"):
-        ng.calibrate("quick", path=path, command="test", candidates=candidates)
+        ng.calibrate(ctx, path=path, candidates=candidates)
     assert path.read_text() == before                                      # refused: nothing written
-    assert ng.calibrate("quick", path=path, allow_change=True, command="test", candidates=candidates) == path
+    assert ng.calibrate(ctx, path=path, allow_change=True, candidates=candidates) == path
     settings = fs.sweep_settings("quick")
-    choice = ng.calibrate_noise_grid(candidates, ng.bc_candidate_success(
-        sweep.run_jobs(ng.calibration_jobs(settings, candidates), fj.run_fetchpush_job, progress=False,
-                       check_result=fj.check_fetchpush_result)))
+    choice = ng.calibrate_noise_grid(candidates, ng.bc_candidate_success(ng.run_calibration(settings, ctx, candidates)))
     assert fs.sweep_settings("full", calibration_path=path).evaluation.noise_levels == choice.levels
     entry = json.loads(path.read_text())["entries"]["fetchpush.noise_levels"]
     assert entry["provenance"]["profile"] == "quick" and entry["provenance"]["command"] == "test"
@@ -173,7 +179,7 @@ def hand_made_records(settings, value):
     records = []
     for row, method, c in t3.rows():
         for seed in range(settings.table_3_seeds):
-            job = ef.table_job(method, c, 1.0, seed, settings)
+            job = ef.table_job(method, c, 1.0, seed, settings, NO_FILES)
             result = {"success_percent": value(row, seed, "clean", 0.0),
                       "disturbance_levels": {kind: list(levels) for kind, levels in fetchpush.DISTURBANCE_LEVELS.items()},
                       "disturbance_success_percent": {kind: [value(row, seed, kind, level) for level in levels]
@@ -190,13 +196,13 @@ def expert_record(settings, rates=(100.0, 90.0, 50.0, 10.0)):
                        "disturbance_success_percent": {k: list(rates[1:]) for k in fetchpush.DISTURBANCE_LEVELS}}}
 
 
-def test_table_3_cells_are_table_1b_at_all_the_data():
-    jobs = t3.table_3_jobs(TINY)
-    assert {sweep.job_key(job) for job in jobs} <= {sweep.job_key(job) for job in ef.table_jobs(TINY, ["table_1b"])}
+def test_table_3_cells_are_table_1b_at_all_the_data(tmp_path):
+    jobs = t3.table_3_jobs(TINY, tmp_path)
+    assert {sweep.job_key(job) for job in jobs} <= {sweep.job_key(job) for job in ef.table_jobs(TINY, tmp_path, ["table_1b"])}
     assert len(jobs) == 4 * TINY.n_seeds
     # more seeds for Table III than for the other tables: Table Ib's models are its first seeds
-    more = t3.table_3_jobs(replace_fields(TINY, {"table_3_seeds": 3}))
-    table_1b = {sweep.job_key(job) for job in ef.table_jobs(TINY, ["table_1b"])}
+    more = t3.table_3_jobs(replace_fields(TINY, {"table_3_seeds": 3}), tmp_path)
+    table_1b = {sweep.job_key(job) for job in ef.table_jobs(TINY, tmp_path, ["table_1b"])}
     assert len(more) == 4 * 3 and [sweep.job_key(job) in table_1b for job in more] == [True, True, False] * 4
     assert fs.sweep_settings("full").table_3_seeds == 5 and fs.sweep_settings("paper").table_3_seeds == 5
     with pytest.raises(ValueError, match="table_3_seeds"):
@@ -207,7 +213,7 @@ def test_table_3_cells_are_table_1b_at_all_the_data():
         fetchpush_protocol.disturbance_param(fetchpush.DISTURBANCE_LEVELS)
 
 
-def test_table_3_renders_every_kind_and_level(folders):
+def test_table_3_renders_every_kind_and_level(folders, ctx):
     settings = TINY
     records = hand_made_records(settings, lambda row, seed, kind, level: 60.0 + 10 * seed - 100 * level)
     data = t3.build_table_3(records, expert_record(settings), settings)
@@ -223,7 +229,7 @@ def test_table_3_renders_every_kind_and_level(folders):
     assert len(rows) == 5 * (1 + 9)
     row = next(r for r in rows if r["row"] == "MDN (10)" and r["kind"] == "sensor_offset" and r["level"] == "0.02")
     assert (float(row["our_mean"]), float(row["seed_0"]), float(row["seed_1"]), row["unit"]) == (63.0, 58.0, 68.0, "m")
-    paths = t3.write_table_3(records, expert_record(settings), settings, command="test")
+    paths = t3.write_table_3(records, expert_record(settings), settings, ctx)
     assert [path.name for path in paths] == ["table_3.md", "table_3.csv"]
     recorded = json.loads((folders / "figures" / "table_3.md.provenance.json").read_text())
     assert recorded["disturbance_levels"]["sensor_offset"] == [0.005, 0.01, 0.02] and recorded["settings"]["n_seeds"] == 2
@@ -250,8 +256,8 @@ def test_the_expert_job_is_checked():
     assert t3.check_expert_result(fields, {key: value for key, value in good.items() if key != "disturbance_levels"})
 
 
-def test_the_table_3_stage_on_the_quick_profile(folders):
-    output = t3.table_3("quick", command="test")
+def test_the_table_3_stage_on_the_quick_profile(folders, ctx):
+    output = t3.table_3(ctx)
     settings = fs.sweep_settings("quick")
     assert [path.name for path in output.files] == ["table_3.md", "table_3.csv"]
     assert len(output.records[ef.EXPERIMENT]) == 4 * settings.n_seeds
@@ -264,5 +270,5 @@ def test_the_table_3_stage_on_the_quick_profile(folders):
     rows = list(csv.DictReader(io.StringIO(output.files[1].read_text())))
     assert len(rows) == 5 * 10 and {row["row"] for row in rows} >= {"BC", t3.EXPERT_ROW}
     # Table Ib reads the same jobs: nothing is trained again
-    again = ef.run_tables(settings, ["table_1b"], progress=False)
+    again = ef.run_tables(settings, ctx, ["table_1b"], progress=False)
     assert again.n_cached >= 4 * settings.n_seeds

@@ -13,6 +13,7 @@ import pytest
 import scipy.io
 
 from latentpi_lite import provenance
+from latentpi_lite.context import RunContext
 from latentpi_lite.experiments.letters import figures as exl
 from latentpi_lite.experiments.letters import settings as letters_settings
 from latentpi_lite.experiments.letters import job as letters_job
@@ -189,11 +190,12 @@ def test_a_damaged_letter_file_fails_the_fig2_listing_up_front(tmp_path, monkeyp
     bad = _copy(PACKAGED.read_bytes()[:200_000], tmp_path / "letters.mat")
     monkeypatch.setenv(letters.LETTERS_PATH_ENV_VAR, str(bad))
     ran = []
-    monkeypatch.setattr(letters_job, "letter_job", lambda job: ran.append(job))
+    monkeypatch.setattr(letters_job, "letter_job", lambda job, results_dir: ran.append(job))
     with pytest.raises(ValueError, match=r"letters\.mat: not a readable MATLAB \.mat file"):
         exl.fig2_jobs(letters_settings.fig2_settings("quick"))
     with pytest.raises(ValueError, match=str(bad)):
-        exl.run_fig2_jobs(letters_settings.fig2_settings("quick"), results_dir=tmp_path / "results", progress=False)
+        exl.run_fig2_jobs(letters_settings.fig2_settings("quick"),
+                          RunContext("quick", tmp_path / "figures", tmp_path / "results"), progress=False)
     assert ran == [] and not (tmp_path / "results").exists()
 
     changed = _copy(PACKAGED.read_bytes()[:200_000], tmp_path / "data" / letters.LABELLED_HALF_FILENAME)

@@ -11,12 +11,14 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import functools
 
 import numpy as np
 import pytest
 import torch
 
 from latentpi_lite import config
+from latentpi_lite.context import RunContext
 from latentpi_lite.runner import sweep
 from latentpi_lite.experiments.letters import figures as exl
 from latentpi_lite.experiments.letters import stats as letters_stats
@@ -269,15 +271,16 @@ def test_settings_validate_and_levels_start_at_zero():
     assert len({sweep.job_key(job) for job in jobs}) == 4
 
 
-def test_job_function_through_the_sweep_runner_and_the_written_files(tmp_path, monkeypatch):
+def test_job_function_through_the_sweep_runner_and_the_written_files(tmp_path):
     settings = letters_settings.fig2_settings("quick", TINY)
-    records = exl.run_fig2_jobs(settings, results_dir=tmp_path / "results", progress=False)
+    ctx = RunContext("quick", tmp_path / "figures", tmp_path / "results", command="test")
+    records = exl.run_fig2_jobs(settings, ctx, progress=False)
     assert records.n_computed == 4
     # The letter settings reach the model: categorical letter code, KL weight, decoder floor.
     trained = records[0]["result"]["training"]["model_config"]
     assert (trained["categorical_obs_dims"], trained["kl_latent_weight"], trained["decoder_std_floor"]) == (
         2, settings.model.kl_latent_weight, settings.model.decoder_std_floor)
-    again = exl.run_fig2_jobs(settings, results_dir=tmp_path / "results", progress=False)
+    again = exl.run_fig2_jobs(settings, ctx, progress=False)
     assert again.n_computed == 0 and again.n_cached == 4
     assert [r["result"] for r in again] == [r["result"] for r in records]
 
@@ -320,10 +323,11 @@ def test_job_function_through_the_sweep_runner_and_the_written_files(tmp_path, m
                                       results.curves[(space, "o", "plant", "latent_p")][:, 0])
     # Same seed -> same numbers: rerun one job outside the cache.
     job = exl.fig2_jobs(settings)[0]
-    rerun = sweep.run_jobs([job], letters_job.letter_job, results_dir=tmp_path / "fresh", progress=False)
+    rerun = sweep.run_jobs([job], functools.partial(letters_job.letter_job, results_dir=tmp_path / "fresh"),
+                           results_dir=tmp_path / "fresh", progress=False)
     assert rerun[0]["result"]["letters"] == records[0]["result"]["letters"]
 
-    written = exl.write_fig2_files(results, command="test")
+    written = exl.write_fig2_files(results, ctx)
     names = sorted(path.name for path in written)
     assert names == sorted(["fig2_frechet.png", "fig2_frechet.csv", "fig2_frechet_position.png",
                             "fig2_frechet_position.csv", "fig2_frechet_summary.csv",
@@ -364,8 +368,7 @@ def test_job_function_through_the_sweep_runner_and_the_written_files(tmp_path, m
     from latentpi_lite.pipeline import reproduce
 
     assert reproduce.stage_functions()["fig2"] is exl.fig2
-    monkeypatch.setenv(config.RESULTS_ENV_VAR, str(tmp_path / "results"))
-    staged = exl.fig2("quick", command="test", settings=settings, progress=False)
+    staged = exl.fig2(ctx, settings=settings, progress=False)
     assert sorted(path.name for path in staged.files) == names
     assert {record["key"] for record in staged.records[letters_job.EXPERIMENT]} == {record["key"] for record in records}
 

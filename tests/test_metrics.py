@@ -5,6 +5,7 @@ import pytest
 import scipy.linalg
 
 from latentpi_lite.core import metrics, statistics
+from latentpi_lite.pipeline import claim_rule
 
 
 def random_spd(rng, d, rank=None):
@@ -318,18 +319,18 @@ def test_bootstrap_difference_equals_independent_resampling_loop():
     (0.0, 0.0, "equal", 0.0, "reproduced"),
 ])
 def test_claim_verdict_rules(low, high, direction, margin, verdict):
-    assert statistics.claim_verdict({"ci_low": low, "ci_high": high}, direction, margin) == verdict
+    assert claim_rule.claim_verdict({"ci_low": low, "ci_high": high}, direction, margin) == verdict
 
 
 def test_claim_verdict_on_a_bootstrap_result_and_validation():
     better = statistics.bootstrap_difference([88.0, 87.5, 89.0, 88.2], [80.0, 81.0, 79.5, 80.4], n_resamples=1000)
-    assert statistics.claim_verdict(better, "greater") == "reproduced"
-    assert statistics.claim_verdict(better, "less") == "not reproduced"
+    assert claim_rule.claim_verdict(better, "greater") == "reproduced"
+    assert claim_rule.claim_verdict(better, "less") == "not reproduced"
     with pytest.raises(ValueError, match="direction"):
-        statistics.claim_verdict(better, "bigger")
+        claim_rule.claim_verdict(better, "bigger")
     with pytest.raises(ValueError, match="margin"):
-        statistics.claim_verdict(better, "greater", margin=-1.0)
+        claim_rule.claim_verdict(better, "greater", margin=-1.0)
     with pytest.raises(ValueError, match="low <= high"):
-        statistics.claim_verdict({"ci_low": 2.0, "ci_high": 1.0})
+        claim_rule.claim_verdict({"ci_low": 2.0, "ci_high": 1.0})
     with pytest.raises(ValueError, match="ci_low"):
-        statistics.claim_verdict({"mean_diff": 1.0})
+        claim_rule.claim_verdict({"mean_diff": 1.0})

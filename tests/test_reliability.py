@@ -84,9 +84,8 @@ def echo_job(job):
 def workspace(tmp_path, monkeypatch):
     """A results folder with tiny synthetic demonstrations, and a copy of the letter data."""
     results = tmp_path / "results"
-    monkeypatch.setenv(config.RESULTS_ENV_VAR, str(results))
     for split, n in (("train", TINY.data.n_train_demos), ("validation", TINY.data.n_validation_demos)):
-        fetchpush.save_demonstrations(synthetic_demonstrations(n), fj.demonstrations_path(split, n))
+        fetchpush.save_demonstrations(synthetic_demonstrations(n), fj.demonstrations_path(split, n, results))
     letters_copy = tmp_path / "letters" / "letters.mat"           # a name with no pinned hash
     write_scaled_letters(letters_copy, 1.0)
     monkeypatch.setenv(letters.LETTERS_PATH_ENV_VAR, str(letters_copy))
@@ -114,17 +113,17 @@ def test_each_input_recomputes_exactly_the_jobs_that_read_it(workspace, monkeypa
     fig2_settings = letters_settings.fig2_settings("quick")
 
     def run():
-        jobs = exl.fig2_jobs(fig2_settings) + ef.table_jobs(TINY, ["table_1a"])
-        return sweep.run_jobs(jobs, echo_job, progress=False)
+        jobs = exl.fig2_jobs(fig2_settings) + ef.table_jobs(TINY, results, ["table_1a"])
+        return sweep.run_jobs(jobs, echo_job, results, progress=False)
 
-    n_fig2, n_fetchpush = len(exl.fig2_jobs(fig2_settings)), len(ef.table_jobs(TINY, ["table_1a"]))
+    n_fig2, n_fetchpush = len(exl.fig2_jobs(fig2_settings)), len(ef.table_jobs(TINY, results, ["table_1a"]))
     assert (run().n_computed, run().n_computed) == (n_fig2 + n_fetchpush, 0)
 
     write_scaled_letters(letters_copy, 3.0)           # a valid file, velocities x 3 (issue 18's probe)
     again = run()
     assert (again.n_computed, again.n_cached) == (n_fig2, n_fetchpush)
 
-    train_path = fj.demonstrations_path("train", TINY.data.n_train_demos)
+    train_path = fj.demonstrations_path("train", TINY.data.n_train_demos, results)
     fetchpush.save_demonstrations(synthetic_demonstrations(TINY.data.n_train_demos), train_path)
     assert run().n_computed == 0                      # the same episodes saved again: the same content
     fetchpush.save_demonstrations(synthetic_demonstrations(TINY.data.n_train_demos, offset=1.0), train_path)
@@ -137,7 +136,7 @@ def test_each_input_recomputes_exactly_the_jobs_that_read_it(workspace, monkeypa
     assert run().n_computed == n_fig2
     monkeypatch.setattr(ef, "CODE_VERSION", ef.CODE_VERSION + 1)
     assert run().n_computed == n_fetchpush
-    job = ef.table_jobs(TINY, ["table_1a"])[0]
+    job = ef.table_jobs(TINY, results, ["table_1a"])[0]
     # a bumped, not yet registered version keys the jobs by the source (pipeline.code_versions)
     assert job.code_version.startswith(f"source-v{ef.CODE_VERSION}-") and job.input_hash("robot_model") == "e" * 64
 
@@ -151,16 +150,16 @@ def test_robot_model_hash_covers_the_simulated_files():
 
 def test_jobs_refuse_data_other_than_their_key_names(workspace):
     """Row 1: a job run against other data than it was listed with raises instead of caching."""
-    _, letters_copy = workspace
+    results, letters_copy = workspace
     job = exl.fig2_jobs(letters_settings.fig2_settings("quick"))[0]
     write_scaled_letters(letters_copy, 3.0)
     with pytest.raises(ValueError, match="not the letter data this job was listed with"):
-        letters_job.letter_job(job)
-    job = ef.make_job("bc", None, 1.0, 0, TINY)
+        letters_job.letter_job(job, results)
+    job = ef.make_job("bc", None, 1.0, 0, TINY, fj.job_inputs(TINY, results))
     fetchpush.save_demonstrations(synthetic_demonstrations(TINY.data.n_train_demos, offset=2.0),
-                                  fj.demonstrations_path("train", TINY.data.n_train_demos))
+                                  fj.demonstrations_path("train", TINY.data.n_train_demos, results))
     with pytest.raises(ValueError, match="train_demonstrations changed since the job was listed"):
-        fj.run_fetchpush_job(job)
+        fj.run_fetchpush_job(job, results)
 
 
 # ------------------------------------------------------------------ row 2: records checked on read
@@ -171,9 +170,10 @@ def test_jobs_refuse_data_other_than_their_key_names(workspace):
 ])
 def test_a_bad_cached_result_is_logged_with_its_path_and_recomputed(workspace, caplog, bad_result, problem):
     """Row 2: a record with a valid wrapper and a bad result is named in the log and recomputed."""
-    jobs = ef.table_jobs(TINY, ["table_1a"])[:2]
-    first = sweep.run_jobs(jobs, fake_fetchpush_job, progress=False, check_result=fj.check_fetchpush_result)
-    path = sweep.result_path(jobs[0])
+    results, _ = workspace
+    jobs = ef.table_jobs(TINY, results, ["table_1a"])[:2]
+    first = sweep.run_jobs(jobs, fake_fetchpush_job, results, progress=False, check_result=fj.check_fetchpush_result)
+    path = sweep.result_path(jobs[0], results)
     record = json.loads(path.read_text())
     if isinstance(bad_result, dict) or bad_result == "a string":
         record["result"] = bad_result
@@ -181,14 +181,14 @@ def test_a_bad_cached_result_is_logged_with_its_path_and_recomputed(workspace, c
         record["result"]["success_percent"] = float(bad_result) if bad_result == "nan" else bad_result
     path.write_text(json.dumps(record))
     with caplog.at_level(logging.WARNING, logger=sweep.__name__):
-        again = sweep.run_jobs(jobs, fake_fetchpush_job, progress=False, check_result=fj.check_fetchpush_result)
+        again = sweep.run_jobs(jobs, fake_fetchpush_job, results, progress=False, check_result=fj.check_fetchpush_result)
     assert (again.n_computed, again.n_cached) == (1, 1)
     assert str(path) in caplog.text and caplog.text.count("ignoring result file") == 1
     assert any(re.search(problem, message) for message in caplog.messages), caplog.text
     assert again[0]["result"] == first[0]["result"]
     path.write_text(json.dumps(record))
     with pytest.raises(ValueError, match=f"unreadable result file.*{path.name}"):
-        sweep.load_results(None, ef.EXPERIMENT, check_result=fj.check_fetchpush_result)
+        sweep.load_results(results, ef.EXPERIMENT, check_result=fj.check_fetchpush_result)
 
 
 def test_results_that_disagree_with_their_job_are_refused():
@@ -204,10 +204,12 @@ def test_results_that_disagree_with_their_job_are_refused():
 
 def test_a_computed_result_that_fails_its_check_fails_the_job_and_is_not_cached(workspace):
     """Row 2: a job_fn returning an out-of-range result is a failed job, not a cached record."""
-    jobs = ef.table_jobs(TINY, ["table_1a"])[:1]
+    results, _ = workspace
+    jobs = ef.table_jobs(TINY, results, ["table_1a"])[:1]
     with pytest.raises(sweep.JobFailedError, match="fails its check.*outside"):
-        sweep.run_jobs(jobs, out_of_range_job, progress=False, check_result=fj.check_fetchpush_result)
-    assert not sweep.result_path(jobs[0]).exists() and not list(sweep.result_path(jobs[0]).parent.glob("*.claim"))
+        sweep.run_jobs(jobs, out_of_range_job, results, progress=False, check_result=fj.check_fetchpush_result)
+    assert not sweep.result_path(jobs[0], results).exists() and \
+        not list(sweep.result_path(jobs[0], results).parent.glob("*.claim"))
 
 
 def out_of_range_job(job):
@@ -300,12 +302,12 @@ def test_a_truncated_letter_model_is_named_and_trained_again(tmp_path, caplog):
     """Row 3: a truncated Fig. 2 model (which the UR5 pages load) is reported with its path and retrained."""
     settings = letters_settings.fig2_settings("quick", {"train.max_epochs": 1, "train.patience": 1})
     sequences = experiments_ur5.letter_sequences()
-    first = experiments_ur5.trained_letter_models(settings, sequences, heads=("p",), results_dir=tmp_path)["p"]
+    first = experiments_ur5.trained_letter_models(settings, tmp_path, sequences, heads=("p",))["p"]
     path = letters_job.letter_model_path(experiments_ur5.fig2_job(settings, "p", 0), tmp_path)
     assert path.is_file() and path.parent.parent == tmp_path / letters_job.EXPERIMENT
     path.write_bytes(path.read_bytes()[:1000])
     with caplog.at_level(logging.WARNING, logger=experiments_ur5.__name__):
-        again = experiments_ur5.trained_letter_models(settings, sequences, heads=("p",), results_dir=tmp_path)["p"]
+        again = experiments_ur5.trained_letter_models(settings, tmp_path, sequences, heads=("p",))["p"]
     assert str(path) in caplog.text and "running Fig. 2's p job again" in caplog.text
     for name, value in first.model.state_dict().items():
         assert torch.equal(value, again.model.state_dict()[name]), name
@@ -355,8 +357,8 @@ INTERRUPTED_SWEEP = textwrap.dedent("""
         return {"seed": job.seed}
 
     jobs = [sweep.Job("interrupted", "toy", "m", None, 1.0, seed, "quick") for seed in range(4)]
-    with sweep.sweep_options(n_jobs=2):
-        sweep.run_jobs(jobs, slow_job, results_dir=Path(sys.argv[1]) / "results", progress=False)
+    with sweep.stop_workers_on_interrupt():
+        sweep.run_jobs(jobs, slow_job, results_dir=Path(sys.argv[1]) / "results", n_jobs=2, progress=False)
 """)
 
 
@@ -540,12 +542,12 @@ def worker_pid(job):
 
 
 def test_sigterm_becomes_keyboard_interrupt_and_stops_the_loky_workers(tmp_path):
-    """Row 5, the mechanism: inside sweep_options SIGTERM raises Terminated (a KeyboardInterrupt)
+    """Row 5, the mechanism: inside stop_workers_on_interrupt (a reproduce stage) SIGTERM raises Terminated (a KeyboardInterrupt)
     instead of ending the process, and on it the loky workers are killed, not left idle."""
     jobs = [sweep.Job("workers", "toy", "m", None, 1.0, seed, "quick") for seed in range(4)]
     with pytest.raises(sweep.Terminated):
-        with sweep.sweep_options(n_jobs=2):
-            records = sweep.run_jobs(jobs, worker_pid, results_dir=tmp_path, progress=False)
+        with sweep.stop_workers_on_interrupt():
+            records = sweep.run_jobs(jobs, worker_pid, results_dir=tmp_path, n_jobs=2, progress=False)
             workers = [psutil.Process(pid) for pid in {record["result"]["pid"] for record in records}]
             assert workers and all(worker.is_running() for worker in workers)   # idle, reusable
             os.kill(os.getpid(), signal.SIGTERM)

@@ -6,6 +6,9 @@ import os
 import numpy as np
 import pytest
 
+import functools
+
+from latentpi_lite import context
 from latentpi_lite.core import statistics
 from latentpi_lite.pipeline import report, verdicts
 from latentpi_lite.experiments.fetchpush import tables as ef
@@ -23,16 +26,23 @@ def test_claim_texts_are_the_papers_and_the_abstracts():
     assert report.CLAIM_TEXTS[5].startswith("Latent PI rejects slowly varying disturbances better than latent P")
 
 
-def test_combine_verdicts():
-    assert report.combine_verdicts(["reproduced"] * 3) == "reproduced"
-    assert report.combine_verdicts(["reproduced", "inconclusive"]) == "inconclusive"
-    assert report.combine_verdicts(["reproduced", "inconclusive", "underpowered"]) == "underpowered"
-    assert report.combine_verdicts(["reproduced", "underpowered", "not reproduced"]) == "not reproduced"
-    assert report.combine_verdicts(["reproduced", "inconclusive", "not reproduced"]) == "not reproduced"
-    with pytest.raises(ValueError, match="non-empty"):
+def _p(holds, contradicts):
+    return {"p_holds": holds, "p_contradicts": contradicts}
+
+
+def test_combine_verdicts_is_the_claim_rule_on_the_comparisons_p_values():
+    # Intersection-union: reproduced only when every comparison holds at one-sided 0.025.
+    assert report.combine_verdicts([_p(0.01, 0.99), _p(0.02, 0.98)]) == "reproduced"
+    assert report.combine_verdicts([_p(0.01, 0.99), _p(0.03, 0.97)]) == "not resolved"
+    # Holm over 3 comparisons: the smallest p against the claim must be <= 0.025 / 3.
+    assert report.combine_verdicts([_p(0.5, 0.5), _p(0.9, 0.02), _p(0.5, 0.5)]) == "not resolved"
+    assert report.combine_verdicts([_p(0.5, 0.5), _p(0.99, 0.008), _p(0.5, 0.5)]) == "not reproduced"
+    assert report.combine_verdicts([_p(0.99, 0.02)]) == "not reproduced"      # one comparison: its interval
+    assert report.CLAIM_VERDICTS == ("reproduced", "not reproduced", "not resolved")
+    with pytest.raises(ValueError, match="at least one"):
         report.combine_verdicts([])
-    with pytest.raises(ValueError, match="verdicts must be"):
-        report.combine_verdicts(["maybe"])
+    with pytest.raises(ValueError, match="p_holds"):
+        report.combine_verdicts([{"verdict": "reproduced"}])            # a file judged before the claim rule
 
 
 @pytest.mark.parametrize("a, b, direction, verdict", [
@@ -57,10 +67,16 @@ def test_a_comparison_judges_the_bootstrap_interval(a, b, direction, verdict):
 
 
 def test_a_gap_smaller_than_our_seeds_detect_is_underpowered_not_not_reproduced():
-    noisy_pi, noisy_p = [20.0, 45.0, 30.0, 50.0, 31.0], [40.0, 62.0, 45.0, 58.0, 39.0]     # PI 13.6 below P
+    noisy_p = [40.0, 62.0, 45.0, 58.0, 39.0]
+    far_pi = [5.0, 20.0, 10.0, 22.0, 12.0]                                              # PI 35 below P
     reversed_ = report.Comparison("Table Ia, C = 20", "latent PI", "latent P", "greater", 0.0,
-                                  noisy_pi, noisy_p, paper_diff=2.8).judge()
+                                  far_pi, noisy_p, paper_diff=2.8).judge()
     assert reversed_.interval_verdict == reversed_.verdict == "not reproduced"   # a detected reversal stays
+    assert reversed_.contradicts_paper_size                                      # and the paper's +2.8 is excluded
+    noisy_pi = [20.0, 45.0, 30.0, 50.0, 31.0]                                    # PI 13.6 below P
+    wide = report.Comparison("Table Ia, C = 20", "latent PI", "latent P", "greater", 0.0,
+                             noisy_pi, noisy_p, paper_diff=2.8).judge()
+    assert wide.interval_verdict == "inconclusive"          # Welch with min(n) - 1 df: [-29.4, +2.2] straddles 0
     noisy_pi = [38.0, 60.0, 30.0, 50.0, 44.0]                                     # PI 4.4 below P: straddles 0
     comparison = report.Comparison("Table Ia, C = 20", "latent PI", "latent P", "greater", 0.0,
                                    noisy_pi, noisy_p, paper_diff=2.8).judge()
@@ -68,9 +84,9 @@ def test_a_gap_smaller_than_our_seeds_detect_is_underpowered_not_not_reproduced(
     assert comparison.verdict == "underpowered"
     assert comparison.claim_gap == pytest.approx(2.8)
     assert comparison.pooled_std == pytest.approx(statistics.pooled_std(noisy_pi, noisy_p))
-    assert comparison.detectable_diff == pytest.approx(statistics.detectable_difference(5, 5, comparison.pooled_std))
+    assert comparison.detectable_diff == pytest.approx(statistics.detectable_difference(5, 5, comparison.pooled_std, df_rule="hsu"))
     assert comparison.detectable_diff > 2.8
-    assert comparison.seeds_to_resolve == statistics.seeds_to_detect(2.8, comparison.pooled_std) > 100
+    assert comparison.seeds_to_resolve == statistics.seeds_to_detect(2.8, comparison.pooled_std, df_rule="hsu") > 100
     assert comparison.prob_improvement == pytest.approx(statistics.probability_of_improvement(noisy_pi, noisy_p))
     # A gap our seeds can detect keeps the interval's verdict; so does a paper whose own means miss the claim.
     detectable = report.Comparison("Table Ia, C = 20", "latent PI", "latent P", "greater", 0.0,
@@ -80,10 +96,12 @@ def test_a_gap_smaller_than_our_seeds_detect_is_underpowered_not_not_reproduced(
                                 noisy_p, noisy_pi, paper_diff=2.6).judge()
     assert outside.claim_gap == pytest.approx(-0.6) and outside.seeds_to_resolve is None
     assert outside.verdict == outside.interval_verdict == "inconclusive"          # not "underpowered"
-    claim = report.ClaimResult(1, "text", report.combine_verdicts([comparison.verdict, reversed_.verdict]),
-                               [comparison, reversed_])
+    claim = verdicts.decide_claim(1, "text", [comparison, reversed_])
     assert claim.verdict == "not reproduced" and claim.counts()["underpowered"] == 1
-    assert claim.seeds_to_resolve() == (comparison.seeds_to_resolve, False)
+    assert reversed_.holm_contradicts and not comparison.holm_contradicts
+    assert claim.seeds_to_resolve() == (max(comparison.seeds_to_resolve, reversed_.seeds_to_resolve), False)
+    unresolved = verdicts.decide_claim(1, "text", [comparison, detectable])
+    assert unresolved.verdict == "not resolved" and unresolved.reason == "underpowered"
 
 
 def test_statements_are_plain_words():
@@ -112,13 +130,17 @@ def paper_like_values(shift_pi: float = 0.0, seed: int = 0) -> report.TableValue
 
 
 def test_the_papers_own_means_reproduce_claim_1_and_a_lower_pi_does_not():
-    claims = report.fetchpush_claims(paper_like_values())
+    claims = report.fetchpush_claims(paper_like_values(), n_repeats=500)
     assert [c.number for c in claims] == [1, 2, 3, 4]
     # The paper's means: PI beats P and MDN by >= 2.8 points at C = 20 and 100.
     assert claims[0].verdict == "reproduced" and len(claims[0].comparisons) == 4
-    # At C = 5 PI is 2.6 points above P's 74.4: not "on par or below" within 2 points.
-    assert claims[1].verdict == "not reproduced"
-    lowered = report.fetchpush_claims(paper_like_values(shift_pi=-20.0))
+    # At C = 5 PI is 2.6 points above P's 74.4: not "on par or below" within 2 points. Its own interval
+    # says so, but 0.6 points over 0.3-point seeds is not enough once Holm corrects for claim 2's 4 comparisons.
+    at_5 = claims[1].comparisons[0]
+    assert at_5.statement.startswith("Table Ia, C = 5: latent PI on par with or lower than latent P")
+    assert at_5.verdict == "not reproduced" and not at_5.holm_contradicts
+    assert claims[1].verdict == "not resolved"
+    lowered = report.fetchpush_claims(paper_like_values(shift_pi=-20.0), n_repeats=500)
     assert lowered[0].verdict == "not reproduced" and lowered[0].counts()["not reproduced"] == 4
     assert lowered[1].verdict == "reproduced"
     # Claim 3: 9 comparisons per table at 50-100 % and "P > PI" at 25 %, on Ib and IIb.
@@ -144,7 +166,7 @@ def test_noisy_seeds_turn_the_papers_small_gaps_into_underpowered_comparisons():
     pi_vs_p = claim1.comparisons[0]                       # the paper's gap: 2.8 points
     assert pi_vs_p.detectable_diff > 15.0 > pi_vs_p.claim_gap
     assert pi_vs_p.verdict == "underpowered" and pi_vs_p.seeds_to_resolve > 50
-    assert claim1.verdict in ("underpowered", "not reproduced")
+    assert claim1.verdict in ("not resolved", "not reproduced")
 
 
 def fake_fig2_results(pi_offset: float) -> "letters_stats.Fig2Results":
@@ -237,7 +259,19 @@ def render(claims, values):
                            "finished_utc": "2026-12-13T00:00:00", "git_commit": "abcdef1234567"}}
     header = {"profile": "full", "commit": "abcdef123456", "date_utc": "2026-12-13", "command": "cmd"}
     setup = report._setup_section(fs.sweep_settings("full"), letters_settings.fig2_settings("full"))
-    return report.render_report(claims, values, stages, records, header, setup)
+    return report.render_report(claims, values, stages, records, header, setup, coverage=small_coverage(),
+                                pooled_coverage=small_pooled_coverage())
+
+
+@functools.cache
+def small_coverage():
+    """The verdicts' interval's coverage on few simulated experiments (the report's own uses more)."""
+    return statistics.coverage_summary(n_repeats=100)
+
+
+@functools.cache
+def small_pooled_coverage():
+    return statistics.pooled_coverage_summary(n_repeats=100)
 
 
 def test_rendered_report_holds_every_cell_every_claim_and_the_stage_times():
@@ -263,9 +297,24 @@ def test_rendered_report_holds_every_cell_every_claim_and_the_stage_times():
     as_json = report.claims_to_json(claims)
     assert json.loads(json.dumps(as_json, allow_nan=False)) == as_json
     assert [c["number"] for c in as_json] == [1, 2, 3, 4, 5]                       # claim 6 has no verdict yet
-    assert all(c["verdict"] in report.VERDICTS for c in as_json)
-    assert {"prob_improvement", "bootstrap_share_a_greater", "detectable_diff", "paper_diff",
-            "seeds_to_resolve", "interval_verdict"} <= set(as_json[0]["comparisons"][0])
+    assert all(c["verdict"] in report.CLAIM_VERDICTS for c in as_json)
+    assert all(c["verdict"] == report.combine_verdicts(c["comparisons"]) for c in as_json)   # as notebook 07 checks
+    assert {"prob_improvement", "detectable_diff", "paper_diff", "seeds_to_resolve", "interval_verdict",
+            "contradicts_paper_size", "p_holds", "p_contradicts", "se", "df"} <= set(as_json[0]["comparisons"][0])
+    for claim in as_json[:4]:
+        for name in ("false_reproduced_rate_if_equal", "false_not_reproduced_rate_if_paper_true",
+                     "power_if_paper_true"):
+            assert 0.0 <= claim[name] <= 1.0
+            assert f"{100 * claim[name]:.1f} %" in text
+    assert as_json[4]["power_if_paper_true"] is None                               # letters: no paper numbers
+    assert "Its measured coverage of the true difference" in text
+    assert "| A | B | metric | comparisons |" in text
+    summary = text[text.index("## Summary"):text.index("Of the 6 claims")]        # the pooled contrasts open it
+    for pair in ("latent PI − latent P | success | Tables Ia and Ib | 7", "latent PI − MDN | success | Tables Ia and Ib | 8",
+                 "latent PI − latent P | robustness AUC | Tables IIa and IIb | 7",
+                 "latent PI − MDN | robustness AUC | Tables IIa and IIb | 8"):
+        assert f"| {pair} |" in summary
+    assert "Measured coverage of the pooled interval" in summary
 
 
 def test_the_report_opens_with_a_summary_generated_from_the_verdicts():
@@ -313,12 +362,29 @@ def test_write_report_passes_disturbance_records_to_claim_6(tmp_path, monkeypatc
 
     monkeypatch.setattr(report, "judge_all", fake_judge_all)
     settings, letters = fs.sweep_settings("quick"), letters_settings.fig2_settings("quick")
-    written = report.write_report([], [], settings, letters, {}, "quick", command="test")     # today's call
+    ctx = context.RunContext("quick", tmp_path, tmp_path / "results", command="test")
+    written = report.write_report([], [], settings, letters, {}, ctx)
     assert [path.name for path in written] == ["report.md", "report_claims.json"]
     assert "Not evaluated: no Table III records" in written[0].read_text() and seen["disturbance_records"] == []
-    written = report.write_report([], [], settings, letters, {}, "quick", command="test",
-                                  disturbance_records=disturbance_records())
+    written = report.write_report([], [], settings, letters, {}, ctx, disturbance_records=disturbance_records())
     assert "### Claim 6: reproduced" in written[0].read_text()
     assert [c["number"] for c in json.loads(written[1].read_text())] == [1, 2, 3, 4, 5, 6]
     provenance = json.loads((tmp_path / "report.md.provenance.json").read_text())
     assert provenance["power"] == report.POWER and provenance["alpha"] == report.ALPHA
+
+
+def test_a_claim_unresolved_in_direction_but_excluding_the_papers_size_says_so():
+    # PI and MDN tie (within 1 point) over 5 seeds, the paper says PI is 18.7 points higher.
+    pi, mdn = [92.0, 93.0, 92.5, 93.5, 92.0], [92.5, 92.0, 93.0, 93.0, 92.5]
+    tie = report.Comparison("Table Ia, C = 100", "latent PI", "MDN", "greater", 0.0, pi, mdn,
+                            paper_diff=18.67).judge()
+    assert tie.interval_verdict == "inconclusive" and tie.contradicts_paper_size
+    claim = verdicts.decide_claim(1, report.CLAIM_TEXTS[0], [tie])
+    assert claim.verdict == "not resolved" and claim.size_contradicted == [tie.statement]
+    sentence = report._size_sentence([claim])
+    assert sentence.startswith("- **Direction not resolved, but the paper's size excluded**: 1: ")
+    assert "1 of 1 comparisons" in sentence and "1 after Holm's correction" in sentence
+    within = report.Comparison("Table Ia, C = 100", "latent PI", "MDN", "greater", 0.0, pi, mdn,
+                               paper_diff=0.5).judge()
+    assert not within.contradicts_paper_size
+    assert report._size_sentence([verdicts.decide_claim(1, report.CLAIM_TEXTS[0], [within])]) == ""

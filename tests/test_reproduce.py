@@ -99,36 +99,33 @@ def test_output_env_vars_must_name_folders(tmp_path, monkeypatch, capsys, variab
 
 def test_only_a_full_profile_reproduce_writes_the_committed_figures(tmp_path, monkeypatch):
     from latentpi_lite import config
-    from latentpi_lite import context
+    from latentpi_lite.context import RunContext
 
     monkeypatch.delenv(config.FIGURES_ENV_VAR, raising=False)
     monkeypatch.setattr(config, "REPO_ROOT", tmp_path)
     monkeypatch.setattr(config, "COMMITTED_FIGURES_DIR", tmp_path / "figures")
-    monkeypatch.setenv(config.QUICK_ENV_VAR, "1")
-    assert context.figures_dir() == tmp_path / "figures" / "quick"
-    monkeypatch.setenv(config.QUICK_ENV_VAR, "0")
-    assert context.figures_dir() == tmp_path / "figures" / "full"      # notebooks, library calls
+    assert RunContext.from_environment("quick").figures_dir == tmp_path / "figures" / "quick"
+    assert RunContext.from_environment("full").figures_dir == tmp_path / "figures" / "full"   # notebooks, library calls
     args = reproduce.build_parser().parse_args(["reproduce"])
     ctx = reproduce._prepare_outputs(args, reproduce.build_parser(), "full")
     assert ctx.figures_dir == tmp_path / "figures"                     # reproduce --profile full
-    assert context.figures_dir() == tmp_path / "figures" / "full"      # nothing exported yet
 
 
 def test_a_failed_stage_is_reported_and_the_later_stages_still_run(tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("LATENTPI_FIGURES_DIR", str(tmp_path))
     written = tmp_path / "after.txt"
 
-    def broken(profile, command=None, n_jobs=None):
+    def broken(ctx):
         raise RuntimeError("the simulator fell over")
 
-    def after(profile, command=None, n_jobs=None):
-        written.write_text(profile)
+    def after(ctx):
+        written.write_text(ctx.profile)
         return StageOutput([written])
 
     monkeypatch.setattr(reproduce, "stage_functions", lambda: {"broken": broken, "after": after})
     assert reproduce.main(["reproduce", "--profile", "quick"]) == 1
     out = capsys.readouterr().out
-    assert written.read_text() == "quick"                              # the profile, passed as a value
+    assert written.read_text() == "quick"                              # the profile, passed in the context
     assert "FAILED (broken): RuntimeError: the simulator fell over" in out
     assert "FAILED stages: broken" in out
     run = json.loads((tmp_path / "reproduce_run.provenance.json").read_text())
@@ -212,8 +209,9 @@ def test_notebook03_draws_the_cached_demonstrations_with_their_hash(tmp_path, mo
     from latentpi_lite.experiments.teaching import notebook03 as notebook03
     from latentpi_lite.tasks import fetchpush
 
-    monkeypatch.setenv(config.RESULTS_ENV_VAR, str(tmp_path / "results"))
-    monkeypatch.setenv(config.FIGURES_ENV_VAR, str(tmp_path / "figures"))
+    from latentpi_lite.context import RunContext
+
+    ctx = RunContext("quick", tmp_path / "figures", tmp_path / "results", command="pytest")
     settings = fs.sweep_settings("quick")
     rng = np.random.default_rng(0)
     for split, n_episodes in (("train", settings.data.n_train_demos), ("validation", settings.data.n_validation_demos)):
@@ -225,11 +223,11 @@ def test_notebook03_draws_the_cached_demonstrations_with_their_hash(tmp_path, mo
             episode_starts=np.arange(n_episodes + 1) * fetchpush.EPISODE_STEPS,
             seeds=np.arange(n_episodes, dtype=np.int64),
             expert_settings=np.zeros((n_episodes, len(fetchpush.ExpertSettings.names()))))
-        fetchpush.save_demonstrations(demos, fetchpush_job.demonstrations_path(split, n_episodes))
-    train_path = fetchpush_job.demonstrations_path("train", settings.data.n_train_demos)
+        fetchpush.save_demonstrations(demos, fetchpush_job.demonstrations_path(split, n_episodes, ctx.results_dir))
+    train_path = fetchpush_job.demonstrations_path("train", settings.data.n_train_demos, ctx.results_dir)
     monkeypatch.setattr(fetchpush, "collect_demonstrations", lambda *args, **kwargs: pytest.fail("collected"))
 
-    written = notebook03.notebook03_figures("quick", command="pytest").files
+    written = notebook03.notebook03_figures(ctx).files
     assert [path.name for path in written] == list(notebook03.FIGURES)
     for path in written:
         record = json.loads(path.with_name(path.name + ".provenance.json").read_text())

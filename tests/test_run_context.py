@@ -10,6 +10,7 @@ item 3, what is left). That list may only shrink: an entry that no longer occurs
 from __future__ import annotations
 
 import ast
+import json
 from pathlib import Path
 
 import pytest
@@ -24,11 +25,6 @@ READER = ("context.py", "RunContext.from_environment")
 #: What still reads or writes the environment, or carries run state in a contextvar, and is to be
 #: replaced by a value passed down (``docs/decisions.md``, "Run context (issue 23)").
 NOT_YET_PASSED = {
-    # reproduce exports the context it built for the stages' ambient writers and the workers
-    ("context.py", "export_environment"),
-    ("context.py", "profile_scope"),
-    # n_jobs / backend / scheduler address and the per-stage job log of reproduce
-    ("runner/backends.py", "<module>"),
     # package variables that are not run state yet: the letters data file and cache, Chromium
     ("tasks/letters/files.py", "default_cache_dir"),
     ("tasks/letters/files.py", "find_letters_file"),
@@ -193,10 +189,56 @@ def test_reproduce_builds_its_context_from_the_options(tmp_path, monkeypatch):
     assert ctx == RunContext("quick", tmp_path / "figures", tmp_path / "cache", "the command", 2, "loky", None)
 
 
-def test_the_ambient_accessors_follow_the_exported_context(tmp_path, monkeypatch):
-    for variable in (config.QUICK_ENV_VAR, config.PROFILE_ENV_VAR, config.FIGURES_ENV_VAR, config.RESULTS_ENV_VAR):
-        monkeypatch.setenv(variable, "")          # restored (or removed) at teardown
-        monkeypatch.delenv(variable)
-    ctx = RunContext.from_environment("paper", tmp_path / "f", tmp_path / "r", environ={})
-    context.export_environment(ctx)
-    assert context.ambient() == RunContext("paper", (tmp_path / "f").resolve(), (tmp_path / "r").resolve())
+def test_nothing_ambient_is_left():
+    for name in ("ambient", "profile_name", "is_quick", "figures_dir", "results_dir", "export_environment",
+                 "set_profile", "profile_scope"):
+        assert not hasattr(context, name), name
+    from latentpi_lite.runner import backends, sweep
+
+    for name in ("sweep_options", "ACTIVE_OPTIONS", "ACTIVE_LOGS", "SweepOptions"):
+        assert not hasattr(backends, name) and not hasattr(sweep, name), name
+
+
+def test_every_stage_takes_the_context_alone():
+    import inspect
+
+    from latentpi_lite.pipeline import reproduce
+
+    for name, stage in reproduce.stage_functions().items():
+        if stage is None:                                   # the report: run by reproduce itself
+            continue
+        parameters = list(inspect.signature(stage).parameters.values())
+        assert parameters[0].name == "ctx", name
+        assert all(p.default is not inspect.Parameter.empty for p in parameters[1:]), name
+
+
+def test_the_context_gives_the_sweeps_their_options_and_log(tmp_path):
+    from latentpi_lite.runner import sweep
+
+    ctx = RunContext("quick", tmp_path / "f", tmp_path / "r", n_jobs=1, backend="threading", job_log=[])
+    assert ctx.sweep_args() == {"results_dir": tmp_path / "r", "n_jobs": 1, "backend": "threading",
+                                "scheduler_address": None, "log": ctx.job_log}
+    assert ctx.sweep_args(n_jobs=2)["n_jobs"] == 2
+    jobs = [sweep.Job(experiment="ctx_test", task="t", method="m", n_skills=None, data_fraction=1.0, seed=seed,
+                      profile="quick") for seed in (0, 1)]
+    results = sweep.run_jobs(jobs, _square, progress=False, **ctx.sweep_args())
+    assert [r["result"]["value"] for r in results] == [0, 1] and ctx.job_log == [results]
+    assert (tmp_path / "r" / "ctx_test").is_dir()
+    assert ctx == ctx.replace(job_log=[]) and ctx.replace(job_log=None).job_log is None   # the log is not the value
+    with pytest.raises(ValueError, match="job_log"):
+        ctx.replace(job_log=())
+
+
+def _square(job) -> dict:
+    return {"value": job.seed ** 2}
+
+
+def test_the_context_writes_with_its_command_and_profile(tmp_path):
+    ctx = RunContext("full", tmp_path / "f", tmp_path / "r", command="the command")
+    path = ctx.write_text("x.md", "hello\n", wall_time_s=2.0, extra_field=3)
+    assert path == tmp_path / "f" / "x.md" and path.read_text() == "hello\n"
+    record = json.loads(provenance.provenance_path(path).read_text())
+    assert (record["command"], record["profile"], record["wall_time_s"], record["extra_field"]) == \
+        ("the command", "full", 2.0, 3)
+    with pytest.raises(ValueError, match="bare file name"):
+        ctx.write_text("../x.md", "")

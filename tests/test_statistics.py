@@ -5,6 +5,7 @@ import pytest
 import scipy.stats
 
 from latentpi_lite.core import statistics
+from latentpi_lite.pipeline import claim_rule
 
 
 # --------------------------------------------------------------------------- probability of improvement
@@ -179,16 +180,16 @@ def test_seeds_to_detect_edge_cases_and_validation():
     (-1.0, "equal", 2.0, 1.0),
 ])
 def test_claim_gap_is_the_distance_inside_the_claimed_region(difference, direction, margin, gap):
-    assert statistics.claim_gap(difference, direction, margin) == pytest.approx(gap)
+    assert claim_rule.claim_gap(difference, direction, margin) == pytest.approx(gap)
 
 
 def test_powered_verdict_rules():
     # A wrong-side interval is a detected reversal: it stays "not reproduced" whatever the gap.
-    assert statistics.powered_verdict("not reproduced", gap=2.8, detectable=20.0) == "not reproduced"
-    assert statistics.powered_verdict("inconclusive", gap=2.8, detectable=20.0) == "underpowered"
-    assert statistics.powered_verdict("reproduced", gap=2.8, detectable=20.0) == "reproduced"
-    assert statistics.powered_verdict("not reproduced", gap=25.0, detectable=20.0) == "not reproduced"
-    assert statistics.powered_verdict("not reproduced", gap=-0.6, detectable=20.0) == "not reproduced"
-    assert statistics.powered_verdict("inconclusive", gap=None, detectable=20.0) == "inconclusive"
+    assert claim_rule.powered_verdict("not reproduced", gap=2.8, detectable=20.0) == "not reproduced"
+    assert claim_rule.powered_verdict("inconclusive", gap=2.8, detectable=20.0) == "underpowered"
+    assert claim_rule.powered_verdict("reproduced", gap=2.8, detectable=20.0) == "reproduced"
+    assert claim_rule.powered_verdict("not reproduced", gap=25.0, detectable=20.0) == "not reproduced"
+    assert claim_rule.powered_verdict("not reproduced", gap=-0.6, detectable=20.0) == "not reproduced"
+    assert claim_rule.powered_verdict("inconclusive", gap=None, detectable=20.0) == "inconclusive"
     with pytest.raises(ValueError, match="interval_verdict"):
-        statistics.powered_verdict("underpowered", gap=1.0, detectable=2.0)
+        claim_rule.powered_verdict("underpowered", gap=1.0, detectable=2.0)

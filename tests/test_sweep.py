@@ -15,7 +15,6 @@ import pytest
 
 from latentpi_lite import config
 
-from latentpi_lite import context
 from latentpi_lite.runner import sweep
 from latentpi_lite.runner import jobs as sweep_jobs
 from latentpi_lite.runner.sweep import Job
@@ -31,7 +30,6 @@ def counting_job(job):
         "seed_squared": job.seed ** 2,
         "draw": np.random.rand(),                       # global numpy RNG, seeded by the runner
         "outcomes": np.arange(job.seed + 1) % 2 == 0,   # numpy arrays are converted
-        "profile_seen": context.profile_name(),
     }
 
 
@@ -121,7 +119,7 @@ def test_job_params_and_round_trip_through_a_record():
     job = Job("e", "t", "m", None, 0.75, 2, "quick", params={"b": 1, "a": [1, 2]})
     assert job.params == (("a", (1, 2)), ("b", 1))
     assert job.param("a") == (1, 2) and job.param("zzz", default=None) is None
-    assert job.profile == context.profile_name() == "quick"          # conftest sets quick mode
+    assert job.profile == "quick"
     with pytest.raises(KeyError, match="zzz"):
         job.param("zzz")
     fields = json.loads(json.dumps(sweep.job_fields(job)))
@@ -165,13 +163,13 @@ def test_duplicates_run_once_and_order_follows_the_input(dirs):
     assert records[0] == records[2]
 
 
-def test_job_runs_under_its_profile_and_seed_and_restores_the_parent(dirs):
+def test_job_runs_under_its_seed_and_its_record_names_its_profile(dirs):
     calls_dir, results_dir = dirs
-    before = os.environ.get(config.QUICK_ENV_VAR)
+    before = dict(os.environ)
     quick, full = sweep.run_jobs(make_jobs(calls_dir, seeds=(5,)) + make_jobs(calls_dir, seeds=(5,), profile="full"),
                                  counting_job, results_dir=results_dir, progress=False)
-    assert quick["result"]["profile_seen"] == "quick" and full["result"]["profile_seen"] == "full"
-    assert os.environ.get(config.QUICK_ENV_VAR) == before
+    assert quick["provenance"]["profile"] == "quick" and full["provenance"]["profile"] == "full"
+    assert dict(os.environ) == before                     # a job changes nothing around it
     np.random.seed(5)
     assert quick["result"]["draw"] == full["result"]["draw"] == np.random.rand()
 
@@ -291,14 +289,14 @@ def test_a_task_specific_job_type_works_and_load_results_reads_an_experiment(dir
         sweep.load_results(results_dir, "table_9")
 
 
-def test_threading_backend_refuses_jobs_of_another_profile(dirs):
+def test_threading_backend_runs_jobs_of_any_profile(dirs):
+    """The profile travels with the job (nothing is switched in the process), so threads can run
+    jobs of several profiles at once."""
     calls_dir, results_dir = dirs
-    with pytest.raises(ValueError, match=r"profile \['full'\]"):
-        sweep.run_jobs(make_jobs(calls_dir, profile="full"), counting_job, results_dir=results_dir,
-                       n_jobs=2, backend="threading", progress=False)
-    records = sweep.run_jobs(make_jobs(calls_dir), counting_job, results_dir=results_dir,
-                             n_jobs=2, backend="threading", progress=False)
-    assert [r["result"]["seed_squared"] for r in records] == [0, 1, 4, 9] and calls(calls_dir) == 4
+    records = sweep.run_jobs(make_jobs(calls_dir) + make_jobs(calls_dir, profile="full"), counting_job,
+                             results_dir=results_dir, n_jobs=2, backend="threading", progress=False)
+    assert [r["result"]["seed_squared"] for r in records] == [0, 1, 4, 9] * 2 and calls(calls_dir) == 8
+    assert [r["provenance"]["profile"] for r in records] == ["quick"] * 4 + ["full"] * 4
 
 
 def tiny_training_job(job):
@@ -337,7 +335,7 @@ def test_cluster_backend_rejects_an_address_for_local_backends():
             pass
 
 
-def test_sweep_options_set_defaults_for_run_jobs_and_log_each_call(dirs, monkeypatch):
+def test_run_jobs_defaults_to_one_local_job_and_logs_each_call(dirs, monkeypatch):
     calls_dir, results_dir = dirs
     seen = []
     real_backend = sweep.cluster_backend
@@ -348,19 +346,19 @@ def test_sweep_options_set_defaults_for_run_jobs_and_log_each_call(dirs, monkeyp
 
     monkeypatch.setattr(sweep, "cluster_backend", spy)
     jobs = make_jobs(calls_dir, seeds=(0, 1))
-    with sweep.sweep_options(n_jobs=2, backend="threading") as outer:
-        sweep.run_jobs(jobs, counting_job, results_dir=results_dir, progress=False)
-        with sweep.sweep_options(n_jobs=1) as inner:          # backend inherited from the outer block
-            sweep.run_jobs(make_jobs(calls_dir, seeds=(0, 1, 2)), counting_job, results_dir=results_dir,
-                           progress=False)
-        sweep.run_jobs(jobs, counting_job, results_dir=results_dir, progress=False, n_jobs=1,
-                       backend="loky")                        # explicit arguments win
-    assert seen == [("threading", 2, None), ("threading", 1, None)]   # the last call ran nothing
-    assert [(r.n_computed, r.n_cached) for r in outer] == [(2, 0), (1, 2), (0, 2)]
-    assert [(r.n_computed, r.n_cached) for r in inner] == [(1, 2)]
+    log: list = []
+    sweep.run_jobs(jobs, counting_job, results_dir=results_dir, progress=False, n_jobs=2, backend="threading", log=log)
+    sweep.run_jobs(make_jobs(calls_dir, seeds=(0, 1, 2)), counting_job, results_dir=results_dir, progress=False,
+                   log=log)
+    sweep.run_jobs(jobs, counting_job, results_dir=results_dir, progress=False, log=log)
+    assert seen == [("threading", 2, None), ("loky", 1, None)]         # the last call ran nothing
+    assert [(r.n_computed, r.n_cached) for r in log] == [(2, 0), (1, 2), (0, 2)]
     sweep.run_jobs(jobs, counting_job, results_dir=results_dir, progress=False)
-    assert len(outer) == 3, "a call after the block is not logged"
-    assert sweep.ACTIVE_OPTIONS.get() == sweep.SweepOptions()
+    assert len(log) == 3, "a call without the log is not logged"
+    with pytest.raises(ValueError, match="log must be a list"):
+        sweep.run_jobs(jobs, counting_job, results_dir=results_dir, progress=False, log=())
+    with pytest.raises(ValueError, match="results_dir must be a folder path"):
+        sweep.run_jobs(jobs, counting_job, results_dir=None, progress=False)
 
 
 def test_cached_records_reads_exactly_the_jobs_asked_for_and_computes_nothing(dirs):

@@ -2,11 +2,13 @@
 
 import csv
 import io
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from latentpi_lite import config
+from latentpi_lite.context import RunContext
 from latentpi_lite.experiments.fetchpush import study as ts
 from latentpi_lite.experiments.fetchpush import study_settings as tss
 from latentpi_lite.experiments.fetchpush import study_report as tr
@@ -15,6 +17,8 @@ from latentpi_lite.runner import sweep
 from tests.fetchpush_tiny import TINY
 
 #: The study on tiny FetchPush settings: every part, rule and output, in seconds.
+#: A results folder without demonstrations: the jobs listed there are never run.
+NO_FILES_DIR = Path(__file__).parent / "no_such_results_folder"
 STUDY = tss.StudySettings(recipe=replace_fields(TINY, tss.RECIPE_CHANGES), checkpoints=(1, 2),
                           weight_checkpoints=(1, 2), size_checkpoints=(1, 2), n_seeds=2, size_seeds=1,
                           n_validation_rollouts=2, size_pool=4, n_demos_candidates=(2, 4),
@@ -61,19 +65,19 @@ def test_the_size_rule_picks_the_n_whose_bc_row_is_closest_to_the_paper():
     # BC's plateau rises with the data: 55, 70, 78, 84 % at 1, 2, 3, 4 demonstrations. N = 4's row
     # (1, 2, 3, 4 demos) is near the paper's (59, 74, 79, 83); N = 2's (1, 1, 2, 2) is not.
     plateau = {1: 55.0, 2: 70.0, 3: 78.0, 4: 84.0}
-    records = fake_records(ts.size_jobs(STUDY), lambda job: [plateau[round(job.data_fraction * 4)]] * 2)
-    n, distances = ts.choose_n_demos(STUDY, records)
+    records = fake_records(ts.size_jobs(STUDY, NO_FILES_DIR), lambda job: [plateau[round(job.data_fraction * 4)]] * 2)
+    n, distances = ts.choose_n_demos(STUDY, records, NO_FILES_DIR)
     assert n == 4 and distances[4] < distances[2]
     assert distances[4] == pytest.approx(np.sqrt(np.mean((np.array([55, 70, 78, 84]) - np.array(ts.paper_bc_row())) ** 2)))
     # Equal distances: the smaller N.
-    flat = fake_records(ts.size_jobs(STUDY), lambda job: [50.0, 50.0])
-    assert ts.choose_n_demos(STUDY, flat)[0] == 2
+    flat = fake_records(ts.size_jobs(STUDY, NO_FILES_DIR), lambda job: [50.0, 50.0])
+    assert ts.choose_n_demos(STUDY, flat, NO_FILES_DIR)[0] == 2
     with pytest.raises(ValueError, match="no result"):
-        ts.choose_n_demos(STUDY, records[1:])
+        ts.choose_n_demos(STUDY, records[1:], NO_FILES_DIR)
 
 
 def test_the_weight_rule_uses_validation_success_and_ignores_the_cause_arm():
-    jobs = ts.weight_jobs(STUDY, 4)
+    jobs = ts.weight_jobs(STUDY, 4, NO_FILES_DIR)
     assert {dict(job.params)["model.normalizer_std_floor"] for job in jobs} == {0.0, 0.00316}
 
     def success(job):
@@ -82,14 +86,14 @@ def test_the_weight_rule_uses_validation_success_and_ignores_the_cause_arm():
             return [100.0, 100.0]                             # the cause arm would win: it must not choose
         return [0.0, 60.0] if params["model.action_weight"] == 10.0 else [0.0, 40.0]
 
-    weight, scores = ts.choose_action_weight(STUDY, fake_records(jobs, success), 4)
+    weight, scores = ts.choose_action_weight(STUDY, fake_records(jobs, success), 4, NO_FILES_DIR)
     assert weight == 10.0 and scores == {1.0: 40.0, 10.0: 60.0}
-    tie, _ = ts.choose_action_weight(STUDY, fake_records(jobs, lambda job: [5.0, 5.0]), 4)
+    tie, _ = ts.choose_action_weight(STUDY, fake_records(jobs, lambda job: [5.0, 5.0]), 4, NO_FILES_DIR)
     assert tie == 1.0                                           # ties: the smaller lambda
 
 
 def test_selection_rules_and_plateau_budgets_from_curves():
-    jobs = ts.curve_jobs(STUDY, 4, 10.0)
+    jobs = ts.curve_jobs(STUDY, 4, 10.0, NO_FILES_DIR)
     records = fake_records(jobs, lambda job: [40.0 + job.seed, 80.0 + job.seed])
     for record in records:                                     # validation prefers the first checkpoint
         record["result"]["validation_rollout_success_percent"] = [90.0, 10.0]
@@ -104,7 +108,7 @@ def test_selection_rules_and_plateau_budgets_from_curves():
 
 
 def test_a_result_that_disagrees_with_its_job_is_rejected():
-    job = ts.curve_jobs(STUDY, 4, 10.0)[0]
+    job = ts.curve_jobs(STUDY, 4, 10.0, NO_FILES_DIR)[0]
     good = {"part": "curve", "checkpoints": [1, 2], "test_success_percent": [0.0, 50.0],
             "validation_rollout_success_percent": [0.0, 50.0], "validation_action_mse": [0.2, 0.1],
             "ema_test_success_percent": [0.0, 40.0], "ema_validation_rollout_success_percent": [0.0, 40.0],
@@ -125,10 +129,9 @@ def test_a_result_that_disagrees_with_its_job_is_rejected():
                                seed=0, profile="quick", params=dict(job.params) | {"study.extra": 1}))
 
 
-def test_the_stage_runs_every_part_writes_its_files_and_rereads_the_cache(tmp_path, monkeypatch):
-    monkeypatch.setenv(config.RESULTS_ENV_VAR, str(tmp_path / "results"))
-    monkeypatch.setenv(config.FIGURES_ENV_VAR, str(tmp_path / "figures"))
-    output = tr.convergence("quick", command="test", n_jobs=1, study=STUDY, progress=False)
+def test_the_stage_runs_every_part_writes_its_files_and_rereads_the_cache(tmp_path):
+    ctx = RunContext("quick", tmp_path / "figures", tmp_path / "results", command="test")
+    output = tr.convergence(ctx, study=STUDY, progress=False)
     assert sorted(path.name for path in output.files) == ["convergence.csv", "convergence.md", "convergence.png"]
     records = output.records[ts.EXPERIMENT]
     parts = [record["result"]["part"] for record in records]
@@ -143,9 +146,9 @@ def test_the_stage_runs_every_part_writes_its_files_and_rereads_the_cache(tmp_pa
     text = (tmp_path / "figures" / "convergence.md").read_text()
     assert "Chosen N =" in text and "Chosen lambda =" in text and (tmp_path / "figures" / "convergence.png.provenance.json").exists()
     first_csv = (tmp_path / "figures" / "convergence.csv").read_text()
-    again = ts.run_study(STUDY, n_jobs=1, progress=False)          # everything from the cache, same numbers
+    again = ts.run_study(STUDY, ctx, progress=False)               # everything from the cache, same numbers
     assert again.all_records() == records
-    tr.convergence("quick", command="test", n_jobs=1, study=STUDY, progress=False)
+    tr.convergence(ctx, study=STUDY, progress=False)
     assert (tmp_path / "figures" / "convergence.csv").read_text() == first_csv
     # calibrating (asked for explicitly) writes N, lambda and the budgets into a copy of the data
     import json
@@ -157,9 +160,9 @@ def test_the_stage_runs_every_part_writes_its_files_and_rereads_the_cache(tmp_pa
     path = shutil.copy(calibrated.CALIBRATION_PATH, tmp_path / "calibration.json")
     before, package = path.read_text(), calibrated.CALIBRATION_PATH.read_text()
     with pytest.raises(ValueError, match="refusing to change"):
-        tr.calibrate("quick", path=path, command="test", n_jobs=1, study=STUDY, progress=False)
+        tr.calibrate(ctx, path=path, study=STUDY, progress=False)
     assert path.read_text() == before
-    tr.calibrate("quick", path=path, allow_change=True, command="test", n_jobs=1, study=STUDY, progress=False)
+    tr.calibrate(ctx, path=path, allow_change=True, study=STUDY, progress=False)
     values = tr.calibrated_values(again)
     read = fs.sweep_settings("full", calibration_path=path)
     assert read.data.n_train_demos == again.n_demos and read.model.action_weight == again.action_weight

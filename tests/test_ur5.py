@@ -11,7 +11,11 @@ import re
 import numpy as np
 import pytest
 
+from latentpi_lite.context import RunContext
 from latentpi_lite.tasks import letters, ur5
+
+#: The test session's results cache (conftest's folder): Fig. 2's quick models, trained once.
+RESULTS = RunContext.from_environment().results_dir
 
 
 @pytest.fixture(scope="module")
@@ -405,24 +409,18 @@ def test_ur5_settings_reject_bad_values():
     assert experiments_ur5.ur5_settings("quick").letters == ("a",)            # quick profile: one letter
 
 
-def test_models_of_another_profile_are_found_where_their_job_saves_them(sequences, tmp_path, monkeypatch):
-    """Settings of profile X asked for under profile Y: the job (run under X) saves its model in
-    X's cache and the loader looks there, not in Y's (the default cache, no folder override)."""
-    from latentpi_lite import config
-    from latentpi_lite import context
+def test_models_are_loaded_from_and_saved_to_the_results_folder_given(sequences, tmp_path):
+    """The loader and the job it runs use the folder they are handed, whatever the settings' profile."""
     from latentpi_lite.experiments.letters import settings as letters_settings
     from latentpi_lite.experiments.letters import job as letters_job
     from latentpi_lite.experiments.ur5 import pages as experiments_ur5
 
-    monkeypatch.delenv(config.RESULTS_ENV_VAR, raising=False)
-    monkeypatch.setattr(config, "REPO_ROOT", tmp_path)
     fig2 = dataclasses.replace(letters_settings.fig2_settings("quick"), profile="full")   # quick sizes, full's name
-    assert context.profile_name() == "quick"
-    trainer = experiments_ur5.trained_letter_models(fig2, sequences, heads=("p",))["p"]
+    trainer = experiments_ur5.trained_letter_models(fig2, tmp_path / "mine", sequences, heads=("p",))["p"]
     job = experiments_ur5.fig2_job(fig2, "p", 0)
-    saved = letters_job.letter_model_path(job, tmp_path / "results" / "full")
+    saved = letters_job.letter_model_path(job, tmp_path / "mine")
     assert saved.is_file() and trainer.model_config.head == "p"
-    assert not (tmp_path / "results" / "quick" / letters_job.EXPERIMENT).exists()
+    assert sorted(path.name for path in tmp_path.iterdir()) == ["mine"]
 
 
 def test_trained_models_are_cached_and_write_deterministic_runs(arm, sequences):
@@ -434,13 +432,13 @@ def test_trained_models_are_cached_and_write_deterministic_runs(arm, sequences):
     from latentpi_lite.experiments.letters import job as letters_job
 
     fig2 = letters_settings.fig2_settings("quick")
-    trainers = experiments_ur5.trained_letter_models(fig2, sequences)
+    trainers = experiments_ur5.trained_letter_models(fig2, RESULTS, sequences)
     assert set(trainers) == {"pi", "p"}
     assert trainers["pi"].model_config.head == "pi" and trainers["p"].model_config.head == "p"
     assert trainers["pi"].model_config.use_lstm and trainers["pi"].model_config.obs_dim == 7
     for head in ("pi", "p"):                  # where Fig. 2's job for that head and seed keeps its model
-        assert letters_job.letter_model_path(experiments_ur5.fig2_job(fig2, head, 0)).is_file()
-    again = experiments_ur5.trained_letter_models(fig2, sequences)         # loaded, not trained
+        assert letters_job.letter_model_path(experiments_ur5.fig2_job(fig2, head, 0), RESULTS).is_file()
+    again = experiments_ur5.trained_letter_models(fig2, RESULTS, sequences)         # loaded, not trained
     for head in ("pi", "p"):
         for name, tensor in trainers[head].model.state_dict().items():
             assert torch.equal(tensor, again[head].model.state_dict()[name]), name
@@ -477,7 +475,7 @@ def test_robot_loop_matches_the_letter_rollout_of_the_same_model(arm, sequences)
     from latentpi_lite.experiments.letters import settings as letters_settings
     from latentpi_lite.experiments.ur5 import pages as experiments_ur5
 
-    trainers = experiments_ur5.trained_letter_models(letters_settings.fig2_settings("quick"), sequences)
+    trainers = experiments_ur5.trained_letter_models(letters_settings.fig2_settings("quick"), RESULTS, sequences)
     settings = experiments_ur5.ur5_settings("quick", letters=("q",), n_steps=30, joint_noise_std=0.0)
     runs = experiments_ur5.write_runs("q", trainers, sequences, settings, arm)
     for head, trainer in trainers.items():

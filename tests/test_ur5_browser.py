@@ -72,9 +72,11 @@ def test_exported_page_shows_the_robot_not_a_blank_page(chromium, short_runs, tm
 def test_ur5_pages_write_each_letter_page_and_its_still(chromium, tmp_path, monkeypatch):
     from latentpi_lite.experiments.ur5 import pages as experiments_ur5
 
-    monkeypatch.setenv("LATENTPI_FIGURES_DIR", str(tmp_path))
+    from latentpi_lite.context import RunContext
+
+    ctx = RunContext("quick", tmp_path, RunContext.from_environment().results_dir, command="pytest")
     settings = experiments_ur5.ur5_settings("quick", n_steps=100)               # quick: the letter a
-    paths = experiments_ur5.ur5_pages("quick", command="pytest", settings=settings).files
+    paths = experiments_ur5.ur5_pages(ctx, settings=settings).files
     assert [p.name for p in paths] == ["06_ur5_a.html", "06_ur5_a.png"]
     for path in paths:
         record = json.loads(path.with_name(path.name + ".provenance.json").read_text())

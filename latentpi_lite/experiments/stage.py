@@ -1,7 +1,9 @@
 """What a ``reproduce`` stage returns: the files it wrote and the sweep records it produced.
 
-Every stage function has the signature ``stage(profile, command=None, n_jobs=None) ->
-StageOutput``: the profile arrives as a value, resolved once at the entry point. The records
+Every stage function has the signature ``stage(ctx) -> StageOutput``: the run context
+(:class:`latentpi_lite.context.RunContext`: profile, folders, command, how sweeps run) arrives
+as a value, built once at the entry point; the stage writes through it (``ctx.write_text``,
+``ctx.save_figure``) and runs its sweeps with ``ctx.sweep_args()``. The records
 (per experiment folder, e.g. ``"fetchpush"``) let later stages, the report above all, use what a
 stage computed without running anything again.
 """

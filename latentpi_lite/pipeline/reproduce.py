@@ -1,9 +1,9 @@
 """``python -m latentpi_lite reproduce``: regenerate the paper's tables and figures into figures/.
 
 The run context (:class:`latentpi_lite.context.RunContext`: profile, folders, jobs, backend) is
-built once, here (:func:`_prepare_outputs`), and its profile passed to every stage as a value. Each stage is one function
-of :mod:`latentpi_lite.experiments`, ``stage(profile, command, n_jobs) -> StageOutput``: it writes
-its files (with provenance) and returns them with the sweep records it produced. The last stage,
+built once, here (:func:`_prepare_outputs`), and passed to every stage as a value. Each stage is one
+function of :mod:`latentpi_lite.experiments`, ``stage(ctx) -> StageOutput``: it writes its files
+(with provenance) and returns them with the sweep records it produced. The last stage,
 ``report``, receives those records (a producer that did not run in this invocation is read from
 the results cache, computing nothing) and judges the paper's claims (:mod:`latentpi_lite.pipeline.report`).
 Stages reuse the sweep runner's results cache, so a second run with nothing changed only
@@ -11,8 +11,9 @@ re-renders, an interrupted run resumes, and a changed setting re-runs only the j
 
 Sweeps run where ``--backend`` says (joblib: ``loky`` processes on this machine, ``dask`` on a
 ``dask.distributed`` cluster or a LocalCluster, ``ray`` through ``ray.util.joblib``); the stage
-functions do not know: :func:`latentpi_lite.runner.sweep.sweep_options` hands the choice to every
-``run_jobs`` call inside a stage and logs what each one computed and read from the cache.
+functions do not know: they pass the context's :meth:`~latentpi_lite.context.RunContext.sweep_args`
+to every ``run_jobs`` call, and its ``job_log`` (a fresh list per stage) collects what each one
+computed and read from the cache.
 
 Every run updates ``figures/reproduce_run.provenance.json``: its own command, profile, commit,
 machine and versions, and per stage the last run of that stage (wall time, jobs computed and
@@ -37,8 +38,6 @@ from typing import Any
 from tqdm.auto import tqdm
 
 from latentpi_lite import config, provenance
-
-from latentpi_lite import context
 from latentpi_lite.context import RunContext
 from latentpi_lite.runner.jobs import utc_now
 
@@ -47,7 +46,7 @@ RUN_PROVENANCE = "reproduce_run.provenance.json"
 
 
 def stage_functions() -> dict[str, Callable[..., Any] | None]:
-    """Stage name -> ``function(profile, command=..., n_jobs=...) -> StageOutput``, in run order
+    """Stage name -> ``function(ctx) -> StageOutput``, in run order
     (``report`` is run by :func:`_run_report`: it receives the other stages' records)."""
     from latentpi_lite.experiments.fetchpush import calibration as fetchpush_noise_grid
     from latentpi_lite.experiments.fetchpush import table3 as fetchpush_table3
@@ -90,19 +89,19 @@ def stage_functions() -> dict[str, Callable[..., Any] | None]:
     }
 
 
-def _complete_records(jobs: Sequence[Any], produced: dict[str, dict], check_result) -> list[dict]:
-    """The records of ``jobs``: those this run's stages produced, the rest read from the cache
-    (:func:`latentpi_lite.runner.sweep.cached_records`: computing nothing; missing ones raise)."""
+def _complete_records(jobs: Sequence[Any], produced: dict[str, dict], check_result, results_dir: Path) -> list[dict]:
+    """The records of ``jobs``: those this run's stages produced, the rest read from the cache under
+    ``results_dir`` (:func:`latentpi_lite.runner.sweep.cached_records`: computing nothing; missing ones raise)."""
     from latentpi_lite.runner import sweep
 
     keys = [sweep.job_key(job) for job in jobs]
     missing = [job for job, key in zip(jobs, keys) if key not in produced]
-    cached = {record["key"]: record for record in sweep.cached_records(missing, check_result=check_result)}
+    cached = {record["key"]: record
+              for record in sweep.cached_records(missing, results_dir, check_result=check_result)}
     return [produced.get(key) or cached[key] for key in keys]
 
 
-def _run_report(profile: str, command: str, produced: dict[str, dict[str, dict]],
-                stage_runs: dict[str, dict]) -> Any:
+def _run_report(ctx: RunContext, produced: dict[str, dict[str, dict]], stage_runs: dict[str, dict]) -> Any:
     """The ``report`` stage: hand the FetchPush and Fig. 2 records (and the stage runs) to the report."""
     from latentpi_lite.experiments.fetchpush import table3 as fetchpush_table3
     from latentpi_lite.experiments.fetchpush import tables as fetchpush_tables
@@ -115,25 +114,25 @@ def _run_report(profile: str, command: str, produced: dict[str, dict[str, dict]]
     from latentpi_lite.pipeline import report
     from latentpi_lite.runner import sweep
 
-    fetchpush_settings = fs.sweep_settings(profile)
-    letter_settings = letters_settings.fig2_settings(profile)
-    fetchpush_records = _complete_records(fetchpush_tables.table_jobs(fetchpush_settings),
+    fetchpush_settings = fs.sweep_settings(ctx.profile)
+    letter_settings = letters_settings.fig2_settings(ctx.profile)
+    fetchpush_records = _complete_records(fetchpush_tables.table_jobs(fetchpush_settings, ctx.results_dir),
                                           produced.get(fetchpush_tables.EXPERIMENT, {}),
-                                          fj.check_fetchpush_result)
+                                          fj.check_fetchpush_result, ctx.results_dir)
     # Table III's models (more seeds than Tables I-II's cells, whose first seeds they share): without
     # every one of them (table_3 not run), claim 6 is judged from the seeds the tables hold
     try:
-        disturbance_records = _complete_records(fetchpush_table3.table_3_jobs(fetchpush_settings),
+        disturbance_records = _complete_records(fetchpush_table3.table_3_jobs(fetchpush_settings, ctx.results_dir),
                                                 produced.get(fetchpush_tables.EXPERIMENT, {}),
-                                                fj.check_fetchpush_result)
+                                                fj.check_fetchpush_result, ctx.results_dir)
     except sweep.MissingResultsError as error:
         warnings.warn(f"claim 6 judged from Tables I-II's seeds only (Table III incomplete: {error})", stacklevel=2)
         disturbance_records = []
     letter_records = _complete_records(fig2_letters.fig2_jobs(letter_settings),
-                                       produced.get(letters_job.EXPERIMENT, {}), letters_job.check_letter_result)
+                                       produced.get(letters_job.EXPERIMENT, {}), letters_job.check_letter_result,
+                                       ctx.results_dir)
     files = report.write_report(fetchpush_records, letter_records, fetchpush_settings, letter_settings,
-                                in_stage_order(stage_runs), profile, command=command,
-                                disturbance_records=disturbance_records)
+                                in_stage_order(stage_runs), ctx, disturbance_records=disturbance_records)
     return StageOutput(files)
 
 
@@ -270,9 +269,9 @@ def in_stage_order(stages: dict[str, Any]) -> dict[str, Any]:
     return dict(sorted(stages.items(), key=lambda item: order.index(item[0]) if item[0] in order else len(order)))
 
 
-def read_run_provenance(figures_dir: Path | None = None) -> dict[str, Any]:
-    """The last ``reproduce_run.provenance.json`` ({} if none or unreadable: it is rewritten)."""
-    path = (context.figures_dir() if figures_dir is None else figures_dir) / RUN_PROVENANCE
+def read_run_provenance(figures_dir: Path) -> dict[str, Any]:
+    """The last ``reproduce_run.provenance.json`` in ``figures_dir`` ({} if none or unreadable: it is rewritten)."""
+    path = Path(figures_dir) / RUN_PROVENANCE
     try:
         record = json.loads(path.read_text())
     except (OSError, ValueError):
@@ -372,8 +371,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command == "code-versions":
         return _code_versions_command(args)
     # The one place the profile is resolved: --profile, else $LATENTPI_PROFILE / $LATENTPI_QUICK,
-    # else quick. It is passed to every stage; the environment carries it to the workers (and
-    # their provenance). A bad environment value is a usage error, like a bad option.
+    # else quick. It is passed to every stage in the run context; the jobs carry it to the workers.
+    # A bad environment value is a usage error, like a bad option.
     try:
         profile = args.profile if args.profile is not None else RunContext.from_environment().profile
     except ValueError as error:
@@ -388,8 +387,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(str(error))
     command = "python -m latentpi_lite " + " ".join(argv if argv is not None else sys.argv[1:])
     ctx = _prepare_outputs(args, parser, profile, command)
-    # The stages' writers and the sweep's workers not handed ctx yet find it in the environment.
-    context.export_environment(ctx)
     print(f"latentpi reproduce: profile={profile}, stages={selected}, "
           f"backend={args.backend}, jobs={args.jobs}, output={ctx.figures_dir}, "
           f"results={ctx.results_dir}")
@@ -405,13 +402,15 @@ def main(argv: Sequence[str] | None = None) -> int:
                 stage_runs = dict(read_run_provenance(ctx.figures_dir).get("stages", {}))   # earlier runs' stages too
             except OSError:         # the final write tries again and, failing, says so after the summary
                 stage_runs = dict(read_run_provenance(ctx.figures_dir).get("stages", {}), **this_run)
-            run = lambda: _run_report(profile, command, produced, stage_runs)  # noqa: E731
+        stage_ctx = ctx.replace(job_log=[])          # what this stage's sweeps computed and read
+        if name == "report":
+            run = lambda: _run_report(stage_ctx, produced, stage_runs)  # noqa: E731
         else:
-            run = lambda: stages[name](profile, command=command, n_jobs=None)  # noqa: E731 (options decide)
+            run = lambda: stages[name](stage_ctx)  # noqa: E731
         start = time.perf_counter()
-        with sweep.sweep_options(n_jobs=args.jobs, backend=args.backend,
-                                 scheduler_address=args.scheduler_address) as log:
+        with sweep.stop_workers_on_interrupt():
             output, stage_warnings, error = _run_stage(run)
+        log = stage_ctx.job_log
         paths = [] if output is None else output.files
         for experiment, records in ({} if output is None else output.records).items():
             produced.setdefault(experiment, {}).update((record["key"], record) for record in records)

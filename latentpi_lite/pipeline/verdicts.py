@@ -1,22 +1,28 @@
 """The paper's claims as comparisons between methods, each judged from per-seed results.
 
 A claim is a list of *comparisons*: one method against another in one cell, e.g. "Table Ia,
-C = 20: latent PI higher than latent P". A comparison (:class:`Comparison`) bootstraps the
-difference of the two methods' means over seeds
-(:func:`latentpi_lite.core.statistics.bootstrap_difference`: 95 % percentile interval, 10 000
-resamples, seeds resampled independently per method, since different seeds train different
-models) and reads a verdict off the interval (:func:`~latentpi_lite.core.statistics.claim_verdict`):
+C = 20: latent PI higher than latent P". A comparison (:class:`Comparison`) takes the interval
+of the difference of the two methods' means over seeds that
+:func:`latentpi_lite.core.statistics.welch_difference` gives (:data:`INTERVAL_CONFIDENCE`
+two-sided; unequal variances, Hsu's min(n) - 1 degrees of freedom, each arm's variance floored
+at its episodes' binomial variance for success rates; its coverage is measured, docs/decisions.md
+issue 24) and reads a verdict off it (:func:`~latentpi_lite.pipeline.claim_rule.claim_verdict`):
 
 * ``reproduced``: the whole interval lies where the claim says;
 * ``not reproduced``: the whole interval lies on the other side;
 * ``inconclusive``: the interval straddles the boundary;
-* ``underpowered`` (:func:`~latentpi_lite.core.statistics.powered_verdict`): the interval did not
+* ``underpowered`` (:func:`~latentpi_lite.pipeline.claim_rule.powered_verdict`): the interval did not
   confirm the claim, and the gap the paper's own means show in that cell is smaller than the
-  smallest difference our seeds can detect (two-sided two-sample t-test, 80 % power, alpha 0.05,
-  from the pooled seed std); the comparison says how many seeds per arm would resolve it.
+  smallest difference our seeds can detect (two-sided t-test with the interval's degrees of freedom,
+  80 % power, alpha 0.05, from the pooled seed std); the comparison says how many seeds per arm
+  would resolve it.
 
-A claim is reproduced when all of its comparisons are; not reproduced when any one is; else
-underpowered when any one is; else inconclusive. "On par" means a difference within
+Each comparison also says whether its interval excludes the paper's own difference
+(``contradicts_paper_size``). A claim is decided by :mod:`latentpi_lite.pipeline.claim_rule`:
+**reproduced** when every comparison holds (intersection-union), **not reproduced** when Holm's
+procedure finds one contradicted, else **not resolved** (reason "underpowered" where a comparison
+is). The rule's error rates, simulated with our seed spreads, ride along
+(:func:`claim_operating_characteristics`). "On par" means a difference within
 :data:`ON_PAR_MARGIN_POINTS` percentage points. Each comparison also carries the probability of
 improvement (Mann-Whitney U / (n m), :func:`~latentpi_lite.core.statistics.probability_of_improvement`).
 
@@ -34,6 +40,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from latentpi_lite.core import statistics
+from latentpi_lite.pipeline import claim_rule
+from latentpi_lite.pipeline.claim_rule import (  # the verdict vocabulary, beside the verdicts
+    CLAIM_DIRECTIONS, CLAIM_VERDICTS, NOT_RESOLVED, UNDERPOWERED, claim_gap, claim_verdict, powered_verdict)
 from latentpi_lite.experiments.fetchpush import tables as ef
 from latentpi_lite.experiments.fetchpush import layout
 from latentpi_lite.experiments.methods import LABELS as METHOD_LABELS  # "latent_pi" -> "latent PI", ...
@@ -45,8 +54,17 @@ ON_PAR_MARGIN_POINTS = 2.0
 POWER, ALPHA = 0.8, 0.05
 """The power and two-sided level at which a comparison's smallest detectable difference is computed."""
 
-#: What a comparison, or a judged claim, can be.
-VERDICTS = (*statistics.VERDICTS, statistics.UNDERPOWERED)
+POWER_DF_RULE = "hsu"
+"""The power is that of the test the verdicts' interval makes: Hsu's ``min(n_a, n_b) - 1`` degrees of freedom."""
+
+INTERVAL_CONFIDENCE = 0.95
+"""Two-sided confidence of every comparison's interval (the claim rule's one-sided level is half of 1 - it)."""
+
+OC_REPEATS = 4000
+"""Simulated experiments behind each claim's error rates (:func:`claim_operating_characteristics`)."""
+
+#: What a comparison can be.
+VERDICTS = (*claim_rule.VERDICTS, UNDERPOWERED)
 NOT_EVALUATED = "not evaluated"
 """A claim with no records to judge it from (claim 6 before any Table III job has run)."""
 
@@ -103,25 +121,43 @@ class Comparison:
     """``a`` against ``b`` in one cell: what the claim says of ``mean(a) - mean(b)``, and the verdict.
 
     ``paper_diff``: the paper's mean(a) - mean(b) in that cell (None where it reports no number).
-    :meth:`judge` fills the rest: the bootstrap interval, the probability of improvement, the
-    pooled std and the smallest difference detectable with these seeds, ``claim_gap``
-    (:func:`~latentpi_lite.core.statistics.claim_gap` of ``paper_diff``), the seeds per arm that
-    would detect that gap, the interval's verdict and the final one.
+    ``n_episodes``: episodes behind each per-seed value where they are success rates (floors the
+    interval's variance at the binomial one; None: no floor). ``metric``, ``a_cell``, ``b_cell``:
+    what is measured and which trained models each side is (a comparison read by two claims is
+    one comparison: :func:`distinct_comparisons`). :meth:`judge` fills the rest: the interval
+    (``se``, ``df``), the one-sided p-values of the claim rule, the probability of improvement,
+    the pooled std and the smallest difference detectable with these seeds, ``claim_gap``
+    (:func:`~latentpi_lite.pipeline.claim_rule.claim_gap` of ``paper_diff``), the seeds per arm that
+    would detect that gap, whether the interval excludes the paper's own difference, the interval's
+    verdict and the final one. ``holm_contradicts`` is set by the claim (:func:`decide_claim`).
     """
 
     source: str                        # e.g. "Table Ia, C = 20"
     a_label: str
     b_label: str
-    direction: str                     # a statistics.claim_verdict direction
+    direction: str                     # a claim_rule.claim_verdict direction
     margin: float
     a_values: list[float]              # per seed
     b_values: list[float]
     paper_diff: float | None = None
+    paper_a: float | None = None       # the paper's mean of a (and b) in that cell, where it gives one
+    paper_b: float | None = None
+    n_episodes: int | None = None
+    metric: str = ""                   # e.g. "success", "robustness AUC"
+    a_cell: tuple | None = None        # (metric, method, n_skills, data_fraction) of a's models
+    b_cell: tuple | None = None
     mean_diff: float = float("nan")
     ci_low: float = float("nan")
     ci_high: float = float("nan")
+    se: float = float("nan")
+    df: float = float("nan")
+    interval_method: str = ""
+    p_holds: float = 1.0               # one-sided: small when the claim holds
+    p_contradicts: float = 1.0         # one-sided: small when the claim is contradicted
+    p_paper_size: float = 1.0          # two-sided: small when our interval excludes paper_diff
+    contradicts_paper_size: bool | None = None     # the 95 % interval excludes paper_diff
+    holm_contradicts: bool = False     # contradicted after Holm over its claim's comparisons
     prob_improvement: float = float("nan")            # Mann-Whitney U / (n m)
-    bootstrap_share_a_greater: float = float("nan")   # share of replicates with mean(a*) > mean(b*)
     pooled_std: float = float("nan")
     detectable_diff: float = float("nan")             # at POWER, ALPHA, with these seeds
     claim_gap: float | None = None
@@ -131,21 +167,27 @@ class Comparison:
 
     def judge(self) -> "Comparison":
         if len(self.a_values) < 2 or len(self.b_values) < 2:
-            self.interval_verdict = self.verdict = "inconclusive"   # a bootstrap over one seed says nothing
+            self.interval_verdict = self.verdict = "inconclusive"   # an interval over one seed says nothing
             return self
-        diff = statistics.bootstrap_difference(self.a_values, self.b_values)
+        diff = statistics.welch_difference(self.a_values, self.b_values, INTERVAL_CONFIDENCE, self.n_episodes)
         self.mean_diff, self.ci_low, self.ci_high = diff["mean_diff"], diff["ci_low"], diff["ci_high"]
-        self.bootstrap_share_a_greater = diff["bootstrap_share_a_greater"]
+        self.se, self.df, self.interval_method = diff["se"], diff["df"], diff["method"]
+        holds, contradicts = claim_rule.one_sided_p_values(self.mean_diff, self.se, self.df, self.direction,
+                                                           self.margin)
+        self.p_holds, self.p_contradicts = float(holds), float(contradicts)
         self.prob_improvement = statistics.probability_of_improvement(self.a_values, self.b_values)
         self.pooled_std = statistics.pooled_std(self.a_values, self.b_values)
         self.detectable_diff = statistics.detectable_difference(len(self.a_values), len(self.b_values),
-                                                                self.pooled_std, POWER, ALPHA)
-        self.interval_verdict = statistics.claim_verdict(diff, direction=self.direction, margin=self.margin)
+                                                                self.pooled_std, POWER, ALPHA, POWER_DF_RULE)
+        self.interval_verdict = claim_verdict(diff, direction=self.direction, margin=self.margin)
         if self.paper_diff is not None:
-            self.claim_gap = statistics.claim_gap(self.paper_diff, self.direction, self.margin)
+            self.claim_gap = claim_gap(self.paper_diff, self.direction, self.margin)
             if self.claim_gap > 0:
-                self.seeds_to_resolve = statistics.seeds_to_detect(self.claim_gap, self.pooled_std, POWER, ALPHA)
-        self.verdict = statistics.powered_verdict(self.interval_verdict, self.claim_gap, self.detectable_diff)
+                self.seeds_to_resolve = statistics.seeds_to_detect(self.claim_gap, self.pooled_std, POWER, ALPHA,
+                                                                   df_rule=POWER_DF_RULE)
+            self.contradicts_paper_size = not (self.ci_low <= self.paper_diff <= self.ci_high)
+            self.p_paper_size = float(claim_rule.size_p_values(self.mean_diff, self.se, self.df, self.paper_diff))
+        self.verdict = powered_verdict(self.interval_verdict, self.claim_gap, self.detectable_diff)
         return self
 
     @property
@@ -154,40 +196,132 @@ class Comparison:
         ``"Table Ia, C = 5: latent PI on par with or lower than latent P (at most 2 points higher)"``."""
         return f"{self.source}: {_plain_statement(self.a_label, self.b_label, self.direction, self.margin)}"
 
+    @property
+    def identity(self) -> tuple:
+        """What makes two comparisons the same one: both sides' models, the metric and the claim
+        (the statement where the cells are unknown)."""
+        if self.a_cell is None or self.b_cell is None:
+            return (self.statement,)
+        return (self.a_cell, self.b_cell, self.direction, self.margin)
+
 
 @dataclass
 class ClaimResult:
     number: int
     text: str
-    verdict: str                       # one of VERDICTS, or NOT_EVALUATED
+    verdict: str                       # one of CLAIM_VERDICTS, or NOT_EVALUATED
     comparisons: list[Comparison]
     checks: list[Comparison] = field(default_factory=list)     # reported, not part of the verdict
     note: str = ""
     checks_title: str = ""             # what the checks are, e.g. "Check in position space"
+    reason: str = ""                   # why not resolved: "underpowered" or "inconclusive"
+    size_contradicted: list[str] = field(default_factory=list)  # statements whose paper size Holm excludes
+    false_reproduced_rate_if_equal: float | None = None
+    false_not_reproduced_rate_if_paper_true: float | None = None
+    power_if_paper_true: float | None = None
 
     def counts(self) -> dict[str, int]:
         return {verdict: sum(c.verdict == verdict for c in self.comparisons) for verdict in VERDICTS}
 
     def seeds_to_resolve(self) -> tuple[int | None, bool]:
-        """``(most seeds per arm any underpowered comparison needs, whether one needs more than can be counted)``."""
-        needed = [c.seeds_to_resolve for c in self.comparisons if c.verdict == statistics.UNDERPOWERED]
+        """``(most seeds per arm any comparison the claim still needs would take, whether one needs
+        more than can be counted)``: over the comparisons not reproduced whose paper gap lies inside the claim."""
+        needed = [c.seeds_to_resolve for c in self.comparisons
+                  if c.verdict != "reproduced" and c.claim_gap is not None and c.claim_gap > 0]
         known = [n for n in needed if n is not None]
         return (max(known) if known else None), any(n is None for n in needed)
 
 
-def combine_verdicts(verdicts: Iterable[str]) -> str:
-    """All reproduced -> reproduced; any not reproduced -> not reproduced; else any underpowered
-    -> underpowered; else inconclusive."""
-    verdicts = list(verdicts)
-    unknown = [v for v in verdicts if v not in VERDICTS]
-    if unknown or not verdicts:
-        raise ValueError(f"verdicts must be a non-empty list of {VERDICTS}, got {verdicts!r}")
-    if all(v == "reproduced" for v in verdicts):
-        return "reproduced"
-    for verdict in ("not reproduced", statistics.UNDERPOWERED):
-        if verdict in verdicts:
-            return verdict
-    return "inconclusive"
+def _p_values(comparisons) -> tuple[np.ndarray, np.ndarray]:
+    holds, contradicts = [], []
+    for c in comparisons:
+        get = c.get if isinstance(c, dict) else (lambda name, c=c: getattr(c, name, None))
+        if get("p_holds") is None or get("p_contradicts") is None:
+            raise ValueError(f"combine_verdicts needs comparisons with p_holds and p_contradicts "
+                             f"(judged by this version), got {c!r}")
+        holds.append(float(get("p_holds")))
+        contradicts.append(float(get("p_contradicts")))
+    return np.array(holds), np.array(contradicts)
+
+
+def combine_verdicts(comparisons: Iterable) -> str:
+    """The claim rule (:func:`~latentpi_lite.pipeline.claim_rule.decide_claims`) on judged comparisons
+    (:class:`Comparison` or their JSON dicts): one of :data:`CLAIM_VERDICTS`."""
+    comparisons = list(comparisons)
+    if not comparisons:
+        raise ValueError("combine_verdicts needs at least one comparison, got none")
+    holds, contradicts = _p_values(comparisons)
+    return CLAIM_VERDICTS[int(claim_rule.decide_claims(holds, contradicts))]
+
+
+def decide_claim(number: int, text: str, comparisons: list[Comparison], **fields) -> ClaimResult:
+    """A :class:`ClaimResult` with the claim rule's verdict, the reason a claim is not resolved
+    (``"underpowered"`` where one of its comparisons is, else ``"inconclusive"``), each
+    comparison's Holm flag, and the comparisons whose paper size Holm's procedure (two-sided,
+    family-wise 2 x :data:`~latentpi_lite.pipeline.claim_rule.LEVEL`) excludes."""
+    verdict = combine_verdicts(comparisons)
+    _, contradicts = _p_values(comparisons)
+    for c, flag in zip(comparisons, claim_rule.holm_reject(contradicts)):
+        c.holm_contradicts = bool(flag)
+    reason = ""
+    if verdict == NOT_RESOLVED:
+        reason = UNDERPOWERED if any(c.verdict == UNDERPOWERED for c in comparisons) else "inconclusive"
+    sized = [c for c in comparisons if c.paper_diff is not None]
+    excluded = []
+    if sized:
+        flags = claim_rule.holm_reject([c.p_paper_size for c in sized], 2 * claim_rule.LEVEL)
+        excluded = [c.statement for c, flag in zip(sized, flags) if flag]
+    return ClaimResult(number, text, verdict, comparisons, reason=reason, size_contradicted=excluded, **fields)
+
+
+def distinct_comparisons(claims: Iterable[ClaimResult]) -> list[Comparison]:
+    """Every claim's comparisons, each counted once (:attr:`Comparison.identity`), in first-seen order."""
+    seen: dict[tuple, Comparison] = {}
+    for claim in claims:
+        for c in claim.comparisons:
+            seen.setdefault(c.identity, c)
+    return list(seen.values())
+
+
+def counts_by_opponent(claims: Iterable[ClaimResult]) -> list[dict]:
+    """Distinct comparisons (:func:`distinct_comparisons`) counted per ``(a, b, metric)``:
+    rows ``{"a", "b", "metric", "n", "contradicts_paper_size", verdict: count for each of VERDICTS}``."""
+    rows: dict[tuple, dict] = {}
+    for c in distinct_comparisons(claims):
+        row = rows.setdefault((c.a_label, c.b_label, c.metric), {
+            "a": c.a_label, "b": c.b_label, "metric": c.metric, "n": 0, "contradicts_paper_size": 0,
+            **{verdict: 0 for verdict in VERDICTS}})
+        row["n"] += 1
+        row[c.verdict] += 1
+        row["contradicts_paper_size"] += bool(c.contradicts_paper_size)
+    return list(rows.values())
+
+
+def claim_operating_characteristics(comparisons: Sequence[Comparison], n_repeats: int = OC_REPEATS,
+                                    seed: int = 0, holm: bool = True) -> dict[str, float | None]:
+    """The claim rule's simulated error rates for these comparisons
+    (:func:`~latentpi_lite.pipeline.claim_rule.operating_characteristics`): each distinct cell
+    (``a_cell``/``b_cell``) simulated with our seeds' std and count, and, for "paper true", the
+    paper's mean of that cell. None for each rate where a comparison lacks cells, seeds or a paper number."""
+    cells: dict[tuple, int] = {}
+    stds, seeds, episodes, means = [], [], [], []
+    simulated = []
+    for c in comparisons:
+        if c.a_cell is None or c.b_cell is None or c.paper_diff is None or min(len(c.a_values), len(c.b_values)) < 2:
+            return dict.fromkeys(("false_reproduced_rate_if_equal", "false_not_reproduced_rate_if_paper_true",
+                                  "power_if_paper_true"))
+        index = []
+        for cell, values, paper in ((c.a_cell, c.a_values, c.paper_a), (c.b_cell, c.b_values, c.paper_b)):
+            if cell not in cells:
+                cells[cell] = len(stds)
+                stds.append(float(np.std(values, ddof=1)))
+                seeds.append(len(values))
+                episodes.append(c.n_episodes)
+                means.append(paper)
+            index.append(cells[cell])
+        simulated.append(claim_rule.SimulatedComparison(index[0], index[1], c.direction, c.margin))
+    return claim_rule.operating_characteristics(np.array(means), np.array(stds), seeds, simulated, episodes,
+                                                n_repeats, seed, holm=holm)
 
 
 # ------------------------------------------------------------------------------ FetchPush claims
@@ -214,38 +348,126 @@ def paper_mean(table: str, method: str, column: float) -> float:
     return ef.PAPER_VALUES[table][(row, method)][column][0]
 
 
+METRIC_LABELS = {"success_percent": "success", "robustness_auc": "robustness AUC"}
+
+
+def _cell(table: str, method: str, column: float) -> tuple:
+    """``(metric, method, n_skills, data_fraction)``: which trained models a table cell reads, and what of them."""
+    cell = next(c for c in ef.table_cells(table) if c.method == method and c.column == column)
+    return (layout.TABLE_SPECS[table]["metric"], method, cell.n_skills, cell.data_fraction)
+
+
 def _compare(values: TableValues, table: str, column: float, a: str, b: str, direction: str,
-             margin: float = 0.0) -> Comparison:
+             margin: float = 0.0, n_episodes: int | None = None) -> Comparison:
     label = ef.column_label(table, column) + ("" if layout.TABLE_SPECS[table]["axis"] == "n_skills" else " data")
-    paper_diff = paper_mean(table, a, column) - paper_mean(table, b, column)
+    paper_a, paper_b = paper_mean(table, a, column), paper_mean(table, b, column)
+    metric = layout.TABLE_SPECS[table]["metric"]
     return Comparison(f"{TABLE_LABELS[table]}, {label}", METHOD_LABELS[a], METHOD_LABELS[b], direction,
                       margin, values[table][(a, column)].tolist(), values[table][(b, column)].tolist(),
-                      paper_diff=paper_diff).judge()
+                      paper_diff=paper_a - paper_b, paper_a=paper_a, paper_b=paper_b,
+                      n_episodes=n_episodes if metric == "success_percent" else None,
+                      metric=METRIC_LABELS[metric], a_cell=_cell(table, a, column),
+                      b_cell=_cell(table, b, column)).judge()
 
 
-def fetchpush_claims(values: TableValues) -> list[ClaimResult]:
-    """Claims 1-4 (Tables Ia, Ib, IIa, IIb), each as its comparisons, judged."""
+def fetchpush_claims(values: TableValues, n_episodes: int | None = None, n_repeats: int = OC_REPEATS
+                     ) -> list[ClaimResult]:
+    """Claims 1-4 (Tables Ia, Ib, IIa, IIb), each as its comparisons, judged by the claim rule, with
+    its simulated error rates (:func:`claim_operating_characteristics`, ``n_repeats`` experiments).
+
+    ``n_episodes``: test episodes per model (the settings' ``evaluation.n_test_episodes``); the
+    success tables' intervals floor each arm's variance at their binomial variance (None: no floor).
+    """
     margin = ON_PAR_MARGIN_POINTS
-    claim1 = [_compare(values, "table_1a", c, "latent_pi", other, "greater")
+    n = n_episodes
+    claim1 = [_compare(values, "table_1a", c, "latent_pi", other, "greater", n_episodes=n)
               for c in (20, 100) for other in ("latent_p", "mdn")]
-    claim2 = [_compare(values, "table_1a", c, "latent_pi", other, "equal_or_less", margin)
+    claim2 = [_compare(values, "table_1a", c, "latent_pi", other, "equal_or_less", margin, n)
               for c in (5, 10) for other in ("latent_p", "mdn")]
     claim3 = []
     for table in ("table_1b", "table_2b"):
-        claim3 += [_compare(values, table, fraction, "latent_pi", other, "greater")
+        claim3 += [_compare(values, table, fraction, "latent_pi", other, "greater", n_episodes=n)
                    for fraction in (0.5, 0.75, 1.0) for other in ("latent_p", "mdn", "bc")]
-        claim3.append(_compare(values, table, 0.25, "latent_p", "latent_pi", "greater"))
-    claim4 = [_compare(values, "table_2a", c, "latent_pi", other, "greater")
+        claim3.append(_compare(values, table, 0.25, "latent_p", "latent_pi", "greater", n_episodes=n))
+    claim4 = [_compare(values, "table_2a", c, "latent_pi", other, "greater", n_episodes=n)
               for c in (20, 100) for other in ("latent_p", "mdn", "bc")]
-    claim4 += [_compare(values, "table_2a", c, "latent_p", "latent_pi", "equal_or_greater", margin)
+    claim4 += [_compare(values, "table_2a", c, "latent_p", "latent_pi", "equal_or_greater", margin, n)
                for c in (5, 10)]
     notes = {
         3: "Each method at the C the paper reports (MDN 10, latent P and PI 20), on success (Ib) and AUC (IIb).",
         4: "BC (no skills) is IIa's constant row and is compared at every C.",
     }
-    return [ClaimResult(number, CLAIM_TEXTS[number - 1], combine_verdicts(c.verdict for c in parts), parts,
-                        note=notes.get(number, ""))
+    return [decide_claim(number, CLAIM_TEXTS[number - 1], parts, note=notes.get(number, ""),
+                         **claim_operating_characteristics(parts, n_repeats, seed=number))
             for number, parts in enumerate((claim1, claim2, claim3, claim4), start=1)]
+
+
+@dataclass
+class PooledContrast:
+    """``a`` against ``b`` on one metric, pooled over the distinct cells of two tables: the mean over
+    strata (pairs of cells, each pair once) of ``mean(a) - mean(b)``, with its interval
+    (:func:`~latentpi_lite.core.statistics.contrast_interval`: a model shared by two strata counts
+    once, with the summed weight), the paper's own pooled difference over the same strata, and the
+    probability of improvement averaged over strata (rliable's pooling; a description at 3 seeds)."""
+
+    a_label: str
+    b_label: str
+    metric: str
+    tables: str                        # e.g. "Tables Ia and Ib"
+    strata: list[str]                  # e.g. "Table Ia, C = 5"
+    estimate: float
+    ci_low: float
+    ci_high: float
+    se: float
+    df: float
+    paper_estimate: float
+    mean_prob_improvement: float
+
+    @property
+    def contradicts_paper_size(self) -> bool:
+        return not self.ci_low <= self.paper_estimate <= self.ci_high
+
+
+POOLED_PAIRS = (("latent_pi", "latent_p"), ("latent_pi", "mdn"))
+POOLED_TABLES = {"success": ("table_1a", "table_1b"), "robustness AUC": ("table_2a", "table_2b")}
+
+
+def pooled_contrasts(values: TableValues, n_episodes: int | None = None) -> list[PooledContrast]:
+    """Latent PI - latent P and latent PI - MDN, on success (Tables Ia, Ib) and on AUC (IIa, IIb),
+    each pooled over its distinct strata (:class:`PooledContrast`); ``n_episodes`` floors the
+    success cells' variances as the comparisons' do. Cells with fewer than 2 seeds leave a contrast out."""
+    out = []
+    for metric, tables in POOLED_TABLES.items():
+        for a, b in POOLED_PAIRS:
+            strata: dict[tuple, tuple[str, float, float]] = {}
+            cells: dict[tuple, np.ndarray] = {}
+            for table in tables:
+                for column in layout.table_columns(table):
+                    key = (_cell(table, a, column), _cell(table, b, column))
+                    label = ef.column_label(table, column) + ("" if layout.TABLE_SPECS[table]["axis"] == "n_skills"
+                                                              else " data")
+                    if key not in strata:
+                        strata[key] = (f"{TABLE_LABELS[table]}, {label}", paper_mean(table, a, column),
+                                       paper_mean(table, b, column))
+                        cells.setdefault(key[0], values[table][(a, column)])
+                        cells.setdefault(key[1], values[table][(b, column)])
+            if min(len(v) for v in cells.values()) < 2:
+                continue
+            order = list(cells)
+            weights = np.zeros(len(order))
+            for a_cell, b_cell in strata:
+                weights[order.index(a_cell)] += 1 / len(strata)
+                weights[order.index(b_cell)] -= 1 / len(strata)
+            floor = n_episodes if metric == "success" else None
+            interval = statistics.contrast_interval([cells[c] for c in order], weights, 0.95, floor)
+            out.append(PooledContrast(
+                METHOD_LABELS[a], METHOD_LABELS[b], metric,
+                "Tables " + " and ".join(TABLE_LABELS[t].removeprefix("Table ") for t in tables),
+                [label for label, _, _ in strata.values()], interval["estimate"], interval["ci_low"],
+                interval["ci_high"], interval["se"], interval["df"],
+                float(np.mean([pa - pb for _, pa, pb in strata.values()])),
+                float(np.mean([statistics.probability_of_improvement(cells[ka], cells[kb]) for ka, kb in strata]))))
+    return out
 
 
 # ------------------------------------------------------------------------------ the letter claim
@@ -270,15 +492,15 @@ def letter_comparisons(results, space: str) -> list[Comparison]:
                 comparisons.append(Comparison(
                     f"Fig. 2 ({space}), letter {letter}, {kind} noise {level:g}",
                     "latent P distance", "latent PI distance", "greater", 0.0,
-                    p_values[:, index].tolist(), pi_values[:, index].tolist()).judge())
+                    p_values[:, index].tolist(), pi_values[:, index].tolist(),
+                    metric=f"Fréchet distance ({space})").judge())
     return comparisons
 
 
 def letter_claim(results) -> ClaimResult:
     """Claim 5, judged in latent space; the position-space comparisons ride along as checks."""
     parts = letter_comparisons(results, "latent")
-    return ClaimResult(5, CLAIM_TEXTS[4], combine_verdicts(c.verdict for c in parts), parts,
-                       checks=letter_comparisons(results, "position"),
+    return decide_claim(5, CLAIM_TEXTS[4], parts, checks=letter_comparisons(results, "position"),
                        note="Judged in each model's latent space (the paper's Fig. 2); the position-space "
                             "check uses the shared 3-D pen positions. The paper gives no numbers here.",
                        checks_title="Check in position space")
@@ -356,11 +578,13 @@ def disturbance_claim(records: Iterable[dict]) -> ClaimResult:
     kinds = list(next(iter(values["latent_pi"].values())))
     where = f"Table III, C = {DISTURBANCE_N_SKILLS}, {100 * DISTURBANCE_DATA_FRACTION:.0f} % data"
     main = Comparison(f"{where}, mean success over every disturbance kind and level", "latent PI", "latent P",
-                      "greater", 0.0, per_seed("latent_pi", kinds), per_seed("latent_p", kinds)).judge()
+                      "greater", 0.0, per_seed("latent_pi", kinds), per_seed("latent_p", kinds),
+                      metric="disturbance success").judge()
     checks = [Comparison(f"{where}, {kind.replace('_', ' ')} (mean over levels)", "latent PI", "latent P",
-                         "greater", 0.0, per_seed("latent_pi", [kind]), per_seed("latent_p", [kind])).judge()
+                         "greater", 0.0, per_seed("latent_pi", [kind]), per_seed("latent_p", [kind]),
+                         metric="disturbance success").judge()
               for kind in kinds]
-    return ClaimResult(6, CLAIM_TEXTS[5], combine_verdicts([main.verdict]), [main], checks=checks,
+    return decide_claim(6, CLAIM_TEXTS[5], [main], checks=checks,
                        note="Success rate (%) under each disturbance, averaged over every kind and level "
                             f"({', '.join(kinds)}); one value per model seed.",
                        checks_title="Per disturbance kind")
@@ -376,5 +600,6 @@ def judge_all(fetchpush_records: Sequence[dict], letter_records: Sequence[dict],
 
     values = fetchpush_table_values(fetchpush_records, fetchpush_settings)
     letter_results = letters_stats.collect_fig2(list(letter_records))
-    return (fetchpush_claims(values) + [letter_claim(letter_results)]
+    n_episodes = fetchpush_settings.evaluation.n_test_episodes
+    return (fetchpush_claims(values, n_episodes) + [letter_claim(letter_results)]
             + [disturbance_claim([*fetchpush_records, *disturbance_records])]), values

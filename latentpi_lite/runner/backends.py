@@ -1,17 +1,13 @@
-"""Where sweep jobs run: joblib backends (loky processes, Dask, Ray), the active options, interrupts.
+"""Where sweep jobs run: joblib backends (loky processes, Dask, Ray), and interrupts.
 
-:func:`sweep_options` hands ``n_jobs``, the backend and a scheduler address to every
-:func:`latentpi_lite.runner.sweep.run_jobs` call inside it and logs what each computed;
 :func:`cluster_backend` connects joblib to a Dask or Ray cluster (or a local one). SIGTERM in the
-main thread raises :class:`Terminated` (a ``KeyboardInterrupt``) while a sweep or an options
-block runs, and an interrupted sweep kills its loky workers and removes the claims they and it
-held (:func:`stop_workers_on_interrupt`).
+main thread raises :class:`Terminated` (a ``KeyboardInterrupt``) while a sweep (or any block under
+:func:`stop_workers_on_interrupt`, e.g. a ``reproduce`` stage) runs, and an interrupted sweep kills
+its loky workers and removes the claims they and it held.
 """
 
 from __future__ import annotations
 
-import contextvars
-import dataclasses
 import logging
 import os
 import signal
@@ -129,51 +125,5 @@ def cluster_backend(backend: str, n_jobs: int, scheduler_address: str | None = N
         if scheduler_address:
             raise ValueError(f"scheduler_address is only used by the 'dask' and 'ray' backends, not {backend!r}")
         yield
-
-
-@dataclasses.dataclass(frozen=True)
-class SweepOptions:
-    """How :func:`run_jobs` runs jobs when its caller does not say (see :func:`sweep_options`)."""
-
-    n_jobs: int = 1
-    backend: str = "loky"
-    scheduler_address: str | None = None
-
-
-ACTIVE_OPTIONS: contextvars.ContextVar[SweepOptions] = contextvars.ContextVar("sweep_options",
-                                                                               default=SweepOptions())
-ACTIVE_LOGS: contextvars.ContextVar[tuple[list, ...]] = contextvars.ContextVar("sweep_logs", default=())
-
-
-@contextmanager
-def sweep_options(n_jobs: int | None = None, backend: str | None = None,
-                  scheduler_address: str | None = None) -> Iterator[list[Any]]:
-    """Set the defaults of every :func:`run_jobs` call inside the block, and log what they did.
-
-    Arguments left None keep the enclosing defaults (outermost: 1 job, ``"loky"``, no address).
-    Yields a list that receives the :class:`SweepResults` of each ``run_jobs`` call made inside
-    the block (nested blocks log to every enclosing list), so a caller such as ``reproduce`` can
-    say what each stage computed and what it read from the cache. Inside the block SIGTERM and
-    Ctrl-C stop the local workers (:func:`stop_workers_on_interrupt`)::
-
-        with sweep_options(n_jobs=2, backend="dask") as log:
-            fetchpush_tables.table_1a("full")
-        print(sum(results.n_computed for results in log))
-    """
-    current = ACTIVE_OPTIONS.get()
-    options = SweepOptions(
-        n_jobs=current.n_jobs if n_jobs is None else n_jobs,
-        backend=current.backend if backend is None else backend,
-        scheduler_address=current.scheduler_address if scheduler_address is None else scheduler_address,
-    )
-    log: list[Any] = []
-    options_token = ACTIVE_OPTIONS.set(options)
-    logs_token = ACTIVE_LOGS.set((*ACTIVE_LOGS.get(), log))
-    try:
-        with stop_workers_on_interrupt():
-            yield log
-    finally:
-        ACTIVE_LOGS.reset(logs_token)
-        ACTIVE_OPTIONS.reset(options_token)
 
 

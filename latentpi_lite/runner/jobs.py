@@ -36,7 +36,6 @@ import numpy as np
 
 from latentpi_lite import config, validate
 
-from latentpi_lite import context
 from latentpi_lite.runner.code_versions import is_source_version
 
 logger = logging.getLogger("latentpi_lite.runner.sweep")
@@ -239,10 +238,9 @@ def input_hash(path: str | os.PathLike, hash_file: Callable[[Path], str]) -> str
     return _INPUT_HASHES[version]
 
 
-def result_path(job: Any, results_dir: str | os.PathLike | None = None) -> Path:
-    """``<results_dir>/<experiment>/<key>.json`` (``results_dir`` defaults to :func:`context.results_dir`)."""
-    root = Path(results_dir) if results_dir is not None else context.results_dir()
-    return root / job.experiment / f"{job_key(job)}.json"
+def result_path(job: Any, results_dir: str | os.PathLike) -> Path:
+    """``<results_dir>/<experiment>/<key>.json``."""
+    return Path(results_dir) / job.experiment / f"{job_key(job)}.json"
 
 
 # --------------------------------------------------------------------------- records

@@ -5,7 +5,7 @@ writes ``<results_dir>/<experiment>/<key>.json`` atomically, inside the worker, 
 ends; so an interrupted sweep loses at most the jobs that were running, and a rerun computes only
 what is missing. The parts: :mod:`~latentpi_lite.runner.jobs` (jobs, keys, records and their
 checks), :mod:`~latentpi_lite.runner.claims` (per-job claims shared by concurrent runs),
-:mod:`~latentpi_lite.runner.backends` (loky, Dask, Ray; :func:`sweep_options`; interrupts).
+:mod:`~latentpi_lite.runner.backends` (loky, Dask, Ray; interrupts).
 Their public names are importable from here.
 
 Jobs run through ``joblib.Parallel`` under ``joblib.parallel_config(backend=...)``: ``"loky"``
@@ -15,7 +15,6 @@ name. ``job_fn`` must be picklable: a module-level function.
 
 from __future__ import annotations
 
-import contextlib
 import functools
 import json
 import logging
@@ -29,10 +28,7 @@ from typing import Any, Callable, Iterable
 
 from latentpi_lite import config, provenance, validate
 
-from latentpi_lite import context
-
-from latentpi_lite.runner.backends import (ACTIVE_LOGS, ACTIVE_OPTIONS, SweepOptions, Terminated, cluster_backend,
-                                             stop_local_workers, stop_workers_on_interrupt, sweep_options)
+from latentpi_lite.runner.backends import Terminated, cluster_backend, stop_local_workers, stop_workers_on_interrupt
 from latentpi_lite.runner.claims import (CLAIM_TIMEOUT_S, claim_heartbeat, exit_with_parent, read_claim,
                                            release_claim, try_claim, claim_path, claim_stale_reason,
                                            describe_owner, release_claims)
@@ -41,10 +37,10 @@ from latentpi_lite.runner.jobs import (SAFE_NAME, RESULT_SCHEMA_VERSION, Job, Re
                                          result_problems)
 
 __all__ = ["CLAIM_TIMEOUT_S", "RESULT_SCHEMA_VERSION", "Job", "JobFailedError", "MissingResultsError", "ResultCheck",
-           "SweepOptions", "cached_records",
+           "cached_records",
            "SweepResults", "Terminated", "claim_path", "claim_stale_reason", "cluster_backend", "input_hash",
            "job_fields", "job_key", "load_results", "result_path", "result_problems", "run_jobs",
-           "stop_local_workers", "stop_workers_on_interrupt", "sweep_options"]
+           "stop_local_workers", "stop_workers_on_interrupt"]
 
 logger = logging.getLogger(__name__)
 
@@ -54,18 +50,15 @@ class JobFailedError(RuntimeError):
 
 @contextmanager
 def _job_environment(job: Any):
-    """Run under the job's profile (workers may have been started under another) and seed.
-
-    Seeds ``random``, numpy's global generator and torch's from ``job.seed`` (:func:`config.set_seed`)
-    so that a job that forgets to seed still gives the same numbers in whichever worker, backend
-    and order it runs. ``job_fn`` should still seed what it uses.
-    """
-    profile = getattr(job, "profile", None)
-    with context.profile_scope(profile) if profile in config.PROFILE_NAMES else contextlib.nullcontext():
-        seed = getattr(job, "seed", None)
-        if validate.is_int(seed) and seed >= 0:
-            config.set_seed(int(seed))
-        yield
+    """Seed ``random``, numpy's global generator and torch's from ``job.seed``
+    (:func:`config.set_seed`), so that a job that forgets to seed still gives the same numbers in
+    whichever worker, backend and order it runs. ``job_fn`` should still seed what it uses; what
+    it reads (folders, the profile) comes with the job and the bound ``job_fn``, never from the
+    worker's environment."""
+    seed = getattr(job, "seed", None)
+    if validate.is_int(seed) and seed >= 0:
+        config.set_seed(int(seed))
+    yield
 
 
 def _callable_name(fn: Callable) -> str:
@@ -172,10 +165,10 @@ class SweepResults(list):
                 f"{self.n_cached} cached{others}, {self.wall_time_s:.1f} s")
 
 
-def run_jobs(jobs: Iterable[Any], job_fn: Callable[[Any], dict], results_dir: str | os.PathLike | None = None,
-             n_jobs: int | None = None, backend: str | None = None, progress: bool = True,
+def run_jobs(jobs: Iterable[Any], job_fn: Callable[[Any], dict], results_dir: str | os.PathLike,
+             n_jobs: int = 1, backend: str = "loky", progress: bool = True,
              scheduler_address: str | None = None, check_result: ResultCheck | None = None,
-             claim_timeout_s: float = CLAIM_TIMEOUT_S) -> SweepResults:
+             claim_timeout_s: float = CLAIM_TIMEOUT_S, log: list | None = None) -> SweepResults:
     """Run ``job_fn`` on every job not cached yet; return every job's record in input order.
 
     ============ ================================================================================
@@ -185,19 +178,19 @@ def run_jobs(jobs: Iterable[Any], job_fn: Callable[[Any], dict], results_dir: st
                  duplicates are computed once
     job_fn       module-level (picklable) ``job_fn(job) -> dict`` of JSON-able values (numpy
                  scalars/arrays are converted): metrics, per-episode outcomes, timings, device
-    results_dir  cache root; default :func:`context.results_dir`
-    n_jobs       joblib's ``n_jobs`` (``1``: in this process, ``-1``: one per core); None: the
-                 active :func:`sweep_options` (default 1)
+    results_dir  cache root (a run's :attr:`RunContext.results_dir`: pass
+                 ``**ctx.sweep_args()``, which gives it with the four options below)
+    n_jobs       joblib's ``n_jobs`` (``1``: in this process, ``-1``: one per core)
     backend      joblib backend name: ``"loky"``, ``"threading"``, ``"multiprocessing"``, or a
-                 cluster backend, ``"dask"`` or ``"ray"`` (see :func:`cluster_backend`); None:
-                 the active :func:`sweep_options` (default ``"loky"``)
+                 cluster backend, ``"dask"`` or ``"ray"`` (see :func:`cluster_backend`)
     progress     show a tqdm bar over finished jobs
-    scheduler_address  ``"dask"``/``"ray"`` only: the cluster to use (default: the active
-                 :func:`sweep_options`, else a local one)
+    scheduler_address  ``"dask"``/``"ray"`` only: the cluster to use (None: a local one)
     check_result module-level ``check_result(job_fields, result) -> problems`` (see
                  :data:`ResultCheck`): a cached result with problems is logged and recomputed,
                  a computed one with problems fails its job (and is not cached)
     claim_timeout_s  seconds after which an unrefreshed claim is stale (:data:`CLAIM_TIMEOUT_S`)
+    log          a list the :class:`SweepResults` is appended to (None: none), e.g. a stage's
+                 :attr:`RunContext.job_log`
     returns      :class:`SweepResults`, a list of records (see the module docstring)
     ============ ================================================================================
 
@@ -205,18 +198,14 @@ def run_jobs(jobs: Iterable[Any], job_fn: Callable[[Any], dict], results_dir: st
     job fields match the job and its result passes ``check_result``; anything else (corrupt,
     partial, stale, out of range) is logged with its path and recomputed. A job another run has
     claimed is waited for and its record read (computed here if that run dies). ``job_fn`` runs
-    under ``job.profile`` with the global generators seeded from ``job.seed`` (with
-    ``backend="threading"`` the jobs share this process's profile and generators). If jobs
+    with the global generators seeded from ``job.seed`` (with ``backend="threading"`` the jobs
+    share this process's generators: ``job_fn`` must use its own seeded ones). If jobs
     raise, the other jobs still run and are cached, then :class:`JobFailedError` names the failed
     jobs (chained from the first job's exception, with its traceback in the message).
     """
     from tqdm.auto import tqdm
 
     jobs = list(jobs)
-    options = ACTIVE_OPTIONS.get()
-    n_jobs = options.n_jobs if n_jobs is None else n_jobs
-    backend = options.backend if backend is None else backend
-    scheduler_address = options.scheduler_address if scheduler_address is None else scheduler_address
     if not callable(job_fn):
         raise ValueError(f"job_fn must be callable, got {job_fn!r}")
     if check_result is not None and not callable(check_result):
@@ -228,19 +217,9 @@ def run_jobs(jobs: Iterable[Any], job_fn: Callable[[Any], dict], results_dir: st
     if isinstance(claim_timeout_s, bool) or not isinstance(claim_timeout_s, (int, float)) \
             or not claim_timeout_s > 0:
         raise ValueError(f"claim_timeout_s must be a positive number of seconds, got {claim_timeout_s!r}")
-    root = Path(results_dir) if results_dir is not None else context.results_dir()
-    if root.exists() and not root.is_dir():
-        raise ValueError(f"results_dir {root} exists and is not a folder")
-    if backend == "threading" and n_jobs != 1:
-        # Threads share os.environ: jobs cannot each switch the profile. (Nor do the global
-        # generators give per-job numbers: job_fn must use its own seeded generators.)
-        active = context.profile_name()
-        other = sorted({job.profile for job in jobs if getattr(job, "profile", None) not in (None, active)})
-        if other:
-            raise ValueError(
-                f"backend 'threading' runs jobs in this process's {context.profile_name()!r} profile; "
-                f"jobs with profile {other} need a process backend such as 'loky'"
-            )
+    if log is not None and not isinstance(log, list):
+        raise ValueError(f"log must be a list or None, got {log!r}")
+    root = validate.folder_argument(results_dir, "results_dir")
 
     start = time.perf_counter()
     keys = [job_key(job) for job in jobs]            # validates every job before anything runs
@@ -297,7 +276,7 @@ def run_jobs(jobs: Iterable[Any], job_fn: Callable[[Any], dict], results_dir: st
                            n_cached=n_cached + len(by_other), wall_time_s=wall_time_s,
                            n_by_other_runs=len(by_other))
     logger.info("sweep %s", results.summary())
-    for log in ACTIVE_LOGS.get():
+    if log is not None:
         log.append(results)
     return results
 
@@ -377,9 +356,9 @@ def _wait_for_claims(claimed: dict[str, Any], root: Path, check_result: ResultCh
     return free
 
 
-def load_results(results_dir: str | os.PathLike | None, experiment: str, strict: bool = True,
+def load_results(results_dir: str | os.PathLike, experiment: str, strict: bool = True,
                  check_result: ResultCheck | None = None) -> list[dict]:
-    """Every current record of ``experiment`` under ``results_dir`` (``None``: the default cache).
+    """Every current record of ``experiment`` under ``results_dir``.
 
     Records of an older :data:`RESULT_SCHEMA_VERSION` are skipped (stale, not wrong). A file
     that cannot be read as a record, or whose result fails ``check_result``, raises
@@ -389,8 +368,7 @@ def load_results(results_dir: str | os.PathLike | None, experiment: str, strict:
     """
     if not isinstance(experiment, str) or not SAFE_NAME.match(experiment):
         raise ValueError(f"experiment must be a folder name (letters, digits, '_', '-', '.'), got {experiment!r}")
-    root = Path(results_dir) if results_dir is not None else context.results_dir()
-    folder = root / experiment
+    folder = validate.folder_argument(results_dir, "results_dir") / experiment
     if not folder.is_dir():
         raise ValueError(f"no results for experiment {experiment!r}: {folder} is not a folder")
     records, bad = [], []
@@ -415,7 +393,7 @@ class MissingResultsError(LookupError):
     """Some of the jobs asked for have no valid cached record; the message says how many and which."""
 
 
-def cached_records(jobs: Iterable[Any], results_dir: str | os.PathLike | None = None,
+def cached_records(jobs: Iterable[Any], results_dir: str | os.PathLike,
                    check_result: ResultCheck | None = None) -> list[dict]:
     """The cached records of exactly ``jobs``, in their order, computing nothing.
 
@@ -423,7 +401,7 @@ def cached_records(jobs: Iterable[Any], results_dir: str | os.PathLike | None = 
     failing ``check_result``) raises :class:`MissingResultsError` naming the first few, so a
     reader never silently works from part of a sweep.
     """
-    root = Path(results_dir) if results_dir is not None else context.results_dir()
+    root = validate.folder_argument(results_dir, "results_dir")
     records, missing = [], []
     for job in jobs:
         path = result_path(job, root)

@@ -29,6 +29,7 @@ from __future__ import annotations
 import argparse
 import csv
 import io
+import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,9 +37,8 @@ from typing import Sequence
 
 import numpy as np
 
-from latentpi_lite import config, provenance
-
-from latentpi_lite import context
+from latentpi_lite import config
+from latentpi_lite.context import RunContext
 from latentpi_lite.core import metrics, statistics
 from latentpi_lite.experiments.fetchpush import calibrated
 from latentpi_lite.experiments.fetchpush import tables as ef
@@ -165,11 +165,13 @@ def calibrate_noise_grid(candidate_levels, bc_success_percent, n_levels: int = N
 # The stage: BC on the candidates (cached sweep jobs), the rule, the files
 # --------------------------------------------------------------------------------------------
 
-def calibration_jobs(settings: fs.FetchPushSettings, candidates=CANDIDATE_NOISE_LEVELS) -> list[sweep.Job]:
+def calibration_jobs(settings: fs.FetchPushSettings, results_dir: str | os.PathLike,
+                     candidates=CANDIDATE_NOISE_LEVELS) -> list[sweep.Job]:
     """BC at 100 % of the data, one job per seed, with the profile's settings but the candidate
-    grid (no disturbances): otherwise the models of Table Ib's BC row."""
+    grid (no disturbances): otherwise the models of Table Ib's BC row (demonstrations under
+    ``results_dir``)."""
     calibration = replace_fields(settings, {"evaluation.noise_levels": tuple(candidates)})
-    inputs = fj.job_inputs(calibration)
+    inputs = fj.job_inputs(calibration, results_dir)
     return [ef.make_job("bc", None, 1.0, seed, calibration.for_method("bc"), inputs) for seed in range(settings.n_seeds)]
 
 
@@ -221,44 +223,46 @@ def render_csv(choice: NoiseGridChoice, per_seed: np.ndarray) -> str:
 
 
 def write_noise_grid(choice: NoiseGridChoice, per_seed: np.ndarray, settings: fs.FetchPushSettings,
-                     command: str | None = None, wall_time_s: float | None = None) -> list[Path]:
-    """Write ``fetchpush_noise_grid.md`` and ``.csv`` into ``figures_dir()`` with provenance."""
+                     ctx: RunContext, wall_time_s: float | None = None) -> list[Path]:
+    """Write ``fetchpush_noise_grid.md`` and ``.csv`` into ``ctx.figures_dir`` with provenance."""
     details = {"settings": settings.as_params() | {"n_seeds": settings.n_seeds},
                "calibrated_noise_levels": list(choice.levels), "auc_ratio": choice.auc_ratio,
                "target_ratio": choice.target_ratio, "first_level_fraction": choice.first_level_fraction,
                "candidate_noise_levels": list(choice.candidates), "problems": list(choice.problems),
                "noise_channel_floor": fetchpush.NOISE_CHANNEL_FLOOR}
-    written = []
-    for suffix, text in ((".md", render_markdown(choice, per_seed, settings)), (".csv", render_csv(choice, per_seed))):
-        path = provenance.atomic_write_text(context.figures_dir() / f"{FILE_STEM}{suffix}", text)
-        provenance.write_provenance(path, command=command, wall_time_s=wall_time_s, **details)
-        written.append(path)
-    return written
+    return [ctx.write_text(f"{FILE_STEM}{suffix}", text, wall_time_s=wall_time_s, **details)
+            for suffix, text in ((".md", render_markdown(choice, per_seed, settings)),
+                                 (".csv", render_csv(choice, per_seed)))]
 
 
-def noise_grid(profile: str, command: str | None = None, n_jobs: int | None = None,
-               candidates: Sequence[float] = CANDIDATE_NOISE_LEVELS) -> StageOutput:
+def run_calibration(settings: fs.FetchPushSettings, ctx: RunContext,
+                    candidates: Sequence[float] = CANDIDATE_NOISE_LEVELS) -> sweep.SweepResults:
+    """Run (or read from ``ctx``'s cache) BC's :func:`calibration_jobs` on ``candidates``."""
+    fj.ensure_demonstrations(settings, ctx.results_dir)
+    return sweep.run_jobs(calibration_jobs(settings, ctx.results_dir, candidates), fj.job_function(ctx.results_dir),
+                          check_result=fj.check_fetchpush_result, **ctx.sweep_args())
+
+
+def noise_grid(ctx: RunContext, candidates: Sequence[float] = CANDIDATE_NOISE_LEVELS) -> StageOutput:
     """The calibration stage: BC's jobs on ``candidates`` (cached), :func:`calibrate_noise_grid`,
     the two files. Trains and evaluates BC only."""
     started = time.perf_counter()
-    settings = fs.sweep_settings(profile)
-    fj.ensure_demonstrations(settings)
-    records = sweep.run_jobs(calibration_jobs(settings, candidates), fj.run_fetchpush_job, n_jobs=n_jobs,
-                             check_result=fj.check_fetchpush_result)
+    settings = fs.sweep_settings(ctx.profile)
+    records = run_calibration(settings, ctx, candidates)
     per_seed = bc_candidate_success(records)
     choice = calibrate_noise_grid(candidates, per_seed)
-    files = write_noise_grid(choice, per_seed, settings, command=command, wall_time_s=time.perf_counter() - started)
+    files = write_noise_grid(choice, per_seed, settings, ctx, wall_time_s=time.perf_counter() - started)
     return StageOutput(files, {ef.EXPERIMENT: list(records)})
 
 
-def calibrate(profile: str, path: str | Path | None = None, allow_change: bool = False,
-              command: str | None = None, n_jobs: int | None = None,
+def calibrate(ctx: RunContext, path: str | Path | None = None, allow_change: bool = False,
               candidates: Sequence[float] = CANDIDATE_NOISE_LEVELS) -> Path:
     """Run the :func:`noise_grid` stage (cached) and write the grid it chose into the calibration
     file at ``path`` (default the package's, :data:`.calibrated.CALIBRATION_PATH`) with its
     provenance. Refuses (ValueError) a grid that differs from the file's, or one the rule could not
     meet, unless ``allow_change``. Returns the path."""
-    output = noise_grid(profile, command=command, n_jobs=n_jobs, candidates=candidates)
+    profile = ctx.profile
+    output = noise_grid(ctx, candidates=candidates)
     choice = calibrate_noise_grid(candidates, bc_candidate_success(output.records[ef.EXPERIMENT]))
     if choice.problems and not allow_change:
         raise ValueError(f"the noise grid's rule was not met ({'; '.join(choice.problems)}): not written "
@@ -277,7 +281,7 @@ def calibrate(profile: str, path: str | Path | None = None, allow_change: bool =
              "problems": list(choice.problems),
              "units": "noise std in units of each noised channel's training std"}
     return calibrated.write_values({"fetchpush.noise_levels": choice.levels}, {"fetchpush.noise_levels": stage},
-                                   path=path, allow_change=allow_change, command=command)
+                                   path=path, allow_change=allow_change, command=ctx.command)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -291,13 +295,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--allow-change", action="store_true",
                         help="with --calibrate: write a grid that differs from the file's (re-keys the tables' jobs)")
     args = parser.parse_args(argv)
-    profile = context.RunContext.from_environment(profile=args.profile).profile     # built once, here
-    context.set_profile(profile)
-    command = "python -m latentpi_lite.experiments.fetchpush.calibration"
+    ctx = RunContext.from_environment(profile=args.profile, n_jobs=args.jobs,          # built once, here
+                                      command="python -m latentpi_lite.experiments.fetchpush.calibration")
     if args.calibrate:
-        print(calibrate(profile, allow_change=args.allow_change, command=command, n_jobs=args.jobs))
+        print(calibrate(ctx, allow_change=args.allow_change))
         return 0
-    output = noise_grid(profile, command=command, n_jobs=args.jobs)
+    output = noise_grid(ctx)
     print("\n".join(str(path) for path in output.files))
     return 0
 

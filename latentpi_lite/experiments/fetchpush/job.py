@@ -8,7 +8,7 @@ for selection), and rolls it out on the fixed test episodes (``fetchpush.DEFAULT
 same for every method) at every level of the noise grid. Table I reads the clean success rate,
 Table II the robustness AUC (:func:`latentpi_lite.core.metrics.robustness_auc` over the grid).
 
-The demonstrations are collected once per profile under ``context.results_dir() / "fetchpush_demos"``
+The demonstrations are collected once per results cache, under ``<results_dir>/fetchpush_demos``
 (:func:`ensure_demonstrations`, written atomically); a job's key names them by content hash, with
 the robot model (:func:`job_inputs`). Which jobs the tables list, and their keys, is
 :mod:`latentpi_lite.experiments.fetchpush.tables`. Its settings: a
@@ -18,8 +18,9 @@ the robot model (:func:`job_inputs`). Which jobs the tables list, and their keys
 
 from __future__ import annotations
 
-import dataclasses
+import functools
 import logging
+import os
 import time
 from pathlib import Path
 
@@ -32,7 +33,6 @@ from latentpi_lite.experiments.fetchpush import protocol as protocol
 from latentpi_lite.experiments.fetchpush import settings as fs
 from latentpi_lite.experiments import methods
 from latentpi_lite import config
-from latentpi_lite import context
 from latentpi_lite.runner import sweep
 from latentpi_lite.tasks import fetchpush
 
@@ -48,18 +48,18 @@ INPUT_NAMES = ("train_demonstrations", "validation_demonstrations", "robot_model
 # Demonstrations (collected once per profile, cached as .npz)
 # --------------------------------------------------------------------------------------------
 
-def demonstrations_path(split: str, n_episodes: int) -> Path:
+def demonstrations_path(split: str, n_episodes: int, results_dir: str | os.PathLike) -> Path:
     """``<results_dir>/fetchpush_demos/<split>_<n>eps_v<format>.npz``; ``split`` is train or validation."""
     if split not in ("train", "validation"):
         raise ValueError(f"split must be 'train' or 'validation', got {split!r}")
-    return context.results_dir() / DEMOS_FOLDER / f"{split}_{int(n_episodes)}eps_v{fetchpush.FORMAT_VERSION}.npz"
+    return Path(results_dir) / DEMOS_FOLDER / f"{split}_{int(n_episodes)}eps_v{fetchpush.FORMAT_VERSION}.npz"
 
 
 def _split_range(split: str) -> fetchpush.SeedRange:
     return fetchpush.TRAIN_SEEDS if split == "train" else fetchpush.VALIDATION_SEEDS
 
 
-def ensure_demonstrations(settings: fs.FetchPushSettings) -> dict[str, Path]:
+def ensure_demonstrations(settings: fs.FetchPushSettings, results_dir: str | os.PathLike) -> dict[str, Path]:
     """Collect (first call) or check (later calls) the train and validation demonstration files.
 
     Train episodes come from env seeds ``TRAIN_SEEDS.start, ...``, validation ones from
@@ -70,7 +70,7 @@ def ensure_demonstrations(settings: fs.FetchPushSettings) -> dict[str, Path]:
     """
     paths = {}
     for split, n_episodes in (("train", settings.data.n_train_demos), ("validation", settings.data.n_validation_demos)):
-        path = demonstrations_path(split, n_episodes)
+        path = demonstrations_path(split, n_episodes, results_dir)
         if path.exists():
             try:
                 problem = None
@@ -95,15 +95,15 @@ def demonstration_hash(path: Path) -> str:
     return fetchpush.demonstrations_sha256(fetchpush.load_demonstrations(path))
 
 
-def job_inputs(settings: fs.FetchPushSettings) -> dict[str, str | None]:
+def job_inputs(settings: fs.FetchPushSettings, results_dir: str | os.PathLike) -> dict[str, str | None]:
     """The content hashes of what the jobs of ``settings`` read (:data:`INPUT_NAMES`): the two
-    demonstration files (``None`` for one not collected yet: such a job refuses to run) and the
-    FetchPush robot model the evaluation simulates."""
+    demonstration files under ``results_dir`` (``None`` for one not collected yet: such a job
+    refuses to run) and the FetchPush robot model the evaluation simulates."""
     return {
-        "train_demonstrations": sweep.input_hash(demonstrations_path("train", settings.data.n_train_demos),
+        "train_demonstrations": sweep.input_hash(demonstrations_path("train", settings.data.n_train_demos, results_dir),
                                                  demonstration_hash),
         "validation_demonstrations": sweep.input_hash(
-            demonstrations_path("validation", settings.data.n_validation_demos), demonstration_hash),
+            demonstrations_path("validation", settings.data.n_validation_demos, results_dir), demonstration_hash),
         "robot_model": fetchpush.robot_model_sha256(),
     }
 
@@ -122,14 +122,15 @@ def check_job_inputs(job: sweep.Job, train: fetchpush.Demonstrations,
                              "ensure_demonstrations()")
 
 
-def load_job_demonstrations(split: str, settings: fs.FetchPushSettings) -> fetchpush.Demonstrations:
+def load_job_demonstrations(split: str, settings: fs.FetchPushSettings,
+                            results_dir: str | os.PathLike) -> fetchpush.Demonstrations:
     """The cached demonstrations a job trains (``train``) or is checked (``validation``) on.
 
     Raises ValueError naming the file if it is missing (run :func:`ensure_demonstrations`) or
     unreadable, or if it holds another number of episodes than the settings say.
     """
     n_episodes = settings.data.n_train_demos if split == "train" else settings.data.n_validation_demos
-    path = demonstrations_path(split, n_episodes)
+    path = demonstrations_path(split, n_episodes, results_dir)
     if not path.exists():
         raise ValueError(f"{path}: no such demonstration file; ensure_demonstrations() collects it")
     demos = fetchpush.load_demonstrations(path)
@@ -150,36 +151,31 @@ def n_episodes_for_fraction(data_fraction: float, n_train_demos: int) -> int:
 # --------------------------------------------------------------------------------------------
 
 def model_config(method: str, n_skills: int | None, settings: fs.FetchPushSettings) -> ModelConfig:
-    """The :class:`~latentpi_lite.core.model_config.ModelConfig` of a method's job: ``settings.model`` with
-    the method's head and C (1 for BC, which has no skills); the action weight only for the heads
-    that read it, the window restart in training only for latent PI."""
-    method_entry = methods.get(method)
-    return dataclasses.replace(
-        settings.model, head=method_entry.head, n_skills=n_skills if n_skills is not None else 1,
-        action_weight=settings.model.action_weight if method_entry.uses("action_weight") else 1.0,
-        window_reset_in_training=settings.model.window_reset_in_training and method == "latent_pi")
+    """The :class:`~latentpi_lite.core.model_config.ModelConfig` of a method's job, built by the
+    method's registry entry from ``settings.model`` (:meth:`methods.Method.model_config`: its head
+    and C, 1 for BC, which has no skills)."""
+    return methods.get(method).model_config(settings.model, n_skills)
 
 
-def train_config(seed: int, settings: fs.FetchPushSettings) -> TrainConfig:
-    """The :class:`~latentpi_lite.core.train.TrainConfig` of a job: ``settings.train`` with its seed
-    (device "auto": CUDA when available, else the CPU, one thread per job)."""
-    return dataclasses.replace(settings.train, seed=seed)
+def train_config(method: str, seed: int, settings: fs.FetchPushSettings) -> TrainConfig:
+    """The :class:`~latentpi_lite.core.train.TrainConfig` of a method's job, built by the method's
+    registry entry from ``settings.train`` (:meth:`methods.Method.train_config`: with the job's
+    seed; device "auto": CUDA when available, else the CPU, one thread per job)."""
+    return methods.get(method).train_config(settings.train, seed)
 
 
 def train_model(method: str, n_skills: int | None, data_fraction: float, seed: int,
-                settings: fs.FetchPushSettings, train: fetchpush.Demonstrations | None = None,
-                snapshots: tuple[int, ...] = ()):
-    """Train one model on the cached demonstrations (``train``: already loaded ones); returns the
-    fitted :class:`Trainer` (with ``snapshots``: its parameters after those numbers of updates,
-    :meth:`Trainer.fit`)."""
+                settings: fs.FetchPushSettings, train: fetchpush.Demonstrations, snapshots: tuple[int, ...] = ()):
+    """Train one model on the first episodes of the training demonstrations ``train``
+    (:func:`load_job_demonstrations`); returns the fitted :class:`Trainer` (with ``snapshots``: its
+    parameters after those numbers of updates, :meth:`Trainer.fit`)."""
     from latentpi_lite.core.train import Trainer
 
-    train = load_job_demonstrations("train", settings) if train is None else train
     demos = train.subset(np.arange(n_episodes_for_fraction(data_fraction, settings.data.n_train_demos)))
     obs, actions = demos.padded()                                  # (E, 50, 28), (E, 50, 3)
     mask = np.ones(obs.shape[:2], dtype=bool)
     config.set_seed(seed)
-    trainer = Trainer(model_config(method, n_skills, settings), train_config(seed, settings))
+    trainer = Trainer(model_config(method, n_skills, settings), train_config(method, seed, settings))
     trainer.fit(obs, actions, mask, snapshots=snapshots)
     return trainer
 
@@ -193,8 +189,10 @@ def validation_action_error(trainer, validation: fetchpush.Demonstrations) -> fl
     return float(np.mean(np.sum((np.clip(predicted, -1.0, 1.0) - actions) ** 2, axis=-1)))
 
 
-def run_fetchpush_job(job: sweep.Job) -> dict:
-    """Train, check and evaluate one model; the sweep runner caches what this returns.
+def run_fetchpush_job(job: sweep.Job, results_dir: str | os.PathLike) -> dict:
+    """Train, check and evaluate one model on the demonstrations cached under ``results_dir``;
+    the sweep runner caches what this returns (bind the folder:
+    ``functools.partial(run_fetchpush_job, results_dir=...)``, :func:`job_function`).
 
     Returns (JSON-able): what :func:`~latentpi_lite.experiments.fetchpush.protocol.evaluate_policy` measures
     (``success_percent``, clean, Table I; ``robustness_auc``, Table II; the noise grid, its
@@ -212,12 +210,13 @@ def run_fetchpush_job(job: sweep.Job) -> dict:
     settings = fs.FetchPushSettings.from_job(settings_job)
     # jobs run one per core (--jobs N): one thread each, for the training's own count too
     with config.torch_threads(settings.train.threads):
-        return _run_fetchpush_job(job, settings, disturbance_grid) | {"torch_threads": torch.get_num_threads()}
+        return _run_fetchpush_job(job, settings, disturbance_grid, results_dir) | {"torch_threads": torch.get_num_threads()}
 
 
-def _run_fetchpush_job(job: sweep.Job, settings: fs.FetchPushSettings, disturbance_grid: dict) -> dict:
-    train = load_job_demonstrations("train", settings)
-    validation = load_job_demonstrations("validation", settings)
+def _run_fetchpush_job(job: sweep.Job, settings: fs.FetchPushSettings, disturbance_grid: dict,
+                       results_dir: str | os.PathLike) -> dict:
+    train = load_job_demonstrations("train", settings, results_dir)
+    validation = load_job_demonstrations("validation", settings, results_dir)
     check_job_inputs(job, train, validation)
     started = time.perf_counter()
     trainer = train_model(job.method, job.n_skills, job.data_fraction, job.seed, settings, train)
@@ -241,6 +240,12 @@ def _run_fetchpush_job(job: sweep.Job, settings: fs.FetchPushSettings, disturban
         "eval_wall_time_s": eval_wall_time_s,
         "device": str(trainer.device),
     }
+
+
+def job_function(results_dir: str | os.PathLike):
+    """``run_fetchpush_job`` with its demonstrations folder bound: the picklable ``job_fn`` of
+    :func:`latentpi_lite.runner.sweep.run_jobs` for the jobs listed under ``results_dir``."""
+    return functools.partial(run_fetchpush_job, results_dir=Path(results_dir))
 
 
 _COUNT = schema.Number(0, integer=True)

@@ -80,8 +80,9 @@ def _full_train() -> TrainConfig:
 
 
 #: Adam updates per model (training study: docs/decisions.md, 'Training study'): the full profile's
-#: default, which each table job replaces by its method's budget (:data:`FULL_METHOD_UPDATES`);
-#: the paper profile's is the studied plateau, the same for every method.
+#: default, which each table job replaces by its method's budget (:data:`FULL_METHOD_UPDATES`).
+#: The paper profile's is a protocol choice, not a calibrated value: one budget for every method,
+#: the last checkpoint of the training study's curves (at or past every method's measured plateau).
 FULL_UPDATES = 6000
 PAPER_UPDATES = 12000
 #: The full profile's budget per method, by the training study's rule (the first checkpoint within
@@ -90,6 +91,9 @@ PAPER_UPDATES = 12000
 FULL_METHOD_UPDATES: tuple[tuple[str, int], ...] = calibrated.load().method_updates
 
 
+#: The parts of the settings every job reads whatever its method (all their fields are in its
+#: params); of the model and training parts, a job's params hold what its method reads.
+EVERY_JOB_READS = ("data", "evaluation")
 #: Model and training fields that are properties of a job, not of the settings (its method, C, seed)
 #: or of where it runs (the device): left out of a job's params.
 _PER_JOB = {"model": ("head", "n_skills"), "train": ("seed", "device")}
@@ -102,9 +106,10 @@ class FetchPushSettings:
     ``model``: a :class:`~latentpi_lite.core.model_config.ModelConfig` whose ``head`` and ``n_skills`` each
     job sets; ``train``: a :class:`~latentpi_lite.core.train.TrainConfig` whose ``seed`` each job
     sets; ``data``: the demonstrations; ``evaluation``: test episodes and the noise grid. A job's
-    ``params`` are these parts flattened to dotted names (``"model.integral_window"``), less the
-    fields its method does not read (:data:`latentpi_lite.experiments.methods.METHODS`), so changing
-    one re-runs exactly the jobs that read it. Lengths in metres, actions in the env's [-1, 1]
+    ``params`` are these parts flattened to dotted names (``"model.integral_window"``): all of
+    ``data`` and ``evaluation``, and of ``model`` and ``train`` the fields its method reads
+    (:attr:`latentpi_lite.experiments.methods.Method.reads`), so changing one re-runs exactly the
+    jobs that read it. Lengths in metres, actions in the env's [-1, 1]
     displacement units. Why each value: docs/decisions.md, 'Experiments'.
     """
 
@@ -170,22 +175,23 @@ class FetchPushSettings:
         return {f"{part}.{name}": value for part, fields in self.parts().items() for name, value in fields.items()}
 
     def job_params(self, method: str) -> dict[str, Any]:
-        """The ``params`` of a ``method``'s jobs: :meth:`as_params` without the settings the method
-        does not read (:attr:`methods.Method.unused_settings`), so changing e.g. the integral window
-        re-runs the latent PI jobs only, and BC's cached results stay valid."""
-        unused = set(methods.get(method).unused_settings)
-        return {name: value for name, value in self.as_params().items() if name.split(".", 1)[1] not in unused}
+        """The ``params`` of a ``method``'s jobs: of :meth:`as_params`, every data and evaluation
+        setting (:data:`EVERY_JOB_READS`) and the model and training settings the method reads
+        (:attr:`methods.Method.reads`), so changing e.g. the integral window re-runs the latent PI
+        jobs only, and BC's cached results stay valid."""
+        reads = set(methods.get(method).reads)
+        return {name: value for name, value in self.as_params().items()
+                if name.split(".", 1)[0] in EVERY_JOB_READS or name in reads}
 
     @classmethod
     def from_job(cls, job: sweep.Job) -> "FetchPushSettings":
-        """The settings a job was made with (``n_seeds``: 1). Settings its method does not read are
-        not in its params; they keep the class defaults (never read)."""
+        """The settings a job was made with (``n_seeds``: 1): exactly :meth:`job_params` of its
+        method is expected. Settings its method does not read keep the class defaults (never read)."""
         values = dict(job.params)
         optional = {"train.threads"}               # a param only when not 1 (TrainConfig.to_dict)
-        known = set(cls().as_params()) | optional
-        unknown = set(values) - known
-        unused = set(methods.METHODS[job.method].unused_settings) if job.method in methods.METHODS else set()
-        missing = {name for name in known - set(values) - optional if name.split(".", 1)[1] not in unused}
+        expected = set(cls().job_params(job.method))
+        unknown = set(values) - expected - optional
+        missing = expected - set(values)
         if missing or unknown:
             raise ValueError(f"job params do not describe FetchPushSettings: missing {sorted(missing)}, "
                              f"unknown {sorted(unknown)} in {job!r}")

@@ -27,16 +27,18 @@ parameters the trainer keeps (``TrainConfig.select_by``), so the selection rules
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
+import os
 import time
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from latentpi_lite import config
-
-from latentpi_lite import context
+from latentpi_lite.context import RunContext
 from latentpi_lite.core import schema
 from latentpi_lite.experiments.fetchpush import job as fj
 from latentpi_lite.experiments.fetchpush import settings as fs
@@ -73,7 +75,7 @@ STUDY_PREFIX = "study."
 # --------------------------------------------------------------------------------------------
 
 def make_job(part: str, method: str, n_skills: int | None, data_fraction: float, seed: int,
-             recipe: fs.FetchPushSettings, study: tss.StudySettings, inputs: dict | None = None,
+             recipe: fs.FetchPushSettings, study: tss.StudySettings, inputs: dict,
              variant: str | None = None) -> sweep.Job:
     """One study job: ``recipe``'s job params plus the study's (``study.part``, checkpoints, rollouts)."""
     params = recipe.job_params(method) | {
@@ -81,43 +83,47 @@ def make_job(part: str, method: str, n_skills: int | None, data_fraction: float,
         f"{STUDY_PREFIX}n_validation_rollouts": study.n_validation_rollouts}
     return sweep.Job(experiment=EXPERIMENT, task=TASK, method=method, n_skills=n_skills,
                      data_fraction=float(data_fraction), seed=seed, profile=study.profile, params=params,
-                     inputs=fj.job_inputs(recipe) if inputs is None else inputs,
+                     inputs=inputs,
                      code_version=code_versions.code_version(EXPERIMENT, CODE_VERSION, CODE_ROOTS))
 
 
-def size_jobs(study: tss.StudySettings) -> list[sweep.Job]:
+def size_jobs(study: tss.StudySettings, results_dir: str | os.PathLike) -> list[sweep.Job]:
+    """The size part's jobs (BC on nested fractions of the size pool), keyed by the demonstrations
+    under ``results_dir``; so are the other parts'."""
     recipe = study.part_recipe("size")
-    inputs = fj.job_inputs(recipe)
+    inputs = fj.job_inputs(recipe, results_dir)
     return [make_job("size", "bc", None, size / study.size_pool, seed, recipe, study, inputs)
             for size in study.sizes() for seed in range(study.size_seeds)]
 
 
-def weight_jobs(study: tss.StudySettings, n_demos: int) -> list[sweep.Job]:
+def weight_jobs(study: tss.StudySettings, n_demos: int, results_dir: str | os.PathLike) -> list[sweep.Job]:
     jobs = []
     for weight in study.action_weights:
         recipe = study.part_recipe("weight", n_demos, weight)
-        inputs = fj.job_inputs(recipe)
+        inputs = fj.job_inputs(recipe, results_dir)
         jobs += [make_job("weight", method, c, 1.0, seed, recipe, study, inputs)
                  for method, c in WEIGHT_METHODS for seed in range(study.n_seeds)]
     for weight in study.cause_action_weights:
         recipe = study.part_recipe("weight", n_demos, weight, cause=True)
-        jobs += [make_job("weight", method, c, 1.0, seed, recipe, study, fj.job_inputs(recipe))
+        jobs += [make_job("weight", method, c, 1.0, seed, recipe, study, fj.job_inputs(recipe, results_dir))
                  for method, c in CAUSE_METHODS for seed in range(study.n_seeds)]
     return jobs
 
 
-def curve_jobs(study: tss.StudySettings, n_demos: int, action_weight: float) -> list[sweep.Job]:
+def curve_jobs(study: tss.StudySettings, n_demos: int, action_weight: float,
+               results_dir: str | os.PathLike) -> list[sweep.Job]:
     recipe = study.part_recipe("curve", n_demos, action_weight)
-    inputs = fj.job_inputs(recipe)
+    inputs = fj.job_inputs(recipe, results_dir)
     return [make_job("curve", method, c, 1.0, seed, recipe, study, inputs)
             for method, c in CURVE_METHODS for seed in range(study.n_seeds)]
 
 
-def variant_jobs(study: tss.StudySettings, n_demos: int, action_weight: float) -> list[sweep.Job]:
+def variant_jobs(study: tss.StudySettings, n_demos: int, action_weight: float,
+                 results_dir: str | os.PathLike) -> list[sweep.Job]:
     jobs = []
     for variant in tss.VARIANTS:
         recipe = study.part_recipe("variant", n_demos, action_weight, variant)
-        inputs = fj.job_inputs(recipe)
+        inputs = fj.job_inputs(recipe, results_dir)
         jobs += [make_job("variant", method, c, 1.0, seed, recipe, study, inputs, variant)
                  for method, c in VARIANT_METHODS for seed in range(study.n_seeds)]
     return jobs
@@ -160,7 +166,7 @@ def _evaluate(trainer, n_test: int, n_rollouts: int, validation) -> dict[str, fl
             "mse": fj.validation_action_error(trainer, validation)}
 
 
-def run_study_job(job: sweep.Job) -> dict:
+def run_study_job(job: sweep.Job, results_dir: str | os.PathLike) -> dict:
     """Train one model for ``max(checkpoints)`` updates and evaluate it at each checkpoint and at
     the trainer's kept epoch. Returns (JSON-able) per checkpoint ``test_success_percent``,
     ``validation_rollout_success_percent``, ``validation_action_mse``; the same three as
@@ -173,8 +179,8 @@ def run_study_job(job: sweep.Job) -> dict:
     settings, study = split_job(job)
     checkpoints = list(study["checkpoints"])
     torch.set_num_threads(settings.train.threads)   # the jobs train and evaluate on this count
-    train = fj.load_job_demonstrations("train", settings)
-    validation = fj.load_job_demonstrations("validation", settings)
+    train = fj.load_job_demonstrations("train", settings, results_dir)
+    validation = fj.load_job_demonstrations("validation", settings, results_dir)
     fj.check_job_inputs(job, train, validation)
     n_episodes = fj.n_episodes_for_fraction(job.data_fraction, settings.data.n_train_demos)
     n_fit = n_episodes - (max(1, round(settings.train.val_fraction * n_episodes)) if n_episodes >= 2 else 0)
@@ -189,7 +195,8 @@ def run_study_job(job: sweep.Job) -> dict:
     probe_mask = np.ones(probe[0].shape[:2], dtype=bool)
     if latent:                  # the same initial parameters train_model starts from
         config.set_seed(job.seed)
-        initial = Trainer(fj.model_config(job.method, job.n_skills, settings), fj.train_config(job.seed, settings))
+        initial = Trainer(fj.model_config(job.method, job.n_skills, settings),
+                          fj.train_config(job.method, job.seed, settings))
         demo_obs = torch.as_tensor(demos.padded()[0]).float()
         initial.model.normalizer.fit(demo_obs, torch.ones(demo_obs.shape[:2], dtype=torch.bool))
         gradient_norms["initial"] = encoder_gradient_norms(initial.model, *probe, probe_mask)
@@ -329,10 +336,10 @@ def plateau(result: dict) -> float:
     return float(result["kept_test_success_percent"])
 
 
-def bc_sizes(study: tss.StudySettings, records: list[dict]) -> dict[int, list[float]]:
-    """``{size: [plateau per seed]}`` of the size part."""
+def bc_sizes(study: tss.StudySettings, records: list[dict], results_dir: str | os.PathLike) -> dict[int, list[float]]:
+    """``{size: [plateau per seed]}`` of the size part (its jobs listed under ``results_dir``)."""
     out: dict[int, list[float]] = {}
-    for job in size_jobs(study):
+    for job in size_jobs(study, results_dir):
         size = fj.n_episodes_for_fraction(job.data_fraction, study.size_pool)
         out.setdefault(size, []).append(plateau(_result(records, job)))
     return out
@@ -345,11 +352,12 @@ def paper_bc_row() -> tuple[float, ...]:
     return tuple(row[fraction][0] for fraction in tss.DATA_FRACTIONS)
 
 
-def choose_n_demos(study: tss.StudySettings, records: list[dict]) -> tuple[int, dict[int, float]]:
+def choose_n_demos(study: tss.StudySettings, records: list[dict],
+                   results_dir: str | os.PathLike) -> tuple[int, dict[int, float]]:
     """The candidate N whose BC row (plateaus at 25 / 50 / 75 / 100 % of N, seed means) is closest
     to :func:`paper_bc_row` by root mean square; ties go to the smaller N. Returns N and
     ``{candidate: rms}``."""
-    means = {size: float(np.mean(values)) for size, values in bc_sizes(study, records).items()}
+    means = {size: float(np.mean(values)) for size, values in bc_sizes(study, records, results_dir).items()}
     distances = {}
     target = np.array(paper_bc_row())
     for n in study.n_demos_candidates:
@@ -358,14 +366,14 @@ def choose_n_demos(study: tss.StudySettings, records: list[dict]) -> tuple[int, 
     return min(distances, key=lambda n: (distances[n], n)), distances
 
 
-def choose_action_weight(study: tss.StudySettings, records: list[dict], n_demos: int
-                         ) -> tuple[float, dict[float, float]]:
+def choose_action_weight(study: tss.StudySettings, records: list[dict], n_demos: int,
+                         results_dir: str | os.PathLike) -> tuple[float, dict[float, float]]:
     """The lambda with the highest mean validation-rollout success at the last weight checkpoint,
     over latent P and latent PI and every seed; ties go to the smaller lambda. Returns it and
     ``{lambda: mean validation success}``."""
     scores: dict[float, list[float]] = {}
     floor = study.recipe.model.normalizer_std_floor
-    for job in weight_jobs(study, n_demos):
+    for job in weight_jobs(study, n_demos, results_dir):
         if dict(job.params)["model.normalizer_std_floor"] != floor:
             continue                                         # the cause arm does not choose
         weight = float(dict(job.params)["model.action_weight"])
@@ -383,33 +391,32 @@ class StudyResults:
     action_weight: float
     action_weight_scores: dict[float, float]
     records: dict[str, list[dict]]
+    results_dir: Path                 # the cache the jobs were listed (keyed) and run under
 
     def all_records(self) -> list[dict]:
         return [record for part in tss.PARTS for record in self.records.get(part, [])]
 
 
-def run_study(study: tss.StudySettings, n_jobs: int | None = None, progress: bool = True,
+def run_study(study: tss.StudySettings, ctx: RunContext, progress: bool = True,
               with_variants: bool = True) -> StudyResults:
-    """The parts in order, each rule applied to the part before (cached, resumable). Runs under
-    the study's profile (``context.profile_scope``): its demonstrations and results cache are the
-    full profile's when called from the paper profile."""
-    with context.profile_scope(study.profile):
-        return _run_study(study, n_jobs, progress, with_variants)
+    """The parts in order, each rule applied to the part before (cached in ``ctx``'s results
+    folder, resumable). The jobs carry the study's own profile (``study.profile``: the full
+    profile's study when the paper profile calls it)."""
+    root = ctx.results_dir
+    job_fn = functools.partial(run_study_job, results_dir=root)
 
-
-def _run_study(study: tss.StudySettings, n_jobs: int | None, progress: bool, with_variants: bool) -> StudyResults:
     def run(recipe: fs.FetchPushSettings, make_jobs) -> list[dict]:
-        fj.ensure_demonstrations(recipe)              # first: the jobs' keys name the files' hashes
-        return list(sweep.run_jobs(make_jobs(), run_study_job, n_jobs=n_jobs, progress=progress,
-                                   check_result=check_study_result))
+        fj.ensure_demonstrations(recipe, root)        # first: the jobs' keys name the files' hashes
+        return list(sweep.run_jobs(make_jobs(), job_fn, progress=progress, check_result=check_study_result,
+                                   **ctx.sweep_args()))
 
-    records = {"size": run(study.part_recipe("size"), lambda: size_jobs(study))}
-    n_demos, distances = choose_n_demos(study, records["size"])
-    records["weight"] = run(study.part_recipe("weight", n_demos), lambda: weight_jobs(study, n_demos))
-    weight, scores = choose_action_weight(study, records["weight"], n_demos)
+    records = {"size": run(study.part_recipe("size"), lambda: size_jobs(study, root))}
+    n_demos, distances = choose_n_demos(study, records["size"], root)
+    records["weight"] = run(study.part_recipe("weight", n_demos), lambda: weight_jobs(study, n_demos, root))
+    weight, scores = choose_action_weight(study, records["weight"], n_demos, root)
     records["curve"] = run(study.part_recipe("curve", n_demos, weight),
-                           lambda: curve_jobs(study, n_demos, weight))
+                           lambda: curve_jobs(study, n_demos, weight, root))
     if with_variants:
         records["variant"] = run(study.part_recipe("curve", n_demos, weight),
-                                 lambda: variant_jobs(study, n_demos, weight))
-    return StudyResults(n_demos, distances, weight, scores, records)
+                                 lambda: variant_jobs(study, n_demos, weight, root))
+    return StudyResults(n_demos, distances, weight, scores, records, Path(root))

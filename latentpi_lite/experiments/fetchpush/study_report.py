@@ -18,9 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from latentpi_lite import provenance
-
-from latentpi_lite import context
+from latentpi_lite.context import RunContext
 from latentpi_lite.experiments import methods, paper
 from latentpi_lite.experiments.fetchpush import calibrated
 from latentpi_lite.experiments.fetchpush import study as ts
@@ -209,7 +207,7 @@ def plot_study(study: tss.StudySettings, results: ts.StudyResults):
     ax.legend(fontsize=8, loc="lower right")
 
     ax = axes[1]
-    sizes = ts.bc_sizes(study, results.records["size"])
+    sizes = ts.bc_sizes(study, results.records["size"], results.results_dir)
     xs = np.array(sorted(sizes))
     ax.plot(xs, [np.mean(sizes[x]) for x in xs], color=colours["bc"], marker="o", label="BC plateau (ours)")
     for x in xs:
@@ -258,7 +256,7 @@ def render_markdown(study: tss.StudySettings, results: ts.StudyResults, toleranc
              f"BC plateau = test success of the parameters early stopping keeps (best validation loss) "
              f"over {study.size_checkpoints[-1]} updates, {study.size_seeds} seeds.", "",
              "| demonstrations | BC plateau per seed | mean |", "|---|---|---|"]
-    sizes = ts.bc_sizes(study, results.records["size"])
+    sizes = ts.bc_sizes(study, results.records["size"], results.results_dir)
     for size in sorted(sizes):
         lines.append(f"| {size} | {', '.join(f'{v:.1f}' for v in sizes[size])} | {np.mean(sizes[size]):.1f} |")
     lines += ["", "Root-mean-square distance of BC's row (25 / 50 / 75 / 100 % of N) from the paper's "
@@ -330,34 +328,31 @@ def render_markdown(study: tss.StudySettings, results: ts.StudyResults, toleranc
     return "\n".join(lines) + "\n"
 
 
-def convergence(profile: str, command: str | None = None, n_jobs: int | None = None,
-                study: tss.StudySettings | None = None, progress: bool = True) -> StageOutput:
-    """The ``convergence`` stage: run (or read) the study, write ``convergence.csv``, ``.png``
-    and ``.md`` into ``figures_dir()`` with provenance."""
+def convergence(ctx: RunContext, study: tss.StudySettings | None = None, progress: bool = True) -> StageOutput:
+    """The ``convergence`` stage: run (or read) the study (the profile's, :func:`.study_settings.study_settings`:
+    the paper profile's is the full profile's), write ``convergence.csv``, ``.png`` and ``.md``
+    into ``ctx.figures_dir`` with provenance."""
     started = time.perf_counter()
-    study = tss.study_settings(profile) if study is None else study
-    with context.profile_scope(study.profile):      # the paper profile reads the full profile's study
-        return _write_outputs(study, ts.run_study(study, n_jobs=n_jobs, progress=progress), command, started)
+    study = tss.study_settings(ctx.profile) if study is None else study
+    return write_outputs(study, ts.run_study(study, ctx, progress=progress), ctx, started)
 
 
-def _write_outputs(study: tss.StudySettings, results: ts.StudyResults, command: str | None,
-                   started: float) -> StageOutput:
+def write_outputs(study: tss.StudySettings, results: ts.StudyResults, ctx: RunContext,
+                  started: float | None = None) -> StageOutput:
+    """Write the study's three files (``convergence.csv``, ``.md``, ``.png``) into ``ctx.figures_dir``
+    with provenance (wall time since ``started``, a ``time.perf_counter()`` value, if given)."""
     import matplotlib.pyplot as plt
 
     settings = study.recipe.as_params() | {
         "checkpoints": list(study.checkpoints), "n_seeds": study.n_seeds, "size_pool": study.size_pool,
         "n_demos_candidates": list(study.n_demos_candidates), "action_weights": list(study.action_weights),
         "chosen_n_demos": results.n_demos, "chosen_action_weight": results.action_weight}
-    wall = time.perf_counter() - started
-    files = []
-    for name, text in (("convergence.csv", render_csv(curve_rows(results.all_records()))),
-                       ("convergence.md", render_markdown(study, results))):
-        path = provenance.atomic_write_text(context.figures_dir() / name, text)
-        provenance.write_provenance(path, command=command, wall_time_s=wall, settings=settings)
-        files.append(path)
+    wall = None if started is None else time.perf_counter() - started
+    files = [ctx.write_text(name, text, wall_time_s=wall, settings=settings)
+             for name, text in (("convergence.csv", render_csv(curve_rows(results.all_records()))),
+                                ("convergence.md", render_markdown(study, results)))]
     figure = plot_study(study, results)
-    files.append(provenance.save_figure(figure, "convergence.png", command=command, wall_time_s=wall,
-                                        settings=settings))
+    files.append(ctx.save_figure(figure, "convergence.png", wall_time_s=wall, settings=settings))
     plt.close(figure)
     return StageOutput(files, {ts.EXPERIMENT: results.all_records()})
 
@@ -371,15 +366,14 @@ def calibrated_values(results: ts.StudyResults, tolerance: float = 3.0) -> dict[
                                               if name in budgets)}
 
 
-def calibrate(profile: str, path=None, allow_change: bool = False, command: str | None = None,
-              n_jobs: int | None = None, study: tss.StudySettings | None = None, progress: bool = True,
-              tolerance: float = 3.0):
+def calibrate(ctx: RunContext, path=None, allow_change: bool = False, study: tss.StudySettings | None = None,
+              progress: bool = True, tolerance: float = 3.0):
     """Run (or read) the study and write its choices (:func:`calibrated_values`) into the
     calibration file at ``path`` (default the package's, :data:`.calibrated.CALIBRATION_PATH`),
     with their provenance. Refuses (ValueError) a value that differs from the file's unless
     ``allow_change`` (a changed N, lambda or budget re-keys every table job). Returns the path."""
-    study = tss.study_settings(profile) if study is None else study
-    results = ts.run_study(study, n_jobs=n_jobs, progress=progress)
+    study = tss.study_settings(ctx.profile) if study is None else study
+    results = ts.run_study(study, ctx, progress=progress)
     values = calibrated_values(results, tolerance)
     budgets = plateau_budgets(results.records["curve"], tolerance)
     common = {"profile": study.profile, "figure": "figures/convergence.md"}
@@ -403,4 +397,4 @@ def calibrate(profile: str, path=None, allow_change: bool = False, command: str 
             "records": f"results/{study.profile}/{ts.EXPERIMENT} (curve part)",
             "measured": {"plateau_percent": {name: budget["plateau"] for name, budget in budgets.items()}}},
     }
-    return calibrated.write_values(values, stages, path=path, allow_change=allow_change, command=command)
+    return calibrated.write_values(values, stages, path=path, allow_change=allow_change, command=ctx.command)

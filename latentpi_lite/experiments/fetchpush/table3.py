@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import csv
 import io
+import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,9 +25,7 @@ from typing import Iterable, Mapping
 
 import numpy as np
 
-from latentpi_lite import provenance
-
-from latentpi_lite import context
+from latentpi_lite.context import RunContext
 from latentpi_lite.core import schema, statistics
 from latentpi_lite.experiments.fetchpush import tables as ef
 from latentpi_lite.experiments.fetchpush import layout
@@ -69,9 +68,10 @@ def rows() -> list[tuple[str, str, int | None]]:
     return [(methods.LABELS[name] + (f" ({c})" if c else ""), name, c) for name, c in layout.DATA_FRACTION_SKILLS.items()]
 
 
-def table_3_jobs(settings: fs.FetchPushSettings) -> list[sweep.Job]:
-    """The trained models' jobs: Table Ib's at 100 % of the data (with the disturbance grid)."""
-    inputs = fj.job_inputs(settings)
+def table_3_jobs(settings: fs.FetchPushSettings, results_dir: str | os.PathLike) -> list[sweep.Job]:
+    """The trained models' jobs: Table Ib's at 100 % of the data (with the disturbance grid), keyed
+    by the demonstrations under ``results_dir``."""
+    inputs = fj.job_inputs(settings, results_dir)
     return [ef.table_job(method, c, 1.0, seed, settings, inputs)
             for _, method, c in rows() for seed in range(settings.table_3_seeds)]
 
@@ -147,8 +147,9 @@ def build_table_3(records: Iterable[dict], expert_record: dict, settings: fs.Fet
     """Aggregate the trained rows' records and the expert's into Table III; ValueError names any
     missing seed or a result whose grid is not ``levels``."""
     levels = fetchpush.check_disturbance_levels(levels)
+    records = list(records)
     by_key = {record["key"]: record for record in records}
-    inputs = fj.job_inputs(settings)
+    inputs = ef.record_inputs(records)
     clean: dict[str, dict[int, float]] = {}
     values: dict[tuple[str, str], dict[int, list[float]]] = {}
 
@@ -218,30 +219,33 @@ def render_csv(table: Table3Data) -> str:
     return buffer.getvalue()
 
 
-def write_table_3(records: Iterable[dict], expert_record: dict, settings: fs.FetchPushSettings,
-                  command: str | None = None, wall_time_s: float | None = None) -> list[Path]:
-    """Write ``table_3.md`` and ``table_3.csv`` into ``figures_dir()`` with provenance; return the paths."""
+def write_table_3(records: Iterable[dict], expert_record: dict, settings: fs.FetchPushSettings, ctx: RunContext,
+                  wall_time_s: float | None = None) -> list[Path]:
+    """Write ``table_3.md`` and ``table_3.csv`` into ``ctx.figures_dir`` with provenance; return the paths."""
     data = build_table_3(records, expert_record, settings)
     details = {"settings": settings.as_params() | {"n_seeds": settings.table_3_seeds},
                "disturbance_levels": {kind: list(levels) for kind, levels in data.levels.items()},
                "disturbance_units": fetchpush.DISTURBANCE_UNITS, "test_seed": fetchpush.DEFAULT_TEST_SEED}
-    written = []
-    for suffix, text in ((".md", render_markdown(data, settings)), (".csv", render_csv(data))):
-        path = provenance.atomic_write_text(context.figures_dir() / f"{TABLE}{suffix}", text)
-        provenance.write_provenance(path, command=command, wall_time_s=wall_time_s, **details)
-        written.append(path)
-    return written
+    return [ctx.write_text(f"{TABLE}{suffix}", text, wall_time_s=wall_time_s, **details)
+            for suffix, text in ((".md", render_markdown(data, settings)), (".csv", render_csv(data)))]
 
 
-def table_3(profile: str, command: str | None = None, n_jobs: int | None = None) -> StageOutput:
-    """Table III: run (or read) Table Ib's 100 % cells with the disturbance grid and the scripted
-    expert's job, then write ``table_3.md`` and ``.csv``."""
+def run_table_3(settings: fs.FetchPushSettings, ctx: RunContext, progress: bool = True
+                ) -> tuple[sweep.SweepResults, sweep.SweepResults]:
+    """Run (or read from ``ctx``'s cache) Table Ib's 100 % cells with the disturbance grid and the
+    scripted expert's job: ``(trained records, [expert record])``."""
+    fj.ensure_demonstrations(settings, ctx.results_dir)
+    records = sweep.run_jobs(table_3_jobs(settings, ctx.results_dir), fj.job_function(ctx.results_dir),
+                             progress=progress, check_result=fj.check_fetchpush_result, **ctx.sweep_args())
+    expert = sweep.run_jobs([expert_job(settings)], run_expert_job, progress=False,
+                            check_result=check_expert_result, **ctx.sweep_args(n_jobs=1))
+    return records, expert
+
+
+def table_3(ctx: RunContext) -> StageOutput:
+    """Table III: :func:`run_table_3`, then write ``table_3.md`` and ``.csv``."""
     started = time.perf_counter()
-    settings = fs.sweep_settings(profile)
-    fj.ensure_demonstrations(settings)
-    records = sweep.run_jobs(table_3_jobs(settings), fj.run_fetchpush_job, n_jobs=n_jobs,
-                             check_result=fj.check_fetchpush_result)
-    expert = sweep.run_jobs([expert_job(settings)], run_expert_job, n_jobs=1, progress=False,
-                            check_result=check_expert_result)
-    files = write_table_3(records, expert[0], settings, command=command, wall_time_s=time.perf_counter() - started)
+    settings = fs.sweep_settings(ctx.profile)
+    records, expert = run_table_3(settings, ctx)
+    files = write_table_3(records, expert[0], settings, ctx, wall_time_s=time.perf_counter() - started)
     return StageOutput(files, {ef.EXPERIMENT: list(records), REFERENCE_EXPERIMENT: list(expert)})

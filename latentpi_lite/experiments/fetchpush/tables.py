@@ -6,7 +6,7 @@ calls them, notebook 04 calls them cell by cell (Table III: :mod:`.table3`; the 
 calibration: :mod:`.calibration`). Each one
 
 1. makes sure the demonstration files exist (:func:`.job.ensure_demonstrations`: collected once per
-   profile under ``context.results_dir() / "fetchpush_demos"``, written atomically);
+   results cache, under ``<results_dir>/fetchpush_demos``, written atomically);
 2. lists its cells as :class:`latentpi_lite.runner.sweep.Job` s (:func:`table_jobs`) and runs them
    through :func:`latentpi_lite.runner.sweep.run_jobs` with :func:`.job.run_fetchpush_job` (cached,
    resumable, parallel);
@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import csv
 import io
+import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -44,8 +45,7 @@ from latentpi_lite.experiments.fetchpush import figures as fetchpush_figures
 from latentpi_lite.experiments.fetchpush import job as fj
 from latentpi_lite.experiments.fetchpush import protocol
 from latentpi_lite.experiments.fetchpush import settings as fs
-from latentpi_lite import provenance
-from latentpi_lite import context
+from latentpi_lite.context import RunContext
 from latentpi_lite.runner import code_versions, sweep
 from latentpi_lite.experiments import paper
 from latentpi_lite.experiments.fetchpush import layout
@@ -89,19 +89,18 @@ PAPER_VALUES: Mapping[str, dict[tuple[str, str], dict[float, tuple[float, float]
 # --------------------------------------------------------------------------------------------
 
 def make_job(method: str, n_skills: int | None, data_fraction: float, seed: int,
-             settings: fs.FetchPushSettings, inputs: dict[str, str | None] | None = None,
+             settings: fs.FetchPushSettings, inputs: dict[str, str | None],
              disturbances: Mapping[str, tuple[float, ...]] | None = None) -> sweep.Job:
     """The :class:`sweep.Job` of one trained model (``n_skills`` is None for BC).
 
-    ``inputs``: the content hashes of the files it reads, default :func:`.job.job_inputs` (pass them
-    when listing many jobs, so they are looked up once). ``disturbances``: ``{kind: levels}`` the
+    ``inputs``: the content hashes of the files it reads (:func:`.job.job_inputs`, looked up once
+    for many jobs; or a record's, :func:`record_inputs`). ``disturbances``: ``{kind: levels}`` the
     job also evaluates (the param :data:`.protocol.DISTURBANCE_PARAM`); None or empty: none. The tables
     list their cells with :func:`table_job`, which sets it for Table III's cells.
     """
     if methods.get(method).has_skills == (n_skills is None):
         raise ValueError(f"method {method!r} with n_skills={n_skills!r}: BC has no skills (None), "
                          "the others need an int")
-    inputs = fj.job_inputs(settings) if inputs is None else inputs
     params = settings.job_params(method)
     if disturbances:
         params[protocol.DISTURBANCE_PARAM] = protocol.disturbance_param(disturbances)
@@ -117,7 +116,7 @@ def is_disturbance_cell(method: str, n_skills: int | None, data_fraction: float)
 
 
 def table_job(method: str, n_skills: int | None, data_fraction: float, seed: int,
-              settings: fs.FetchPushSettings, inputs: dict[str, str | None] | None = None) -> sweep.Job:
+              settings: fs.FetchPushSettings, inputs: dict[str, str | None]) -> sweep.Job:
     """The job every table lists for this cell: :func:`make_job` with the method's budget
     (:meth:`.settings.FetchPushSettings.for_method`) and the disturbance grid
     :data:`fetchpush.DISTURBANCE_LEVELS` for Table III's cells (:func:`is_disturbance_cell`), so
@@ -156,11 +155,13 @@ def table_cells(table: str) -> list[Cell]:
     return cells
 
 
-def table_jobs(settings: fs.FetchPushSettings, tables: Iterable[str] = TABLES) -> list[sweep.Job]:
-    """The distinct jobs behind ``tables`` (a cell shared by several tables is listed once)."""
+def table_jobs(settings: fs.FetchPushSettings, results_dir: str | os.PathLike,
+               tables: Iterable[str] = TABLES) -> list[sweep.Job]:
+    """The distinct jobs behind ``tables`` (a cell shared by several tables is listed once), keyed
+    by the demonstrations under ``results_dir``."""
     if isinstance(tables, str):
         tables = [tables]
-    inputs = fj.job_inputs(settings)
+    inputs = fj.job_inputs(settings, results_dir)
     jobs: dict[str, sweep.Job] = {}
     for table in tables:
         for cell in table_cells(table):
@@ -170,12 +171,23 @@ def table_jobs(settings: fs.FetchPushSettings, tables: Iterable[str] = TABLES) -
     return list(jobs.values())
 
 
-def run_tables(settings: fs.FetchPushSettings, tables: Iterable[str] = TABLES, n_jobs: int | None = None,
+def run_tables(settings: fs.FetchPushSettings, ctx: RunContext, tables: Iterable[str] = TABLES,
                progress: bool = True) -> sweep.SweepResults:
-    """Collect the demonstrations if needed, then run (or read from the cache) every job of ``tables``."""
-    fj.ensure_demonstrations(settings)             # once, here: workers only read the files
-    return sweep.run_jobs(table_jobs(settings, tables), fj.run_fetchpush_job, n_jobs=n_jobs, progress=progress,
-                          check_result=fj.check_fetchpush_result)
+    """Collect the demonstrations if needed, then run (or read from ``ctx``'s results cache) every
+    job of ``tables``."""
+    fj.ensure_demonstrations(settings, ctx.results_dir)      # once, here: workers only read the files
+    return sweep.run_jobs(table_jobs(settings, ctx.results_dir, tables), fj.job_function(ctx.results_dir),
+                          progress=progress, check_result=fj.check_fetchpush_result, **ctx.sweep_args())
+
+
+def record_inputs(records: Iterable[dict]) -> dict[str, str | None]:
+    """The input hashes (:attr:`sweep.Job.inputs`) the ``records`` share: the demonstrations they
+    were trained on. ValueError if they name different files (records of two caches mixed), or none."""
+    found = {tuple(map(tuple, record["job"]["inputs"])) for record in records}
+    if len(found) != 1:
+        raise ValueError(f"the records must share one set of input files (demonstrations, robot model); "
+                         f"they name {len(found)}")
+    return dict(found.pop())
 
 
 @dataclass
@@ -196,8 +208,9 @@ def build_table(table: str, records: Iterable[dict], settings: fs.FetchPushSetti
     spec = TABLE_SPECS[table] if table in TABLE_SPECS else None
     if spec is None:
         raise ValueError(f"table must be one of {TABLES}, got {table!r}")
+    records = list(records)
     by_key = {record["key"]: record for record in records}
-    inputs = fj.job_inputs(settings)
+    inputs = record_inputs(records)
     values: dict[tuple[str, float], dict[int, float]] = {}
     paper = {}
     for cell in table_cells(table):
@@ -263,47 +276,43 @@ def render_csv(table: TableData) -> str:
     return buffer.getvalue()
 
 
-def write_table(table: str, records: Iterable[dict], settings: fs.FetchPushSettings, command: str | None = None,
+def write_table(table: str, records: Iterable[dict], settings: fs.FetchPushSettings, ctx: RunContext,
                 wall_time_s: float | None = None) -> list[Path]:
-    """Write ``<table>.md`` and ``<table>.csv`` into ``figures_dir()`` with provenance; return the paths."""
+    """Write ``<table>.md`` and ``<table>.csv`` into ``ctx.figures_dir`` with provenance; return the paths."""
     data = build_table(table, records, settings)
-    written = []
-    for suffix, text in ((".md", render_markdown(data, settings)), (".csv", render_csv(data))):
-        path = provenance.atomic_write_text(context.figures_dir() / f"{table}{suffix}", text)
-        provenance.write_provenance(path, command=command, wall_time_s=wall_time_s,
-                                    settings=settings.as_params() | {"n_seeds": settings.n_seeds})
-        written.append(path)
-    return written
+    return [ctx.write_text(f"{table}{suffix}", text, wall_time_s=wall_time_s,
+                           settings=settings.as_params() | {"n_seeds": settings.n_seeds})
+            for suffix, text in ((".md", render_markdown(data, settings)), (".csv", render_csv(data)))]
 
 
-def _table_stage(table: str, profile: str, command: str | None, n_jobs: int | None) -> StageOutput:
+def _table_stage(table: str, ctx: RunContext) -> StageOutput:
     started = time.perf_counter()
-    settings = fs.sweep_settings(profile)
-    records = run_tables(settings, [table], n_jobs=n_jobs)
-    files = write_table(table, records, settings, command=command, wall_time_s=time.perf_counter() - started)
+    settings = fs.sweep_settings(ctx.profile)
+    records = run_tables(settings, ctx, [table])
+    files = write_table(table, records, settings, ctx, wall_time_s=time.perf_counter() - started)
     return StageOutput(files, {EXPERIMENT: list(records)})
 
 
-def table_1a(profile: str, command: str | None = None, n_jobs: int | None = None) -> StageOutput:
+def table_1a(ctx: RunContext) -> StageOutput:
     """Table Ia: clean success vs C for MDN, latent P, latent PI (100 % of the data)."""
-    return _table_stage("table_1a", profile, command, n_jobs)
+    return _table_stage("table_1a", ctx)
 
 
-def table_1b(profile: str, command: str | None = None, n_jobs: int | None = None) -> StageOutput:
+def table_1b(ctx: RunContext) -> StageOutput:
     """Table Ib: clean success vs data fraction for BC, MDN (10), latent P (20), latent PI (20)."""
-    return _table_stage("table_1b", profile, command, n_jobs)
+    return _table_stage("table_1b", ctx)
 
 
-def table_2a(profile: str, command: str | None = None, n_jobs: int | None = None) -> StageOutput:
+def table_2a(ctx: RunContext) -> StageOutput:
     """Table IIa: robustness AUC vs C (BC as the constant row)."""
-    return _table_stage("table_2a", profile, command, n_jobs)
+    return _table_stage("table_2a", ctx)
 
 
-def table_2b(profile: str, command: str | None = None, n_jobs: int | None = None) -> StageOutput:
+def table_2b(ctx: RunContext) -> StageOutput:
     """Table IIb: robustness AUC vs data fraction; also writes ``fetchpush_noise_curves.png`` and
     ``.csv`` (whose right panel needs Table Ia's latent PI models: computed here if not cached yet)."""
-    output = _table_stage("table_2b", profile, command, n_jobs)
-    curve_files, curve_records = noise_curves_figure(fs.sweep_settings(profile), command=command, n_jobs=n_jobs)
+    output = _table_stage("table_2b", ctx)
+    curve_files, curve_records = noise_curves_figure(fs.sweep_settings(ctx.profile), ctx)
     merged = {record["key"]: record for record in output.records[EXPERIMENT] + curve_records}
     return StageOutput(output.files + curve_files, {EXPERIMENT: list(merged.values())})
 
@@ -316,11 +325,12 @@ def noise_curves(records: Iterable[dict], settings: fs.FetchPushSettings
                  ) -> dict[str, dict[str, np.ndarray]]:
     """Per-seed success-vs-noise curves of the Table Ib models at 100 % data and of latent PI at
     every C: ``{label: {"levels": (L,), "success": (n_seeds, L)}}``."""
+    records = list(records)
     by_key = {record["key"]: record for record in records}
     wanted = [(methods.LABELS[m] + (f" (C={c})" if c else ""), m, c) for m, c in DATA_FRACTION_SKILLS.items()]
     wanted += [(f"{methods.LABELS['latent_pi']} (C={c})", "latent_pi", c)
                for c in SKILL_COUNTS if c != DATA_FRACTION_SKILLS["latent_pi"]]
-    inputs = fj.job_inputs(settings)
+    inputs = record_inputs(records)
     curves = {}
     for label, method, n_skills in wanted:
         rows = []
@@ -352,8 +362,7 @@ def noise_curves_csv(curves: dict[str, dict[str, np.ndarray]]) -> str:
     return buffer.getvalue()
 
 
-def noise_curves_figure(settings: fs.FetchPushSettings, command: str | None = None, n_jobs: int | None = None
-                        ) -> tuple[list[Path], list[dict]]:
+def noise_curves_figure(settings: fs.FetchPushSettings, ctx: RunContext) -> tuple[list[Path], list[dict]]:
     """Run (or read) the jobs behind the curves, and roll out :class:`.figures.RandomPolicy` (one per seed,
     on the same test episodes); write ``fetchpush_noise_curves.png`` (with the random policy's
     line) and ``fetchpush_noise_curves.csv`` (every curve, the random policy's too). Returns the
@@ -361,17 +370,15 @@ def noise_curves_figure(settings: fs.FetchPushSettings, command: str | None = No
     import matplotlib.pyplot as plt
 
     started = time.perf_counter()
-    records = run_tables(settings, ("table_1a", "table_1b"), n_jobs=n_jobs, progress=False)
+    records = run_tables(settings, ctx, ("table_1a", "table_1b"), progress=False)
     curves = noise_curves(records, settings)
     random_curve = fetchpush_figures.random_policy_curve(settings.evaluation.noise_levels,
                                                          settings.evaluation.n_test_episodes, settings.n_seeds)
     figure = fetchpush_figures.plot_noise_curves(curves, random_curve)
     details = {"settings": settings.as_params() | {"n_seeds": settings.n_seeds},
                "noise_units": protocol.NOISE_UNITS, "noise_channel_floor": fetchpush.NOISE_CHANNEL_FLOOR}
-    path = provenance.save_figure(figure, "fetchpush_noise_curves.png", command=command,
-                                  wall_time_s=time.perf_counter() - started, **details)
+    path = ctx.save_figure(figure, "fetchpush_noise_curves.png", wall_time_s=time.perf_counter() - started, **details)
     plt.close(figure)
-    table_path = provenance.atomic_write_text(context.figures_dir() / "fetchpush_noise_curves.csv",
-                                              noise_curves_csv(curves | {RANDOM_POLICY_LABEL: random_curve}))
-    provenance.write_provenance(table_path, command=command, wall_time_s=time.perf_counter() - started, **details)
+    table_path = ctx.write_text("fetchpush_noise_curves.csv", noise_curves_csv(curves | {RANDOM_POLICY_LABEL: random_curve}),
+                                wall_time_s=time.perf_counter() - started, **details)
     return [path, table_path], list(records)

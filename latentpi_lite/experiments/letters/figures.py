@@ -41,8 +41,7 @@ from latentpi_lite.experiments.letters import legibility as fig2_legibility
 from latentpi_lite.experiments.letters import job as letters_job
 from latentpi_lite.experiments.letters import settings as letters_settings
 from latentpi_lite.experiments.letters import stats as letters_stats
-from latentpi_lite import provenance
-from latentpi_lite import context
+from latentpi_lite.context import RunContext
 from latentpi_lite.runner import code_versions, sweep
 from latentpi_lite.tasks import letters
 from latentpi_lite.tasks.letters.reading import check_letters_file
@@ -97,14 +96,13 @@ def fig2_jobs(settings: letters_settings.Fig2Settings) -> list[sweep.Job]:
     return [fig2_job(settings, method, seed, inputs) for method in ("latent_p", "latent_pi") for seed in settings.seeds]
 
 
-def run_fig2_jobs(settings: letters_settings.Fig2Settings, n_jobs: int | None = None, progress: bool = True,
-                  results_dir: str | Path | None = None) -> sweep.SweepResults:
-    """Run (or read from the cache) every job of :func:`fig2_jobs`; cached results are checked
-    with :func:`.job.check_letter_result`."""
-    root = context.results_dir() if results_dir is None else Path(results_dir)
-    return sweep.run_jobs(fig2_jobs(settings), functools.partial(letters_job.letter_job, results_dir=root),
-                          results_dir=root, n_jobs=n_jobs, progress=progress,
-                          check_result=letters_job.check_letter_result)
+def run_fig2_jobs(settings: letters_settings.Fig2Settings, ctx: RunContext, progress: bool = True
+                  ) -> sweep.SweepResults:
+    """Run (or read from ``ctx``'s results cache) every job of :func:`fig2_jobs`; cached results
+    are checked with :func:`.job.check_letter_result`."""
+    job_fn = functools.partial(letters_job.letter_job, results_dir=ctx.results_dir)
+    return sweep.run_jobs(fig2_jobs(settings), job_fn, progress=progress, check_result=letters_job.check_letter_result,
+                          **ctx.sweep_args())
 
 
 # --------------------------------------------------------------------------------- writing
@@ -405,7 +403,7 @@ def plot_letter_examples(results: letters_stats.Fig2Results, sequences: letters.
     return figure
 
 
-def write_fig2_files(results: letters_stats.Fig2Results, command: str | None = None,
+def write_fig2_files(results: letters_stats.Fig2Results, ctx: RunContext,
                      wall_time_s: float | None = None) -> list[Path]:
     """Both figures, the CSV behind each, a summary CSV (PI vs P) and ``fig2_writing_extent.csv``
     (:func:`.stats.writing_extent`: how well the noise-free rollouts write), all with provenance."""
@@ -418,53 +416,45 @@ def write_fig2_files(results: letters_stats.Fig2Results, command: str | None = N
              "jobs_wall_time_s": round(results.wall_time_s, 3)}
     for space in letters_job.SPACES:
         figure = plot_fig2(results, space)
-        written.append(provenance.save_figure(figure, FIGURE_NAMES[space], command=command,
-                                              wall_time_s=wall_time_s, **extra))
+        written.append(ctx.save_figure(figure, FIGURE_NAMES[space], wall_time_s=wall_time_s, **extra))
         plt.close(figure)
         if all(len(results.seeds.get(method, ())) >= 2 for method in ("latent_pi", "latent_p")):
             figure = plot_difference(results, space)
-            written.append(provenance.save_figure(figure, DIFFERENCE_NAMES[space], command=command,
-                                                  wall_time_s=wall_time_s, **extra))
+            written.append(ctx.save_figure(figure, DIFFERENCE_NAMES[space], wall_time_s=wall_time_s, **extra))
             plt.close(figure)
-        csv_path = context.figures_dir() / FIGURE_NAMES[space].replace(".png", ".csv")
-        provenance.atomic_write_text(csv_path, rows_to_csv(letters_stats.curve_table(results, space)))
-        provenance.write_provenance(csv_path, command=command, wall_time_s=wall_time_s, **extra)
-        written.append(csv_path)
+        written.append(ctx.write_text(FIGURE_NAMES[space].replace(".png", ".csv"),
+                                      rows_to_csv(letters_stats.curve_table(results, space)),
+                                      wall_time_s=wall_time_s, **extra))
     if all(len(results.seeds.get(method, ())) >= 2 for method in ("latent_pi", "latent_p")):
         summary = [row for space in letters_job.SPACES for row in letters_stats.compare_heads(results, space)]
-        summary_path = context.figures_dir() / "fig2_frechet_summary.csv"
-        provenance.atomic_write_text(summary_path, rows_to_csv(summary))
-        provenance.write_provenance(summary_path, command=command, wall_time_s=wall_time_s, **extra)
-        written.append(summary_path)
+        written.append(ctx.write_text("fig2_frechet_summary.csv", rows_to_csv(summary), wall_time_s=wall_time_s,
+                                      **extra))
     # Judged against the data the models were trained on (the same file, letters and scales).
     sequences = letters.to_padded_sequences(letters.load_character_trajectories(), results.letters)
     trained_on = sorted({record["result"]["data"]["sha256"] for record in results.records})
     if trained_on != [sequences.sha256]:
         raise ValueError(f"the letter data ({sequences.source}, sha256 {sequences.sha256}) is not what the "
                          f"models were trained on ({trained_on}); run the jobs again (run_fig2_jobs)")
-    extent_path = context.figures_dir() / "fig2_writing_extent.csv"
-    provenance.atomic_write_text(extent_path, rows_to_csv(letters_stats.writing_extent(results, sequences)))
-    provenance.write_provenance(extent_path, command=command, wall_time_s=wall_time_s, **extra)
-    written.append(extent_path)
-    written += fig2_legibility.write_legibility_files(results, sequences, rows_to_csv, command=command,
+    written.append(ctx.write_text("fig2_writing_extent.csv", rows_to_csv(letters_stats.writing_extent(results, sequences)),
+                                  wall_time_s=wall_time_s, **extra))
+    written += fig2_legibility.write_legibility_files(results, sequences, rows_to_csv, ctx,
                                                       wall_time_s=wall_time_s, **extra)
     # The validation curves; notebook 05's two figures: the training letters, and letters the
     # models wrote under noise.
     for name, figure in (("fig2_validation.png", plot_validation_curves(results)),
                          ("05_data_letters.png", plot_data_letters(sequences)),
                          ("05_letter_examples.png", plot_letter_examples(results, sequences))):
-        written.append(provenance.save_figure(figure, name, command=command, wall_time_s=wall_time_s, **extra))
+        written.append(ctx.save_figure(figure, name, wall_time_s=wall_time_s, **extra))
         plt.close(figure)
     return written
 
 
-def fig2(profile: str, command: str | None = None, n_jobs: int | None = None, progress: bool = True,
-         settings: letters_settings.Fig2Settings | None = None) -> StageOutput:
-    """The ``reproduce`` stage: run (or read) the jobs of ``profile``'s settings (or of ``settings``),
+def fig2(ctx: RunContext, progress: bool = True, settings: letters_settings.Fig2Settings | None = None) -> StageOutput:
+    """The ``reproduce`` stage: run (or read) the jobs of ``ctx.profile``'s settings (or of ``settings``),
     write Fig. 2's files (and notebook 05's two figures); returns their paths and the jobs' records."""
     started = time.perf_counter()
-    settings = letters_settings.fig2_settings(profile) if settings is None else settings
-    records = run_fig2_jobs(settings, n_jobs=n_jobs, progress=progress)
+    settings = letters_settings.fig2_settings(ctx.profile) if settings is None else settings
+    records = run_fig2_jobs(settings, ctx, progress=progress)
     results = letters_stats.collect_fig2(list(records))
-    files = write_fig2_files(results, command=command, wall_time_s=time.perf_counter() - started)
+    files = write_fig2_files(results, ctx, wall_time_s=time.perf_counter() - started)
     return StageOutput(files, {letters_job.EXPERIMENT: list(records)})

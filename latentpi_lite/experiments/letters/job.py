@@ -80,7 +80,7 @@ def letter_model_configs(settings: letters_settings.Fig2Settings, sequences: let
     return model_config, train_config
 
 
-def letter_model_path(job: sweep.Job, results_dir: str | Path | None = None) -> Path:
+def letter_model_path(job: sweep.Job, results_dir: str | Path) -> Path:
     """Where a Fig. 2 job keeps its trained model: ``<results>/fig2_letters/models/<key>.pt``
     (the UR5 pages load it from there)."""
     return sweep.result_path(job, results_dir).parent / "models" / f"{sweep.job_key(job)}.pt"
@@ -97,7 +97,7 @@ def train_letter_model(settings: letters_settings.Fig2Settings, sequences: lette
         reset_window_on_switch=settings.reset_window_on_switch)
 
 
-def letter_job(job: sweep.Job, results_dir: str | Path | None = None) -> dict[str, Any]:
+def letter_job(job: sweep.Job, results_dir: str | Path) -> dict[str, Any]:
     """Train one model and measure Fig. 2's curves for all its letters and noise levels; the model
     is saved under ``results_dir`` (:func:`letter_model_path`; the sweep binds it with
     ``functools.partial(letter_job, results_dir=...)``).
@@ -131,113 +131,199 @@ def letter_job(job: sweep.Job, results_dir: str | Path | None = None) -> dict[st
     torch.set_num_threads(settings.train.threads)   # the jobs train and evaluate on this count
     try:
         started = time.perf_counter()
-        dataset = letters.load_character_trajectories()
-        if dataset.sha256 != job.input_hash("letters_data"):
-            raise ValueError(f"{dataset.path}: sha256 {dataset.sha256} is not the letter data this job was "
-                             f"listed with ({job.input_hash('letters_data')}); list the jobs again (fig2_jobs)")
-        sequences = letters.to_padded_sequences(dataset, settings.letters)
+        sequences = _job_sequences(job, settings)
         trainer = train_letter_model(settings, sequences, methods.get(job.method).head, job.seed)
-        history = trainer.history
         trainer.save(letter_model_path(job, results_dir))           # the UR5 pages deploy these models
         trained = time.perf_counter()
         trainer.model.cpu()        # rollouts step one batch at a time: the CPU is the faster place
 
         latents_of_data = letters.data_latents(trainer.model, sequences)
-        # Each model's latent distances in units of its own training latents' spread (comparable).
-        training_rows = np.setdiff1d(np.arange(len(sequences)), history.val_indices)
-        whitening = letters.latent_whitening(latents_of_data, sequences.mask, training_rows)
-        # How well the model fits the demonstrated actions when fed the data (teacher forcing).
-        predicted = trainer.model.predict(sequences.observations, sequences.mask,
-                                          settings.reset_window_on_switch)["action"].cpu().numpy()
-        squared_error = ((predicted - sequences.actions) ** 2).sum(-1)[sequences.action_mask]
-        action_variance = sequences.actions[sequences.action_mask].var(axis=0).sum()
+        whitening = _training_whitening(latents_of_data, sequences, trainer.history.val_indices)
+        action_fit = _teacher_forced_fit(trainer.model, sequences, settings.reset_window_on_switch)
         policy = trainer.policy(reset_window_on_switch=settings.reset_window_on_switch)
-        # One batch per letter: level 0, then each kind's positive levels, N rollouts each.
-        groups = [("zero", 0.0, 0.0)]
-        groups += [("observation", level, 0.0) for level in settings.observation_levels]
-        groups += [("plant", 0.0, level) for level in settings.plant_levels]
-        groups += [("observation_stress", settings.observation_stress_level, 0.0),
-                   ("plant_stress", 0.0, settings.plant_stress_level)]
-        group_index = {name: g for g, (name, _, _) in enumerate(groups)}
-        group_of_rollout = np.repeat(np.arange(len(groups)), settings.n_rollouts)
-        obs_std = np.array([groups[g][1] for g in group_of_rollout])
-        plant_std = np.array([groups[g][2] for g in group_of_rollout])
-        per_letter = {}
-        for letter_index, letter in enumerate(settings.letters):
-            rows = sequences.labels == letter_index
-            n_steps = int(sequences.lengths[rows].max())
-            rollouts = letters.rollout_letter(policy, sequences, letter, n_steps,
-                                              obs_noise_std=obs_std, plant_noise_std=plant_std,
-                                              seed=(job.seed, letter_index))
-            curves_by_group, examples_by_group, spread_by_group = [], [], []
-            for group in range(len(groups)):
-                subset = rollouts.where(group_of_rollout == group)
-                curves_by_group.append(letters.frechet_curves(subset, sequences, latents_of_data,
-                                                              whitening=whitening))
-                examples_by_group.append(subset.positions[:N_EXAMPLE_ROLLOUTS])
-                spread_by_group.append(positional_spread(subset.positions))
-            curves = {space: {} for space in SPACES}
-            bias = {space: {} for space in SPACES}
-            examples, spread = {}, {}
-            stress = {space: {kind: float(np.nanmean(curves_by_group[group_index[f"{kind}_stress"]][space]))
-                              for kind in letters_settings.NOISE_KINDS} for space in SPACES}
-            for kind in letters_settings.NOISE_KINDS:
-                members = [0] + [g for g, (name, _, _) in enumerate(groups) if name == kind]
-                for space in SPACES:
-                    curves[space][kind] = _rounded(np.stack([curves_by_group[g][space] for g in members]))
-                    bias[space][kind] = _rounded(np.stack([curves_by_group[g][f"{space}_bias"] for g in members]))
-                examples[kind] = _rounded(np.stack([examples_by_group[g] for g in members]), 5)
-                spread[kind] = [float(spread_by_group[g]) for g in members]
-            per_letter[letter] = {
-                "n_steps": n_steps,
-                "n_data_sequences": int(rows.sum()),
-                "levels": {kind: list(settings.levels(kind)) for kind in letters_settings.NOISE_KINDS},
-                "curves": curves,
-                "bias": bias,                          # the squared mean term of each curve
-                "examples": examples,
-                "spread": spread,
-                "stress": stress,                      # mean-over-time distance at the stress level
-                "stress_levels": {kind: settings.stress_level(kind) for kind in letters_settings.NOISE_KINDS},
-                "data_spread": float(positional_spread(sequences.positions[rows, :n_steps])),
-                "skills_used_zero_noise": sorted(set(rollouts.skills[group_of_rollout == 0][0].tolist())),
-            }
-        # The labelled ablation: the same model's noise-free letters under the other window convention.
-        ablation = {}
-        if trainer.model_config.head == "pi":
-            other = trainer.policy(reset_window_on_switch=not settings.reset_window_on_switch)
-            ablation = {"reset_window_on_switch": not settings.reset_window_on_switch,
-                        "noise_free": {letter: _rounded(path, 5) for letter, path in
-                                       letters_training.noise_free_letters(other, sequences, settings.letters).items()}}
+        per_letter = {letter: _letter_entry(policy, sequences, settings, letter_index, latents_of_data,
+                                            whitening, job.seed)
+                      for letter_index, letter in enumerate(settings.letters)}
+        ablation = _window_ablation(trainer, sequences, settings)
         finished = time.perf_counter()
     finally:
         torch.set_num_threads(threads)
     return {
         "letters": per_letter,
-        "training": {
-            "n_epochs": len(history.train_loss),
-            "best_epoch": history.best_epoch,
-            "first_train_loss": history.train_loss[0],
-            "last_train_loss": history.train_loss[-1],
-            "best_val_loss": history.best_val_loss,
-            "teacher_forced_action_mse": float(squared_error.mean()),
-            "action_variance": float(action_variance),
-            "n_train": history.n_train,
-            "n_val": history.n_val,
-            "model_config": trainer.model_config.to_dict(),
-            "train_config": trainer.train_config.to_dict(),
-            # The validation curves (every ELBO term per epoch, on the trainer's held-out sequences).
-            "val_terms": {name: [round(terms[name], 6) for terms in history.val_terms]
-                          for name in history.val_terms[0]},
-            "train_loss": _rounded(np.array(history.train_loss)),
-            "learning_rates": _rounded(np.array(history.learning_rates)),
-            "val_indices": list(history.val_indices),
-            "selection": trainer.selection,
-        },
+        "training": _training_summary(trainer, *action_fit),
         "window_ablation": ablation,
         "data": {"source": sequences.source, "sha256": sequences.sha256, "n_sequences": len(sequences)},
         "timings": {"train_s": trained - started, "rollouts_and_metrics_s": finished - trained,
                     "total_s": finished - started},
         "device": str(trainer.device),          # where it trained (rollouts: CPU)
+    }
+
+
+def _job_sequences(job: sweep.Job, settings: letters_settings.Fig2Settings) -> letters.LetterSequences:
+    """The job's padded sequences of ``settings.letters`` (:func:`~latentpi_lite.tasks.letters.to_padded_sequences`),
+    after checking that the letter file's sha256 is the one the job was listed with (ValueError if not)."""
+    dataset = letters.load_character_trajectories()
+    if dataset.sha256 != job.input_hash("letters_data"):
+        raise ValueError(f"{dataset.path}: sha256 {dataset.sha256} is not the letter data this job was "
+                         f"listed with ({job.input_hash('letters_data')}); list the jobs again (fig2_jobs)")
+    return letters.to_padded_sequences(dataset, settings.letters)
+
+
+def _training_whitening(latents_of_data: np.ndarray, sequences: letters.LetterSequences,
+                        val_indices) -> letters.LatentWhitening:
+    """The whitening of the model's own training latents (every sequence not in ``val_indices``;
+    ``latents_of_data (N, T, d)``): puts each model's latent distances in units of its own spread,
+    so two models' numbers compare."""
+    training_rows = np.setdiff1d(np.arange(len(sequences)), val_indices)
+    return letters.latent_whitening(latents_of_data, sequences.mask, training_rows)
+
+
+def _teacher_forced_fit(model, sequences: letters.LetterSequences, reset_window_on_switch: bool
+                        ) -> tuple[float, float]:
+    """How well ``model`` fits the demonstrated actions when fed the data (teacher forcing):
+    ``(mse, variance)``, the squared error summed over the 3 normalised action channels and
+    averaged over the action steps (``sequences.action_mask``), and the actions' variance summed
+    over the channels (the scale to read it against)."""
+    predicted = model.predict(sequences.observations, sequences.mask,
+                              reset_window_on_switch)["action"].cpu().numpy()
+    squared_error = ((predicted - sequences.actions) ** 2).sum(-1)[sequences.action_mask]
+    action_variance = sequences.actions[sequences.action_mask].var(axis=0).sum()
+    return float(squared_error.mean()), float(action_variance)
+
+
+def _noise_groups(settings: letters_settings.Fig2Settings) -> list[tuple[str, float, float]]:
+    """The groups of one letter's rollout batch, ``(name, obs_noise_std, plant_noise_std)`` in
+    normalised units: ``zero`` (shared by both noise kinds), each kind's positive levels (named
+    after the kind), then ``observation_stress`` and ``plant_stress``."""
+    groups = [("zero", 0.0, 0.0)]
+    groups += [("observation", level, 0.0) for level in settings.observation_levels]
+    groups += [("plant", 0.0, level) for level in settings.plant_levels]
+    groups += [("observation_stress", settings.observation_stress_level, 0.0),
+               ("plant_stress", 0.0, settings.plant_stress_level)]
+    return groups
+
+
+def _rollout_plan(groups: list[tuple[str, float, float]], n_rollouts: int
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The batch of ``B = len(groups) * n_rollouts`` rollouts, ``n_rollouts`` consecutive ones per
+    group: each rollout's group index, observation noise std and plant noise std, each ``(B,)``."""
+    group_of_rollout = np.repeat(np.arange(len(groups)), n_rollouts)
+    obs_std = np.array([groups[g][1] for g in group_of_rollout])
+    plant_std = np.array([groups[g][2] for g in group_of_rollout])
+    return group_of_rollout, obs_std, plant_std
+
+
+def _measure_groups(rollouts: letters.LetterRollouts, group_of_rollout: np.ndarray, n_groups: int,
+                    sequences: letters.LetterSequences, latents_of_data: np.ndarray,
+                    whitening: letters.LatentWhitening) -> tuple[list, list, list]:
+    """Per group of one letter's rollouts (``group_of_rollout (B,)``): its Frechet curves
+    (:func:`~latentpi_lite.tasks.letters.frechet_curves`, a dict of ``(T,)`` arrays), its first
+    :data:`N_EXAMPLE_ROLLOUTS` paths ``(k, T, 3)`` (data units) and its :func:`positional_spread`;
+    three lists with one entry per group."""
+    curves_by_group, examples_by_group, spread_by_group = [], [], []
+    for group in range(n_groups):
+        subset = rollouts.where(group_of_rollout == group)
+        curves_by_group.append(letters.frechet_curves(subset, sequences, latents_of_data, whitening=whitening))
+        examples_by_group.append(subset.positions[:N_EXAMPLE_ROLLOUTS])
+        spread_by_group.append(positional_spread(subset.positions))
+    return curves_by_group, examples_by_group, spread_by_group
+
+
+def _stress_distances(groups: list[tuple[str, float, float]], curves_by_group: list[dict]) -> dict:
+    """``{space: {kind: distance}}``: the mean over time (NaN steps skipped) of each kind's
+    stress-level curve."""
+    group_index = {name: g for g, (name, _, _) in enumerate(groups)}
+    return {space: {kind: float(np.nanmean(curves_by_group[group_index[f"{kind}_stress"]][space]))
+                    for kind in letters_settings.NOISE_KINDS} for space in SPACES}
+
+
+def _rows_per_kind(groups: list[tuple[str, float, float]], curves_by_group: list[dict],
+                   examples_by_group: list[np.ndarray], spread_by_group: list[float]
+                   ) -> tuple[dict, dict, dict, dict]:
+    """The groups' measures arranged by noise kind, one row per level (the ``zero`` group first,
+    in both kinds), rounded for JSON (:func:`_rounded`): ``curves[space][kind]`` and
+    ``bias[space][kind]`` ``(n_levels, T)``, ``examples[kind]`` ``(n_levels, k, T, 3)`` (5 digits)
+    and ``spread[kind]`` ``(n_levels,)``."""
+    curves = {space: {} for space in SPACES}
+    bias = {space: {} for space in SPACES}
+    examples, spread = {}, {}
+    for kind in letters_settings.NOISE_KINDS:
+        members = [0] + [g for g, (name, _, _) in enumerate(groups) if name == kind]
+        for space in SPACES:
+            curves[space][kind] = _rounded(np.stack([curves_by_group[g][space] for g in members]))
+            bias[space][kind] = _rounded(np.stack([curves_by_group[g][f"{space}_bias"] for g in members]))
+        examples[kind] = _rounded(np.stack([examples_by_group[g] for g in members]), 5)
+        spread[kind] = [float(spread_by_group[g]) for g in members]
+    return curves, bias, examples, spread
+
+
+def _letter_entry(policy, sequences: letters.LetterSequences, settings: letters_settings.Fig2Settings,
+                  letter_index: int, latents_of_data: np.ndarray, whitening: letters.LatentWhitening,
+                  seed: int) -> dict[str, Any]:
+    """One letter's entry of :func:`letter_job`'s ``letters`` (:data:`LETTER_RESULT_SCHEMA`): the
+    letter's rollouts at every noise group in one policy batch (noise seeded by
+    ``(seed, letter_index)``), measured per group, arranged by noise kind."""
+    letter = settings.letters[letter_index]
+    groups = _noise_groups(settings)
+    group_of_rollout, obs_std, plant_std = _rollout_plan(groups, settings.n_rollouts)
+    rows = sequences.labels == letter_index
+    n_steps = int(sequences.lengths[rows].max())
+    rollouts = letters.rollout_letter(policy, sequences, letter, n_steps, obs_noise_std=obs_std,
+                                      plant_noise_std=plant_std, seed=(seed, letter_index))
+    curves_by_group, examples_by_group, spread_by_group = _measure_groups(
+        rollouts, group_of_rollout, len(groups), sequences, latents_of_data, whitening)
+    curves, bias, examples, spread = _rows_per_kind(groups, curves_by_group, examples_by_group, spread_by_group)
+    return {
+        "n_steps": n_steps,
+        "n_data_sequences": int(rows.sum()),
+        "levels": {kind: list(settings.levels(kind)) for kind in letters_settings.NOISE_KINDS},
+        "curves": curves,
+        "bias": bias,                          # the squared mean term of each curve
+        "examples": examples,
+        "spread": spread,
+        "stress": _stress_distances(groups, curves_by_group),   # mean-over-time distance at the stress level
+        "stress_levels": {kind: settings.stress_level(kind) for kind in letters_settings.NOISE_KINDS},
+        "data_spread": float(positional_spread(sequences.positions[rows, :n_steps])),
+        "skills_used_zero_noise": sorted(set(rollouts.skills[group_of_rollout == 0][0].tolist())),
+    }
+
+
+def _window_ablation(trainer, sequences: letters.LetterSequences,
+                     settings: letters_settings.Fig2Settings) -> dict[str, Any]:
+    """The labelled ablation (PI only; ``{}`` for P): the same model's noise-free letters under the
+    other window convention, ``noise_free[letter]`` positions ``(T_letter, 3)`` (5 digits)."""
+    if trainer.model_config.head != "pi":
+        return {}
+    other = trainer.policy(reset_window_on_switch=not settings.reset_window_on_switch)
+    return {"reset_window_on_switch": not settings.reset_window_on_switch,
+            "noise_free": {letter: _rounded(path, 5) for letter, path in
+                           letters_training.noise_free_letters(other, sequences, settings.letters).items()}}
+
+
+def _training_summary(trainer, action_mse: float, action_variance: float) -> dict[str, Any]:
+    """:func:`letter_job`'s ``training``: the trainer's history (losses, epochs, the per-epoch
+    validation terms), its configs and ``selection``, and the teacher-forced action fit
+    (:func:`_teacher_forced_fit`)."""
+    history = trainer.history
+    return {
+        "n_epochs": len(history.train_loss),
+        "best_epoch": history.best_epoch,
+        "first_train_loss": history.train_loss[0],
+        "last_train_loss": history.train_loss[-1],
+        "best_val_loss": history.best_val_loss,
+        "teacher_forced_action_mse": action_mse,
+        "action_variance": action_variance,
+        "n_train": history.n_train,
+        "n_val": history.n_val,
+        "model_config": trainer.model_config.to_dict(),
+        "train_config": trainer.train_config.to_dict(),
+        # The validation curves (every ELBO term per epoch, on the trainer's held-out sequences).
+        "val_terms": {name: [round(terms[name], 6) for terms in history.val_terms]
+                      for name in history.val_terms[0]},
+        "train_loss": _rounded(np.array(history.train_loss)),
+        "learning_rates": _rounded(np.array(history.learning_rates)),
+        "val_indices": list(history.val_indices),
+        "selection": trainer.selection,
     }
 
 

@@ -21,8 +21,7 @@ from typing import Any
 import numpy as np
 
 from latentpi_lite import provenance
-
-from latentpi_lite import context
+from latentpi_lite.context import RunContext
 from latentpi_lite.experiments import methods
 from latentpi_lite.experiments.letters.stats import Fig2Results
 from latentpi_lite.tasks import letters
@@ -141,26 +140,21 @@ def legibility_markdown(rows: list[dict[str, Any]], report: dict[str, Any]) -> s
     return "\n".join(lines) + "\n"
 
 
-def write_legibility_files(results: Fig2Results, sequences: letters.LetterSequences, rows_to_csv, *,
-                           command: str | None = None, wall_time_s: float | None = None,
-                           **extra: Any) -> list[Path]:
-    """``fig2_legibility.csv``, ``fig2_legibility.md`` and ``fig2_generated.npz`` in the figures
-    folder, each with provenance (``extra`` included); returns their paths."""
+def write_legibility_files(results: Fig2Results, sequences: letters.LetterSequences, rows_to_csv,
+                           ctx: RunContext, *, wall_time_s: float | None = None, **extra: Any) -> list[Path]:
+    """``fig2_legibility.csv``, ``fig2_legibility.md`` and ``fig2_generated.npz`` in ``ctx.figures_dir``,
+    each with provenance (``extra`` included); returns their paths."""
     classifier, report = letters.validated_classifier(sequences)
     rows = legibility_rows(results, sequences, classifier, report)
     extra = {**extra, "classifier": report}
-    directory = context.figures_dir()
-    written = []
-    for name, text in (("fig2_legibility.csv", rows_to_csv(rows)),
-                       ("fig2_legibility.md", legibility_markdown(rows, report))):
-        provenance.atomic_write_text(directory / name, text)
-        provenance.write_provenance(directory / name, command=command, wall_time_s=wall_time_s, **extra)
-        written.append(directory / name)
+    written = [ctx.write_text(name, text, wall_time_s=wall_time_s, **extra)
+               for name, text in (("fig2_legibility.csv", rows_to_csv(rows)),
+                                  ("fig2_legibility.md", legibility_markdown(rows, report)))]
     buffer = io.BytesIO()
     np.savez(buffer, **generated_letters(results))
-    path = directory / "fig2_generated.npz"
-    provenance.atomic_write_bytes(path, buffer.getvalue())
-    provenance.write_provenance(path, command=command, wall_time_s=wall_time_s, units="data position units "
-                                "(cumulative sum of the file's velocities); NaN after each letter's end", **extra)
+    path = provenance.atomic_write_bytes(ctx.figures_dir / "fig2_generated.npz", buffer.getvalue())
+    provenance.write_provenance(path, wall_time_s=wall_time_s, units="data position units "
+                                "(cumulative sum of the file's velocities); NaN after each letter's end",
+                                **ctx.provenance_args(), **extra)
     written.append(path)
     return written

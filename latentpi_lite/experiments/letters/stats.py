@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from latentpi_lite.core import statistics
+from latentpi_lite.pipeline import claim_rule
 from latentpi_lite.experiments.letters.job import COMPARED_METHODS, EXPERIMENT, SPACES
 from latentpi_lite.experiments.letters.settings import NOISE_KINDS
 from latentpi_lite.tasks import letters
@@ -231,7 +232,7 @@ def compare_heads(results: Fig2Results, space: str, n_resamples: int = 10_000,
     with a percentile bootstrap CI over seeds (:func:`latentpi_lite.core.statistics.bootstrap_difference`;
     positive = PI closer to the data), ``fraction_steps_pi_below`` (steps where PI's seed-mean
     curve is below P's) and ``verdict`` of the claim "P - PI > 0"
-    (:func:`latentpi_lite.core.statistics.claim_verdict`). Needs >= 2 seeds per head.
+    (:func:`latentpi_lite.pipeline.claim_rule.claim_verdict`). Needs >= 2 seeds per head.
     """
     check_space(space)
     missing = [method for method in ("latent_pi", "latent_p") if method not in results.methods]
@@ -257,7 +258,7 @@ def compare_heads(results: Fig2Results, space: str, n_resamples: int = 10_000,
                     "ci_low": difference["ci_low"], "ci_high": difference["ci_high"],
                     "fraction_steps_pi_below": float(np.mean(
                         pi_curve[level_index][valid] < p_curve[level_index][valid])),
-                    "verdict": statistics.claim_verdict(difference, direction="greater"),
+                    "verdict": claim_rule.claim_verdict(difference, direction="greater"),
                 })
     return rows
 

@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 
-from latentpi_lite import provenance
+from latentpi_lite.context import RunContext
 from latentpi_lite.core import control_stability
 from latentpi_lite.core.control_loops import LatentController, LatentPlant
 from latentpi_lite.experiments.stage import StageOutput
@@ -123,17 +123,17 @@ FIGURES = {"01_linear_vs_p.png": linear_vs_p_figure, "01_integrator_bode.png": i
            "01_steady_state.png": steady_state_figure, "01_skill_switch.png": skill_switch_figure}
 
 
-def notebook01_figures(profile: str, command: str | None = None, n_jobs: int | None = None) -> StageOutput:
-    """The ``reproduce`` stage: every ``01_*.png`` with provenance (no sweep: ``n_jobs`` is unused).
+def notebook01_figures(ctx: RunContext) -> StageOutput:
+    """The ``reproduce`` stage: every ``01_*.png`` into ``ctx.figures_dir`` with provenance (no sweep).
     The profile only coarsens the ``K_I`` grids and the Bode frequency grid (:data:`GRIDS`)."""
     import matplotlib.pyplot as plt
 
-    if profile not in GRIDS:
-        raise ValueError(f"profile must be one of {tuple(GRIDS)}, got {profile!r}")
+    if ctx.profile not in GRIDS:
+        raise ValueError(f"profile must be one of {tuple(GRIDS)}, got {ctx.profile!r}")
     written = []
     for name, draw in FIGURES.items():
         started = time.perf_counter()
-        figure = draw(GRIDS[profile])
-        written.append(provenance.save_figure(figure, name, command=command, wall_time_s=time.perf_counter() - started))
+        figure = draw(GRIDS[ctx.profile])
+        written.append(ctx.save_figure(figure, name, wall_time_s=time.perf_counter() - started))
         plt.close(figure)
     return StageOutput(written)

@@ -24,7 +24,8 @@ from latentpi_lite.experiments import methods
 from latentpi_lite.experiments.profiles import resolve
 from latentpi_lite.experiments.stage import StageOutput
 from latentpi_lite.experiments.teaching import synthetic_plots
-from latentpi_lite import config, provenance
+from latentpi_lite import config
+from latentpi_lite.context import RunContext
 from latentpi_lite.tasks import synthetic
 
 HEADS = (methods.METHODS["latent_p"].head, methods.METHODS["latent_pi"].head)   # "p", "pi"
@@ -184,22 +185,20 @@ FIGURES = {"02_elbo_curves.png": elbo_figure, "02_segmentation.png": segmentatio
            "02_goals.png": goals_figure, "02_offsets.png": offsets_figure}
 
 
-def notebook02_figures(profile: str, command: str | None = None, n_jobs: int | None = None,
-                       settings: Notebook02Config | None = None) -> StageOutput:
+def notebook02_figures(ctx: RunContext, settings: Notebook02Config | None = None) -> StageOutput:
     """The ``reproduce`` stage: train, evaluate and write notebook 02's four figures, each with its
     provenance and the numbers it shows (:func:`summary`, under ``"results"``)."""
     import matplotlib.pyplot as plt
 
-    settings = notebook02_config(profile) if settings is None else settings
+    settings = notebook02_config(ctx.profile) if settings is None else settings
     started = time.perf_counter()
     results = run_notebook02(settings)
     numbers = summary(settings, results)
     written = []
     for name, draw in FIGURES.items():
         figure = draw(settings, results)
-        written.append(provenance.save_figure(figure, name, command=command,
-                                              wall_time_s=time.perf_counter() - started,
-                                              settings=dataclasses.asdict(settings) | {"task": repr(settings.task)},
-                                              results=numbers))
+        written.append(ctx.save_figure(figure, name, wall_time_s=time.perf_counter() - started,
+                                       settings=dataclasses.asdict(settings) | {"task": repr(settings.task)},
+                                       results=numbers))
         plt.close(figure)
     return StageOutput(written)

@@ -11,10 +11,12 @@ demonstration file it shows (:func:`demonstrations_record`: path and content has
 
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
 
-from latentpi_lite import config, provenance
+from latentpi_lite import config
+from latentpi_lite.context import RunContext
 from latentpi_lite.experiments.fetchpush import job as fetchpush_job
 from latentpi_lite.experiments.fetchpush import settings as fs
 from latentpi_lite.experiments.fetchpush import figures as fetchpush_notebook
@@ -24,10 +26,11 @@ from latentpi_lite.tasks import fetchpush
 N_PLOTTED = 8            # demonstrations drawn in each figure (the first ones of the training file)
 
 
-def train_demonstrations(settings: fs.FetchPushSettings) -> tuple[fetchpush.Demonstrations, Path]:
-    """The training demonstrations of ``settings`` and their file (collected on the first call,
-    afterwards only checked: :func:`~latentpi_lite.experiments.fetchpush.job.ensure_demonstrations`)."""
-    path = fetchpush_job.ensure_demonstrations(settings)["train"]
+def train_demonstrations(settings: fs.FetchPushSettings, results_dir: str | os.PathLike
+                         ) -> tuple[fetchpush.Demonstrations, Path]:
+    """The training demonstrations of ``settings`` under ``results_dir`` and their file (collected on
+    the first call, afterwards only checked: :func:`~latentpi_lite.experiments.fetchpush.job.ensure_demonstrations`)."""
+    path = fetchpush_job.ensure_demonstrations(settings, results_dir)["train"]
     return fetchpush.load_demonstrations(path), path
 
 
@@ -53,24 +56,23 @@ def demonstrations_record(demos_path: Path) -> dict[str, str]:
     return {"file": str(shown), "sha256": fetchpush_job.demonstration_hash(demos_path)}
 
 
-def save_figure(figure, name: str, demonstrations: dict[str, str], command: str | None = None,
+def save_figure(figure, name: str, demonstrations: dict[str, str], ctx: RunContext,
                 wall_time_s: float | None = None, n_plotted: int = N_PLOTTED) -> Path:
-    """:func:`latentpi_lite.provenance.save_figure` with the :func:`demonstrations_record` and ``n_plotted``."""
-    return provenance.save_figure(figure, name, command=command, wall_time_s=wall_time_s, n_plotted=n_plotted,
-                                  demonstrations=demonstrations)
+    """:meth:`RunContext.save_figure` with the :func:`demonstrations_record` and ``n_plotted``."""
+    return ctx.save_figure(figure, name, wall_time_s=wall_time_s, n_plotted=n_plotted, demonstrations=demonstrations)
 
 
-def notebook03_figures(profile: str, command: str | None = None, n_jobs: int | None = None) -> StageOutput:
+def notebook03_figures(ctx: RunContext) -> StageOutput:
     """The ``reproduce`` stage: both ``03_*.png`` with provenance, from the profile's cached
-    training demonstrations (collected first if absent; no sweep: ``n_jobs`` is unused)."""
+    training demonstrations (collected first if absent; no sweep)."""
     import matplotlib.pyplot as plt
 
     started = time.perf_counter()
-    demos, demos_path = train_demonstrations(fs.sweep_settings(profile))
+    demos, demos_path = train_demonstrations(fs.sweep_settings(ctx.profile), ctx.results_dir)
     shown = demonstrations_record(demos_path)
     written = []
     for name, draw in FIGURES.items():
         figure = draw(demos)
-        written.append(save_figure(figure, name, shown, command=command, wall_time_s=time.perf_counter() - started))
+        written.append(save_figure(figure, name, shown, ctx, wall_time_s=time.perf_counter() - started))
         plt.close(figure)
     return StageOutput(written)

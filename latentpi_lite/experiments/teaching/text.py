@@ -18,9 +18,10 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from latentpi_lite.core import statistics
+from latentpi_lite.pipeline import claim_rule
 
 #: The verdicts a comparison can get, in the order the report counts them.
-VERDICT_ORDER = ("reproduced", "not reproduced", statistics.UNDERPOWERED, "inconclusive")
+VERDICT_ORDER = ("reproduced", "not reproduced", claim_rule.UNDERPOWERED, "inconclusive")
 
 
 def rollout_markdown(rows: Mapping[str, Mapping[str, Any]]) -> str:
@@ -61,7 +62,7 @@ def seeds_to_resolve(claim: Mapping[str, Any]) -> str:
     ``"12"``, ``"> 1,000,000"`` (one needs more than :data:`statistics.MAX_SEEDS_SEARCHED`) or
     ``"–"`` (none is underpowered)."""
     needed = [comparison.get("seeds_to_resolve") for comparison in claim["comparisons"]
-              if comparison["verdict"] == statistics.UNDERPOWERED]
+              if comparison["verdict"] == claim_rule.UNDERPOWERED]
     if not needed:
         return "–"
     if any(n is None for n in needed):

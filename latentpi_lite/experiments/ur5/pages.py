@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 
 
-from latentpi_lite import context
+from latentpi_lite.context import RunContext
 from latentpi_lite.experiments import methods
 from latentpi_lite.experiments.letters import figures as fig2_letters
 from latentpi_lite.experiments.letters import settings as letters_settings
@@ -107,26 +107,22 @@ def fig2_job(fig2: letters_settings.Fig2Settings, head: str, seed: int):
     return fig2_letters.fig2_job(fig2, methods.by_head(head).name, seed)
 
 
-def trained_letter_models(fig2: letters_settings.Fig2Settings, sequences: letters.LetterSequences | None = None,
-                          seed: int = 0, heads: tuple[str, ...] = HEADS,
-                          results_dir: str | Path | None = None) -> dict[str, Any]:
+def trained_letter_models(fig2: letters_settings.Fig2Settings, results_dir: str | Path,
+                          sequences: letters.LetterSequences | None = None, seed: int = 0,
+                          heads: tuple[str, ...] = HEADS) -> dict[str, Any]:
     """``{head: Trainer}``: Fig. 2's models for ``seed``, loaded from where its jobs keep them
     (:func:`~latentpi_lite.experiments.letters.job.letter_model_path`). Where a model is missing
     or cannot be loaded (truncated, foreign; named in a warning), that Fig. 2 job is run
     (:func:`~latentpi_lite.experiments.letters.job.letter_job` through the sweep runner, one torch
     thread; its record is cached for Fig. 2 too) and its model loaded: a model is trained once.
     ``sequences`` is accepted for callers that hold them; the job reads the data itself.
-    ``results_dir`` None: the cache of ``fig2.profile`` (:func:`context.results_dir` under it)."""
+    ``results_dir``: the results cache of the run (a run context's), where the jobs keep the models."""
     from latentpi_lite.core.train import Trainer
     from latentpi_lite.runner import sweep
 
     unknown = [head for head in heads if head not in HEADS]
     if unknown:
         raise ValueError(f"heads must be among {HEADS}, got {unknown}")
-    if results_dir is None:
-        # the job's own profile's cache, where its worker (run under that profile) saves the model,
-        # even when the caller runs under another profile
-        results_dir = context.RunContext.from_environment(profile=fig2.profile).results_dir
     results_dir = Path(results_dir)
     trainers = {}
     for head in heads:
@@ -203,16 +199,17 @@ def arm_drawings(settings: Ur5Settings, heads: tuple[str, ...] = HEADS) -> list[
                            HEAD_LABELS[head]) for index, head in enumerate(heads)]
 
 
-def ur5_pages(profile: str, command: str | None = None, n_jobs: int | None = None,
-              settings: Ur5Settings | None = None) -> StageOutput:
+def ur5_pages(ctx: RunContext, settings: Ur5Settings | None = None) -> StageOutput:
     """Write ``06_ur5_<letter>.html`` (PI and P arms in one animated page) and its ``.png`` still
     for every letter of ``settings``, with provenance; returns the written paths. Without a browser
     the pages are still written and the stills skipped with one :class:`~latentpi_lite.tasks.ur5.MissingBrowserWarning`.
-    The models are Fig. 2's (``profile``'s settings, seed ``settings.model_seed``)."""
+    The models are Fig. 2's (``ctx.profile``'s settings, seed ``settings.model_seed``, from
+    ``ctx.results_dir``)."""
     started = time.perf_counter()
-    settings = ur5_settings(profile) if settings is None else settings
+    settings = ur5_settings(ctx.profile) if settings is None else settings
     sequences = letter_sequences()
-    trainers = trained_letter_models(letters_settings.fig2_settings(profile), sequences, seed=settings.model_seed)
+    trainers = trained_letter_models(letters_settings.fig2_settings(ctx.profile), ctx.results_dir, sequences,
+                                     seed=settings.model_seed)
     arm = ur5.load_ur5()
     still_png = ur5.chromium_available()
     if not still_png:
@@ -225,8 +222,8 @@ def ur5_pages(profile: str, command: str | None = None, n_jobs: int | None = Non
         letter_started = time.perf_counter()
         runs = write_runs(letter, trainers, sequences, settings, arm)
         written += ur5.write_page(
-            runs, arm_drawings(settings, tuple(runs)), f"06_ur5_{letter}.html", directory=context.figures_dir(), arm=arm,
-            command=command, still_png=still_png, letter=letter, settings=dataclasses.asdict(settings),
+            runs, arm_drawings(settings, tuple(runs)), f"06_ur5_{letter}.html", directory=ctx.figures_dir, arm=arm,
+            command=ctx.command, profile=ctx.profile, still_png=still_png, letter=letter, settings=dataclasses.asdict(settings),
             summary=run_summary(runs), still_titles=still_titles(runs),
             models={head: {"model_config": trainer.model_config.to_dict(),
                            "best_epoch": trainer.history.best_epoch,

@@ -174,6 +174,35 @@ def evaluate(policy: BatchPolicy, n_episodes: int | None = None, seed: int = DEF
     """
     import time
 
+    n_episodes, seed, batch_size, obs_noise_std, scale = _checked_arguments(
+        policy, n_episodes, seed, obs_noise_std, batch_size, noise_scale, disturbance)
+    batch_size = min(batch_size, n_episodes)
+    envs = _batch_of_envs(envs, batch_size)
+
+    start_time = time.perf_counter()
+    seeds = seed + np.arange(n_episodes)
+    success = np.zeros(n_episodes, dtype=bool)
+    final_distance = np.zeros(n_episodes)
+    trajectories = _Trajectories.empty(n_episodes) if record else None
+    for first in range(0, n_episodes, batch_size):
+        rows = slice(first, min(first + batch_size, n_episodes))
+        noise = _batch_noise(seeds[rows], obs_noise_std, scale)
+        _run_batch(policy, envs, seeds[rows], noise, disturbance, trajectories, rows)
+        success[rows] = envs.success()
+        final_distance[rows] = envs.goal_distance()
+    return EvaluationResult(
+        seeds=seeds, success=success, final_distance=final_distance, obs_noise_std=obs_noise_std,
+        wall_time_s=time.perf_counter() - start_time, disturbance=disturbance,
+        observations=trajectories.observations if record else None,
+        policy_observations=trajectories.policy_observations if record else None,
+        actions=trajectories.actions if record else None,
+    )
+
+
+def _checked_arguments(policy, n_episodes, seed, obs_noise_std, batch_size, noise_scale, disturbance
+                       ) -> tuple[int, int, int, float, np.ndarray | None]:
+    """:func:`evaluate`'s arguments checked (ValueError naming the bad one):
+    ``(n_episodes, seed, batch_size, obs_noise_std, noise_scale (28,) or None)``."""
     if not isinstance(policy, BatchPolicy):
         raise ValueError(f"policy must have reset(batch_size) and act(obs), got {type(policy).__name__}")
     n_episodes = N_TEST_EPISODES if n_episodes is None else validate.check_count(n_episodes, "n_episodes")
@@ -185,62 +214,96 @@ def evaluate(policy: BatchPolicy, n_episodes: int | None = None, seed: int = DEF
     scale = _check_noise_scale(noise_scale)
     if disturbance is not None and not isinstance(disturbance, Disturbance):
         raise ValueError(f"disturbance must be a Disturbance or None, got {disturbance!r}")
-    batch_size = min(batch_size, n_episodes)
-    if envs is None:
-        envs = shared_batch(batch_size)
-    elif envs.n_envs < batch_size:
-        raise ValueError(f"envs holds {envs.n_envs} envs, fewer than batch_size={batch_size}")
+    return n_episodes, seed, batch_size, obs_noise_std, scale
 
-    start_time = time.perf_counter()
-    seeds = seed + np.arange(n_episodes)
-    success = np.zeros(n_episodes, dtype=bool)
-    final_distance = np.zeros(n_episodes)
-    if record:
-        observations = np.zeros((n_episodes, EPISODE_STEPS + 1, OBS_DIM))
-        policy_observations = np.zeros((n_episodes, EPISODE_STEPS, OBS_DIM), dtype=np.float32)
-        actions_taken = np.zeros((n_episodes, EPISODE_STEPS, ACTION_DIM))
-    for first in range(0, n_episodes, batch_size):
-        rows = slice(first, min(first + batch_size, n_episodes))
-        batch_seeds = seeds[rows]
-        n_batch = len(batch_seeds)
-        noise = episode_noise(int(batch_seeds[0]), n_batch, obs_noise_std) if obs_noise_std > 0 else None
-        if noise is not None and scale is not None:
-            noise = noise * scale
-        directions = episode_directions(batch_seeds) if disturbance is not None else None
-        obs_offset = disturbance.observation_offset(directions) if disturbance is not None else None
-        obs = envs.reset(batch_seeds)
-        policy.reset(n_batch)
-        for t in range(EPISODE_STEPS):
-            seen = (obs + noise[:, t]) if noise is not None else obs
-            if obs_offset is not None:
-                seen = seen + obs_offset
-            seen = seen.astype(np.float32)
-            actions = np.asarray(policy.act(seen))
-            if actions.shape != (n_batch, ACTION_DIM) or not np.all(np.isfinite(actions)):
-                raise ValueError(
-                    f"policy.act returned {actions.shape} (finite: {bool(np.all(np.isfinite(actions)))}); "
-                    f"expected finite ({n_batch}, {ACTION_DIM})"
-                )
-            if record:
-                observations[rows, t] = obs
-                policy_observations[rows, t] = seen
-                actions_taken[rows, t] = actions
-            command = actions.astype(np.float64)
-            action_offset = disturbance.action_offset(directions, t) if disturbance is not None else None
-            if action_offset is not None:
-                command = command + action_offset
-            obs = envs.step(command)
-        if record:
-            observations[rows, EPISODE_STEPS] = obs
-        success[rows] = envs.success()
-        final_distance[rows] = envs.goal_distance()
-    return EvaluationResult(
-        seeds=seeds, success=success, final_distance=final_distance, obs_noise_std=obs_noise_std,
-        wall_time_s=time.perf_counter() - start_time, disturbance=disturbance,
-        observations=observations if record else None,
-        policy_observations=policy_observations if record else None,
-        actions=actions_taken if record else None,
-    )
+
+def _batch_of_envs(envs: FetchPushBatch | None, batch_size: int) -> FetchPushBatch:
+    """``envs`` if it holds at least ``batch_size`` envs (ValueError if fewer), else
+    :func:`shared_batch` of ``batch_size`` when ``envs`` is None."""
+    if envs is None:
+        return shared_batch(batch_size)
+    if envs.n_envs < batch_size:
+        raise ValueError(f"envs holds {envs.n_envs} envs, fewer than batch_size={batch_size}")
+    return envs
+
+
+@dataclass
+class _Trajectories:
+    """What :func:`evaluate` records of ``n`` episodes: clean ``observations (n, 51, 28)``,
+    ``policy_observations (n, 50, 28)`` float32 and the policy's ``actions (n, 50, 3)``."""
+
+    observations: np.ndarray
+    policy_observations: np.ndarray
+    actions: np.ndarray
+
+    @classmethod
+    def empty(cls, n_episodes: int) -> _Trajectories:
+        return cls(observations=np.zeros((n_episodes, EPISODE_STEPS + 1, OBS_DIM)),
+                   policy_observations=np.zeros((n_episodes, EPISODE_STEPS, OBS_DIM), dtype=np.float32),
+                   actions=np.zeros((n_episodes, EPISODE_STEPS, ACTION_DIM)))
+
+
+def _batch_noise(batch_seeds: np.ndarray, obs_noise_std: float, scale: np.ndarray | None) -> np.ndarray | None:
+    """The observation noise of one batch of episodes ``(n, 50, 28)`` (:func:`episode_noise` of
+    its first seed, times the per-channel ``scale (28,)`` if given), or None at ``obs_noise_std`` 0."""
+    noise = episode_noise(int(batch_seeds[0]), len(batch_seeds), obs_noise_std) if obs_noise_std > 0 else None
+    if noise is not None and scale is not None:
+        noise = noise * scale
+    return noise
+
+
+def _run_batch(policy: BatchPolicy, envs: FetchPushBatch, batch_seeds: np.ndarray, noise: np.ndarray | None,
+               disturbance: Disturbance | None, trajectories: _Trajectories | None, rows: slice) -> None:
+    """Run one batch of episodes (env seeds ``batch_seeds (n,)``) to the end in lockstep: reset
+    the envs and the policy, then each of the 50 steps the policy acts on what it sees
+    (:func:`_policy_view`) and the envs step on its command (:func:`_simulator_command`). Writes
+    ``trajectories``' ``rows`` when recording; the outcome stays in ``envs``."""
+    n_batch = len(batch_seeds)
+    directions = episode_directions(batch_seeds) if disturbance is not None else None
+    obs_offset = disturbance.observation_offset(directions) if disturbance is not None else None
+    obs = envs.reset(batch_seeds)
+    policy.reset(n_batch)
+    for t in range(EPISODE_STEPS):
+        seen = _policy_view(obs, noise[:, t] if noise is not None else None, obs_offset)
+        actions = _checked_actions(policy.act(seen), n_batch)
+        if trajectories is not None:
+            trajectories.observations[rows, t] = obs
+            trajectories.policy_observations[rows, t] = seen
+            trajectories.actions[rows, t] = actions
+        obs = envs.step(_simulator_command(actions, disturbance, directions, t))
+    if trajectories is not None:
+        trajectories.observations[rows, EPISODE_STEPS] = obs
+
+
+def _policy_view(obs: np.ndarray, noise: np.ndarray | None, obs_offset: np.ndarray | None) -> np.ndarray:
+    """What the policy sees at one step: the clean ``obs (B, 28)`` plus this step's ``noise
+    (B, 28)`` and a sensor ``obs_offset (B, 28)`` (each if not None), as float32."""
+    seen = (obs + noise) if noise is not None else obs
+    if obs_offset is not None:
+        seen = seen + obs_offset
+    return seen.astype(np.float32)
+
+
+def _checked_actions(actions, n_batch: int) -> np.ndarray:
+    """``policy.act``'s output as an array, if it is finite and ``(n_batch, 3)`` (else ValueError)."""
+    actions = np.asarray(actions)
+    if actions.shape != (n_batch, ACTION_DIM) or not np.all(np.isfinite(actions)):
+        raise ValueError(
+            f"policy.act returned {actions.shape} (finite: {bool(np.all(np.isfinite(actions)))}); "
+            f"expected finite ({n_batch}, {ACTION_DIM})"
+        )
+    return actions
+
+
+def _simulator_command(actions: np.ndarray, disturbance: Disturbance | None, directions: np.ndarray | None,
+                       t: int) -> np.ndarray:
+    """The command the envs step on at step ``t``: the policy's ``actions (B, 3)`` as float64, plus
+    an actuation ``disturbance``'s offset (along the episodes' ``directions``) if it is one."""
+    command = actions.astype(np.float64)
+    action_offset = disturbance.action_offset(directions, t) if disturbance is not None else None
+    if action_offset is not None:
+        command = command + action_offset
+    return command
 
 
 def evaluate_noise_curve(policy: BatchPolicy, noise_levels, n_episodes: int | None = None,

@@ -94,46 +94,97 @@ def expert_actions(grip_pos: np.ndarray, object_pos: np.ndarray, goal: np.ndarra
     is within 1.5 cm of the goal (3 cm unless it is mid-push). Being a thresholded state feedback,
     it is sensitive to observation noise (docs/decisions.md, 'Tasks').
     """
-    gain = settings["gain"][:, None]
+    geometry = _push_geometry(grip_pos, object_pos, goal, settings)
+    pushing, near_approach, lifting = _phases(grip_pos, geometry, settings)
+    target = _target(grip_pos, object_pos, geometry, pushing, near_approach, lifting, settings)
+    return _actions_toward(target, grip_pos, geometry.goal_distance, pushing, settings)
+
+
+@dataclass(frozen=True)
+class _PushGeometry:
+    """Where the gripper is relative to the block and its push line, per env (metres).
+
+    ``goal_distance (B, 1)`` block to goal in the table plane; ``direction``, ``normal (B, 2)``
+    the unit push direction and its left normal; ``grip_rel (B, 2)`` gripper minus block;
+    ``along``, ``signed_lateral``, ``lateral (B,)`` its components along the line (< 0: behind the
+    block) and across it; ``approach_xy (B, 2)`` the approach point; ``travel_z``, ``push_z (B,)``
+    the travel and pushing heights; ``grip_height (B,)`` the gripper above the block centre.
+    """
+
+    goal_distance: np.ndarray
+    direction: np.ndarray
+    normal: np.ndarray
+    grip_rel: np.ndarray
+    along: np.ndarray
+    signed_lateral: np.ndarray
+    lateral: np.ndarray
+    approach_xy: np.ndarray
+    travel_z: np.ndarray
+    push_z: np.ndarray
+    grip_height: np.ndarray
+
+
+def _push_geometry(grip_pos: np.ndarray, object_pos: np.ndarray, goal: np.ndarray,
+                   settings: dict[str, np.ndarray]) -> _PushGeometry:
+    """The :class:`_PushGeometry` of a batch (positions ``(B, 3)``, metres)."""
     to_goal = goal[:, :2] - object_pos[:, :2]                              # (B, 2)
     goal_distance = np.linalg.norm(to_goal, axis=-1, keepdims=True)
     direction = to_goal / np.maximum(goal_distance, 1e-6)                  # unit push direction
     normal = np.stack([-direction[:, 1], direction[:, 0]], axis=-1)
     grip_rel = grip_pos[:, :2] - object_pos[:, :2]
-    along = np.sum(grip_rel * direction, axis=-1)                         # < 0: behind the block
     signed_lateral = np.sum(grip_rel * normal, axis=-1)
-    lateral = np.abs(signed_lateral)
-    approach_xy = object_pos[:, :2] - direction * settings["approach_offset"][:, None]
-    travel_z = object_pos[:, 2] + settings["lift_height"]
-    push_z = object_pos[:, 2] + settings["push_height"]
-    grip_height = grip_pos[:, 2] - object_pos[:, 2]
+    return _PushGeometry(
+        goal_distance=goal_distance, direction=direction, normal=normal, grip_rel=grip_rel,
+        along=np.sum(grip_rel * direction, axis=-1), signed_lateral=signed_lateral,
+        lateral=np.abs(signed_lateral),
+        approach_xy=object_pos[:, :2] - direction * settings["approach_offset"][:, None],
+        travel_z=object_pos[:, 2] + settings["lift_height"],
+        push_z=object_pos[:, 2] + settings["push_height"],
+        grip_height=grip_pos[:, 2] - object_pos[:, 2])
 
-    low = grip_height < 0.02                          # below the block's top face (0.025)
-    behind = along < -0.02
-    aligned = behind & (lateral < settings["lateral_tolerance"])
+
+def _phases(grip_pos: np.ndarray, geometry: _PushGeometry, settings: dict[str, np.ndarray]
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(pushing, near_approach, lifting)``, each ``(B,)`` bool: low and aligned behind the block;
+    within 1.2 cm of the approach point; not those, near the block and below travel height."""
+    low = geometry.grip_height < 0.02                          # below the block's top face (0.025)
+    behind = geometry.along < -0.02
+    aligned = behind & (geometry.lateral < settings["lateral_tolerance"])
     pushing = low & aligned
-    near_approach = np.linalg.norm(grip_pos[:, :2] - approach_xy, axis=-1) < 0.012
-    near_block = np.linalg.norm(grip_rel, axis=-1) < 0.1
-    lifting = ~pushing & ~near_approach & near_block & (grip_pos[:, 2] < travel_z - 0.015)
+    near_approach = np.linalg.norm(grip_pos[:, :2] - geometry.approach_xy, axis=-1) < 0.012
+    near_block = np.linalg.norm(geometry.grip_rel, axis=-1) < 0.1
+    lifting = ~pushing & ~near_approach & near_block & (grip_pos[:, 2] < geometry.travel_z - 0.015)
+    return pushing, near_approach, lifting
 
+
+def _target(grip_pos: np.ndarray, object_pos: np.ndarray, geometry: _PushGeometry, pushing: np.ndarray,
+            near_approach: np.ndarray, lifting: np.ndarray, settings: dict[str, np.ndarray]) -> np.ndarray:
+    """The point ``(B, 3)`` (metres) each gripper heads for in its phase (travel by default)."""
     target = np.empty_like(grip_pos)
     # travel (default): to the approach point at travel height
-    target[:, :2] = approach_xy
-    target[:, 2] = travel_z
+    target[:, :2] = geometry.approach_xy
+    target[:, 2] = geometry.travel_z
     # descend: over the approach point, go down to pushing height
-    target[near_approach, 2] = push_z[near_approach]
+    target[near_approach, 2] = geometry.push_z[near_approach]
     # lift: straight up first, so the gripper never sweeps through the block
     target[lifting, :2] = grip_pos[lifting, :2]
     # push: track the contact point behind the block, led along the line (the lead sets the
     # speed), and aim past the line by `steering` x the lateral offset: a block pushed off-centre
     # drifts sideways, and over-correcting turns it back toward the goal
-    lead = np.minimum(goal_distance, settings["push_lead"][:, None])
-    push_target_xy = (object_pos[:, :2] + direction * (lead - _CONTACT_OFFSET_M)
-                      - normal * (settings["steering"] * signed_lateral)[:, None])
+    lead = np.minimum(geometry.goal_distance, settings["push_lead"][:, None])
+    push_target_xy = (object_pos[:, :2] + geometry.direction * (lead - _CONTACT_OFFSET_M)
+                      - geometry.normal * (settings["steering"] * geometry.signed_lateral)[:, None])
     target[pushing, :2] = push_target_xy[pushing]
-    target[pushing, 2] = push_z[pushing]
+    target[pushing, 2] = geometry.push_z[pushing]
+    return target
 
-    actions = np.clip(gain * (target - grip_pos), -1.0, 1.0)
+
+def _actions_toward(target: np.ndarray, grip_pos: np.ndarray, goal_distance: np.ndarray,
+                    pushing: np.ndarray, settings: dict[str, np.ndarray]) -> np.ndarray:
+    """The P controller's actions ``(B, 3)`` toward ``target``: ``gain x error`` clipped to
+    [-1, 1], capped in norm at ``max_push_speed`` while pushing, and zero once the block has
+    arrived (``goal_distance (B, 1)``)."""
+    actions = np.clip(settings["gain"][:, None] * (target - grip_pos), -1.0, 1.0)
     speed = np.linalg.norm(actions, axis=-1, keepdims=True)
     cap = np.where(pushing[:, None], settings["max_push_speed"][:, None], np.inf)
     actions = actions * np.minimum(1.0, cap / np.maximum(speed, 1e-12))

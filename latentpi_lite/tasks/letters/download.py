@@ -15,6 +15,7 @@ import os
 import urllib.error
 import urllib.request
 import zipfile
+from collections.abc import Callable
 from pathlib import Path
 
 from latentpi_lite.provenance import atomic_write_bytes, atomic_write_json
@@ -51,42 +52,18 @@ def download_character_trajectories(cache_dir: str | os.PathLike | None = None, 
     target = cache_dir / UCI_MAT_FILENAME
     if target.is_file() and not overwrite:
         return target
-    try:
-        with urllib.request.urlopen(url, timeout=timeout_s) as response:
-            archive = response.read()
-    except (urllib.error.URLError, OSError) as error:
-        raise ConnectionError(
-            f"could not download {url}: {error}. Without network access, download the zip "
-            f"elsewhere and pass it as url='file:///path/to/the.zip', or point "
-            f"${LETTERS_PATH_ENV_VAR} at its {UCI_MAT_FILENAME}."
-        ) from error
-    archive_sha256 = hashlib.sha256(archive).hexdigest()
-    if expected_sha256 is not None and archive_sha256 != expected_sha256.lower():
-        raise LettersChecksumError(
-            f"{url}: sha256 {archive_sha256} differs from the expected {expected_sha256}; "
-            "nothing written"
-        )
-    try:
-        with zipfile.ZipFile(io.BytesIO(archive)) as bundle:
-            members = bundle.namelist()
-            matches = [name for name in members if Path(name).name == UCI_MAT_FILENAME]
-            if not matches:
-                raise ValueError(f"{url}: the zip holds no {UCI_MAT_FILENAME}; it holds {members}")
-            mat_bytes = bundle.read(matches[0])
-    except zipfile.BadZipFile as error:
-        raise ValueError(f"{url}: not a zip archive ({len(archive)} bytes): {error}") from error
-    mat_sha256 = hashlib.sha256(mat_bytes).hexdigest()
-    if expected_mat_sha256 is not None and mat_sha256 != expected_mat_sha256.lower():
-        raise LettersChecksumError(
-            f"{url}: {UCI_MAT_FILENAME} has sha256 {mat_sha256}, expected {expected_mat_sha256}; "
-            "nothing written"
-        )
+    archive = _fetch_archive(url, timeout_s)
+    archive_sha256 = _checked_sha256(archive, expected_sha256, lambda digest: (
+        f"{url}: sha256 {digest} differs from the expected {expected_sha256}; nothing written"))
+    members, mat_name, mat_bytes = _mat_from_zip(archive, url)
+    mat_sha256 = _checked_sha256(mat_bytes, expected_mat_sha256, lambda digest: (
+        f"{url}: {UCI_MAT_FILENAME} has sha256 {digest}, expected {expected_mat_sha256}; nothing written"))
     atomic_write_bytes(target, mat_bytes)
     atomic_write_json(cache_dir / "download_record.json", {
         "url": url,
         "archive_sha256": archive_sha256,
         "archive_members": members,
-        "mat_file": matches[0],
+        "mat_file": mat_name,
         "mat_sha256": mat_sha256,
         "date_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         "checked_against": expected_sha256,
@@ -97,3 +74,39 @@ def download_character_trajectories(cache_dir: str | os.PathLike | None = None, 
               "latentpi_lite/tasks/letters/files.py.")
     read_letters_mat(target, check_hash=False)
     return target
+
+
+def _fetch_archive(url: str, timeout_s: float) -> bytes:
+    """The bytes at ``url``; ConnectionError saying how to do without the network if it fails."""
+    try:
+        with urllib.request.urlopen(url, timeout=timeout_s) as response:
+            return response.read()
+    except (urllib.error.URLError, OSError) as error:
+        raise ConnectionError(
+            f"could not download {url}: {error}. Without network access, download the zip "
+            f"elsewhere and pass it as url='file:///path/to/the.zip', or point "
+            f"${LETTERS_PATH_ENV_VAR} at its {UCI_MAT_FILENAME}."
+        ) from error
+
+
+def _checked_sha256(data: bytes, expected: str | None, mismatch: Callable[[str], str]) -> str:
+    """The SHA-256 (hex) of ``data``; :class:`LettersChecksumError` with the message
+    ``mismatch(digest)`` if ``expected`` is given and differs."""
+    digest = hashlib.sha256(data).hexdigest()
+    if expected is not None and digest != expected.lower():
+        raise LettersChecksumError(mismatch(digest))
+    return digest
+
+
+def _mat_from_zip(archive: bytes, url: str) -> tuple[list[str], str, bytes]:
+    """``(members, mat_name, mat_bytes)``: the zip's member names and its first
+    ``mixoutALL_shifted.mat`` member, name and bytes; ValueError if it is no zip or holds none."""
+    try:
+        with zipfile.ZipFile(io.BytesIO(archive)) as bundle:
+            members = bundle.namelist()
+            matches = [name for name in members if Path(name).name == UCI_MAT_FILENAME]
+            if not matches:
+                raise ValueError(f"{url}: the zip holds no {UCI_MAT_FILENAME}; it holds {members}")
+            return members, matches[0], bundle.read(matches[0])
+    except zipfile.BadZipFile as error:
+        raise ValueError(f"{url}: not a zip archive ({len(archive)} bytes): {error}") from error

@@ -189,12 +189,28 @@ def to_padded_sequences(dataset: LetterDataset, letters: Iterable[str] | None = 
     max_length = int(lengths.max()) if pad_to is None else int(pad_to)
     if max_length < lengths.max():
         raise ValueError(f"pad_to={pad_to} is shorter than the longest sequence ({lengths.max()} steps)")
-    n = len(dataset)
-
     steps = np.arange(max_length)
     mask = steps[None, :] < lengths[:, None]                                 # (N, T_max)
     action_mask = steps[None, :] < (lengths - 1)[:, None]                    # (N, T_max)
-    velocities = np.zeros((n, max_length, 3))
+    positions, actions = _positions_and_actions(dataset, max_length, mask, action_mask)
+    action_scale, position_scale = _scales(normalise, action_scale, position_scale, positions, actions,
+                                           mask, action_mask)
+    return LetterSequences(
+        positions=positions, observations=_observations(dataset, positions, mask, position_scale, one_hot),
+        actions=np.where(action_mask[..., None], action_scale.normalise(actions), 0.0), mask=mask,
+        action_mask=action_mask, lengths=lengths, labels=dataset.labels.copy(),
+        sample_ids=dataset.sample_ids.copy(), letter_key=dataset.letter_key,
+        action_scale=action_scale, position_scale=position_scale, one_hot=one_hot,
+        source=dataset.source, sha256=dataset.sha256,
+    )
+
+
+def _positions_and_actions(dataset: LetterDataset, max_length: int, mask: np.ndarray,
+                           action_mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(positions, actions)``, each ``(N, T_max, 3)`` in data units: the cumulative sums of the
+    samples' velocities and their next-step displacements, zero outside ``mask`` (states) and
+    ``action_mask`` (steps with an action), both ``(N, T_max)``."""
+    velocities = np.zeros((len(dataset), max_length, 3))
     for index, sample in enumerate(dataset.velocities):                      # padding only
         velocities[index, : sample.shape[0]] = sample
     # Zero padded velocities keep the cumulative sum flat after the end, so its differences are
@@ -202,9 +218,15 @@ def to_padded_sequences(dataset: LetterDataset, letters: Iterable[str] | None = 
     positions = np.cumsum(velocities, axis=1)                                # (N, T_max, 3)
     actions = np.zeros_like(positions)
     actions[:, :-1] = positions[:, 1:] - positions[:, :-1]
-    positions = np.where(mask[..., None], positions, 0.0)
-    actions = np.where(action_mask[..., None], actions, 0.0)
+    return np.where(mask[..., None], positions, 0.0), np.where(action_mask[..., None], actions, 0.0)
 
+
+def _scales(normalise: bool, action_scale: AffineScale | None, position_scale: AffineScale | None,
+            positions: np.ndarray, actions: np.ndarray, mask: np.ndarray, action_mask: np.ndarray
+            ) -> tuple[AffineScale, AffineScale]:
+    """``(action_scale, position_scale)``: the given ones, the ones not given fitted min-max on the
+    valid steps of ``actions`` / ``positions (N, T_max, 3)``, or both the identity without
+    ``normalise``; ValueError unless each has 3 channels."""
     if normalise:
         if action_scale is None:
             if not action_mask.any():
@@ -218,22 +240,19 @@ def to_padded_sequences(dataset: LetterDataset, letters: Iterable[str] | None = 
     for name, scale in (("action_scale", action_scale), ("position_scale", position_scale)):
         if scale.center.shape != (3,):
             raise ValueError(f"{name} has {scale.center.shape[0]} channels, expected 3")
+    return action_scale, position_scale
 
-    normalised_actions = np.where(action_mask[..., None], action_scale.normalise(actions), 0.0)
+
+def _observations(dataset: LetterDataset, positions: np.ndarray, mask: np.ndarray,
+                  position_scale: AffineScale, one_hot: bool) -> np.ndarray:
+    """What the model sees, ``(N, T_max, 3 [+ K])``: the normalised positions, then (with
+    ``one_hot``) each sample's letter as a one-hot over ``dataset.letter_key``; zero on padding."""
     state = np.where(mask[..., None], position_scale.normalise(positions), 0.0)
-    if one_hot:
-        letter_code = np.eye(len(dataset.letter_key))[dataset.labels]         # (N, K)
-        letter_code = np.where(mask[..., None], letter_code[:, None, :], 0.0)  # (N, T_max, K)
-        observations = np.concatenate([state, letter_code], axis=-1)
-    else:
-        observations = state
-    return LetterSequences(
-        positions=positions, observations=observations, actions=normalised_actions, mask=mask,
-        action_mask=action_mask, lengths=lengths, labels=dataset.labels.copy(),
-        sample_ids=dataset.sample_ids.copy(), letter_key=dataset.letter_key,
-        action_scale=action_scale, position_scale=position_scale, one_hot=one_hot,
-        source=dataset.source, sha256=dataset.sha256,
-    )
+    if not one_hot:
+        return state
+    letter_code = np.eye(len(dataset.letter_key))[dataset.labels]         # (N, K)
+    letter_code = np.where(mask[..., None], letter_code[:, None, :], 0.0)  # (N, T_max, K)
+    return np.concatenate([state, letter_code], axis=-1)
 
 
 def train_validation_split(n: int, validation_fraction: float, seed: int, *,

@@ -135,6 +135,18 @@ def rollout_letter(policy, sequences: LetterSequences, letter: str, n_steps: int
     rollouts' latents cover the same ``T`` steps as the data's. With both stds zero every
     rollout is the same (the policy is deterministic: argmax skill, mean action).
     """
+    _check_policy_letter_and_steps(policy, sequences, letter, n_steps)
+    n_rollouts = _n_rollouts(obs_noise_std, plant_noise_std, n_rollouts)
+    obs_noise_std = _noise_levels(obs_noise_std, n_rollouts, "obs_noise_std")
+    plant_noise_std = _noise_levels(plant_noise_std, n_rollouts, "plant_noise_std")
+    eps, eta = rollout_noise(seed, n_rollouts, n_steps)
+    one_hot = _letter_code(policy, sequences, letter, n_rollouts)
+    return _closed_loop(policy, sequences, letter, one_hot, obs_noise_std, plant_noise_std, eps, eta)
+
+
+def _check_policy_letter_and_steps(policy, sequences: LetterSequences, letter: str, n_steps: int) -> None:
+    """ValueError unless ``policy`` is a SkillPolicy, ``letter`` one of the sequences' letters and
+    ``n_steps`` an int >= 1."""
     from latentpi_lite.core.policy import SkillPolicy   # here: torch loads only when a rollout runs
 
     if not isinstance(policy, SkillPolicy):
@@ -143,15 +155,21 @@ def rollout_letter(policy, sequences: LetterSequences, letter: str, n_steps: int
         raise ValueError(f"letter {letter!r} is not one of the model's letters {sequences.letter_key}")
     if isinstance(n_steps, bool) or not isinstance(n_steps, (int, np.integer)) or n_steps < 1:
         raise ValueError(f"n_steps must be an int >= 1, got {n_steps!r}")
+
+
+def _n_rollouts(obs_noise_std, plant_noise_std, n_rollouts: int | None) -> int:
+    """``B``: ``n_rollouts`` if given, else the length of the noise std given as an array."""
     sizes = {np.size(value) for value in (obs_noise_std, plant_noise_std) if np.ndim(value) > 0}
     if n_rollouts is None:
         if not sizes:
             raise ValueError("give n_rollouts, or the noise stds as (B,) arrays")
         n_rollouts = sizes.pop()
-    obs_noise_std = _noise_levels(obs_noise_std, n_rollouts, "obs_noise_std")
-    plant_noise_std = _noise_levels(plant_noise_std, n_rollouts, "plant_noise_std")
-    eps, eta = rollout_noise(seed, n_rollouts, n_steps)
+    return n_rollouts
 
+
+def _letter_code(policy, sequences: LetterSequences, letter: str, n_rollouts: int) -> np.ndarray:
+    """The one-hot of ``letter`` for every rollout, ``(B, K)`` (``(B, 0)`` when the sequences carry
+    none); ValueError if the model does not take ``3 + K`` observation channels."""
     n_letters = len(sequences.letter_key)
     one_hot = np.zeros((n_rollouts, n_letters if sequences.one_hot else 0))
     if sequences.one_hot:
@@ -160,9 +178,18 @@ def rollout_letter(policy, sequences: LetterSequences, letter: str, n_steps: int
     if policy.model.cfg.obs_dim != expected_obs_dim:
         raise ValueError(f"the model takes obs_dim={policy.model.cfg.obs_dim}, the sequences give "
                          f"{expected_obs_dim} (3 positions + {one_hot.shape[1]} one-hot)")
+    return one_hot
 
+
+def _closed_loop(policy, sequences: LetterSequences, letter: str, one_hot: np.ndarray,
+                 obs_noise_std: np.ndarray, plant_noise_std: np.ndarray, eps: np.ndarray,
+                 eta: np.ndarray) -> LetterRollouts:
+    """The rollout loop (the module docstring's dynamics), from the origin, for ``B`` rollouts of
+    ``T`` states: ``one_hot (B, K)``, the stds ``(B,)`` (normalised units) and their standard
+    normal draws ``eps, eta (B, T, 3)`` (:func:`rollout_noise`)."""
+    n_rollouts, n_steps = eps.shape[:2]
     positions = np.zeros((n_rollouts, n_steps, 3))
-    observations = np.zeros((n_rollouts, n_steps, expected_obs_dim))
+    observations = np.zeros((n_rollouts, n_steps, 3 + one_hot.shape[1]))
     actions = np.zeros((n_rollouts, n_steps, 3))
     latents = np.zeros((n_rollouts, n_steps, policy.model.cfg.latent_dim))
     skills = np.zeros((n_rollouts, n_steps), dtype=np.int64)

@@ -235,33 +235,67 @@ def write_letter(arm: Ur5Arm, policy, sequences, letter: str, n_steps: int, *,
     The pen starts where the data starts (``start_letter_position``, the origin), reached by IK
     from the home pose. Raises :class:`UnreachableTargetError` if a waypoint cannot be reached.
     """
+    _check_letter_steps_and_noise(sequences, letter, n_steps, joint_noise_std)
+    workspace = LetterWorkspace.centred_on(sequences) if workspace is None else workspace
+    reference = _checked_reference(sequences, letter, reference)
+    one_hot = np.zeros(len(sequences.letter_key) if sequences.one_hot else 0)
+    if sequences.one_hot:
+        one_hot[sequences.letter_key.index(letter)] = 1.0
+    rng = np.random.default_rng(seed)
+    joint_noise = rng.standard_normal((n_steps - 1, 6))   # always drawn: same seed, same draws
+    start_qpos = _start_pose(arm, workspace, start_letter_position)
+    qpos, pen_tip, observations, actions, waypoints, ik_error = _waypoint_loop(
+        arm, policy, sequences, workspace, one_hot, start_qpos, joint_noise_std * joint_noise)
+    return WritingRun(qpos=qpos, pen_tip_m=pen_tip, letter_positions=workspace.to_letter(pen_tip),
+                      observations=observations, actions=actions, waypoints_m=waypoints,
+                      ik_error_m=ik_error, reference_m=workspace.to_table(reference), letter=letter,
+                      joint_noise_std=float(joint_noise_std), workspace=workspace)
+
+
+def _check_letter_steps_and_noise(sequences, letter: str, n_steps: int, joint_noise_std: float) -> None:
+    """ValueError unless ``letter`` is one of the sequences' letters, ``n_steps`` an int >= 2 and
+    ``joint_noise_std`` a finite number >= 0 (radians)."""
     if letter not in sequences.letter_key:
         raise ValueError(f"letter {letter!r} is not one of the policy's letters {sequences.letter_key}")
     if isinstance(n_steps, bool) or not isinstance(n_steps, (int, np.integer)) or n_steps < 2:
         raise ValueError(f"n_steps must be an int >= 2, got {n_steps!r}")
     if not (np.isfinite(joint_noise_std) and joint_noise_std >= 0):
         raise ValueError(f"joint_noise_std must be finite and >= 0 radians, got {joint_noise_std!r}")
-    workspace = LetterWorkspace.centred_on(sequences) if workspace is None else workspace
+
+
+def _checked_reference(sequences, letter: str, reference) -> np.ndarray:
+    """``reference`` as a ``(T_ref, 3)`` float array in data units (ValueError if not that shape);
+    None gives :func:`reference_letter`'s medoid of ``letter``."""
     reference = reference_letter(sequences, letter) if reference is None else np.asarray(reference, float)
     if reference.ndim != 2 or reference.shape[1] != 3:
         raise ValueError(f"reference must be (T_ref, 3) data units, got {reference.shape}")
+    return reference
 
-    one_hot = np.zeros(len(sequences.letter_key) if sequences.one_hot else 0)
-    if sequences.one_hot:
-        one_hot[sequences.letter_key.index(letter)] = 1.0
-    rng = np.random.default_rng(seed)
-    joint_noise = rng.standard_normal((n_steps - 1, 6))   # always drawn: same seed, same draws
 
+def _start_pose(arm: Ur5Arm, workspace: LetterWorkspace, start_letter_position) -> np.ndarray:
+    """The joint angles ``(6,)`` (radians) that put the pen at ``start_letter_position`` (data
+    units), by IK from the home pose; :class:`UnreachableTargetError` (step 0) if none does."""
     start = arm.solve_ik(workspace.to_table(np.asarray(start_letter_position, float)), arm.home_qpos)
     if not start.success:
         raise UnreachableTargetError(start, step=0)
+    return start.qpos
+
+
+def _waypoint_loop(arm: Ur5Arm, policy, sequences, workspace: LetterWorkspace, one_hot: np.ndarray,
+                   start_qpos: np.ndarray, joint_noise: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The paper's waypoint loop from ``start_qpos (6,)`` for ``T = len(joint_noise) + 1`` states:
+    each step reads the pen tip, asks the policy for a displacement, and goes by IK to the
+    waypoint, plus that step's ``joint_noise (T - 1, 6)`` (radians). Returns :class:`WritingRun`'s
+    ``qpos (T, 6)``, ``pen_tip_m (T, 3)``, ``observations (T, 3 + K)``, ``actions (T - 1, 3)``,
+    ``waypoints_m (T - 1, 3)`` and ``ik_error_m (T - 1,)``."""
+    n_steps = len(joint_noise) + 1
     qpos = np.zeros((n_steps, 6))
     pen_tip = np.zeros((n_steps, 3))
     observations = np.zeros((n_steps, 3 + one_hot.size))
     actions = np.zeros((n_steps - 1, 3))
     waypoints = np.zeros((n_steps - 1, 3))
     ik_error = np.zeros(n_steps - 1)
-    qpos[0] = start.qpos
+    qpos[0] = start_qpos
     policy.reset(1)
     # A robot moves one waypoint at a time: this loop is over time by nature (one IK per step).
     for step in range(n_steps):
@@ -270,19 +304,20 @@ def write_letter(arm: Ur5Arm, policy, sequences, letter: str, n_steps: int, *,
         observations[step] = np.concatenate([sequences.position_scale.normalise(current), one_hot])
         if step + 1 == n_steps:
             break
-        action = np.asarray(policy.act(observations[step][None]), dtype=np.float64)
-        if action.shape != (1, 3):
-            raise ValueError(f"policy.act returned shape {action.shape}, expected (1, 3)")
-        actions[step] = action[0]
-        waypoint_letter = current + sequences.action_scale.denormalise(actions[step])
-        waypoints[step] = workspace.to_table(waypoint_letter)
+        actions[step] = _one_action(policy, observations[step])
+        waypoints[step] = workspace.to_table(current + sequences.action_scale.denormalise(actions[step]))
         result = arm.solve_ik(waypoints[step], qpos[step])
         if not result.success:
             raise UnreachableTargetError(result, step=step)
         ik_error[step] = result.position_error_m
-        commanded = result.qpos + joint_noise_std * joint_noise[step]
-        qpos[step + 1] = np.clip(commanded, arm.joint_lower, arm.joint_upper)
-    return WritingRun(qpos=qpos, pen_tip_m=pen_tip, letter_positions=workspace.to_letter(pen_tip),
-                      observations=observations, actions=actions, waypoints_m=waypoints,
-                      ik_error_m=ik_error, reference_m=workspace.to_table(reference), letter=letter,
-                      joint_noise_std=float(joint_noise_std), workspace=workspace)
+        qpos[step + 1] = np.clip(result.qpos + joint_noise[step], arm.joint_lower, arm.joint_upper)
+    return qpos, pen_tip, observations, actions, waypoints, ik_error
+
+
+def _one_action(policy, observation: np.ndarray) -> np.ndarray:
+    """The policy's normalised displacement ``(3,)`` for one ``observation (obs_dim,)`` (a batch of
+    one); ValueError if ``policy.act`` does not return ``(1, 3)``."""
+    action = np.asarray(policy.act(observation[None]), dtype=np.float64)
+    if action.shape != (1, 3):
+        raise ValueError(f"policy.act returned shape {action.shape}, expected (1, 3)")
+    return action[0]
