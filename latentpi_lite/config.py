@@ -24,6 +24,9 @@ PROFILE_ENV_VAR = "LATENTPI_PROFILE"
 PROFILE_NAMES = ("quick", "full", "paper")
 FIGURES_ENV_VAR = "LATENTPI_FIGURES_DIR"
 RESULTS_ENV_VAR = "LATENTPI_RESULTS_DIR"
+#: Where this machine keeps what the tasks read (read by the run context, passed down as paths).
+LETTERS_PATH_ENV_VAR = "LATENTPI_LETTERS_PATH"
+CHROMIUM_ENV_VAR = "LATENTPI_CHROMIUM"
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 

@@ -27,7 +27,11 @@ class RunContext:
     list each sweep run with :meth:`sweep_args` appends its results to (``reproduce`` gives each
     stage a fresh one to count the jobs it computed), or None. Files are written through
     :meth:`write_text` / :meth:`save_figure`: into ``figures_dir``, with provenance naming the
-    command and the profile."""
+    command and the profile. Where this machine keeps what the tasks read: ``letters_file`` (a
+    Character Trajectories ``.mat``, or a folder holding one, given explicitly; None: the
+    package's known places), ``cache_home`` (the user's cache root, under which the official
+    letter file is downloaded; None: ``~/.cache``), ``chromium`` (a browser for the UR5 stills;
+    None: searched on ``PATH``)."""
 
     profile: str
     figures_dir: Path
@@ -36,6 +40,9 @@ class RunContext:
     n_jobs: int = 1
     backend: str = "loky"
     scheduler_address: str | None = None
+    letters_file: Path | None = None
+    cache_home: Path | None = None
+    chromium: Path | None = None
     job_log: list | None = dataclasses.field(default=None, compare=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -47,6 +54,9 @@ class RunContext:
             raise ValueError(f"backend must be a joblib backend name, got {self.backend!r}")
         object.__setattr__(self, "figures_dir", Path(self.figures_dir))
         object.__setattr__(self, "results_dir", Path(self.results_dir))
+        for name in ("letters_file", "cache_home", "chromium"):
+            if getattr(self, name) is not None:
+                object.__setattr__(self, name, Path(getattr(self, name)).expanduser())
         if self.job_log is not None and not isinstance(self.job_log, list):
             raise ValueError(f"job_log must be a list or None, got {self.job_log!r}")
 
@@ -96,8 +106,9 @@ class RunContext:
         ``0``: full). ``figures_dir``: else ``$LATENTPI_FIGURES_DIR``, else ``default_figures_dir``,
         else ``figures/<profile>/`` (git-ignored for quick and full, so that notebooks never
         overwrite the committed results). ``results_dir``: else ``$LATENTPI_RESULTS_DIR``, else
-        ``results/<profile>/``. Both folders are created. ``environ`` (default ``os.environ``) is
-        read here and nowhere else in the package.
+        ``results/<profile>/``. Both folders are created. ``letters_file``: ``$LATENTPI_LETTERS_PATH``;
+        ``cache_home``: ``$XDG_CACHE_HOME``; ``chromium``: ``$LATENTPI_CHROMIUM`` (each None when unset
+        or empty). ``environ`` (default ``os.environ``) is read here and nowhere else in the package.
         """
         env = os.environ if environ is None else environ
         if profile is None:
@@ -127,9 +138,15 @@ class RunContext:
                 return config.ensure_dir(Path(override).expanduser(), f"${variable}")
             return config.ensure_dir(default, "the default folder")
 
+        def optional_path(variable: str) -> Path | None:
+            value = env.get(variable, "").strip()
+            return Path(value) if value else None
+
         figures_default = (Path(default_figures_dir) if default_figures_dir is not None
                            else config.REPO_ROOT / "figures" / profile)
         return cls(profile=profile,
                    figures_dir=folder(figures_dir, "figures_dir", config.FIGURES_ENV_VAR, figures_default),
                    results_dir=folder(results_dir, "results_dir", config.RESULTS_ENV_VAR, config.REPO_ROOT / "results" / profile),
-                   command=command, n_jobs=n_jobs, backend=backend, scheduler_address=scheduler_address)
+                   command=command, n_jobs=n_jobs, backend=backend, scheduler_address=scheduler_address,
+                   letters_file=optional_path(config.LETTERS_PATH_ENV_VAR), cache_home=optional_path("XDG_CACHE_HOME"),
+                   chromium=optional_path(config.CHROMIUM_ENV_VAR))

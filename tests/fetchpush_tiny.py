@@ -1,4 +1,4 @@
-"""Tiny FetchPush settings shared by the FetchPush and reliability tests (seconds per job)."""
+"""Tiny FetchPush settings shared by the FetchPush tests and the sweep stand-ins (seconds per job)."""
 
 import dataclasses
 

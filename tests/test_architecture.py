@@ -144,3 +144,132 @@ def test_layers_import_only_downwards():
 def test_no_module_is_over_the_size_a_reader_can_hold(module):
     n_lines = len(package_modules()[module].read_text().splitlines())
     assert n_lines <= MAX_LINES, f"{module}: {n_lines} lines (at most {MAX_LINES}: split it by job)"
+
+
+# ------------------------------------------------------------------ every name has one home
+
+REPO_DIR = PACKAGE_DIR.parent
+
+
+def top_level_names(tree: ast.Module) -> tuple[set[str], set[str]]:
+    """(names a module defines, package names it only imports) at module level, ``if``/``try`` blocks
+    included."""
+    defined: set[str] = set()
+    imported: set[str] = set()
+
+    def visit(statements) -> None:
+        for node in statements:
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+                defined.add(node.name)
+            elif isinstance(node, (ast.Assign, ast.AnnAssign, ast.AugAssign)):
+                targets = node.targets if isinstance(node, ast.Assign) else [node.target]
+                defined.update(n.id for t in targets for n in ast.walk(t) if isinstance(n, ast.Name))
+            elif isinstance(node, ast.ImportFrom) and (node.level or (node.module or "").startswith("latentpi_lite")):
+                imported.update(a.asname or a.name for a in node.names)
+            elif isinstance(node, (ast.If, ast.Try, ast.With)):
+                for block in ("body", "orelse", "finalbody"):
+                    visit(getattr(node, block, []))
+                for handler in getattr(node, "handlers", []):
+                    visit(handler.body)
+
+    visit(tree.body)
+    return defined, imported - defined
+
+
+def dunder_all(tree: ast.Module) -> list[str]:
+    for node in tree.body:
+        if isinstance(node, ast.Assign) and any(isinstance(t, ast.Name) and t.id == "__all__" for t in node.targets):
+            return [elt.value for elt in node.value.elts]
+    return []
+
+
+def re_exports(source: str) -> list[str]:
+    """The names a module's ``__all__`` lists that it does not define (it imports them: a facade)."""
+    tree = ast.parse(source)
+    defined, _ = top_level_names(tree)
+    return [name for name in dunder_all(tree) if name not in defined]
+
+
+def test_the_re_export_finder_finds_re_exports():
+    facade = ("from latentpi_lite.runner.jobs import Job, job_key\n"
+              "__all__ = ['Job', 'job_key', 'run_jobs']\n"
+              "def run_jobs(jobs): ...\n")
+    assert re_exports(facade) == ["Job", "job_key"]
+    assert re_exports("import numpy as np\n__all__ = ['f']\ndef f(): ...\n") == []
+
+
+def test_no_package_init_imports_anything():
+    """A package's ``__init__.py`` is its docstring (and constants): callers import the submodule."""
+    importing = [module_name(path) for path in sorted(PACKAGE_DIR.rglob("__init__.py"))
+                 if any(isinstance(node, (ast.Import, ast.ImportFrom)) for node in ast.walk(ast.parse(path.read_text())))]
+    assert not importing, f"package __init__ files that import (re-export façades?): {importing}"
+
+
+def test_no_module_re_exports_names_it_imports():
+    found = {module: names for module, path in package_modules().items() if (names := re_exports(path.read_text()))}
+    assert not found, f"__all__ lists names the module only imports (import them from their home): {found}"
+
+
+def module_homes(modules: dict[str, Path]) -> dict[str, tuple[set[str], set[str]]]:
+    """module -> (its own names and submodules, the names it only imports)."""
+    homes = {}
+    for module, path in modules.items():
+        defined, imported = top_level_names(ast.parse(path.read_text()))
+        submodules = {name.rpartition(".")[2] for name in modules if name.rpartition(".")[0] == module}
+        homes[module] = (defined | submodules, imported - submodules)
+    return homes
+
+
+def borrowed_names(source: str, homes: dict[str, tuple[set[str], set[str]]]) -> list[str]:
+    """``alias.name`` uses in ``source`` where ``alias`` is a package module and ``name`` is not its
+    own but one it imports from elsewhere (reached through a module that is not its home)."""
+    tree = ast.parse(source)
+    aliases: dict[str, str] = {}
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.module and not node.level:
+            for a in node.names:
+                if f"{node.module}.{a.name}" in homes:
+                    aliases[a.asname or a.name] = f"{node.module}.{a.name}"
+        elif isinstance(node, ast.Import):
+            for a in node.names:
+                if a.asname and a.name in homes:
+                    aliases[a.asname] = a.name
+    found = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id in aliases:
+            module = aliases[node.value.id]
+            own, imported = homes[module]
+            if node.attr in imported and node.attr not in own:
+                found.append(f"{node.value.id}.{node.attr} (line {node.lineno}: {module} imports it)")
+    return found
+
+
+def test_the_borrowed_name_finder_finds_names_reached_through_another_module():
+    homes = {"latentpi_lite.runner.sweep": ({"run_jobs"}, {"Job", "logging"}),
+             "latentpi_lite.runner.jobs": ({"Job"}, set())}
+    source = ("from latentpi_lite.runner import jobs, sweep\n"
+              "sweep.run_jobs([sweep.Job('x')], jobs.Job)\n")
+    assert borrowed_names(source, homes) == ["sweep.Job (line 2: latentpi_lite.runner.sweep imports it)"]
+
+
+def caller_sources() -> dict[str, str]:
+    """Every Python source of the repository that imports the package: the package, tests, benchmarks,
+    scripts, and the notebooks' code cells (shell and magic lines left out)."""
+    import json
+
+    sources = {}
+    for folder in ("latentpi_lite", "tests", "benchmarks", "scripts"):
+        for path in sorted((REPO_DIR / folder).rglob("*.py")):
+            sources[str(path.relative_to(REPO_DIR))] = path.read_text()
+    for path in sorted((REPO_DIR / "notebooks").glob("*.ipynb")):
+        cells = json.loads(path.read_text())["cells"]
+        code = "\n".join("".join(cell["source"]) for cell in cells if cell["cell_type"] == "code")
+        sources[str(path.relative_to(REPO_DIR))] = "\n".join(
+            line for line in code.splitlines() if not line.lstrip().startswith(("%", "!")))
+    return sources
+
+
+def test_every_name_is_used_from_its_home_module():
+    homes = module_homes(package_modules())
+    found = {where: names for where, source in caller_sources().items() if (names := borrowed_names(source, homes))}
+    assert not found, f"names reached through a module that only imports them: {found}"

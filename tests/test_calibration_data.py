@@ -10,7 +10,7 @@ import pytest
 from latentpi_lite.experiments.fetchpush import calibrated
 from latentpi_lite.experiments.fetchpush import settings as fs
 from latentpi_lite.experiments.fetchpush import study_settings as tss
-from latentpi_lite.tasks import fetchpush
+from latentpi_lite.tasks.fetchpush import evaluation as fetchpush_eval
 
 
 def copy_of_calibration(tmp_path):
@@ -34,7 +34,7 @@ def test_the_file_holds_exactly_the_values_the_committed_records_were_keyed_with
     assert full.evaluation.noise_levels == data.noise_levels and full.model.action_weight == 100.0
     assert full.data.n_train_demos == 3200 and full.method_updates == fs.FULL_METHOD_UPDATES == data.method_updates
     assert fs.sweep_settings("paper").method_updates == ()
-    assert not hasattr(fetchpush, "NOISE_LEVELS")                 # tasks take levels as arguments
+    assert not hasattr(fetchpush_eval, "NOISE_LEVELS")              # tasks take levels as arguments
     entries = json.loads(calibrated.CALIBRATION_PATH.read_text())["entries"]
     for name, entry in entries.items():                           # every value says where it came from
         assert {"stage", "rule", "figure", "records", "date_utc", "commit"} <= set(entry["provenance"]), name

@@ -1,8 +1,9 @@
-"""Claims that cannot stall a run: never empty or half-written, empty ones broken at once, the
-claims of an interrupted run removed by that run, and every wait on another run's claim logged.
+"""Claims that share the work and cannot stall a run: two runs on one results folder split the
+jobs; claims are never empty or half-written, empty ones and those of a dead owner or past the
+timeout are broken, live ones waited for; the claims of an interrupted run are removed by that run,
+and every wait on another run's claim is logged.
 
-What `tests/test_reliability.py` already covers (dead-owner and timed-out claims broken, live ones
-waited for, two runs splitting the jobs, no worker left after a signal) is not repeated here.
+That no worker is left after a signal is `tests/test_interrupts.py`'s; it is not repeated here.
 """
 
 from __future__ import annotations
@@ -13,9 +14,9 @@ import logging
 import os
 import signal
 import socket
+import shutil
 import subprocess
 import sys
-import textwrap
 import threading
 import time
 from pathlib import Path
@@ -25,14 +26,14 @@ import pytest
 
 from latentpi_lite import provenance
 from latentpi_lite.runner import claims, sweep
+from latentpi_lite.runner.claims import claim_path, claim_stale_reason
+from latentpi_lite.runner.jobs import Job, job_key, result_path
+
+from sweep_stand_ins import CHILD_SWEEP, echo_job  # noqa: E402  (tests/ is on sys.path under pytest)
 
 
-def echo_job(job):
-    return {"seed": job.seed}
-
-
-def toy_jobs(experiment: str, n: int) -> list[sweep.Job]:
-    return [sweep.Job(experiment, "toy", "m", None, 1.0, seed, "quick") for seed in range(n)]
+def toy_jobs(experiment: str, n: int) -> list[Job]:
+    return [Job(experiment, "toy", "m", None, 1.0, seed, "quick") for seed in range(n)]
 
 
 def folder_entries(folder: Path) -> list[str]:
@@ -123,7 +124,7 @@ def test_an_old_empty_or_unreadable_claim_is_broken_at_once(tmp_path, caplog, co
     even with an hour's claim timeout: the job is computed and the break is logged."""
     results = tmp_path / "results"
     job = toy_jobs("empty_claim", 1)[0]
-    claim = sweep.claim_path(sweep.result_path(job, results))
+    claim = claim_path(result_path(job, results))
     claim.parent.mkdir(parents=True)
     claim.write_bytes(content)
     old = time.time() - claims.EMPTY_CLAIM_GRACE_S - 30
@@ -134,7 +135,7 @@ def test_an_old_empty_or_unreadable_claim_is_broken_at_once(tmp_path, caplog, co
     assert (records.n_computed, records.n_by_other_runs) == (1, 0)
     assert records[0]["result"] == {"seed": 0}
     assert "breaking the stale claim" in caplog.text and "empty or unreadable" in caplog.text
-    assert folder_entries(claim.parent) == [sweep.result_path(job, results).name]
+    assert folder_entries(claim.parent) == [result_path(job, results).name]
 
 
 def test_an_empty_claim_is_live_only_during_its_grace(tmp_path):
@@ -144,14 +145,14 @@ def test_an_empty_claim_is_live_only_during_its_grace(tmp_path):
     claim.write_bytes(b"")
     fresh = time.time() + 60                      # young however long this process waits for a core
     os.utime(claim, (fresh, fresh))
-    assert sweep.claim_stale_reason(claim, {}, timeout_s=3600) is None
+    assert claim_stale_reason(claim, {}, timeout_s=3600) is None
     old = time.time() - claims.EMPTY_CLAIM_GRACE_S - 1
     os.utime(claim, (old, old))
-    assert "empty or unreadable" in sweep.claim_stale_reason(claim, {}, timeout_s=3600)
+    assert "empty or unreadable" in claim_stale_reason(claim, {}, timeout_s=3600)
     live = {"pid": os.getpid(), "host": socket.gethostname(), "started_utc": "2026-01-01T00:00:00Z"}
     claim.write_text(json.dumps(live))
     os.utime(claim, (old, old))
-    assert sweep.claim_stale_reason(claim, live, timeout_s=3600) is None
+    assert claim_stale_reason(claim, live, timeout_s=3600) is None
 
 
 # ------------------------------------------------------------------ waits say who they wait for
@@ -163,12 +164,12 @@ def test_a_wait_on_another_process_claim_warns_naming_the_job_and_its_owner(tmp_
     monkeypatch.setattr(sweep, "CLAIM_WAIT_LOG_S", 0.5)
     results = tmp_path / "results"
     jobs = toy_jobs("waited", 2)
-    keys = [sweep.job_key(job) for job in jobs]
+    keys = [job_key(job) for job in jobs]
     holder = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(600)"])
     owner_text = f"pid {holder.pid} on {socket.gethostname()}"
     try:
         for job in jobs:
-            claim = sweep.claim_path(sweep.result_path(job, results))
+            claim = claim_path(result_path(job, results))
             claim.parent.mkdir(parents=True, exist_ok=True)
             claim.write_text(json.dumps({"pid": holder.pid, "host": socket.gethostname(),
                                          "started_utc": "2026-01-01T00:00:00Z"}))
@@ -202,23 +203,9 @@ def test_a_wait_on_another_process_claim_warns_naming_the_job_and_its_owner(tmp_
 
 # ------------------------------------------------------------------ interrupted runs remove their claims
 
-CLAIMING_SWEEP = textwrap.dedent("""
-    import signal
-    signal.signal(signal.SIGINT, signal.default_int_handler)   # as Python sets it, even if started with
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)              # these ignored (a background job's pytest)
-    import os, sys, time
-    from pathlib import Path
-    from latentpi_lite.runner import sweep
-
-    def slow_job(job):
-        (Path(sys.argv[1]) / f"started-{job.seed}").touch()
-        time.sleep(300)
-        return {"seed": job.seed}
-
-    jobs = [sweep.Job("interrupted", "toy", "m", None, 1.0, seed, "quick") for seed in range(4)]
-    sweep.run_jobs(jobs, slow_job, results_dir=Path(sys.argv[1]) / "results", n_jobs=int(sys.argv[2]),
-                   progress=False)
-""")
+CLAIMING_SWEEP_ARGS = ["--experiment", "interrupted", "--count", "4", "--sleep-s", "300", "--started", "seed"]
+"""``CHILD_SWEEP``'s arguments (all but ``--n-jobs``) for a sweep of four 300 s jobs, each touching
+``started-<its seed>``."""
 
 
 @pytest.mark.parametrize("signum, n_jobs", [(signal.SIGINT, 2), (signal.SIGTERM, 2), (signal.SIGINT, 1)],
@@ -227,7 +214,8 @@ def test_a_signal_to_a_run_leaves_none_of_its_claims(tmp_path, signum, n_jobs):
     """SIGINT or SIGTERM to a run whose jobs hold claims (in loky workers or in the run's own
     process) removes those claims and their temp files before it exits, and leaves no process."""
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    run = subprocess.Popen([sys.executable, "-c", CLAIMING_SWEEP, str(tmp_path), str(n_jobs)], env=env,
+    run = subprocess.Popen([sys.executable, "-c", CHILD_SWEEP, str(tmp_path), *CLAIMING_SWEEP_ARGS,
+                            "--n-jobs", str(n_jobs)], env=env,
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
     folder = tmp_path / "results" / "interrupted"
     descendants: list[psutil.Process] = []
@@ -255,3 +243,79 @@ def test_a_signal_to_a_run_leaves_none_of_its_claims(tmp_path, signum, n_jobs):
         for process in descendants:
             if process.is_running():
                 process.kill()
+
+
+# ------------------------------------------------------------------ concurrent runs share the jobs
+
+SHARED_SWEEP_ARGS = ["--experiment", "shared", "--n-jobs", "1", "--count", "6", "--sleep-s", "0.4", "--log-calls"]
+"""``CHILD_SWEEP``'s arguments (all but ``--ready``) for an in-process sweep of six 0.4 s jobs, each
+appending ``<seed> <pid>`` to ``calls.log``."""
+
+
+def test_two_runs_on_one_folder_split_the_jobs(tmp_path):
+    """Two runs at once on one results folder compute each job once between them."""
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    runs = [subprocess.Popen([sys.executable, "-c", CHILD_SWEEP, str(tmp_path), *SHARED_SWEEP_ARGS,
+                              "--ready", str(index)], env=env,
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for index in range(2)]
+    deadline = time.monotonic() + 120
+    while len(list(tmp_path.glob("ready-*"))) < 2 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    (tmp_path / "go").touch()
+    outputs = []
+    for run in runs:
+        stdout, stderr = run.communicate(timeout=180)
+        assert run.returncode == 0, stderr[-3000:]
+        outputs.append(json.loads(stdout.strip().splitlines()[-1]))
+    calls = (tmp_path / "calls.log").read_text().split("\n")[:-1]
+    assert sorted(int(line.split()[0]) for line in calls) == list(range(6))     # each job once
+    assert sum(output["computed"] for output in outputs) == 6
+    assert all(output["computed"] >= 1 for output in outputs), outputs          # both did some
+    assert outputs[0]["results"] == outputs[1]["results"] == [{"seed_squared": s * s} for s in range(6)]
+    assert not list((tmp_path / "results" / "shared").glob("*.claim"))
+
+
+def write_claim(path: Path, pid: int, host: str, age_s: float = 0.0) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"pid": pid, "host": host, "started_utc": "2026-01-01T00:00:00Z"}))
+    if age_s:
+        os.utime(path, (time.time() - age_s, time.time() - age_s))
+
+
+def test_stale_claims_are_broken_and_live_ones_waited_for(tmp_path, caplog):
+    """A claim whose pid is gone on this host, or that is older than the timeout, is broken;
+    a live one is waited for: its record is read, or the job computed here once the claim goes."""
+    results = tmp_path / "results"
+    jobs = [Job("claims", "toy", "m", None, 1.0, seed, "quick") for seed in range(4)]
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
+                          text=True).stdout.strip()
+    write_claim(claim_path(result_path(jobs[0], results)), int(dead), socket.gethostname())
+    write_claim(claim_path(result_path(jobs[1], results)), 1, "another-host", age_s=120)
+    with caplog.at_level(logging.WARNING, logger=sweep.__name__):
+        first = sweep.run_jobs(jobs[:2], echo_job, results_dir=results, progress=False, claim_timeout_s=60)
+    assert first.n_computed == 2 and caplog.text.count("breaking the stale claim") == 2
+    assert "is not running" in caplog.text and "not refreshed for" in caplog.text
+
+    # A live claim (this process, fresh): waited for; another "run" writes the record meanwhile.
+    live = claim_path(result_path(jobs[2], results))
+    write_claim(live, os.getpid(), socket.gethostname())
+    elsewhere = tmp_path / "elsewhere"
+    sweep.run_jobs([jobs[2]], echo_job, results_dir=elsewhere, progress=False)
+
+    def finish_elsewhere():
+        time.sleep(1.0)
+        shutil.copyfile(result_path(jobs[2], elsewhere), result_path(jobs[2], results))
+        live.unlink()
+
+    threading.Thread(target=finish_elsewhere).start()
+    waited = sweep.run_jobs([jobs[2]], echo_job, results_dir=results, progress=False)
+    assert (waited.n_computed, waited.n_by_other_runs, waited.n_cached) == (0, 1, 1)
+    assert "by another run" in waited.summary()
+
+    # A live claim released without a record (that run failed): computed here.
+    live = claim_path(result_path(jobs[3], results))
+    write_claim(live, os.getpid(), socket.gethostname())
+    threading.Timer(1.0, live.unlink).start()
+    released = sweep.run_jobs([jobs[3]], echo_job, results_dir=results, progress=False)
+    assert (released.n_computed, released.n_by_other_runs) == (1, 0)
+    assert not list((results / "claims").glob("*.claim"))

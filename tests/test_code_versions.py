@@ -19,7 +19,8 @@ from pathlib import Path
 import pytest
 
 from latentpi_lite.pipeline import reproduce
-from latentpi_lite.runner import code_versions, sweep
+from latentpi_lite.runner import code_versions
+from latentpi_lite.runner.jobs import job_key
 from latentpi_lite.runner.jobs import Job
 
 REPO = Path(__file__).resolve().parents[1]
@@ -56,10 +57,10 @@ def test_the_current_code_lists_the_committed_fetchpush_jobs_under_their_keys(mo
     jobs = (fetchpush_tables.table_jobs(settings, results) + fetchpush_table3.table_3_jobs(settings, results)
             + fetchpush_noise_grid.calibration_jobs(settings, results))
     # every listed job is committed (3 more records are the earlier 6 k-update calibration's BC models)
-    missing = {sweep.job_key(job) for job in jobs} - {record["key"] for record in records}
+    missing = {job_key(job) for job in jobs} - {record["key"] for record in records}
     assert not missing and len(jobs) >= 83
     expert = fetchpush_table3.expert_job(settings)
-    assert [sweep.job_key(expert)] == [record["key"] for record in committed_records("fetchpush_reference")]
+    assert [job_key(expert)] == [record["key"] for record in committed_records("fetchpush_reference")]
 
 
 def test_the_committed_training_study_records_carry_the_registered_code_version():
@@ -69,7 +70,7 @@ def test_the_committed_training_study_records_carry_the_registered_code_version(
                                          training_study.CODE_ROOTS)
     assert version == training_study.CODE_VERSION
     for record in committed_records("training_study"):
-        assert sweep.job_key(Job.from_fields(dict(record["job"], code_version=version))) == record["key"]
+        assert job_key(Job.from_fields(dict(record["job"], code_version=version))) == record["key"]
 
 
 def test_unregistered_code_gets_a_source_version_and_a_malformed_registry_names_its_path(tmp_path, caplog):
@@ -101,13 +102,14 @@ _RUN_ONE_JOB = textwrap.dedent("""
     from latentpi_lite.experiments.fetchpush import settings as fs
     from latentpi_lite.experiments.fetchpush import tables as ft
     from latentpi_lite.runner import sweep
+    from latentpi_lite.runner.jobs import job_key
     settings = fs.sweep_settings("quick")
     folder = sys.argv[1]
     fetchpush_job.ensure_demonstrations(settings, folder)
     job = ft.table_job("bc", None, 1.0, 0, settings, fetchpush_job.job_inputs(settings, folder))
     results = sweep.run_jobs([job], fetchpush_job.job_function(folder), folder, n_jobs=1, progress=False,
                              check_result=fetchpush_job.check_fetchpush_result)
-    print(json.dumps({"key": sweep.job_key(job), "computed": results.n_computed,
+    print(json.dumps({"key": job_key(job), "computed": results.n_computed,
                       "loss": results[0]["result"]["best_val_loss"]}))
 """)
 

@@ -530,11 +530,12 @@ def test_model_builder_bad_inputs(make):
         make()
 
 
-def test_notebook01_figures_writes_every_figure_with_provenance():
+def test_notebook01_figures_writes_every_figure_with_provenance(tmp_path):
+    from latentpi_lite.context import RunContext
     from latentpi_lite.experiments.teaching import notebook01 as experiments
     from latentpi_lite.provenance import provenance_path
 
-    paths = experiments.notebook01_figures("quick", command="pytest").files
+    paths = experiments.notebook01_figures(RunContext("quick", tmp_path, tmp_path / "r", command="pytest")).files
     assert sorted(path.name for path in paths) == sorted([
         "01_linear_vs_p.png", "01_integrator_bode.png", "01_step_responses.png", "01_stability.png",
         "01_steady_state.png", "01_skill_switch.png"])

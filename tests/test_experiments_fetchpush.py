@@ -23,7 +23,11 @@ from latentpi_lite import config
 from latentpi_lite.context import RunContext
 from latentpi_lite.experiments import paper
 from latentpi_lite.runner import sweep
-from latentpi_lite.tasks import fetchpush
+from latentpi_lite.runner.jobs import Job, job_fields, job_key
+from latentpi_lite.tasks.fetchpush import (
+    demonstrations as fetchpush_demos, disturbances as fetchpush_disturbances, env as fetchpush_env,
+    evaluation as fetchpush_eval
+)
 from latentpi_lite.core import metrics
 from latentpi_lite.experiments.fetchpush import tables as ef
 from latentpi_lite.experiments.fetchpush import layout
@@ -101,15 +105,15 @@ def test_job_trains_evaluates_and_is_deterministic(in_results):
     assert result["validation_action_mse"] > 0
     # the noise protocol: units of each channel's std over all the training demonstrations, on the
     # channels above the floor (the blocked fingers, the block's and goal's height are left out)
-    train = fetchpush.load_demonstrations(in_results[1]["train"])
+    train = fetchpush_demos.load_demonstrations(in_results[1]["train"])
     np.testing.assert_allclose(result["noise_channel_std"], train.observations.astype(np.float64).std(axis=0))
-    assert result["noise_units"] == "training_std" and result["noise_channel_floor"] == fetchpush.NOISE_CHANNEL_FLOOR
+    assert result["noise_units"] == "training_std" and result["noise_channel_floor"] == fetchpush_eval.NOISE_CHANNEL_FLOOR
     assert result["noise_channels"] == [i for i, std in enumerate(result["noise_channel_std"]) if std > 0.00316]
     assert not {5, 9, 10, 23, 24, 27} & set(result["noise_channels"])
     assert {0, 1, 3, 4, 6, 7, 25, 26} <= set(result["noise_channels"])
     # not a Table III cell (C = 3): no disturbances run, the entries are empty
     assert result["disturbance_levels"] == {} and result["disturbance_success_percent"] == {}
-    assert fetchpush_job.check_fetchpush_result(sweep.job_fields(job), json.loads(json.dumps(result))) == []
+    assert fetchpush_job.check_fetchpush_result(job_fields(job), json.loads(json.dumps(result))) == []
 
 
 def test_data_fraction_takes_the_first_episodes():
@@ -128,7 +132,7 @@ def test_bad_jobs_and_settings_are_refused():
         ef.make_job("latent_p", None, 1.0, 0, TINY, NO_FILES)
     with pytest.raises(ValueError, match="max_epochs"):
         replace_fields(TINY, {"train.max_epochs": 0})
-    job = sweep.Job(experiment=ef.EXPERIMENT, task=ef.TASK, method="bc", n_skills=None, data_fraction=1.0,
+    job = Job(experiment=ef.EXPERIMENT, task=ef.TASK, method="bc", n_skills=None, data_fraction=1.0,
                     seed=0, profile="quick", params={"n_train_demos": 3})
     with pytest.raises(ValueError, match="missing"):
         fs.FetchPushSettings.from_job(job)
@@ -150,7 +154,7 @@ def test_missing_or_corrupt_dataset_files_raise_with_the_path(tmp_path, monkeypa
     with caplog.at_level("WARNING", logger=fetchpush_job.__name__):
         fetchpush_job.ensure_demonstrations(TINY, tmp_path)           # a corrupt file is named and collected again
     assert f"{train_path}: not a readable" in caplog.text
-    assert fetchpush.load_demonstrations(train_path).n_episodes == TINY.data.n_train_demos
+    assert fetchpush_demos.load_demonstrations(train_path).n_episodes == TINY.data.n_train_demos
     with pytest.raises(ValueError, match="split must be"):
         fetchpush_job.demonstrations_path("test", 3, tmp_path)
 
@@ -158,19 +162,19 @@ def test_missing_or_corrupt_dataset_files_raise_with_the_path(tmp_path, monkeypa
 def test_a_file_with_the_wrong_episode_count_is_refused(in_results, tmp_path):
     _, paths, _ = in_results
     wrong = fetchpush_job.demonstrations_path("validation", TINY.data.n_validation_demos, tmp_path)
-    demos = fetchpush.load_demonstrations(paths["train"])          # 3 episodes where 1 is expected
-    fetchpush.save_demonstrations(demos, wrong)
+    demos = fetchpush_demos.load_demonstrations(paths["train"])          # 3 episodes where 1 is expected
+    fetchpush_demos.save_demonstrations(demos, wrong)
     with pytest.raises(ValueError, match="holds 3 episodes, expected 1"):
         fetchpush_job.load_job_demonstrations("validation", TINY, tmp_path)
 
 
 def test_demonstrations_are_collected_once_from_disjoint_seed_ranges(in_results):
     results, paths, _ = in_results
-    train = fetchpush.load_demonstrations(paths["train"])
-    validation = fetchpush.load_demonstrations(paths["validation"])
+    train = fetchpush_demos.load_demonstrations(paths["train"])
+    validation = fetchpush_demos.load_demonstrations(paths["validation"])
     assert train.n_episodes == 3 and validation.n_episodes == 1
-    assert all(seed in fetchpush.TRAIN_SEEDS for seed in train.seeds)
-    assert all(seed in fetchpush.VALIDATION_SEEDS for seed in validation.seeds)
+    assert all(seed in fetchpush_env.TRAIN_SEEDS for seed in train.seeds)
+    assert all(seed in fetchpush_env.VALIDATION_SEEDS for seed in validation.seeds)
     before = paths["train"].stat().st_mtime_ns
     fetchpush_job.ensure_demonstrations(TINY, results)                           # exists: checked, not rewritten
     assert paths["train"].stat().st_mtime_ns == before
@@ -183,16 +187,17 @@ KILLED_SWEEP = textwrap.dedent("""
     from latentpi_lite.experiments.fetchpush import job as fetchpush_job
     from latentpi_lite.experiments.fetchpush import settings as fs
     from latentpi_lite.experiments.fetchpush import tables as ef
-    from latentpi_lite.tasks import fetchpush
     from latentpi_lite.runner import sweep
+    from latentpi_lite.runner.jobs import Job
+    from latentpi_lite.tasks.fetchpush import evaluation as fetchpush_eval
     settings = __import__("dataclasses").replace(fs.FetchPushSettings.from_job(
-        sweep.Job.from_fields(__import__("json").loads(sys.argv[1]))), n_seeds=2)
-    real_curve = fetchpush.evaluate_noise_curve
+        Job.from_fields(__import__("json").loads(sys.argv[1]))), n_seeds=2)
+    real_curve = fetchpush_eval.evaluate_noise_curve
     def dies_in_evaluation(policy, levels, n_episodes, seed, **options):
         if os.environ.get("KILL_DURING") == str(len([n for n in os.listdir(sys.argv[2]) if n.endswith(".json")])):
             os.kill(os.getpid(), signal.SIGKILL)         # mid-job: trained, not yet evaluated
         return real_curve(policy, levels, n_episodes, seed, **options)
-    fetchpush.evaluate_noise_curve = dies_in_evaluation
+    fetchpush_eval.evaluate_noise_curve = dies_in_evaluation
     results = sys.argv[3]
     inputs = fetchpush_job.job_inputs(settings, results)
     jobs = [ef.make_job("latent_p", 2, 1.0, seed, settings, inputs) for seed in (0, 1)]
@@ -208,14 +213,14 @@ def test_resume_after_a_job_is_killed_mid_way(in_results, tmp_path):
         stale.unlink()
     jobs = [ef.make_job("latent_p", 2, 1.0, seed, TINY, inputs) for seed in (0, 1)]
     env = {**os.environ, "KILL_DURING": "1", "OMP_NUM_THREADS": "1"}
-    job_json = json.dumps(sweep.job_fields(jobs[0]))
+    job_json = json.dumps(job_fields(jobs[0]))
     killed = subprocess.run([sys.executable, "-c", KILLED_SWEEP, job_json, str(experiment_dir), str(results)], env=env,
                             capture_output=True, text=True, timeout=300)
     assert killed.returncode == -9, killed.stderr[-2000:]             # SIGKILL: nothing could clean up
     written = sorted(experiment_dir.glob("*.json"))
-    assert [path.name for path in written] == [f"{sweep.job_key(jobs[0])}.json"]   # no partial file
+    assert [path.name for path in written] == [f"{job_key(jobs[0])}.json"]   # no partial file
     # the killed job's claim is left behind (its owner is dead: a stale claim)
-    assert [path.name for path in experiment_dir.glob("*.claim")] == [f"{sweep.job_key(jobs[1])}.claim"]
+    assert [path.name for path in experiment_dir.glob("*.claim")] == [f"{job_key(jobs[1])}.claim"]
     first_record = written[0].read_text()
 
     rerun = sweep.run_jobs(jobs, fetchpush_job.job_function(results), results, n_jobs=1, progress=False)
@@ -232,16 +237,16 @@ def test_resume_after_a_job_is_killed_mid_way(in_results, tmp_path):
 def test_shared_cells_are_one_job(tmp_path):
     settings = fs.sweep_settings("quick")
     all_jobs = ef.table_jobs(settings, tmp_path, layout.TABLES)
-    keys = [sweep.job_key(job) for job in all_jobs]
+    keys = [job_key(job) for job in all_jobs]
     assert len(keys) == len(set(keys))
     # Ia: 3 methods x 4 C; Ib: 4 methods x 4 fractions; shared: MDN(10), P(20), PI(20) at 100 %;
     # IIa, IIb: the same models as Ia, Ib (IIa's BC row is Ib's BC at 100 %)
     assert len(all_jobs) == (12 + 16 - 3) * settings.n_seeds
     assert set(ef.table_jobs(settings, tmp_path, ["table_2a", "table_2b"])) == set(all_jobs)
-    per_table = {table: {sweep.job_key(job) for job in ef.table_jobs(settings, tmp_path, table)} for table in layout.TABLES}
+    per_table = {table: {job_key(job) for job in ef.table_jobs(settings, tmp_path, table)} for table in layout.TABLES}
     inputs = fetchpush_job.job_inputs(settings, tmp_path)
-    pi_20 = {sweep.job_key(ef.table_job("latent_pi", 20, 1.0, seed, settings, inputs)) for seed in range(settings.n_seeds)}
-    bc_100 = {sweep.job_key(ef.table_job("bc", None, 1.0, seed, settings, inputs)) for seed in range(settings.n_seeds)}
+    pi_20 = {job_key(ef.table_job("latent_pi", 20, 1.0, seed, settings, inputs)) for seed in range(settings.n_seeds)}
+    bc_100 = {job_key(ef.table_job("bc", None, 1.0, seed, settings, inputs)) for seed in range(settings.n_seeds)}
     assert all(pi_20 <= keys for keys in per_table.values())
     assert bc_100 <= per_table["table_1b"] and bc_100 <= per_table["table_2a"] and bc_100 <= per_table["table_2b"]
     assert per_table["table_2a"] == per_table["table_1a"] | bc_100
@@ -255,7 +260,7 @@ def hand_made_records(table, settings, value):
         for seed in range(settings.n_seeds):
             job = ef.table_job(cell.method, cell.n_skills, cell.data_fraction, seed, settings, NO_FILES)
             v = value(cell, seed)
-            records.append({"key": sweep.job_key(job), "job": sweep.job_fields(job),
+            records.append({"key": job_key(job), "job": job_fields(job),
                             "result": {"success_percent": v, "robustness_auc": v / 2,
                                        "success_percent_per_level": [v, v / 2]}})
     return records
@@ -348,7 +353,7 @@ def test_noise_curves_collect_every_seed():
 
 def test_random_policy_is_seeded():
     a, b = fetchpush_figures.RandomPolicy(3), fetchpush_figures.RandomPolicy(3)
-    obs = np.zeros((4, fetchpush.OBS_DIM), dtype=np.float32)
+    obs = np.zeros((4, fetchpush_env.OBS_DIM), dtype=np.float32)
     first = a.act(obs)
     np.testing.assert_array_equal(first, b.act(obs))
     assert first.shape == (4, 3) and np.all(np.abs(first) <= 1) and not np.array_equal(first, a.act(obs))
@@ -387,12 +392,12 @@ def test_job_params_leave_out_what_a_method_does_not_use():
     other_kl = replace_fields(TINY, {"model.kl_latent_weight": 0.5})
     other_action_weight = replace_fields(TINY, {"model.action_weight": 3.0})
     for method, n_skills in (("bc", None), ("mdn", 2), ("latent_p", 2), ("latent_pi", 2)):
-        key = sweep.job_key(ef.make_job(method, n_skills, 1.0, 0, TINY, NO_FILES))
-        window_key = sweep.job_key(ef.make_job(method, n_skills, 1.0, 0, other_window, NO_FILES))
-        kl_key = sweep.job_key(ef.make_job(method, n_skills, 1.0, 0, other_kl, NO_FILES))
+        key = job_key(ef.make_job(method, n_skills, 1.0, 0, TINY, NO_FILES))
+        window_key = job_key(ef.make_job(method, n_skills, 1.0, 0, other_window, NO_FILES))
+        kl_key = job_key(ef.make_job(method, n_skills, 1.0, 0, other_kl, NO_FILES))
         assert (key != window_key) == (method == "latent_pi"), method
         assert (key != kl_key) == (method in ("latent_p", "latent_pi")), method
-        action_weight_key = sweep.job_key(ef.make_job(method, n_skills, 1.0, 0, other_action_weight, NO_FILES))
+        action_weight_key = job_key(ef.make_job(method, n_skills, 1.0, 0, other_action_weight, NO_FILES))
         assert (key != action_weight_key) == (method in ("latent_p", "latent_pi")), method
         # Only the ELBO-trained heads get the weight; BC's and MDN's objectives have no action term.
         model_cfg = fetchpush_job.model_config(method, n_skills or 1, other_action_weight)
@@ -433,16 +438,16 @@ def test_only_table_3_cells_carry_the_disturbance_grid():
             assert job == ef.make_job(job.method, job.n_skills, job.data_fraction, job.seed,
                                       settings.for_method(job.method), dict(job.inputs))
         else:
-            assert job.data_fraction == 1.0 and dict(grid) == fetchpush.DISTURBANCE_LEVELS
+            assert job.data_fraction == 1.0 and dict(grid) == fetchpush_disturbances.DISTURBANCE_LEVELS
             rest, levels = fetchpush_protocol.split_disturbances(job)
-            assert levels == fetchpush.DISTURBANCE_LEVELS and fetchpush_protocol.DISTURBANCE_PARAM not in dict(rest.params)
+            assert levels == fetchpush_disturbances.DISTURBANCE_LEVELS and fetchpush_protocol.DISTURBANCE_PARAM not in dict(rest.params)
             params = dict(rest.params)
             assert {name: fs.FetchPushSettings.from_job(rest).as_params()[name] for name in params} == params
     assert ef.is_disturbance_cell("latent_pi", 20, 1.0) and not ef.is_disturbance_cell("latent_pi", 20, 0.75)
     assert not ef.is_disturbance_cell("latent_pi", 10, 1.0) and ef.is_disturbance_cell("bc", None, 1.0)
     # another grid is another key, for those cells only
     other = ef.make_job("bc", None, 1.0, 0, settings, NO_FILES, disturbances={"sensor_offset": (0.01,)})
-    assert sweep.job_key(other) != sweep.job_key(ef.table_job("bc", None, 1.0, 0, settings, NO_FILES))
+    assert job_key(other) != job_key(ef.table_job("bc", None, 1.0, 0, settings, NO_FILES))
     with pytest.raises(ValueError, match="unknown disturbance kinds"):
         ef.make_job("bc", None, 1.0, 0, settings, NO_FILES, disturbances={"wind": (0.1,)})
 
@@ -464,8 +469,8 @@ def test_each_method_trains_for_its_own_budget_in_the_tables():
     # a budget changes only its method's keys
     more_bc = replace_fields(full, {"method_updates": (("bc", 9000), ("mdn", 8000))})
     for method, n_skills in layout.DATA_FRACTION_SKILLS.items():
-        same = (sweep.job_key(ef.table_job(method, n_skills, 1.0, 0, more_bc, inputs={}))
-                == sweep.job_key(ef.table_job(method, n_skills, 1.0, 0, full, inputs={})))
+        same = (job_key(ef.table_job(method, n_skills, 1.0, 0, more_bc, inputs={}))
+                == job_key(ef.table_job(method, n_skills, 1.0, 0, full, inputs={})))
         assert same == (method != "bc"), method
     for bad in ((("bc", 0),), (("wizard", 100),), (("bc", 10), ("bc", 20)), ("bc",)):
         with pytest.raises(ValueError, match="method_updates"):
@@ -488,10 +493,10 @@ def test_a_table_3_job_evaluates_every_kind_and_level(in_results):
     kinds = ["actuation_bias", "actuation_drift", "sensor_offset"]
     assert list(result["disturbance_levels"]) == kinds == list(result["disturbance_success_percent"])
     for kind in kinds:
-        assert result["disturbance_levels"][kind] == list(fetchpush.DISTURBANCE_LEVELS[kind])
+        assert result["disturbance_levels"][kind] == list(fetchpush_disturbances.DISTURBANCE_LEVELS[kind])
         assert len(result["disturbance_success_percent"][kind]) == 3
         assert all(value in (0.0, 50.0, 100.0) for value in result["disturbance_success_percent"][kind])
-    assert fetchpush_job.check_fetchpush_result(sweep.job_fields(job), json.loads(json.dumps(result))) == []
+    assert fetchpush_job.check_fetchpush_result(job_fields(job), json.loads(json.dumps(result))) == []
 
 
 def protocol_result(job):
@@ -515,9 +520,9 @@ def test_results_are_checked_against_the_protocol_and_the_grid():
     grid_job = ef.table_job("latent_pi", 20, 1.0, 0, TINY, inputs)
     plain_job = ef.table_job("latent_pi", 5, 1.0, 0, TINY, inputs)
     for job in (grid_job, plain_job):
-        assert fetchpush_job.check_fetchpush_result(sweep.job_fields(job), protocol_result(job)) == []
+        assert fetchpush_job.check_fetchpush_result(job_fields(job), protocol_result(job)) == []
     good = protocol_result(grid_job)
-    fields = sweep.job_fields(grid_job)
+    fields = job_fields(grid_job)
     bad = {
         "lacks disturbance": {key: value for key, value in good.items() if key != "disturbance_success_percent"},
         "kinds": {**good, "disturbance_levels": {"actuation_bias": [0.1, 0.2, 0.4]}},
@@ -533,7 +538,7 @@ def test_results_are_checked_against_the_protocol_and_the_grid():
         problems = fetchpush_job.check_fetchpush_result(fields, result)
         assert problems and any(problem in text for text in problems), (problem, problems)
     # a job without a grid may not report disturbances
-    assert fetchpush_job.check_fetchpush_result(sweep.job_fields(plain_job), {**protocol_result(plain_job),
+    assert fetchpush_job.check_fetchpush_result(job_fields(plain_job), {**protocol_result(plain_job),
                                                                    "disturbance_levels": good["disturbance_levels"]})
 
 

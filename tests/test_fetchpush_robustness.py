@@ -21,8 +21,8 @@ from latentpi_lite.experiments.fetchpush import settings as fs
 from latentpi_lite.experiments.fetchpush import protocol as fetchpush_protocol
 from latentpi_lite.experiments.fetchpush import job as fj
 from latentpi_lite.experiments.profiles import replace_fields
-from latentpi_lite.runner import sweep
-from latentpi_lite.tasks import fetchpush
+from latentpi_lite.runner.jobs import Job, job_fields, job_key
+from latentpi_lite.tasks.fetchpush import disturbances as fetchpush_disturbances
 
 from fetchpush_tiny import TINY  # noqa: E402  (tests/ is on sys.path under pytest)
 
@@ -136,7 +136,7 @@ def test_the_calibration_stage_on_the_quick_profile(folders, ctx):
     assert [record["job"]["method"] for record in records] == ["bc"] * settings.n_seeds
     for record in records:
         assert record["result"]["noise_levels"] == list(candidates)
-        assert fetchpush_protocol.DISTURBANCE_PARAM not in dict(sweep.Job.from_fields(record["job"]).params)
+        assert fetchpush_protocol.DISTURBANCE_PARAM not in dict(Job.from_fields(record["job"]).params)
     rows = list(csv.DictReader(io.StringIO(output.files[1].read_text())))
     assert [float(row["noise_level"]) for row in rows] == list(candidates)
     per_seed = ng.bc_candidate_success(records)
@@ -181,36 +181,36 @@ def hand_made_records(settings, value):
         for seed in range(settings.table_3_seeds):
             job = ef.table_job(method, c, 1.0, seed, settings, NO_FILES)
             result = {"success_percent": value(row, seed, "clean", 0.0),
-                      "disturbance_levels": {kind: list(levels) for kind, levels in fetchpush.DISTURBANCE_LEVELS.items()},
+                      "disturbance_levels": {kind: list(levels) for kind, levels in fetchpush_disturbances.DISTURBANCE_LEVELS.items()},
                       "disturbance_success_percent": {kind: [value(row, seed, kind, level) for level in levels]
-                                                      for kind, levels in fetchpush.DISTURBANCE_LEVELS.items()}}
-            records.append({"key": sweep.job_key(job), "job": sweep.job_fields(job), "result": result})
+                                                      for kind, levels in fetchpush_disturbances.DISTURBANCE_LEVELS.items()}}
+            records.append({"key": job_key(job), "job": job_fields(job), "result": result})
     return records
 
 
 def expert_record(settings, rates=(100.0, 90.0, 50.0, 10.0)):
     job = t3.expert_job(settings)
-    return {"key": sweep.job_key(job), "job": sweep.job_fields(job),
+    return {"key": job_key(job), "job": job_fields(job),
             "result": {"success_percent": rates[0],
-                       "disturbance_levels": {k: list(v) for k, v in fetchpush.DISTURBANCE_LEVELS.items()},
-                       "disturbance_success_percent": {k: list(rates[1:]) for k in fetchpush.DISTURBANCE_LEVELS}}}
+                       "disturbance_levels": {k: list(v) for k, v in fetchpush_disturbances.DISTURBANCE_LEVELS.items()},
+                       "disturbance_success_percent": {k: list(rates[1:]) for k in fetchpush_disturbances.DISTURBANCE_LEVELS}}}
 
 
 def test_table_3_cells_are_table_1b_at_all_the_data(tmp_path):
     jobs = t3.table_3_jobs(TINY, tmp_path)
-    assert {sweep.job_key(job) for job in jobs} <= {sweep.job_key(job) for job in ef.table_jobs(TINY, tmp_path, ["table_1b"])}
+    assert {job_key(job) for job in jobs} <= {job_key(job) for job in ef.table_jobs(TINY, tmp_path, ["table_1b"])}
     assert len(jobs) == 4 * TINY.n_seeds
     # more seeds for Table III than for the other tables: Table Ib's models are its first seeds
     more = t3.table_3_jobs(replace_fields(TINY, {"table_3_seeds": 3}), tmp_path)
-    table_1b = {sweep.job_key(job) for job in ef.table_jobs(TINY, tmp_path, ["table_1b"])}
-    assert len(more) == 4 * 3 and [sweep.job_key(job) in table_1b for job in more] == [True, True, False] * 4
+    table_1b = {job_key(job) for job in ef.table_jobs(TINY, tmp_path, ["table_1b"])}
+    assert len(more) == 4 * 3 and [job_key(job) in table_1b for job in more] == [True, True, False] * 4
     assert fs.sweep_settings("full").table_3_seeds == 5 and fs.sweep_settings("paper").table_3_seeds == 5
     with pytest.raises(ValueError, match="table_3_seeds"):
         replace_fields(TINY, {"table_3_seeds": 0})
     assert [row for row, _, _ in t3.rows()] == ["BC", "MDN (10)", "latent P (20)", "latent PI (20)"]
     expert = t3.expert_job(TINY)
     assert expert.experiment == t3.REFERENCE_EXPERIMENT and dict(expert.params)[fetchpush_protocol.DISTURBANCE_PARAM] == \
-        fetchpush_protocol.disturbance_param(fetchpush.DISTURBANCE_LEVELS)
+        fetchpush_protocol.disturbance_param(fetchpush_disturbances.DISTURBANCE_LEVELS)
 
 
 def test_table_3_renders_every_kind_and_level(folders, ctx):
@@ -248,7 +248,7 @@ def test_table_3_names_missing_or_other_grid_results():
 
 def test_the_expert_job_is_checked():
     job = t3.expert_job(TINY)
-    fields = sweep.job_fields(job)
+    fields = job_fields(job)
     good = {**expert_record(TINY)["result"], "clean_success": [True, True], "test_seed": 0, "eval_wall_time_s": 1.0}
     assert t3.check_expert_result(fields, good) == []
     assert t3.check_expert_result(fields, {**good, "clean_success": [True]})
@@ -265,8 +265,8 @@ def test_the_table_3_stage_on_the_quick_profile(folders, ctx):
     assert expert["result"]["success_percent"] == 100.0          # the quick profile's two test episodes
     for record in output.records[ef.EXPERIMENT]:
         result = record["result"]
-        assert list(result["disturbance_success_percent"]) == list(fetchpush.DISTURBANCE_KINDS)
-        assert result["disturbance_levels"] == {k: list(v) for k, v in fetchpush.DISTURBANCE_LEVELS.items()}
+        assert list(result["disturbance_success_percent"]) == list(fetchpush_disturbances.DISTURBANCE_KINDS)
+        assert result["disturbance_levels"] == {k: list(v) for k, v in fetchpush_disturbances.DISTURBANCE_LEVELS.items()}
     rows = list(csv.DictReader(io.StringIO(output.files[1].read_text())))
     assert len(rows) == 5 * 10 and {row["row"] for row in rows} >= {"BC", t3.EXPERT_ROW}
     # Table Ib reads the same jobs: nothing is trained again

@@ -12,16 +12,16 @@ import numpy as np
 import pytest
 import scipy.io
 
-from latentpi_lite import provenance
+from latentpi_lite import config, provenance
 from latentpi_lite.context import RunContext
 from latentpi_lite.experiments.letters import figures as exl
 from latentpi_lite.experiments.letters import settings as letters_settings
 from latentpi_lite.experiments.letters import job as letters_job
 from latentpi_lite.pipeline import reproduce
-from latentpi_lite.tasks import letters
+from latentpi_lite.tasks.letters import files as letters_files, reading
 from latentpi_lite.tasks.letters import reading
 
-PACKAGED = letters.PACKAGED_HALF_PATH
+PACKAGED = letters_files.PACKAGED_HALF_PATH
 
 
 def _raise_on(name: str, error: OSError, real=os.replace):
@@ -111,7 +111,7 @@ def test_a_run_record_that_cannot_be_written_before_the_report_is_said_once(tmp_
     monkeypatch.setattr(provenance.os, "replace", _raise_on(reproduce.RUN_PROVENANCE, full))
     seen = {}
 
-    def fake_report(profile, command, produced, stage_runs):
+    def fake_report(ctx, produced, stage_runs):
         seen.update(stage_runs)
         return None
 
@@ -148,81 +148,77 @@ def _corrupted(data: bytes, offset: int) -> bytes:
 def test_a_damaged_letter_file_is_a_value_error_naming_it(tmp_path, damage, cause):
     path = _copy(damage(PACKAGED.read_bytes()), tmp_path / "copy of letters.mat")   # no pinned hash
     with pytest.raises(ValueError) as caught:
-        letters.read_letters_mat(path)
+        reading.read_letters_mat(path)
     assert str(path) in str(caught.value) and "not a readable MATLAB .mat file" in str(caught.value)
     assert isinstance(caught.value.__cause__, cause)
 
 
 def test_a_packaged_name_with_other_bytes_is_refused_naming_path_and_both_hashes(tmp_path):
-    path = _copy(PACKAGED.read_bytes()[:100_000], tmp_path / letters.LABELLED_HALF_FILENAME)
-    found = letters.sha256_of_file(path)
-    with pytest.raises(letters.LettersChecksumError) as caught:
-        letters.read_letters_mat(path)
+    path = _copy(PACKAGED.read_bytes()[:100_000], tmp_path / letters_files.LABELLED_HALF_FILENAME)
+    found = letters_files.sha256_of_file(path)
+    with pytest.raises(letters_files.LettersChecksumError) as caught:
+        reading.read_letters_mat(path)
     message = str(caught.value)
-    assert str(path) in message and letters.LABELLED_HALF_SHA256 in message and found in message
+    assert str(path) in message and letters_files.LABELLED_HALF_SHA256 in message and found in message
 
 
 def test_the_uci_file_hash_is_pinned_and_checked(tmp_path):
-    assert len(letters.UCI_MAT_SHA256) == 64 and len(letters.UCI_ARCHIVE_SHA256) == 64
-    assert letters.KNOWN_SHA256[letters.UCI_MAT_FILENAME] == letters.UCI_MAT_SHA256
+    assert len(letters_files.UCI_MAT_SHA256) == 64 and len(letters_files.UCI_ARCHIVE_SHA256) == 64
+    assert letters_files.KNOWN_SHA256[letters_files.UCI_MAT_FILENAME] == letters_files.UCI_MAT_SHA256
     cell = np.empty((1, 1), dtype=object)
     cell[0, 0] = np.zeros((3, 4))
     key = np.empty((1, 1), dtype=object)
     key[0, 0] = "a"
-    path = tmp_path / letters.UCI_MAT_FILENAME
+    path = tmp_path / letters_files.UCI_MAT_FILENAME
     scipy.io.savemat(path, {"mixout": cell, "consts": {"charlabels": np.ones((1, 1)), "key": key}})
-    with pytest.raises(letters.LettersChecksumError, match=letters.UCI_MAT_SHA256) as caught:
-        letters.read_letters_mat(path)
+    with pytest.raises(letters_files.LettersChecksumError, match=letters_files.UCI_MAT_SHA256) as caught:
+        reading.read_letters_mat(path)
     assert str(path) in str(caught.value)
-    assert len(letters.read_letters_mat(path, check_hash=False)) == 1
+    assert len(reading.read_letters_mat(path, check_hash=False)) == 1
 
 
 def test_the_packaged_half_wins_over_a_file_in_the_user_cache(tmp_path, monkeypatch):
-    monkeypatch.delenv(letters.LETTERS_PATH_ENV_VAR, raising=False)
-    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
-    cached = _copy(b"whatever", letters.default_cache_dir() / letters.UCI_MAT_FILENAME)
-    assert letters.known_locations() == [PACKAGED, cached]
-    assert letters.find_letters_file() == PACKAGED
-    assert letters.find_letters_file(search_locations=[tmp_path / "gone.mat", cached]) == cached
+    cache_home = tmp_path / "cache"
+    cached = _copy(b"whatever", letters_files.default_cache_dir(cache_home) / letters_files.UCI_MAT_FILENAME)
+    assert letters_files.known_locations(cache_home) == [PACKAGED, cached]
+    assert letters_files.find_letters_file(cache_home=cache_home) == PACKAGED
+    assert letters_files.find_letters_file(search_locations=[tmp_path / "gone.mat", cached]) == cached
 
 
 def test_a_damaged_letter_file_fails_the_fig2_listing_up_front(tmp_path, monkeypatch):
     bad = _copy(PACKAGED.read_bytes()[:200_000], tmp_path / "letters.mat")
-    monkeypatch.setenv(letters.LETTERS_PATH_ENV_VAR, str(bad))
     ran = []
-    monkeypatch.setattr(letters_job, "letter_job", lambda job, results_dir: ran.append(job))
+    monkeypatch.setattr(letters_job, "letter_job", lambda job, results_dir, data_file: ran.append(job))
     with pytest.raises(ValueError, match=r"letters\.mat: not a readable MATLAB \.mat file"):
-        exl.fig2_jobs(letters_settings.fig2_settings("quick"))
+        exl.fig2_jobs(letters_settings.fig2_settings("quick"), bad)
     with pytest.raises(ValueError, match=str(bad)):
         exl.run_fig2_jobs(letters_settings.fig2_settings("quick"),
-                          RunContext("quick", tmp_path / "figures", tmp_path / "results"), progress=False)
+                          RunContext("quick", tmp_path / "figures", tmp_path / "results", letters_file=bad),
+                          progress=False)
     assert ran == [] and not (tmp_path / "results").exists()
 
-    changed = _copy(PACKAGED.read_bytes()[:200_000], tmp_path / "data" / letters.LABELLED_HALF_FILENAME)
-    monkeypatch.setenv(letters.LETTERS_PATH_ENV_VAR, str(changed))
-    with pytest.raises(letters.LettersChecksumError, match=letters.LABELLED_HALF_SHA256):
-        exl.fig2_jobs(letters_settings.fig2_settings("quick"))
+    changed = _copy(PACKAGED.read_bytes()[:200_000], tmp_path / "data" / letters_files.LABELLED_HALF_FILENAME)
+    with pytest.raises(letters_files.LettersChecksumError, match=letters_files.LABELLED_HALF_SHA256):
+        exl.fig2_jobs(letters_settings.fig2_settings("quick"), changed)
 
-    monkeypatch.setenv(letters.LETTERS_PATH_ENV_VAR, str(tmp_path / "missing.mat"))
-    with pytest.raises(letters.LettersDataNotFoundError, match=r"missing\.mat"):
-        exl.fig2_jobs(letters_settings.fig2_settings("quick"))
+    with pytest.raises(letters_files.LettersDataNotFoundError, match=r"missing\.mat"):
+        exl.fig2_jobs(letters_settings.fig2_settings("quick"), tmp_path / "missing.mat")
 
 
 def test_a_good_letter_file_is_read_once_however_often_the_jobs_are_listed(tmp_path, monkeypatch):
     good = _copy(PACKAGED.read_bytes(), tmp_path / "good" / "letters.mat")
-    monkeypatch.setenv(letters.LETTERS_PATH_ENV_VAR, str(good))
     calls = []
     real_read = reading.read_letters_mat
     monkeypatch.setattr(reading, "read_letters_mat", lambda path, **kw: calls.append(path) or real_read(path, **kw))
-    first = exl.fig2_jobs(letters_settings.fig2_settings("quick"))
-    second = exl.fig2_jobs(letters_settings.fig2_settings("quick"))
+    first = exl.fig2_jobs(letters_settings.fig2_settings("quick"), good)
+    second = exl.fig2_jobs(letters_settings.fig2_settings("quick"), good)
     assert calls == [good]
-    assert [job.input_hash("letters_data") for job in first + second] == [letters.LABELLED_HALF_SHA256] * len(first) * 2
+    assert [job.input_hash("letters_data") for job in first + second] == [letters_files.LABELLED_HALF_SHA256] * len(first) * 2
 
 
 def test_the_fig2_stage_fails_once_with_the_file_named(tmp_path, monkeypatch, capsys):
     bad = _copy(_corrupted(PACKAGED.read_bytes(), 1000), tmp_path / "letters.mat")
-    monkeypatch.setenv(letters.LETTERS_PATH_ENV_VAR, str(bad))
+    monkeypatch.setenv(config.LETTERS_PATH_ENV_VAR, str(bad))          # the entry point reads it
     monkeypatch.setenv("LATENTPI_FIGURES_DIR", str(tmp_path / "figures"))
     assert reproduce.main(["reproduce", "--profile", "quick", "--only", "fig2",
                            "--results", str(tmp_path / "results")]) == 1

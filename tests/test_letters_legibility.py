@@ -14,13 +14,15 @@ import pytest
 from latentpi_lite.core.model_config import ModelConfig
 from latentpi_lite.core.train import TrainConfig
 from latentpi_lite.experiments.letters import training as letters_training
-from latentpi_lite.tasks import letters
+from latentpi_lite.tasks.letters import (
+    legibility, preprocessing as letters_prep, reading as letters_reading, rollouts as letters_rollouts
+)
 from latentpi_lite.tasks.letters import legibility
 
 
 @pytest.fixture(scope="module")
-def sequences() -> letters.LetterSequences:
-    return letters.to_padded_sequences(letters.load_character_trajectories(), letters.PAPER_LETTERS)
+def sequences() -> letters_prep.LetterSequences:
+    return letters_prep.to_padded_sequences(letters_reading.load_character_trajectories(), letters_reading.PAPER_LETTERS)
 
 
 # ------------------------------------------------------------------------------ the classifier
@@ -40,16 +42,16 @@ def test_resample_path_drops_nan_padding_and_keeps_the_ends():
 
 
 def test_classifier_reads_held_out_data_samples_at_95_percent_or_better(sequences):
-    classifier, report = letters.validated_classifier(sequences)
+    classifier, report = legibility.validated_classifier(sequences)
     assert report["accuracy"] >= 0.95, report
     assert report["n_references"] + report["n_held_out"] == len(sequences)
     assert len(classifier.references) == report["n_references"]
-    for letter in letters.PAPER_LETTERS:
+    for letter in letters_reading.PAPER_LETTERS:
         assert 0 < report["data_shape_error"][letter]["median"] <= report["data_shape_error"][letter]["max"]
 
 
 def test_classification_ignores_where_and_how_big_shape_error_does_not(sequences):
-    classifier, _ = letters.validated_classifier(sequences)
+    classifier, _ = legibility.validated_classifier(sequences)
     path = sequences.positions[0, :sequences.lengths[0]]            # an 'a'
     letter = sequences.letter_key[sequences.labels[0]]
     moved = path + np.array([30.0, -12.0, 5.0])
@@ -67,9 +69,9 @@ def test_classification_ignores_where_and_how_big_shape_error_does_not(sequences
 
 # --------------------------------------------------------------------- the whitened distance
 
-def _fake_rollouts(latents: np.ndarray, positions: np.ndarray, letter: str) -> letters.LetterRollouts:
+def _fake_rollouts(latents: np.ndarray, positions: np.ndarray, letter: str) -> letters_rollouts.LetterRollouts:
     n, t = latents.shape[:2]
-    return letters.LetterRollouts(positions=positions, observations=np.zeros((n, t, 7)),
+    return letters_rollouts.LetterRollouts(positions=positions, observations=np.zeros((n, t, 7)),
                                   actions=np.zeros((n, t, 3)), latents=latents,
                                   skills=np.zeros((n, t), dtype=np.int64), obs_noise_std=np.zeros(n),
                                   plant_noise_std=np.zeros(n), letter=letter)
@@ -84,8 +86,8 @@ def test_whitened_latent_distance_is_invariant_to_a_rescaling_or_mixing_of_the_l
     positions = rng.normal(size=(16, n_steps, 3))
 
     def curves(transform):
-        whitening = letters.latent_whitening(transform(data), sequences.mask)
-        return letters.frechet_curves(_fake_rollouts(transform(generated), positions, "m"), sequences,
+        whitening = letters_rollouts.latent_whitening(transform(data), sequences.mask)
+        return letters_rollouts.frechet_curves(_fake_rollouts(transform(generated), positions, "m"), sequences,
                                       transform(data), whitening=whitening)
 
     mixing = rng.normal(size=(d, d)) + 3 * np.eye(d)
@@ -96,8 +98,8 @@ def test_whitened_latent_distance_is_invariant_to_a_rescaling_or_mixing_of_the_l
         np.testing.assert_allclose(other["latent_bias"], reference["latent_bias"], rtol=1e-6)
         np.testing.assert_allclose(other["position"], reference["position"])
     # Without the whitening a rescaling by 7.5 scales the squared distance by 7.5^2.
-    raw = letters.frechet_curves(_fake_rollouts(generated, positions, "m"), sequences, data)
-    scaled = letters.frechet_curves(_fake_rollouts(7.5 * generated, positions, "m"), sequences, 7.5 * data)
+    raw = letters_rollouts.frechet_curves(_fake_rollouts(generated, positions, "m"), sequences, data)
+    scaled = letters_rollouts.frechet_curves(_fake_rollouts(7.5 * generated, positions, "m"), sequences, 7.5 * data)
     np.testing.assert_allclose(scaled["latent"], 7.5 ** 2 * raw["latent"], rtol=1e-6)
 
 
@@ -107,7 +109,7 @@ def test_zero_spread_rollouts_are_bias_plus_the_datas_spread(sequences):
     rng = np.random.default_rng(1)
     data = np.where(sequences.mask[..., None], rng.normal(size=(len(sequences), sequences.max_length, 3)), 0.0)
     one_path = np.repeat(rng.normal(size=(1, 15, 3)), 8, axis=0)
-    curves = letters.frechet_curves(_fake_rollouts(one_path, one_path, "o"), sequences, data)
+    curves = letters_rollouts.frechet_curves(_fake_rollouts(one_path, one_path, "o"), sequences, data)
     rows = np.flatnonzero(sequences.labels == sequences.letter_key.index("o"))
     trace = np.array([np.trace(np.cov(data[rows, step], rowvar=False)) for step in range(15)])
     np.testing.assert_allclose(curves["latent"], curves["latent_bias"] + trace, rtol=1e-6)
@@ -118,16 +120,16 @@ def test_zero_spread_rollouts_are_bias_plus_the_datas_spread(sequences):
 def test_whitening_floors_directions_the_data_never_varies_in(sequences):
     data = np.zeros((len(sequences), sequences.max_length, 3))
     data[..., 0] = np.random.default_rng(2).normal(size=data.shape[:2])
-    whitening = letters.latent_whitening(data, sequences.mask)
+    whitening = letters_rollouts.latent_whitening(data, sequences.mask)
     assert whitening.n_floored == 2 and np.all(np.isfinite(whitening.matrix))
     with pytest.raises(ValueError, match="do not match"):
-        letters.latent_whitening(data, sequences.mask[:, :5])
+        letters_rollouts.latent_whitening(data, sequences.mask[:, :5])
 
 
 # ----------------------------------------------------------------------- the selection rule
 
 def test_rollout_selection_keeps_the_copy_that_writes_closest_to_the_validation_letters():
-    subset = letters.to_padded_sequences(letters.load_character_trajectories(), ("a", "o"))
+    subset = letters_prep.to_padded_sequences(letters_reading.load_character_trajectories(), ("a", "o"))
     model_config = ModelConfig(obs_dim=subset.obs_dim, act_dim=3, head="pi", latent_dim=3, n_skills=2,
                                integral_window=2, encoder_hidden=(8,), decoder_hidden=(8,), use_lstm=True,
                                lstm_hidden=8, categorical_obs_dims=2)
@@ -140,7 +142,7 @@ def test_rollout_selection_keeps_the_copy_that_writes_closest_to_the_validation_
     kept = next(c for c in selection["candidates"] if c["updates"] == selection["kept_updates"])
     assert (kept["n_misread"], kept["mean_shape_error"]) == min(keys)
     # The kept parameters are the ones in the model: they write the kept copy's letters.
-    judge = letters.LetterClassifier.from_sequences(subset, trainer.history.val_indices)
+    judge = legibility.LetterClassifier.from_sequences(subset, trainer.history.val_indices)
     again = letters_training.writing_score(
         letters_training.noise_free_letters(trainer.policy(True), subset), judge)
     assert again["mean_shape_error"] == pytest.approx(kept["mean_shape_error"])

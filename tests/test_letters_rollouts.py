@@ -1,7 +1,7 @@
 """Letter rollouts under observation and plant noise, per-step Frechet curves, the Fig. 2 job.
 
 Rollouts are checked against a policy loop written out here by hand and against the noise draws
-of :func:`letters.rollout_noise`; the Frechet curves against per-step calls of
+of :func:`letters_rollouts.rollout_noise`; the Frechet curves against per-step calls of
 :func:`metrics.gaussian_frechet_distance`; the job function runs at tiny sizes through the sweep
 runner. Models are small and untrained (or trained for one epoch): the mechanics, not the skill,
 are under test here.
@@ -20,11 +20,14 @@ import torch
 from latentpi_lite import config
 from latentpi_lite.context import RunContext
 from latentpi_lite.runner import sweep
+from latentpi_lite.runner.jobs import job_key
 from latentpi_lite.experiments.letters import figures as exl
 from latentpi_lite.experiments.letters import stats as letters_stats
 from latentpi_lite.experiments.letters import settings as letters_settings
 from latentpi_lite.experiments.letters import job as letters_job
-from latentpi_lite.tasks import letters
+from latentpi_lite.tasks.letters import (
+    preprocessing as letters_prep, reading as letters_reading, rollouts as letters_rollouts
+)
 from latentpi_lite.core import metrics
 from latentpi_lite.core.model import SwitchingSkillModel
 from latentpi_lite.core.model_config import ModelConfig
@@ -32,9 +35,9 @@ from latentpi_lite.core.policy import SkillPolicy
 
 
 @pytest.fixture(scope="module")
-def sequences() -> letters.LetterSequences:
-    dataset = letters.load_character_trajectories()
-    return letters.to_padded_sequences(dataset, ("a", "o"))
+def sequences() -> letters_prep.LetterSequences:
+    dataset = letters_reading.load_character_trajectories()
+    return letters_prep.to_padded_sequences(dataset, ("a", "o"))
 
 
 @pytest.fixture(scope="module")
@@ -56,7 +59,7 @@ def _one_hot(sequences, letter, n):
 
 
 def _hand_loop(model, sequences, letter, n_steps, n_rollouts, obs_add=None, plant_add=None):
-    """The dynamics of letters.rollout_letter, one rollout step at a time, written out plainly."""
+    """The dynamics of letters_rollouts.rollout_letter, one rollout step at a time, written out plainly."""
     policy = SkillPolicy(model)
     policy.reset(n_rollouts)
     position = np.zeros((n_rollouts, 3))
@@ -79,8 +82,8 @@ def _hand_loop(model, sequences, letter, n_steps, n_rollouts, obs_add=None, plan
 # ---------------------------------------------------------------------------------- rollouts
 
 def test_zero_noise_is_deterministic_identical_across_the_batch_and_equals_a_hand_loop(model, sequences):
-    first = letters.rollout_letter(SkillPolicy(model), sequences, "o", 30, n_rollouts=3, seed=5)
-    again = letters.rollout_letter(SkillPolicy(model), sequences, "o", 30, n_rollouts=3, seed=99)
+    first = letters_rollouts.rollout_letter(SkillPolicy(model), sequences, "o", 30, n_rollouts=3, seed=5)
+    again = letters_rollouts.rollout_letter(SkillPolicy(model), sequences, "o", 30, n_rollouts=3, seed=99)
     np.testing.assert_array_equal(first.positions, again.positions)     # no noise: seed irrelevant
     # rows of one batch agree up to float32 rounding (on some CPUs the batched matmul rounds rows
     # differently: 1.8e-7 here, an AMD EPYC)
@@ -95,9 +98,9 @@ def test_zero_noise_is_deterministic_identical_across_the_batch_and_equals_a_han
 
 def test_plant_noise_changes_only_the_plant(model, sequences):
     sigma, seed, n, steps = 0.3, (7, 1), 4, 25
-    rollouts = letters.rollout_letter(SkillPolicy(model), sequences, "a", steps, n_rollouts=n,
+    rollouts = letters_rollouts.rollout_letter(SkillPolicy(model), sequences, "a", steps, n_rollouts=n,
                                       plant_noise_std=sigma, seed=seed)
-    _, eta = letters.rollout_noise(seed, n, steps)
+    _, eta = letters_rollouts.rollout_noise(seed, n, steps)
     # The model saw the (noisy) plant state exactly, with no observation noise.
     clean_view = sequences.position_scale.normalise(rollouts.positions)
     np.testing.assert_allclose(rollouts.observations[..., :3], clean_view, atol=1e-12)
@@ -113,9 +116,9 @@ def test_plant_noise_changes_only_the_plant(model, sequences):
 
 def test_observation_noise_changes_only_what_the_model_sees(model, sequences):
     sigma, seed, n, steps = 0.2, 11, 4, 25
-    rollouts = letters.rollout_letter(SkillPolicy(model), sequences, "a", steps, n_rollouts=n,
+    rollouts = letters_rollouts.rollout_letter(SkillPolicy(model), sequences, "a", steps, n_rollouts=n,
                                       obs_noise_std=sigma, seed=seed)
-    eps, _ = letters.rollout_noise(seed, n, steps)
+    eps, _ = letters_rollouts.rollout_noise(seed, n, steps)
     np.testing.assert_allclose(
         rollouts.observations[..., :3] - sequences.position_scale.normalise(rollouts.positions),
         sigma * eps, atol=1e-9)
@@ -129,8 +132,8 @@ def test_observation_noise_changes_only_what_the_model_sees(model, sequences):
 
 
 def test_mixed_levels_in_one_batch_do_not_interact(model, sequences):
-    clean = letters.rollout_letter(SkillPolicy(model), sequences, "o", 20, n_rollouts=2)
-    mixed = letters.rollout_letter(SkillPolicy(model), sequences, "o", 20,
+    clean = letters_rollouts.rollout_letter(SkillPolicy(model), sequences, "o", 20, n_rollouts=2)
+    mixed = letters_rollouts.rollout_letter(SkillPolicy(model), sequences, "o", 20,
                                    obs_noise_std=np.array([0.0, 0.5, 0.0, 0.0]),
                                    plant_noise_std=np.array([0.0, 0.0, 0.0, 0.3]), seed=4)
     # Noise-free rows of a batch behave as if alone; noisy rows do not.
@@ -144,27 +147,27 @@ def test_mixed_levels_in_one_batch_do_not_interact(model, sequences):
 
 
 def test_rollout_latents_match_whole_sequence_encoding(model, sequences):
-    rollouts = letters.rollout_letter(SkillPolicy(model), sequences, "a", 40, n_rollouts=2,
+    rollouts = letters_rollouts.rollout_letter(SkillPolicy(model), sequences, "a", 40, n_rollouts=2,
                                       obs_noise_std=0.1, seed=0)
     encoded = model.predict(rollouts.observations)["latent"].numpy()
     np.testing.assert_allclose(rollouts.latents, encoded, atol=1e-5)
-    data = letters.data_latents(model, sequences)
+    data = letters_rollouts.data_latents(model, sequences)
     assert data.shape == (len(sequences), sequences.max_length, 4)
     assert np.all(data[~sequences.mask] == 0)
-    clean = letters.rollout_letter(SkillPolicy(model), sequences, "a", 5, n_rollouts=1)
+    clean = letters_rollouts.rollout_letter(SkillPolicy(model), sequences, "a", 5, n_rollouts=1)
     first_a = np.flatnonzero(sequences.labels == 0)[0]
     np.testing.assert_allclose(clean.latents[0, 0], data[first_a, 0], atol=1e-5)   # same start
 
 
 def test_rollout_noise_is_seeded_and_kinds_are_separate_streams():
-    eps, eta = letters.rollout_noise((1, 2), 3, 4)
-    eps2, eta2 = letters.rollout_noise((1, 2), 3, 4)
+    eps, eta = letters_rollouts.rollout_noise((1, 2), 3, 4)
+    eps2, eta2 = letters_rollouts.rollout_noise((1, 2), 3, 4)
     np.testing.assert_array_equal(eps, eps2)
     np.testing.assert_array_equal(eta, eta2)
     rng = np.random.default_rng((1, 2))
     np.testing.assert_array_equal(eps, rng.standard_normal((3, 4, 3)))
     np.testing.assert_array_equal(eta, rng.standard_normal((3, 4, 3)))
-    assert not np.allclose(eps, letters.rollout_noise((1, 3), 3, 4)[0])
+    assert not np.allclose(eps, letters_rollouts.rollout_noise((1, 3), 3, 4)[0])
 
 
 @pytest.mark.parametrize("kwargs, match", [
@@ -177,26 +180,26 @@ def test_rollout_noise_is_seeded_and_kinds_are_separate_streams():
 ])
 def test_bad_rollout_arguments_raise(model, sequences, kwargs, match):
     with pytest.raises(ValueError, match=match):
-        letters.rollout_letter(SkillPolicy(model), sequences, **kwargs)
+        letters_rollouts.rollout_letter(SkillPolicy(model), sequences, **kwargs)
 
 
 def test_a_model_for_other_observations_or_not_a_policy_is_refused(model, sequences):
     with pytest.raises(ValueError, match="SkillPolicy"):
-        letters.rollout_letter(model, sequences, "a", 3, n_rollouts=2)
+        letters_rollouts.rollout_letter(model, sequences, "a", 3, n_rollouts=2)
     other = SwitchingSkillModel(ModelConfig(obs_dim=6, act_dim=3, latent_dim=2, n_skills=2,
                                             encoder_hidden=(4,), decoder_hidden=(4,)))
     with pytest.raises(ValueError, match="obs_dim=6"):
-        letters.rollout_letter(SkillPolicy(other), sequences, "a", 3, n_rollouts=2)
+        letters_rollouts.rollout_letter(SkillPolicy(other), sequences, "a", 3, n_rollouts=2)
 
 
 # ------------------------------------------------------------------------------ Frechet curves
 
 def test_frechet_curves_equal_per_step_brute_force_and_vanish_on_the_data(model, sequences):
     steps = 30
-    rollouts = letters.rollout_letter(SkillPolicy(model), sequences, "o", steps, n_rollouts=6,
+    rollouts = letters_rollouts.rollout_letter(SkillPolicy(model), sequences, "o", steps, n_rollouts=6,
                                       obs_noise_std=0.2, plant_noise_std=0.3, seed=1)
-    data = letters.data_latents(model, sequences)
-    curves = letters.frechet_curves(rollouts, sequences, data)
+    data = letters_rollouts.data_latents(model, sequences)
+    curves = letters_rollouts.frechet_curves(rollouts, sequences, data)
     assert curves["latent"].shape == curves["position"].shape == (steps,)
     rows = np.flatnonzero(sequences.labels == sequences.letter_key.index("o"))
     for step in (1, 12, 29):
@@ -208,7 +211,7 @@ def test_frechet_curves_equal_per_step_brute_force_and_vanish_on_the_data(model,
     # The data's own positions, posing as rollouts, are at distance 0 from the data.
     as_rollouts = dataclasses.replace(rollouts, positions=sequences.positions[rows[:40], :steps],
                                       latents=data[rows[:40], :steps])
-    own = letters.frechet_curves(as_rollouts, dataclasses.replace(sequences, labels=np.where(
+    own = letters_rollouts.frechet_curves(as_rollouts, dataclasses.replace(sequences, labels=np.where(
         np.isin(np.arange(len(sequences)), rows[:40]), sequences.labels, 0)), data)
     np.testing.assert_allclose(own["position"][1:], 0.0, atol=1e-6)
     np.testing.assert_allclose(own["latent"][1:], 0.0, atol=1e-6)
@@ -216,21 +219,21 @@ def test_frechet_curves_equal_per_step_brute_force_and_vanish_on_the_data(model,
 
 def test_frechet_curves_are_nan_beyond_the_data_and_check_shapes(model, sequences):
     length_o = int(sequences.lengths[sequences.labels == 1].max())
-    padded = letters.to_padded_sequences(letters.load_character_trajectories(), ("a", "o"),
+    padded = letters_prep.to_padded_sequences(letters_reading.load_character_trajectories(), ("a", "o"),
                                          pad_to=length_o + 25)
     steps = length_o + 25
-    rollouts = letters.rollout_letter(SkillPolicy(model), padded, "o", steps, n_rollouts=3,
+    rollouts = letters_rollouts.rollout_letter(SkillPolicy(model), padded, "o", steps, n_rollouts=3,
                                       plant_noise_std=0.1, seed=0)
-    curves = letters.frechet_curves(rollouts, padded, letters.data_latents(model, padded))
+    curves = letters_rollouts.frechet_curves(rollouts, padded, letters_rollouts.data_latents(model, padded))
     assert np.all(np.isfinite(curves["position"][:length_o]))
     assert np.all(np.isnan(curves["position"][length_o:]))
     assert np.all(np.isnan(curves["latent"][length_o:]))
     with pytest.raises(ValueError, match="latent dims differ"):
-        letters.frechet_curves(rollouts, padded, np.zeros((len(padded), padded.max_length, 7)))
+        letters_rollouts.frechet_curves(rollouts, padded, np.zeros((len(padded), padded.max_length, 7)))
     with pytest.raises(ValueError, match="does not match"):
-        letters.frechet_curves(rollouts, padded, np.zeros((3, padded.max_length, 4)))
+        letters_rollouts.frechet_curves(rollouts, padded, np.zeros((3, padded.max_length, 4)))
     with pytest.raises(ValueError, match="only"):
-        letters.frechet_curves(rollouts, sequences, letters.data_latents(model, sequences))
+        letters_rollouts.frechet_curves(rollouts, sequences, letters_rollouts.data_latents(model, sequences))
 
 
 # ------------------------------------------------------------------------ the job and Fig. 2
@@ -264,11 +267,11 @@ def test_settings_validate_and_levels_start_at_zero():
         letters_settings.Fig2Settings(plant_levels=(0.1, 0.5), plant_stress_level=0.5)
     assert settings.stress_level("observation") == 1.0 and settings.stress_level("plant") == 1.0
     changed = letters_settings.fig2_settings("quick", {**TINY, "model.kl_latent_weight": 0.5})
-    assert sweep.job_key(exl.fig2_jobs(changed)[0]) != sweep.job_key(exl.fig2_jobs(settings)[0])
+    assert job_key(exl.fig2_jobs(changed)[0]) != job_key(exl.fig2_jobs(settings)[0])
     jobs = exl.fig2_jobs(settings)
     assert [(job.method, job.seed) for job in jobs] == [("latent_p", 0), ("latent_p", 1),
                                                         ("latent_pi", 0), ("latent_pi", 1)]
-    assert len({sweep.job_key(job) for job in jobs}) == 4
+    assert len({job_key(job) for job in jobs}) == 4
 
 
 def test_job_function_through_the_sweep_runner_and_the_written_files(tmp_path):
@@ -285,8 +288,8 @@ def test_job_function_through_the_sweep_runner_and_the_written_files(tmp_path):
     assert [r["result"] for r in again] == [r["result"] for r in records]
 
     results = letters_stats.collect_fig2(list(records))
-    length_a = int(letters.load_character_trajectories().select("a").lengths.max())
-    length_o = int(letters.load_character_trajectories().select("o").lengths.max())
+    length_a = int(letters_reading.load_character_trajectories().select("a").lengths.max())
+    length_o = int(letters_reading.load_character_trajectories().select("o").lengths.max())
     curve = results.curves[("latent", "a", "plant", "latent_pi")]
     assert curve.shape == (2, 3, length_a)
     assert np.all(np.isfinite(curve))
@@ -304,7 +307,7 @@ def test_job_function_through_the_sweep_runner_and_the_written_files(tmp_path):
     assert spread.shape == (2, 3) and np.all(spread[:, 0] < 1e-9) and np.all(spread[:, 1:] > 0)   # rounding only
     rows_a = np.flatnonzero(results_sequences_labels() == 0)
     assert results.data_spreads["a"] == pytest.approx(letters_job.positional_spread(
-        letters.to_padded_sequences(letters.load_character_trajectories(), ("a", "o")).positions[
+        letters_prep.to_padded_sequences(letters_reading.load_character_trajectories(), ("a", "o")).positions[
             rows_a, :length_a]))
     # One stress level per kind, off the figure: a mean-over-time distance per seed, in both spaces.
     assert results.stress_levels == {"observation": 1.0, "plant": 1.0}
@@ -374,7 +377,7 @@ def test_job_function_through_the_sweep_runner_and_the_written_files(tmp_path):
 
 
 def results_sequences_labels():
-    return letters.to_padded_sequences(letters.load_character_trajectories(), ("a", "o")).labels
+    return letters_prep.to_padded_sequences(letters_reading.load_character_trajectories(), ("a", "o")).labels
 
 
 def test_positional_spread_is_the_mean_trace_of_per_step_covariances():
@@ -401,13 +404,13 @@ def _synthetic_results(pi_scale: float, p_scale: float) -> letters_stats.Fig2Res
 
 
 def test_compare_heads_reads_the_numbers_not_a_verdict():
-    closer = letters_stats.compare_heads(_synthetic_results(pi_scale=1.0, p_scale=2.0), "latent", n_resamples=500)
+    closer = letters_stats.compare_heads(_synthetic_results(pi_scale=1.0, p_scale=2.0), "latent")
     assert len(closer) == 4
     for row in closer:
         assert row["verdict"] == "reproduced" and row["fraction_steps_pi_below"] == 1.0
         assert row["p_minus_pi"] == pytest.approx(row["p_mean_over_time"] - row["pi_mean_over_time"])
         assert row["ci_low"] <= row["p_minus_pi"] <= row["ci_high"]
-    farther = letters_stats.compare_heads(_synthetic_results(pi_scale=2.0, p_scale=1.0), "position", n_resamples=500)
+    farther = letters_stats.compare_heads(_synthetic_results(pi_scale=2.0, p_scale=1.0), "position")
     assert all(row["verdict"] == "not reproduced" and row["fraction_steps_pi_below"] == 0.0
                for row in farther)
     growth = letters_stats.noise_growth(_synthetic_results(1.0, 2.0), "latent")

@@ -14,7 +14,7 @@ from latentpi_lite.experiments.fetchpush import job as fetchpush_job
 from latentpi_lite.experiments.fetchpush import settings as fs
 from latentpi_lite.experiments.fetchpush import tables as ef
 from latentpi_lite.experiments.profiles import replace_fields
-from latentpi_lite.runner import sweep
+from latentpi_lite.runner.jobs import job_key
 
 from fetchpush_tiny import TINY  # noqa: E402  (tests/ is on sys.path under pytest)
 
@@ -23,7 +23,7 @@ SKILLS = {"bc": None, "mdn": 2, "latent_p": 2, "latent_pi": 2}
 
 
 def _key(method: str, settings: fs.FetchPushSettings) -> str:
-    return sweep.job_key(ef.make_job(method, SKILLS[method], 1.0, 0, settings, INPUTS))
+    return job_key(ef.make_job(method, SKILLS[method], 1.0, 0, settings, INPUTS))
 
 
 def test_every_model_and_training_setting_is_read_by_some_method_and_names_a_field():

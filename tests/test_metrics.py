@@ -5,7 +5,7 @@ import pytest
 import scipy.linalg
 
 from latentpi_lite.core import metrics, statistics
-from latentpi_lite.pipeline import claim_rule
+from latentpi_lite.experiments import claim_rule
 
 
 def random_spd(rng, d, rank=None):

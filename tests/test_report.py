@@ -10,7 +10,9 @@ import functools
 
 from latentpi_lite import context
 from latentpi_lite.core import statistics
-from latentpi_lite.pipeline import report, verdicts
+from latentpi_lite.core import intervals
+from latentpi_lite.pipeline import report, table_values, verdicts
+from latentpi_lite.experiments import claim_rule
 from latentpi_lite.experiments.fetchpush import tables as ef
 from latentpi_lite.experiments.fetchpush import layout
 from latentpi_lite.experiments.fetchpush import settings as fs
@@ -20,10 +22,10 @@ from latentpi_lite.experiments.letters import job as letters_job
 
 
 def test_claim_texts_are_the_papers_and_the_abstracts():
-    assert len(report.CLAIM_TEXTS) == 6
-    assert report.CLAIM_TEXTS[0] == "Latent PI attains the best success rate at C=20 and C=100 (Table Ia)."
-    assert "Fig. 2" in report.CLAIM_TEXTS[4] and "plant noise" in report.CLAIM_TEXTS[4]
-    assert report.CLAIM_TEXTS[5].startswith("Latent PI rejects slowly varying disturbances better than latent P")
+    assert len(verdicts.CLAIM_TEXTS) == 6
+    assert verdicts.CLAIM_TEXTS[0] == "Latent PI attains the best success rate at C=20 and C=100 (Table Ia)."
+    assert "Fig. 2" in verdicts.CLAIM_TEXTS[4] and "plant noise" in verdicts.CLAIM_TEXTS[4]
+    assert verdicts.CLAIM_TEXTS[5].startswith("Latent PI rejects slowly varying disturbances better than latent P")
 
 
 def _p(holds, contradicts):
@@ -32,17 +34,17 @@ def _p(holds, contradicts):
 
 def test_combine_verdicts_is_the_claim_rule_on_the_comparisons_p_values():
     # Intersection-union: reproduced only when every comparison holds at one-sided 0.025.
-    assert report.combine_verdicts([_p(0.01, 0.99), _p(0.02, 0.98)]) == "reproduced"
-    assert report.combine_verdicts([_p(0.01, 0.99), _p(0.03, 0.97)]) == "not resolved"
+    assert verdicts.combine_verdicts([_p(0.01, 0.99), _p(0.02, 0.98)]) == "reproduced"
+    assert verdicts.combine_verdicts([_p(0.01, 0.99), _p(0.03, 0.97)]) == "not resolved"
     # Holm over 3 comparisons: the smallest p against the claim must be <= 0.025 / 3.
-    assert report.combine_verdicts([_p(0.5, 0.5), _p(0.9, 0.02), _p(0.5, 0.5)]) == "not resolved"
-    assert report.combine_verdicts([_p(0.5, 0.5), _p(0.99, 0.008), _p(0.5, 0.5)]) == "not reproduced"
-    assert report.combine_verdicts([_p(0.99, 0.02)]) == "not reproduced"      # one comparison: its interval
-    assert report.CLAIM_VERDICTS == ("reproduced", "not reproduced", "not resolved")
+    assert verdicts.combine_verdicts([_p(0.5, 0.5), _p(0.9, 0.02), _p(0.5, 0.5)]) == "not resolved"
+    assert verdicts.combine_verdicts([_p(0.5, 0.5), _p(0.99, 0.008), _p(0.5, 0.5)]) == "not reproduced"
+    assert verdicts.combine_verdicts([_p(0.99, 0.02)]) == "not reproduced"      # one comparison: its interval
+    assert claim_rule.CLAIM_VERDICTS == ("reproduced", "not reproduced", "not resolved")
     with pytest.raises(ValueError, match="at least one"):
-        report.combine_verdicts([])
+        verdicts.combine_verdicts([])
     with pytest.raises(ValueError, match="p_holds"):
-        report.combine_verdicts([{"verdict": "reproduced"}])            # a file judged before the claim rule
+        verdicts.combine_verdicts([{"verdict": "reproduced"}])            # a file judged before the claim rule
 
 
 @pytest.mark.parametrize("a, b, direction, verdict", [
@@ -54,8 +56,8 @@ def test_combine_verdicts_is_the_claim_rule_on_the_comparisons_p_values():
     ([80], [70, 71], "greater", "inconclusive"),                                   # one seed: no CI
 ])
 def test_a_comparison_judges_the_bootstrap_interval(a, b, direction, verdict):
-    comparison = report.Comparison("Table Ia, C = 20", "latent PI", "latent P", direction,
-                                   report.ON_PAR_MARGIN_POINTS, a, b).judge()
+    comparison = verdicts.Comparison("Table Ia, C = 20", "latent PI", "latent P", direction,
+                                   verdicts.ON_PAR_MARGIN_POINTS, a, b).judge()
     assert comparison.verdict == verdict
     if len(a) >= 2:
         assert comparison.mean_diff == pytest.approx(np.mean(a) - np.mean(b))
@@ -69,16 +71,16 @@ def test_a_comparison_judges_the_bootstrap_interval(a, b, direction, verdict):
 def test_a_gap_smaller_than_our_seeds_detect_is_underpowered_not_not_reproduced():
     noisy_p = [40.0, 62.0, 45.0, 58.0, 39.0]
     far_pi = [5.0, 20.0, 10.0, 22.0, 12.0]                                              # PI 35 below P
-    reversed_ = report.Comparison("Table Ia, C = 20", "latent PI", "latent P", "greater", 0.0,
+    reversed_ = verdicts.Comparison("Table Ia, C = 20", "latent PI", "latent P", "greater", 0.0,
                                   far_pi, noisy_p, paper_diff=2.8).judge()
     assert reversed_.interval_verdict == reversed_.verdict == "not reproduced"   # a detected reversal stays
     assert reversed_.contradicts_paper_size                                      # and the paper's +2.8 is excluded
     noisy_pi = [20.0, 45.0, 30.0, 50.0, 31.0]                                    # PI 13.6 below P
-    wide = report.Comparison("Table Ia, C = 20", "latent PI", "latent P", "greater", 0.0,
+    wide = verdicts.Comparison("Table Ia, C = 20", "latent PI", "latent P", "greater", 0.0,
                              noisy_pi, noisy_p, paper_diff=2.8).judge()
     assert wide.interval_verdict == "inconclusive"          # Welch with min(n) - 1 df: [-29.4, +2.2] straddles 0
     noisy_pi = [38.0, 60.0, 30.0, 50.0, 44.0]                                     # PI 4.4 below P: straddles 0
-    comparison = report.Comparison("Table Ia, C = 20", "latent PI", "latent P", "greater", 0.0,
+    comparison = verdicts.Comparison("Table Ia, C = 20", "latent PI", "latent P", "greater", 0.0,
                                    noisy_pi, noisy_p, paper_diff=2.8).judge()
     assert comparison.interval_verdict == "inconclusive"
     assert comparison.verdict == "underpowered"
@@ -89,10 +91,10 @@ def test_a_gap_smaller_than_our_seeds_detect_is_underpowered_not_not_reproduced(
     assert comparison.seeds_to_resolve == statistics.seeds_to_detect(2.8, comparison.pooled_std, df_rule="hsu") > 100
     assert comparison.prob_improvement == pytest.approx(statistics.probability_of_improvement(noisy_pi, noisy_p))
     # A gap our seeds can detect keeps the interval's verdict; so does a paper whose own means miss the claim.
-    detectable = report.Comparison("Table Ia, C = 20", "latent PI", "latent P", "greater", 0.0,
+    detectable = verdicts.Comparison("Table Ia, C = 20", "latent PI", "latent P", "greater", 0.0,
                                    noisy_pi, noisy_p, paper_diff=40.0).judge()
     assert detectable.verdict == "inconclusive" and detectable.seeds_to_resolve < 5
-    outside = report.Comparison("Table Ia, C = 5", "latent PI", "latent P", "equal_or_less", 2.0,
+    outside = verdicts.Comparison("Table Ia, C = 5", "latent PI", "latent P", "equal_or_less", 2.0,
                                 noisy_p, noisy_pi, paper_diff=2.6).judge()
     assert outside.claim_gap == pytest.approx(-0.6) and outside.seeds_to_resolve is None
     assert outside.verdict == outside.interval_verdict == "inconclusive"          # not "underpowered"
@@ -106,7 +108,7 @@ def test_a_gap_smaller_than_our_seeds_detect_is_underpowered_not_not_reproduced(
 
 def test_statements_are_plain_words():
     def statement(direction, margin):
-        return report.Comparison("Table Ia, C = 5", "latent PI", "latent P", direction, margin, [1, 2], [1, 2]).statement
+        return verdicts.Comparison("Table Ia, C = 5", "latent PI", "latent P", direction, margin, [1, 2], [1, 2]).statement
     assert statement("equal_or_less", 2.0) == \
         "Table Ia, C = 5: latent PI on par with or lower than latent P (at most 2 points higher)"
     assert statement("equal_or_greater", 2.0) == \
@@ -116,7 +118,7 @@ def test_statements_are_plain_words():
     assert statement("equal", 2.0) == "Table Ia, C = 5: latent PI on par with latent P (within 2 points)"
 
 
-def paper_like_values(shift_pi: float = 0.0, seed: int = 0) -> report.TableValues:
+def paper_like_values(shift_pi: float = 0.0, seed: int = 0) -> table_values.TableValues:
     """Five seeds per cell around the paper's means (std 0.3), latent PI shifted by ``shift_pi``."""
     rng = np.random.default_rng(seed)
     values = {}
@@ -130,7 +132,7 @@ def paper_like_values(shift_pi: float = 0.0, seed: int = 0) -> report.TableValue
 
 
 def test_the_papers_own_means_reproduce_claim_1_and_a_lower_pi_does_not():
-    claims = report.fetchpush_claims(paper_like_values(), n_repeats=500)
+    claims = verdicts.fetchpush_claims(paper_like_values(), n_repeats=500)
     assert [c.number for c in claims] == [1, 2, 3, 4]
     # The paper's means: PI beats P and MDN by >= 2.8 points at C = 20 and 100.
     assert claims[0].verdict == "reproduced" and len(claims[0].comparisons) == 4
@@ -140,7 +142,7 @@ def test_the_papers_own_means_reproduce_claim_1_and_a_lower_pi_does_not():
     assert at_5.statement.startswith("Table Ia, C = 5: latent PI on par with or lower than latent P")
     assert at_5.verdict == "not reproduced" and not at_5.holm_contradicts
     assert claims[1].verdict == "not resolved"
-    lowered = report.fetchpush_claims(paper_like_values(shift_pi=-20.0), n_repeats=500)
+    lowered = verdicts.fetchpush_claims(paper_like_values(shift_pi=-20.0), n_repeats=500)
     assert lowered[0].verdict == "not reproduced" and lowered[0].counts()["not reproduced"] == 4
     assert lowered[1].verdict == "reproduced"
     # Claim 3: 9 comparisons per table at 50-100 % and "P > PI" at 25 %, on Ib and IIb.
@@ -162,7 +164,7 @@ def test_noisy_seeds_turn_the_papers_small_gaps_into_underpowered_comparisons():
     for table in values:
         for cell in values[table]:
             values[table][cell] = values[table][cell] + 15.0 * rng.standard_normal(5)   # seed std ~15 points
-    claim1 = report.fetchpush_claims(values)[0]
+    claim1 = verdicts.fetchpush_claims(values)[0]
     pi_vs_p = claim1.comparisons[0]                       # the paper's gap: 2.8 points
     assert pi_vs_p.detectable_diff > 15.0 > pi_vs_p.claim_gap
     assert pi_vs_p.verdict == "underpowered" and pi_vs_p.seeds_to_resolve > 50
@@ -184,12 +186,12 @@ def fake_fig2_results(pi_offset: float) -> "letters_stats.Fig2Results":
 
 
 def test_letter_claim_compares_every_noisy_level_in_latent_space_with_a_position_check():
-    closer = report.letter_claim(fake_fig2_results(pi_offset=-0.5))
+    closer = verdicts.letter_claim(fake_fig2_results(pi_offset=-0.5))
     assert closer.verdict == "reproduced"
     assert len(closer.comparisons) == 2 * 2 * 2                      # letters x kinds x levels > 0
     assert all("latent" in c.source for c in closer.comparisons)
     assert len(closer.checks) == 8 and all("position" in c.source for c in closer.checks)
-    assert report.letter_claim(fake_fig2_results(pi_offset=+0.5)).verdict == "not reproduced"
+    assert verdicts.letter_claim(fake_fig2_results(pi_offset=+0.5)).verdict == "not reproduced"
 
 
 def disturbance_records(pi_shift: float = 10.0, seeds=range(5)) -> list[dict]:
@@ -212,8 +214,8 @@ def test_the_disturbance_claim_is_not_evaluated_without_table_iii_records():
               "result": {"success_percent": 40.0}}]
     empty = [{**r, "result": {"disturbance_levels": {}, "disturbance_success_percent": {}}} for r in disturbance_records()]
     for records in ([], plain, empty, disturbance_records()[:5]):      # nothing, no keys, no grid ({}), PI only
-        claim = report.disturbance_claim(records)
-        assert claim.number == 6 and claim.verdict == report.NOT_EVALUATED and claim.comparisons == []
+        claim = verdicts.disturbance_claim(records)
+        assert claim.number == 6 and claim.verdict == verdicts.NOT_EVALUATED and claim.comparisons == []
         assert claim.note.startswith("no Table III records")
 
 
@@ -223,7 +225,7 @@ def test_the_disturbance_claim_compares_the_mean_over_kinds_and_levels_per_seed(
         {"method": "latent_pi", "n_skills": 5, "data_fraction": 1.0, "seed": 9},      # another C
         {"method": "latent_p", "n_skills": 20, "data_fraction": 0.5, "seed": 9},      # another data fraction
         {"method": "mdn", "n_skills": 20, "data_fraction": 1.0, "seed": 9}])]          # another method
-    claim = report.disturbance_claim(records + other + records[:2])                   # a record listed twice counts once
+    claim = verdicts.disturbance_claim(records + other + records[:2])                   # a record listed twice counts once
     assert claim.verdict == "reproduced" and len(claim.comparisons) == 1 and len(claim.checks) == 3
     main = claim.comparisons[0]
     expected_pi = [np.mean([rate for rates in r["result"]["disturbance_success_percent"].values() for rate in rates])
@@ -231,26 +233,26 @@ def test_the_disturbance_claim_compares_the_mean_over_kinds_and_levels_per_seed(
     np.testing.assert_allclose(main.a_values, expected_pi, rtol=1e-12)
     assert len(main.b_values) == 5 and main.paper_diff is None and main.verdict == main.interval_verdict
     assert main.statement.endswith("latent PI higher than latent P")
-    assert report.disturbance_claim(disturbance_records(pi_shift=-10.0)).verdict == "not reproduced"
+    assert verdicts.disturbance_claim(disturbance_records(pi_shift=-10.0)).verdict == "not reproduced"
 
 
 def test_the_disturbance_claim_rejects_inconsistent_records():
     twice = disturbance_records()
     twice.append(dict(twice[0], key="another-key"))
     with pytest.raises(ValueError, match="two disturbance records for latent_pi seed 0"):
-        report.disturbance_claim(twice)
+        verdicts.disturbance_claim(twice)
     short = disturbance_records()
     short[1] = {**short[1], "result": {"disturbance_success_percent": {"actuation_bias": [50.0]}}}
     with pytest.raises(ValueError, match="differ from"):
-        report.disturbance_claim(short)
+        verdicts.disturbance_claim(short)
     bad = disturbance_records()
     bad[0]["result"]["disturbance_success_percent"]["sensor_offset"] = [50.0, 120.0, 40.0]
     with pytest.raises(ValueError, match=r"latent_pi-0.*\[0, 100\]"):
-        report.disturbance_claim(bad)
+        verdicts.disturbance_claim(bad)
     mismatched = disturbance_records()
     mismatched[0]["result"]["disturbance_levels"]["sensor_offset"] = [0.0, 1.0]
     with pytest.raises(ValueError, match="3 success rates for 2"):
-        report.disturbance_claim(mismatched)
+        verdicts.disturbance_claim(mismatched)
 
 
 def render(claims, values):
@@ -266,18 +268,18 @@ def render(claims, values):
 @functools.cache
 def small_coverage():
     """The verdicts' interval's coverage on few simulated experiments (the report's own uses more)."""
-    return statistics.coverage_summary(n_repeats=100)
+    return intervals.coverage_summary(n_repeats=100)
 
 
 @functools.cache
 def small_pooled_coverage():
-    return statistics.pooled_coverage_summary(n_repeats=100)
+    return intervals.pooled_coverage_summary(n_repeats=100)
 
 
 def test_rendered_report_holds_every_cell_every_claim_and_the_stage_times():
     values = paper_like_values(shift_pi=-20.0)
-    claims = (report.fetchpush_claims(values) + [report.letter_claim(fake_fig2_results(-0.5))]
-              + [report.disturbance_claim([])])
+    claims = (verdicts.fetchpush_claims(values) + [verdicts.letter_claim(fake_fig2_results(-0.5))]
+              + [verdicts.disturbance_claim([])])
     text = render(claims, values)
     full = fs.sweep_settings("full")
     assert f"{full.data.n_train_demos} scripted-expert demonstrations" in text and "W = 3" in text
@@ -297,8 +299,8 @@ def test_rendered_report_holds_every_cell_every_claim_and_the_stage_times():
     as_json = report.claims_to_json(claims)
     assert json.loads(json.dumps(as_json, allow_nan=False)) == as_json
     assert [c["number"] for c in as_json] == [1, 2, 3, 4, 5]                       # claim 6 has no verdict yet
-    assert all(c["verdict"] in report.CLAIM_VERDICTS for c in as_json)
-    assert all(c["verdict"] == report.combine_verdicts(c["comparisons"]) for c in as_json)   # as notebook 07 checks
+    assert all(c["verdict"] in claim_rule.CLAIM_VERDICTS for c in as_json)
+    assert all(c["verdict"] == verdicts.combine_verdicts(c["comparisons"]) for c in as_json)   # as notebook 07 checks
     assert {"prob_improvement", "detectable_diff", "paper_diff", "seeds_to_resolve", "interval_verdict",
             "contradicts_paper_size", "p_holds", "p_contradicts", "se", "df"} <= set(as_json[0]["comparisons"][0])
     for claim in as_json[:4]:
@@ -319,8 +321,8 @@ def test_rendered_report_holds_every_cell_every_claim_and_the_stage_times():
 
 def test_the_report_opens_with_a_summary_generated_from_the_verdicts():
     values = paper_like_values(shift_pi=-20.0)
-    claims = (report.fetchpush_claims(values) + [report.letter_claim(fake_fig2_results(-0.5))]
-              + [report.disturbance_claim(disturbance_records())])
+    claims = (verdicts.fetchpush_claims(values) + [verdicts.letter_claim(fake_fig2_results(-0.5))]
+              + [verdicts.disturbance_claim(disturbance_records())])
     text = render(claims, values)
     summary = text[text.index("## Summary"):text.index("## The claims")]
     assert text.index("## Summary") < text.index("## The claims") < text.index("### Claim 1")
@@ -341,7 +343,7 @@ def test_an_underpowered_summary_says_how_many_seeds_would_resolve_it():
     rng = np.random.default_rng(1)
     values = {table: {cell: v + 15.0 * rng.standard_normal(5) for cell, v in cells.items()}
               for table, cells in paper_like_values().items()}
-    claims = report.fetchpush_claims(values) + [report.letter_claim(fake_fig2_results(-0.5))]
+    claims = verdicts.fetchpush_claims(values) + [verdicts.letter_claim(fake_fig2_results(-0.5))]
     summary = render(claims, values).split("## The claims")[0]
     parts = [c for claim in claims for c in claim.comparisons if c.verdict == "underpowered"]
     assert parts
@@ -357,8 +359,8 @@ def test_write_report_passes_disturbance_records_to_claim_6(tmp_path, monkeypatc
 
     def fake_judge_all(fetchpush_records, letter_records, settings, disturbance_records=()):
         seen["disturbance_records"] = list(disturbance_records)
-        return (report.fetchpush_claims(values) + [report.letter_claim(fake_fig2_results(-0.5))]
-                + [report.disturbance_claim([*fetchpush_records, *disturbance_records])]), values
+        return (verdicts.fetchpush_claims(values) + [verdicts.letter_claim(fake_fig2_results(-0.5))]
+                + [verdicts.disturbance_claim([*fetchpush_records, *disturbance_records])]), values
 
     monkeypatch.setattr(report, "judge_all", fake_judge_all)
     settings, letters = fs.sweep_settings("quick"), letters_settings.fig2_settings("quick")
@@ -370,21 +372,21 @@ def test_write_report_passes_disturbance_records_to_claim_6(tmp_path, monkeypatc
     assert "### Claim 6: reproduced" in written[0].read_text()
     assert [c["number"] for c in json.loads(written[1].read_text())] == [1, 2, 3, 4, 5, 6]
     provenance = json.loads((tmp_path / "report.md.provenance.json").read_text())
-    assert provenance["power"] == report.POWER and provenance["alpha"] == report.ALPHA
+    assert provenance["power"] == verdicts.POWER and provenance["alpha"] == verdicts.ALPHA
 
 
 def test_a_claim_unresolved_in_direction_but_excluding_the_papers_size_says_so():
     # PI and MDN tie (within 1 point) over 5 seeds, the paper says PI is 18.7 points higher.
     pi, mdn = [92.0, 93.0, 92.5, 93.5, 92.0], [92.5, 92.0, 93.0, 93.0, 92.5]
-    tie = report.Comparison("Table Ia, C = 100", "latent PI", "MDN", "greater", 0.0, pi, mdn,
+    tie = verdicts.Comparison("Table Ia, C = 100", "latent PI", "MDN", "greater", 0.0, pi, mdn,
                             paper_diff=18.67).judge()
     assert tie.interval_verdict == "inconclusive" and tie.contradicts_paper_size
-    claim = verdicts.decide_claim(1, report.CLAIM_TEXTS[0], [tie])
+    claim = verdicts.decide_claim(1, verdicts.CLAIM_TEXTS[0], [tie])
     assert claim.verdict == "not resolved" and claim.size_contradicted == [tie.statement]
     sentence = report._size_sentence([claim])
     assert sentence.startswith("- **Direction not resolved, but the paper's size excluded**: 1: ")
     assert "1 of 1 comparisons" in sentence and "1 after Holm's correction" in sentence
-    within = report.Comparison("Table Ia, C = 100", "latent PI", "MDN", "greater", 0.0, pi, mdn,
+    within = verdicts.Comparison("Table Ia, C = 100", "latent PI", "MDN", "greater", 0.0, pi, mdn,
                                paper_diff=0.5).judge()
     assert not within.contradicts_paper_size
-    assert report._size_sentence([verdicts.decide_claim(1, report.CLAIM_TEXTS[0], [within])]) == ""
+    assert report._size_sentence([verdicts.decide_claim(1, verdicts.CLAIM_TEXTS[0], [within])]) == ""

@@ -134,11 +134,11 @@ def test_a_failed_stage_is_reported_and_the_later_stages_still_run(tmp_path, mon
 
 def test_without_a_browser_the_ur5_pages_are_written_and_the_stills_skipped_with_one_warning(
         tmp_path, monkeypatch, capsys):
-    from latentpi_lite.tasks import ur5
+    from latentpi_lite.tasks.ur5 import browser as ur5_browser
 
     monkeypatch.setenv("LATENTPI_FIGURES_DIR", str(tmp_path))
     monkeypatch.delenv("LATENTPI_CHROMIUM", raising=False)
-    monkeypatch.setattr(ur5, "CHROMIUM_CANDIDATES", ("no-such-browser-for-latentpi",))
+    monkeypatch.setattr(ur5_browser, "CHROMIUM_CANDIDATES", ("no-such-browser-for-latentpi",))
     assert reproduce.main(["reproduce", "--profile", "quick", "--only", "ur5"]) == 0
     out = capsys.readouterr().out
     assert (tmp_path / "06_ur5_a.html").is_file() and not (tmp_path / "06_ur5_a.png").exists()
@@ -207,7 +207,9 @@ def test_notebook03_draws_the_cached_demonstrations_with_their_hash(tmp_path, mo
     from latentpi_lite.experiments.fetchpush import job as fetchpush_job
     from latentpi_lite.experiments.fetchpush import settings as fs
     from latentpi_lite.experiments.teaching import notebook03 as notebook03
-    from latentpi_lite.tasks import fetchpush
+    from latentpi_lite.tasks.fetchpush import (
+        demonstrations as fetchpush_demos, env as fetchpush_env, expert as fetchpush_expert
+    )
 
     from latentpi_lite.context import RunContext
 
@@ -215,17 +217,17 @@ def test_notebook03_draws_the_cached_demonstrations_with_their_hash(tmp_path, mo
     settings = fs.sweep_settings("quick")
     rng = np.random.default_rng(0)
     for split, n_episodes in (("train", settings.data.n_train_demos), ("validation", settings.data.n_validation_demos)):
-        n_steps = n_episodes * fetchpush.EPISODE_STEPS
-        demos = fetchpush.Demonstrations(
-            observations=rng.normal(scale=0.1, size=(n_steps, fetchpush.OBS_DIM)).astype(np.float32),
-            actions=rng.uniform(-1, 1, size=(n_steps, fetchpush.ACTION_DIM)).astype(np.float32),
-            episode_ids=np.repeat(np.arange(n_episodes), fetchpush.EPISODE_STEPS),
-            episode_starts=np.arange(n_episodes + 1) * fetchpush.EPISODE_STEPS,
+        n_steps = n_episodes * fetchpush_env.EPISODE_STEPS
+        demos = fetchpush_demos.Demonstrations(
+            observations=rng.normal(scale=0.1, size=(n_steps, fetchpush_env.OBS_DIM)).astype(np.float32),
+            actions=rng.uniform(-1, 1, size=(n_steps, fetchpush_env.ACTION_DIM)).astype(np.float32),
+            episode_ids=np.repeat(np.arange(n_episodes), fetchpush_env.EPISODE_STEPS),
+            episode_starts=np.arange(n_episodes + 1) * fetchpush_env.EPISODE_STEPS,
             seeds=np.arange(n_episodes, dtype=np.int64),
-            expert_settings=np.zeros((n_episodes, len(fetchpush.ExpertSettings.names()))))
-        fetchpush.save_demonstrations(demos, fetchpush_job.demonstrations_path(split, n_episodes, ctx.results_dir))
+            expert_settings=np.zeros((n_episodes, len(fetchpush_expert.ExpertSettings.names()))))
+        fetchpush_demos.save_demonstrations(demos, fetchpush_job.demonstrations_path(split, n_episodes, ctx.results_dir))
     train_path = fetchpush_job.demonstrations_path("train", settings.data.n_train_demos, ctx.results_dir)
-    monkeypatch.setattr(fetchpush, "collect_demonstrations", lambda *args, **kwargs: pytest.fail("collected"))
+    monkeypatch.setattr(fetchpush_demos, "collect_demonstrations", lambda *args, **kwargs: pytest.fail("collected"))
 
     written = notebook03.notebook03_figures(ctx).files
     assert [path.name for path in written] == list(notebook03.FIGURES)

@@ -2,9 +2,8 @@
 environment, and the package's one reader of the environment.
 
 The AST scan below fails on any ``os.environ`` / ``os.getenv`` / ``environ.get`` use or
-``contextvars.ContextVar`` in ``latentpi_lite/`` outside :meth:`RunContext.from_environment`,
-except the entries of :data:`NOT_YET_PASSED`: the run state that is still ambient (issue 23,
-item 3, what is left). That list may only shrink: an entry that no longer occurs fails too.
+``contextvars.ContextVar`` in ``latentpi_lite/`` outside :meth:`RunContext.from_environment`
+(the profile and folders, and where this machine keeps the letter data, its cache and Chromium).
 """
 
 from __future__ import annotations
@@ -22,14 +21,6 @@ PACKAGE_DIR = Path(__file__).resolve().parents[1] / "latentpi_lite"
 
 #: The one function that reads the environment.
 READER = ("context.py", "RunContext.from_environment")
-#: What still reads or writes the environment, or carries run state in a contextvar, and is to be
-#: replaced by a value passed down (``docs/decisions.md``, "Run context (issue 23)").
-NOT_YET_PASSED = {
-    # package variables that are not run state yet: the letters data file and cache, Chromium
-    ("tasks/letters/files.py", "default_cache_dir"),
-    ("tasks/letters/files.py", "find_letters_file"),
-    ("tasks/ur5/browser.py", "find_chromium"),
-}
 
 
 class _Finder(ast.NodeVisitor):
@@ -86,11 +77,9 @@ def test_the_finder_sees_every_form():
 def test_the_environment_is_read_in_one_function_only():
     uses = _uses()
     assert READER in uses
-    unexpected = {place: lines for place, lines in uses.items() if place != READER and place not in NOT_YET_PASSED}
+    unexpected = {place: lines for place, lines in uses.items() if place != READER}
     assert not unexpected, ("run state read from the environment or a contextvar outside "
                             f"RunContext.from_environment (pass it down instead): {unexpected}")
-    stale = NOT_YET_PASSED - set(uses)
-    assert not stale, f"no longer ambient: remove from NOT_YET_PASSED: {sorted(stale)}"
 
 
 def test_config_reads_no_environment():
@@ -214,12 +203,13 @@ def test_every_stage_takes_the_context_alone():
 
 def test_the_context_gives_the_sweeps_their_options_and_log(tmp_path):
     from latentpi_lite.runner import sweep
+    from latentpi_lite.runner.jobs import Job
 
     ctx = RunContext("quick", tmp_path / "f", tmp_path / "r", n_jobs=1, backend="threading", job_log=[])
     assert ctx.sweep_args() == {"results_dir": tmp_path / "r", "n_jobs": 1, "backend": "threading",
                                 "scheduler_address": None, "log": ctx.job_log}
     assert ctx.sweep_args(n_jobs=2)["n_jobs"] == 2
-    jobs = [sweep.Job(experiment="ctx_test", task="t", method="m", n_skills=None, data_fraction=1.0, seed=seed,
+    jobs = [Job(experiment="ctx_test", task="t", method="m", n_skills=None, data_fraction=1.0, seed=seed,
                       profile="quick") for seed in (0, 1)]
     results = sweep.run_jobs(jobs, _square, progress=False, **ctx.sweep_args())
     assert [r["result"]["value"] for r in results] == [0, 1] and ctx.job_log == [results]

@@ -25,7 +25,7 @@ IGNORING_SIGINT = "import os, signal, sys; signal.signal(signal.SIGINT, signal.S
                   "os.execv(sys.executable, [sys.executable, *sys.argv[1:]])"
 """``python -c IGNORING_SIGINT ARGS...`` runs ``python ARGS...`` with SIGINT ignored, as a background job."""
 
-SIGNAL_TESTS = ["tests/test_reliability.py", "tests/test_claims.py", "-k", "signal or sigterm"]
+SIGNAL_TESTS = ["tests/test_interrupts.py", "tests/test_claims.py", "-k", "signal or sigterm"]
 """The tests that signal a run (a child process, or this one): this file's are not among them."""
 
 

@@ -5,7 +5,7 @@ import pytest
 import scipy.stats
 
 from latentpi_lite.core import statistics
-from latentpi_lite.pipeline import claim_rule
+from latentpi_lite.experiments import claim_rule
 
 
 # --------------------------------------------------------------------------- probability of improvement

@@ -16,8 +16,10 @@ import pytest
 from latentpi_lite import config
 
 from latentpi_lite.runner import sweep
+from latentpi_lite.runner.backends import cluster_backend
+from latentpi_lite.runner.jobs import RESULT_SCHEMA_VERSION, job_fields, job_key
 from latentpi_lite.runner import jobs as sweep_jobs
-from latentpi_lite.runner.sweep import Job
+from latentpi_lite.runner.jobs import Job
 
 
 def counting_job(job):
@@ -67,12 +69,12 @@ def test_key_is_sha256_of_canonical_json():
     job = Job("table_1a", "fetchpush", "latent_pi", 20, 0.5, 3, profile="full", params={"noise": (0.0, 0.1)},
               inputs={"demos": "ab" * 32}, code_version=2)
     canonical = json.dumps(
-        {"job_type": "Job", "schema_version": sweep.RESULT_SCHEMA_VERSION,
+        {"job_type": "Job", "schema_version": RESULT_SCHEMA_VERSION,
          "fields": {"experiment": "table_1a", "task": "fetchpush", "method": "latent_pi", "n_skills": 20,
                     "data_fraction": 0.5, "seed": 3, "profile": "full", "params": [["noise", [0.0, 0.1]]],
                     "inputs": [["demos", "ab" * 32]], "code_version": 2}},
         sort_keys=True, separators=(",", ":"))
-    assert sweep.job_key(job) == hashlib.sha256(canonical.encode()).hexdigest()
+    assert job_key(job) == hashlib.sha256(canonical.encode()).hexdigest()
 
 
 def test_key_changes_with_every_field_and_nothing_else(monkeypatch):
@@ -80,22 +82,22 @@ def test_key_changes_with_every_field_and_nothing_else(monkeypatch):
                params={"episodes": 100, "noise": (0.0, 0.1)})
     same = Job("table_1a", "fetchpush", "latent_pi", np.int64(20), 1, np.int64(3), profile="quick",
                params=[("noise", [0.0, 0.1]), ("episodes", 100)])     # other spellings, same settings
-    assert same == base and sweep.job_key(same) == sweep.job_key(base)
+    assert same == base and job_key(same) == job_key(base)
     changes = dict(experiment="table_1b", task="letters", method="latent_p", n_skills=None,
                    data_fraction=0.25, seed=4, profile="full", params={"episodes": 101, "noise": (0.0, 0.1)},
                    inputs={"letters_data": "0" * 64}, code_version=1)
-    keys = {sweep.job_key(base)}
+    keys = {job_key(base)}
     for name, value in changes.items():
-        keys.add(sweep.job_key(dataclasses.replace(base, **{name: value})))
+        keys.add(job_key(dataclasses.replace(base, **{name: value})))
     assert len(keys) == 1 + len(changes)
 
     @dataclasses.dataclass(frozen=True)
     class OtherJob(Job):                      # same fields, another type: another key
         pass
     other = OtherJob(**{f.name: getattr(base, f.name) for f in dataclasses.fields(base)})
-    assert sweep.job_key(other) != sweep.job_key(base)
+    assert job_key(other) != job_key(base)
     monkeypatch.setattr(sweep_jobs, "RESULT_SCHEMA_VERSION", sweep_jobs.RESULT_SCHEMA_VERSION + 1)
-    assert sweep.job_key(base) not in keys
+    assert job_key(base) not in keys
 
 
 @pytest.mark.parametrize("overrides, match", [
@@ -122,11 +124,11 @@ def test_job_params_and_round_trip_through_a_record():
     assert job.profile == "quick"
     with pytest.raises(KeyError, match="zzz"):
         job.param("zzz")
-    fields = json.loads(json.dumps(sweep.job_fields(job)))
+    fields = json.loads(json.dumps(job_fields(job)))
     assert Job.from_fields(fields) == job
     with_inputs = Job("e", "t", "m", None, 0.75, 2, "quick", inputs={"b": None, "a": "f" * 64}, code_version=3)
     assert with_inputs.inputs == (("a", "f" * 64), ("b", None)) and with_inputs.input_hash("a") == "f" * 64
-    assert Job.from_fields(json.loads(json.dumps(sweep.job_fields(with_inputs)))) == with_inputs
+    assert Job.from_fields(json.loads(json.dumps(job_fields(with_inputs)))) == with_inputs
     with pytest.raises(KeyError, match="zzz"):
         with_inputs.input_hash("zzz")
 
@@ -140,10 +142,10 @@ def test_results_are_cached_and_a_second_run_calls_nothing(dirs):
     first = sweep.run_jobs(jobs, counting_job, results_dir=results_dir, progress=False)
     assert calls(calls_dir) == 4 and (first.n_computed, first.n_cached) == (4, 0)
     for job, record in zip(jobs, first):
-        path = results_dir / "unit_sweep" / f"{sweep.job_key(job)}.json"
+        path = results_dir / "unit_sweep" / f"{job_key(job)}.json"
         assert path.is_file() and json.loads(path.read_text()) == record
-        assert record["key"] == sweep.job_key(job) and record["schema_version"] == sweep.RESULT_SCHEMA_VERSION
-        assert record["job"] == sweep.job_fields(job) and record["job_type"] == "Job"
+        assert record["key"] == job_key(job) and record["schema_version"] == RESULT_SCHEMA_VERSION
+        assert record["job"] == job_fields(job) and record["job_type"] == "Job"
         assert record["result"]["seed_squared"] == job.seed ** 2
         assert record["result"]["outcomes"] == [i % 2 == 0 for i in range(job.seed + 1)]
         assert record["wall_time_s"] >= 0 and record["started_utc"] <= record["finished_utc"]
@@ -185,7 +187,7 @@ def test_failed_job_is_named_others_stay_cached_and_rerun_computes_only_it(dirs)
     assert "seed=0" not in message and "seed=3" not in message       # jobs after the failure ran too
     assert isinstance(caught.value.__cause__, ValueError)
     cached = {path.stem for path in (results_dir / "unit_sweep").glob("*.json")}
-    assert cached == {sweep.job_key(job) for job in jobs if job.seed != 2}
+    assert cached == {job_key(job) for job in jobs if job.seed != 2}
     (calls_dir / "fail-2").unlink()
     before = calls(calls_dir)
     records = sweep.run_jobs(jobs, counting_job, results_dir=results_dir, progress=False)
@@ -208,7 +210,7 @@ def test_corrupt_partial_or_stale_files_are_recomputed(dirs):
     calls_dir, results_dir = dirs
     jobs = make_jobs(calls_dir)
     first = sweep.run_jobs(jobs, counting_job, results_dir=results_dir, progress=False)
-    paths = [results_dir / "unit_sweep" / f"{sweep.job_key(job)}.json" for job in jobs]
+    paths = [results_dir / "unit_sweep" / f"{job_key(job)}.json" for job in jobs]
     text = paths[0].read_text()
     paths[0].write_text(text[: len(text) // 2])                          # partial write
     record = json.loads(paths[1].read_text())
@@ -331,14 +333,14 @@ def test_dask_local_cluster_gives_the_loky_results_bit_for_bit(dirs, tmp_path):
 
 def test_cluster_backend_rejects_an_address_for_local_backends():
     with pytest.raises(ValueError, match="scheduler_address"):
-        with sweep.cluster_backend("loky", 2, scheduler_address="tcp://nowhere:8786"):
+        with cluster_backend("loky", 2, scheduler_address="tcp://nowhere:8786"):
             pass
 
 
 def test_run_jobs_defaults_to_one_local_job_and_logs_each_call(dirs, monkeypatch):
     calls_dir, results_dir = dirs
     seen = []
-    real_backend = sweep.cluster_backend
+    real_backend = cluster_backend
 
     def spy(backend, n_jobs, scheduler_address=None):
         seen.append((backend, n_jobs, scheduler_address))

@@ -13,7 +13,7 @@ from latentpi_lite.experiments.fetchpush import study as ts
 from latentpi_lite.experiments.fetchpush import study_settings as tss
 from latentpi_lite.experiments.fetchpush import study_report as tr
 from latentpi_lite.experiments.profiles import replace_fields
-from latentpi_lite.runner import sweep
+from latentpi_lite.runner.jobs import Job, job_fields, job_key
 from tests.fetchpush_tiny import TINY
 
 #: The study on tiny FetchPush settings: every part, rule and output, in seconds.
@@ -32,7 +32,7 @@ def fake_records(jobs, success_of):
     for job in jobs:
         checkpoints = list(dict(job.params)["study.checkpoints"])
         success = success_of(job)
-        records.append({"key": sweep.job_key(job), "job": sweep.job_fields(job), "result": {
+        records.append({"key": job_key(job), "job": job_fields(job), "result": {
             "part": dict(job.params)["study.part"], "checkpoints": checkpoints, "test_success_percent": success,
             "validation_rollout_success_percent": success, "validation_action_mse": [0.1] * len(checkpoints),
             "kept_test_success_percent": success[-1], "encoder_gradient_norms": {},
@@ -117,7 +117,7 @@ def test_a_result_that_disagrees_with_its_job_is_rejected():
             "kept_validation_action_mse": 0.1, "encoder_gradient_norms": {}, "n_train_episodes": 4,
             "updates_per_epoch": 1, "n_epochs": 2, "train_wall_time_s": 1.0, "seconds_per_update": 0.5,
             "eval_wall_time_s": 1.0, "precision": "fp32", "device": "cpu"}
-    fields = sweep.job_fields(job)
+    fields = job_fields(job)
     assert ts.check_study_result(fields, good) == []
     assert ts.check_study_result(fields, good | {"checkpoints": [1, 3]})
     assert ts.check_study_result(fields, good | {"test_success_percent": [50.0]})
@@ -125,7 +125,7 @@ def test_a_result_that_disagrees_with_its_job_is_rejected():
     assert ts.check_study_result(fields, good | {"test_success_percent": [0.0, 150.0]})
     assert ts.check_study_result(fields, good | {"ema_test_success_percent": []})   # the job keeps an average
     with pytest.raises(ValueError, match="training-study"):
-        ts.split_job(sweep.Job(experiment="x", task="fetchpush", method="bc", n_skills=None, data_fraction=1.0,
+        ts.split_job(Job(experiment="x", task="fetchpush", method="bc", n_skills=None, data_fraction=1.0,
                                seed=0, profile="quick", params=dict(job.params) | {"study.extra": 1}))
 
 

@@ -12,7 +12,13 @@ import numpy as np
 import pytest
 
 from latentpi_lite.context import RunContext
-from latentpi_lite.tasks import letters, ur5
+from latentpi_lite.tasks.letters import (
+    preprocessing as letters_prep, reading as letters_reading, rollouts as letters_rollouts
+)
+from latentpi_lite.tasks.ur5 import (
+    browser as ur5_browser, kinematics as ur5_kinematics, meshes as ur5_meshes, pages as meshcat_pages,
+    scene as ur5_scene, writing as ur5_writing
+)
 
 #: The test session's results cache (conftest's folder): Fig. 2's quick models, trained once.
 RESULTS = RunContext.from_environment().results_dir
@@ -20,17 +26,17 @@ RESULTS = RunContext.from_environment().results_dir
 
 @pytest.fixture(scope="module")
 def arm():
-    return ur5.load_ur5()
+    return ur5_kinematics.load_ur5()
 
 
 @pytest.fixture(scope="module")
 def sequences():
-    return letters.to_padded_sequences(letters.load_character_trajectories(), letters.PAPER_LETTERS)
+    return letters_prep.to_padded_sequences(letters_reading.load_character_trajectories(), letters_reading.PAPER_LETTERS)
 
 
 @pytest.fixture(scope="module")
 def workspace(sequences):
-    return ur5.LetterWorkspace.centred_on(sequences)
+    return ur5_writing.LetterWorkspace.centred_on(sequences)
 
 
 def _sample(sequences, letter, number=0):
@@ -63,7 +69,7 @@ def test_pen_tip_is_the_end_of_the_drawn_pen_cylinder(arm):
 
 def test_home_pose_points_the_pen_down_below_the_flange(arm):
     tip, axis = arm.forward(arm.home_qpos)
-    np.testing.assert_allclose(axis, ur5.DOWN, atol=1e-5)
+    np.testing.assert_allclose(axis, ur5_kinematics.DOWN, atol=1e-5)
     # Menagerie's home flange is at z = 0.488 m; the pen adds its 0.12 m straight down
     np.testing.assert_allclose(tip, [-0.134, 0.492, 0.488 - 0.12], atol=1e-3)
 
@@ -96,7 +102,7 @@ def test_ik_reaches_every_point_of_the_letter_workspace(arm, sequences, workspac
         assert result.success, result.message()
         tip, axis = arm.forward(result.qpos)
         assert np.linalg.norm(tip - target) < 1e-4             # FK(IK(p)) = p within 0.1 mm
-        assert np.arccos(np.clip(axis @ ur5.DOWN, -1, 1)) < 1e-4
+        assert np.arccos(np.clip(axis @ ur5_kinematics.DOWN, -1, 1)) < 1e-4
         assert np.all(result.qpos >= arm.joint_lower) and np.all(result.qpos <= arm.joint_upper)
 
 
@@ -130,7 +136,7 @@ def test_pen_up_path_lifts_the_pen_straight_up(arm, workspace):
     for frame, qpos in enumerate(path):
         lifted, axis = arm.forward(qpos)
         np.testing.assert_allclose(lifted, tip + [0, 0, 0.08 * (frame + 1) / 8], atol=1e-6)
-        np.testing.assert_allclose(axis, ur5.DOWN, atol=1e-5)
+        np.testing.assert_allclose(axis, ur5_kinematics.DOWN, atol=1e-5)
     with pytest.raises(ValueError, match="lift_m"):
         arm.pen_up_path(start, lift_m=0.0)
 
@@ -167,9 +173,9 @@ def test_no_training_letter_goes_below_the_table(sequences, workspace):
 
 def test_workspace_rejects_bad_settings():
     with pytest.raises(ValueError, match="metres_per_unit"):
-        ur5.LetterWorkspace(metres_per_unit=-1e-3)
+        ur5_writing.LetterWorkspace(metres_per_unit=-1e-3)
     with pytest.raises(ValueError, match="last axis"):
-        ur5.LetterWorkspace().to_table(np.zeros((4, 2)))
+        ur5_writing.LetterWorkspace().to_table(np.zeros((4, 2)))
 
 
 # ------------------------------------------------------------------------------ the waypoint loop
@@ -177,7 +183,7 @@ def test_workspace_rejects_bad_settings():
 def test_replayed_letter_is_the_data_letter_within_ik_tolerance(arm, sequences, workspace):
     for letter in ("a", "q"):
         row, length = _sample(sequences, letter)
-        run = ur5.write_letter(arm, ur5.ReplayPolicy(sequences.actions[row, : length - 1]), sequences,
+        run = ur5_writing.write_letter(arm, ur5_writing.ReplayPolicy(sequences.actions[row, : length - 1]), sequences,
                                letter, length, workspace=workspace,
                                reference=sequences.positions[row, :length])
         assert run.qpos.shape == (length, 6) and run.actions.shape == (length - 1, 3)
@@ -198,7 +204,7 @@ def test_joint_noise_is_added_to_the_ik_command(arm, sequences, workspace):
     row, length = _sample(sequences, "o")
     length = 30
     sigma = 1e-3
-    run = ur5.write_letter(arm, ur5.ReplayPolicy(sequences.actions[row]), sequences, "o", length,
+    run = ur5_writing.write_letter(arm, ur5_writing.ReplayPolicy(sequences.actions[row]), sequences, "o", length,
                            workspace=workspace, joint_noise_std=sigma, seed=7)
     draws = np.random.default_rng(7).standard_normal((length - 1, 6))
     for step in range(length - 1):
@@ -209,10 +215,10 @@ def test_joint_noise_is_added_to_the_ik_command(arm, sequences, workspace):
                                    atol=1e-12)
         command = arm.solve_ik(run.waypoints_m[step], run.qpos[step]).qpos
         np.testing.assert_allclose(run.qpos[step + 1] - command, sigma * draws[step], atol=1e-9)
-    again = ur5.write_letter(arm, ur5.ReplayPolicy(sequences.actions[row]), sequences, "o", length,
+    again = ur5_writing.write_letter(arm, ur5_writing.ReplayPolicy(sequences.actions[row]), sequences, "o", length,
                              workspace=workspace, joint_noise_std=sigma, seed=7)
     np.testing.assert_array_equal(run.qpos, again.qpos)
-    clean = ur5.write_letter(arm, ur5.ReplayPolicy(sequences.actions[row]), sequences, "o", length,
+    clean = ur5_writing.write_letter(arm, ur5_writing.ReplayPolicy(sequences.actions[row]), sequences, "o", length,
                              workspace=workspace, seed=7)
     drift = np.linalg.norm(run.pen_tip_m[-1] - clean.pen_tip_m[-1])
     assert 1e-4 < drift < 0.05                       # the noise moves the pen, millimetres not metres
@@ -220,36 +226,36 @@ def test_joint_noise_is_added_to_the_ik_command(arm, sequences, workspace):
 
 def test_loop_raises_on_an_unreachable_waypoint(arm, sequences, workspace):
     wild = np.full((10, 3), 5e3)                           # normalised units: metres off the table
-    with pytest.raises(ur5.UnreachableTargetError, match="step 0") as caught:
-        ur5.write_letter(arm, ur5.ReplayPolicy(wild), sequences, "m", 5, workspace=workspace)
+    with pytest.raises(ur5_kinematics.UnreachableTargetError, match="step 0") as caught:
+        ur5_writing.write_letter(arm, ur5_writing.ReplayPolicy(wild), sequences, "m", 5, workspace=workspace)
     assert not caught.value.result.success
 
 
 def test_loop_rejects_bad_arguments(arm, sequences):
-    policy = ur5.ReplayPolicy(np.zeros((5, 3)))
+    policy = ur5_writing.ReplayPolicy(np.zeros((5, 3)))
     with pytest.raises(ValueError, match="'x'"):
-        ur5.write_letter(arm, policy, sequences, "x", 5)
+        ur5_writing.write_letter(arm, policy, sequences, "x", 5)
     with pytest.raises(ValueError, match="n_steps"):
-        ur5.write_letter(arm, policy, sequences, "a", 1)
+        ur5_writing.write_letter(arm, policy, sequences, "a", 1)
     with pytest.raises(ValueError, match="joint_noise_std"):
-        ur5.write_letter(arm, policy, sequences, "a", 5, joint_noise_std=-1.0)
+        ur5_writing.write_letter(arm, policy, sequences, "a", 5, joint_noise_std=-1.0)
     with pytest.raises(ValueError, match=r"\(T >= 1, 3\)"):
-        ur5.ReplayPolicy(np.zeros((5, 2)))
+        ur5_writing.ReplayPolicy(np.zeros((5, 2)))
 
 
 def test_reference_letter_mean_medoid_and_sample(sequences):
     rows = np.flatnonzero(sequences.labels == sequences.letter_key.index("m"))
     length = int(sequences.lengths[rows].min())
     manual = sum(sequences.positions[row, :length] for row in rows) / len(rows)
-    np.testing.assert_allclose(ur5.reference_letter(sequences, "m", "mean"), manual)
-    np.testing.assert_array_equal(ur5.reference_letter(sequences, "m", sample=2),
+    np.testing.assert_allclose(ur5_writing.reference_letter(sequences, "m", "mean"), manual)
+    np.testing.assert_array_equal(ur5_writing.reference_letter(sequences, "m", sample=2),
                                   sequences.positions[rows[2], :length])
     distances = [np.mean([np.linalg.norm(sequences.positions[row, t] - manual[t]) for t in range(length)])
                  for row in rows]
-    np.testing.assert_array_equal(ur5.reference_letter(sequences, "m"),
+    np.testing.assert_array_equal(ur5_writing.reference_letter(sequences, "m"),
                                   sequences.positions[rows[int(np.argmin(distances))], :length])
     with pytest.raises(ValueError, match="out of range"):
-        ur5.reference_letter(sequences, "m", sample=len(rows))
+        ur5_writing.reference_letter(sequences, "m", sample=len(rows))
 
 
 # ----------------------------------------------------------------------------------- decimation
@@ -257,7 +263,7 @@ def test_reference_letter_mean_medoid_and_sample(sequences):
 def test_decimation_merges_a_cell_exactly():
     vertices = np.array([[0.0, 0, 0], [1.0, 0, 0], [0, 1.0, 0], [0.1, 0.1, 0]])
     faces = np.array([[0, 1, 2], [3, 1, 2], [0, 3, 1]])
-    new_vertices, new_faces, vertex_map = ur5.decimate_mesh(vertices, faces, cell_size_m=0.5)
+    new_vertices, new_faces, vertex_map = ur5_meshes.decimate_mesh(vertices, faces, cell_size_m=0.5)
     # vertices 0 and 3 share a cell -> merged at their mean; face [0, 3, 1] collapses; the other
     # two become the same face and are kept once
     np.testing.assert_allclose(new_vertices, [[0.05, 0.05, 0], [0, 1.0, 0], [1.0, 0, 0]])
@@ -273,7 +279,7 @@ def test_decimated_ur5_meshes_stay_within_a_few_mm(arm):
     start, count = model.mesh_vertadr[mesh], model.mesh_vertnum[mesh]
     vertices = model.mesh_vert[start:start + count].astype(np.float64)
     faces = model.mesh_face[model.mesh_faceadr[mesh]: model.mesh_faceadr[mesh] + model.mesh_facenum[mesh]]
-    new_vertices, new_faces, vertex_map = ur5.decimate_mesh(vertices, faces, cell)
+    new_vertices, new_faces, vertex_map = ur5_meshes.decimate_mesh(vertices, faces, cell)
     assert len(new_faces) < 0.5 * len(faces)
     bound = np.sqrt(3) * cell
     kept = vertex_map >= 0
@@ -305,13 +311,13 @@ def _surface_samples(vertices, faces, n, rng):
 
 def test_decimation_rejects_bad_meshes():
     with pytest.raises(ValueError, match="faces index"):
-        ur5.decimate_mesh(np.zeros((3, 3)), np.array([[0, 1, 3]]), 0.01)
+        ur5_meshes.decimate_mesh(np.zeros((3, 3)), np.array([[0, 1, 3]]), 0.01)
     with pytest.raises(ValueError, match="cell_size_m"):
-        ur5.decimate_mesh(np.zeros((3, 3)), np.array([[0, 1, 2]]), 0.0)
+        ur5_meshes.decimate_mesh(np.zeros((3, 3)), np.array([[0, 1, 2]]), 0.0)
 
 
 def test_visual_geoms_cover_the_arm_pen_and_table(arm):
-    geoms = ur5.visual_geoms(arm)
+    geoms = ur5_meshes.visual_geoms(arm)
     kinds = [geom.kind for geom in geoms]
     assert kinds.count("mesh") == arm.model.nmesh and kinds.count("cylinder") == 1 and kinds.count("box") == 1
     colours = {tuple(np.round(geom.rgba, 3)) for geom in geoms if geom.kind == "mesh"}
@@ -344,7 +350,7 @@ def _process_gone(pid):
 
 def test_meshcat_server_is_stopped_even_after_an_error():
     with pytest.raises(RuntimeError, match="boom"):
-        with ur5.meshcat_visualizer() as vis:
+        with ur5_scene.meshcat_visualizer() as vis:
             process = vis.window.server_proc
             assert process.poll() is None
             raise RuntimeError("boom")
@@ -361,16 +367,16 @@ def _page_commands(html):
 
 def test_exported_page_replays_the_run(arm, sequences, workspace, tmp_path):
     row, _ = _sample(sequences, "a")
-    run = ur5.write_letter(arm, ur5.ReplayPolicy(sequences.actions[row]), sequences, "a", 9,
+    run = ur5_writing.write_letter(arm, ur5_writing.ReplayPolicy(sequences.actions[row]), sequences, "a", 9,
                            workspace=workspace)
-    with ur5.meshcat_visualizer() as vis:
+    with ur5_scene.meshcat_visualizer() as vis:
         process = vis.window.server_proc
-        scene = ur5.WritingScene(vis, arm, [ur5.ArmDrawing("pi")], steps_per_chunk=4)
+        scene = ur5_scene.WritingScene(vis, arm, [ur5_scene.ArmDrawing("pi")], steps_per_chunk=4)
         scene.draw_robots()
         scene.draw_letters("pi", run)
         scene.set_camera([0.0, 1.0, 0.6], [-0.13, 0.45, 0.0])
         scene.animate({"pi": run})
-        page = ur5.export_page(vis, "06_ur5_test.html", directory=tmp_path, command="pytest")
+        page = meshcat_pages.export_page(vis, "06_ur5_test.html", directory=tmp_path, command="pytest")
     assert process.poll() is not None
     html = page.read_text()
     assert page.stat().st_size < 5e6
@@ -456,17 +462,20 @@ def test_trained_models_are_cached_and_write_deterministic_runs(arm, sequences):
 
 
 def test_chromium_lookup_and_render_arguments_fail_clearly(tmp_path, monkeypatch):
-    monkeypatch.setenv("LATENTPI_CHROMIUM", str(tmp_path / "no-such-browser"))
     with pytest.raises(FileNotFoundError, match="no-such-browser"):
-        ur5.find_chromium()
-    monkeypatch.delenv("LATENTPI_CHROMIUM")
+        ur5_browser.find_chromium(tmp_path / "no-such-browser")
+    ctx = RunContext.from_environment(environ={"LATENTPI_CHROMIUM": str(tmp_path / "no-such-browser"),
+                                               "LATENTPI_FIGURES_DIR": str(tmp_path / "f"),
+                                               "LATENTPI_RESULTS_DIR": str(tmp_path / "r")})
+    with pytest.raises(FileNotFoundError, match="no-such-browser"):
+        ur5_browser.find_chromium(ctx.chromium)                          # the entry point reads $LATENTPI_CHROMIUM
     monkeypatch.setenv("PATH", str(tmp_path))
     with pytest.raises(FileNotFoundError, match="apt-get install -y --no-install-recommends chromium"):
-        ur5.find_chromium()
+        ur5_browser.find_chromium()
     with pytest.raises(ValueError, match="exactly one"):
-        ur5.render_page_png(tmp_path / "page.html", tmp_path / "shot.png", virtual_time_budget_ms=None)
+        ur5_browser.render_page_png(tmp_path / "page.html", tmp_path / "shot.png", virtual_time_budget_ms=None)
     with pytest.raises(FileNotFoundError, match="page.html"):
-        ur5.render_page_png(tmp_path / "page.html", tmp_path / "shot.png")
+        ur5_browser.render_page_png(tmp_path / "page.html", tmp_path / "shot.png")
 
 
 def test_robot_loop_matches_the_letter_rollout_of_the_same_model(arm, sequences):
@@ -479,7 +488,7 @@ def test_robot_loop_matches_the_letter_rollout_of_the_same_model(arm, sequences)
     settings = experiments_ur5.ur5_settings("quick", letters=("q",), n_steps=30, joint_noise_std=0.0)
     runs = experiments_ur5.write_runs("q", trainers, sequences, settings, arm)
     for head, trainer in trainers.items():
-        rollout = letters.rollout_letter(experiments_ur5.deployed_policy(trainer, letters_settings.fig2_settings("quick")), sequences, "q", 30,
+        rollout = letters_rollouts.rollout_letter(experiments_ur5.deployed_policy(trainer, letters_settings.fig2_settings("quick")), sequences, "q", 30,
                                          n_rollouts=1)
         deviation = np.abs(runs[head].letter_positions - rollout.positions[0]).max()
         assert deviation < 0.05, (head, deviation)          # data units; a pen step is ~1.2

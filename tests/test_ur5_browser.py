@@ -9,7 +9,12 @@ import json
 import numpy as np
 import pytest
 
-from latentpi_lite.tasks import letters, ur5
+from latentpi_lite.context import RunContext
+from latentpi_lite.tasks.letters import preprocessing as letters_prep, reading as letters_reading
+from latentpi_lite.tasks.ur5 import (
+    browser as ur5_browser, kinematics as ur5_kinematics, pages as meshcat_pages, scene as ur5_scene,
+    writing as ur5_writing
+)
 
 CAMERA = dict(position_m=[-0.13, 0.75, 0.55], target_m=[-0.13, 0.35, 0.2])
 
@@ -17,34 +22,34 @@ CAMERA = dict(position_m=[-0.13, 0.75, 0.55], target_m=[-0.13, 0.35, 0.2])
 @pytest.fixture(scope="module")
 def chromium():
     try:
-        return ur5.find_chromium()
+        return ur5_browser.find_chromium(RunContext.from_environment().chromium)   # $LATENTPI_CHROMIUM, else PATH
     except FileNotFoundError as error:
         pytest.fail(f"headless Chromium is required for the UR5 page checks: {error}")
 
 
 @pytest.fixture(scope="module")
 def short_runs():
-    sequences = letters.to_padded_sequences(letters.load_character_trajectories(), letters.PAPER_LETTERS)
+    sequences = letters_prep.to_padded_sequences(letters_reading.load_character_trajectories(), letters_reading.PAPER_LETTERS)
     row = int(np.flatnonzero(sequences.labels == sequences.letter_key.index("o"))[0])
-    arm = ur5.load_ur5()
-    run = ur5.write_letter(arm, ur5.ReplayPolicy(sequences.actions[row]), sequences, "o", 40)
+    arm = ur5_kinematics.load_ur5()
+    run = ur5_writing.write_letter(arm, ur5_writing.ReplayPolicy(sequences.actions[row]), sequences, "o", 40)
     return arm, run
 
 
 def _screenshot_of_scene(tmp_path, name, arm, run, with_arm=True):
     """Export the scene of ``run`` (the arm at its last pose, table, letters) and screenshot it;
     ``with_arm=False`` removes the arm's bodies, leaving the same scene without the robot."""
-    with ur5.meshcat_visualizer() as vis:
-        scene = ur5.WritingScene(vis, arm, [ur5.ArmDrawing("pi")])
+    with ur5_scene.meshcat_visualizer() as vis:
+        scene = ur5_scene.WritingScene(vis, arm, [ur5_scene.ArmDrawing("pi")])
         scene.draw_robots(run.qpos[-1])
         scene.draw_letters("pi", run, trail_visible=True)
         if not with_arm:
             for body in (*arm.moving_bodies, "base"):
                 scene.root["pi"][body].delete()
         scene.set_camera(CAMERA["position_m"], CAMERA["target_m"])
-        page = ur5.export_page(vis, f"{name}.html", directory=tmp_path, command="pytest")
-    png = ur5.render_page_png(page, tmp_path / f"{name}.png")
-    return ur5.read_png(png)
+        page = meshcat_pages.export_page(vis, f"{name}.html", directory=tmp_path, command="pytest")
+    png = ur5_browser.render_page_png(page, tmp_path / f"{name}.png", chromium=RunContext.from_environment().chromium)
+    return ur5_browser.read_png(png)
 
 
 def _neutral_fraction(image):
@@ -74,7 +79,7 @@ def test_ur5_pages_write_each_letter_page_and_its_still(chromium, tmp_path, monk
 
     from latentpi_lite.context import RunContext
 
-    ctx = RunContext("quick", tmp_path, RunContext.from_environment().results_dir, command="pytest")
+    ctx = RunContext("quick", tmp_path, RunContext.from_environment().results_dir, command="pytest", chromium=chromium)
     settings = experiments_ur5.ur5_settings("quick", n_steps=100)               # quick: the letter a
     paths = experiments_ur5.ur5_pages(ctx, settings=settings).files
     assert [p.name for p in paths] == ["06_ur5_a.html", "06_ur5_a.png"]
@@ -85,7 +90,7 @@ def test_ur5_pages_write_each_letter_page_and_its_still(chromium, tmp_path, monk
     assert paths[0].stat().st_size < 5e6
     # The still: one 600 x 600 panel per head under a 70-pixel title strip, PI left, P right,
     # seen from above, zoomed so the letters (grey training letter + trail) fill >= 30 % of it.
-    still = ur5.read_png(paths[1])
+    still = ur5_browser.read_png(paths[1])
     assert still.shape == (670, 1200, 3)
     record = json.loads(paths[1].with_name(paths[1].name + ".provenance.json").read_text())
     for head in ("pi", "p"):
@@ -99,6 +104,6 @@ def test_ur5_pages_write_each_letter_page_and_its_still(chromium, tmp_path, monk
         assert extent >= 0.3, extent
         assert (panel[:30].max(axis=-1) < 0.2).mean() < 0.01         # no Meshcat control bar
     # the committed page itself (animated) renders the arms too, mid-animation
-    animated = ur5.read_png(ur5.render_page_png(paths[0], tmp_path / "animated.png",
+    animated = ur5_browser.read_png(ur5_browser.render_page_png(paths[0], tmp_path / "animated.png", chromium=chromium,
                                                 virtual_time_budget_ms=None, wait_ms=8000))
     assert _neutral_fraction(animated[30:]) > 0.05

@@ -8,10 +8,12 @@ import numpy as np
 import pytest
 
 from latentpi_lite.core import statistics
+from latentpi_lite.core import intervals
 from latentpi_lite.experiments.fetchpush import layout
 from latentpi_lite.experiments.fetchpush import settings as fs
 from latentpi_lite.experiments.fetchpush import tables as ef
-from latentpi_lite.pipeline import claim_rule, verdicts
+from latentpi_lite.experiments import claim_rule
+from latentpi_lite.pipeline import table_values, verdicts
 from latentpi_lite.runner import sweep
 
 RESULTS_FULL = Path(__file__).resolve().parents[1] / "results" / "full"
@@ -21,7 +23,7 @@ def _normalised(value):
     return json.loads(json.dumps(value))
 
 
-def committed_full_values() -> verdicts.TableValues:
+def committed_full_values() -> table_values.TableValues:
     """Per-seed values of every table cell from the committed full-profile FetchPush records, matched on
     each job's method, C, data fraction, seed and params (not its key: that also hashes the code version
     and the demonstration files, which the checkout may not hold)."""
@@ -32,7 +34,7 @@ def committed_full_values() -> verdicts.TableValues:
         job = record["job"]
         by_fields[(job["method"], job["n_skills"], float(job["data_fraction"]), job["seed"],
                    json.dumps(_normalised(job["params"]), sort_keys=True))] = record["result"]
-    values: verdicts.TableValues = {}
+    values: table_values.TableValues = {}
     for table in layout.TABLES:
         metric = layout.TABLE_SPECS[table]["metric"]
         values[table] = {}
@@ -67,7 +69,7 @@ def test_one_sided_p_values_read_the_same_as_the_95_percent_interval(direction, 
     rng = np.random.default_rng(4)
     for _ in range(200):
         a, b = rng.normal(0, 3, 3), rng.normal(rng.normal(0, 4), 3, 4)
-        diff = statistics.welch_difference(a, b)
+        diff = intervals.welch_difference(a, b)
         holds, contradicts = claim_rule.one_sided_p_values(diff["mean_diff"], diff["se"], diff["df"], direction, margin)
         verdict = claim_rule.claim_verdict(diff, direction, margin)
         assert (holds <= claim_rule.LEVEL) == (verdict == "reproduced")
@@ -157,3 +159,22 @@ def test_each_comparison_says_whether_it_excludes_the_papers_size(our_claims):
         for c in claim.comparisons:
             assert c.contradicts_paper_size == (not c.ci_low <= c.paper_diff <= c.ci_high)
             assert (c.p_paper_size <= 0.05) == c.contradicts_paper_size
+
+
+def test_pooled_contrasts_average_the_distinct_strata_of_ia_and_ib():
+    values = committed_full_values()
+    pooled = {(c.b_label, c.metric): c for c in table_values.pooled_contrasts(values, n_episodes=100)}
+    assert sorted(pooled) == [("MDN", "robustness AUC"), ("MDN", "success"),
+                              ("latent P", "robustness AUC"), ("latent P", "success")]
+    vs_p = pooled[("latent P", "success")]
+    # Ib at 100 % is Ia at C = 20 (same models): 4 + 3 strata.
+    assert len(vs_p.strata) == 7 and "Table Ib, 100 % data" not in vs_p.strata
+    diffs = [values["table_1a"][("latent_pi", c)].mean() - values["table_1a"][("latent_p", c)].mean()
+             for c in (5, 10, 20, 100)]
+    diffs += [values["table_1b"][("latent_pi", f)].mean() - values["table_1b"][("latent_p", f)].mean()
+              for f in (0.25, 0.5, 0.75)]
+    assert vs_p.estimate == pytest.approx(np.mean(diffs))
+    assert vs_p.ci_low < vs_p.estimate < vs_p.ci_high
+    vs_mdn = pooled[("MDN", "success")]
+    assert len(vs_mdn.strata) == 8                  # MDN (10) against PI (20) in Ib: no Ia pair is the same
+    assert vs_mdn.contradicts_paper_size == (not vs_mdn.ci_low <= vs_mdn.paper_estimate <= vs_mdn.ci_high)

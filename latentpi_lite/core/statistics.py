@@ -1,4 +1,4 @@
-"""Statistics over trained models (seeds): mean +- std, intervals of a difference, their coverage, power.
+"""Statistics over trained models (seeds): mean +- std, bootstrap intervals, power.
 
 * :func:`mean_std`, :func:`format_mean_std` -- the tables' "mean +- std" over trained models.
 * :func:`bootstrap_ci`, :func:`bootstrap_difference` -- percentile bootstrap intervals, the same as
@@ -9,13 +9,8 @@
 * :func:`pooled_std`, :func:`two_sample_power`, :func:`detectable_difference`,
   :func:`seeds_to_detect` -- what a two-sample t-test over our seeds can detect (80 % power,
   two-sided alpha = 0.05), from the noncentral t distribution.
-* :func:`welch_arrays`, :func:`welch_difference` -- the interval the verdicts use: Welch's t
-  interval of ``mean(a) - mean(b)`` over seeds, each arm's variance floored at the binomial
-  variance of its episodes where the values are success rates (:data:`INTERVAL_METHOD`).
-* :func:`simulate_success_percent`, :func:`interval_coverage`, :func:`coverage_summary` -- the
-  measured coverage of an interval on simulated seeds (Beta seed effects plus binomial episodes).
-
-The verdict vocabulary and the claim rule are in :mod:`latentpi_lite.pipeline.claim_rule`.
+The interval the verdicts use and its measured coverage are in :mod:`latentpi_lite.core.intervals`;
+the verdict vocabulary and the claim rule in :mod:`latentpi_lite.experiments.claim_rule`.
 
 Every function checks its input where it enters and raises ``ValueError`` naming the offending
 value or shape (:func:`as_finite_array` is that check for arrays, shared with
@@ -24,7 +19,7 @@ value or shape (:func:`as_finite_array` is that check for arrays, shared with
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator
 from typing import Callable
 
 import numpy as np
@@ -60,18 +55,20 @@ def _check_probability(value: float, name: str) -> float:
     return float(value)
 
 
-def _check_confidence(confidence: float) -> float:
+def check_confidence(confidence: float) -> float:
+    """``float(confidence)`` if in (0, 1), else ValueError naming it."""
     return _check_probability(confidence, "confidence")
 
 
-def _check_count(value: int, name: str, minimum: int) -> int:
+def check_count(value: int, name: str, minimum: int) -> int:
+    """``int(value)`` if an int >= ``minimum`` (not a bool), else ValueError naming ``name``."""
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
         raise ValueError(f"{name} must be an int >= {minimum}, got {value!r}")
     return int(value)
 
 
 def _check_n_resamples(n_resamples: int) -> int:
-    return _check_count(n_resamples, "n_resamples", 1)
+    return check_count(n_resamples, "n_resamples", 1)
 
 
 # --------------------------------------------------------------------------- over seeds
@@ -114,7 +111,7 @@ def bootstrap_resample_indices(n: int, n_resamples: int, rng: np.random.Generato
     ``b``) draws from ``rng = np.random.default_rng(seed)``; pass them back as
     ``resample_indices`` to bootstrap on chosen resamples (e.g. the ones scipy drew).
     """
-    n = _check_count(n, "n", 1)
+    n = check_count(n, "n", 1)
     n_resamples = _check_n_resamples(n_resamples)
     if not isinstance(rng, np.random.Generator):
         raise ValueError(f"rng must be a np.random.Generator, got {type(rng).__name__}")
@@ -154,7 +151,9 @@ def _given_chunks(indices: np.ndarray) -> Iterator[np.ndarray]:
         yield indices[start:start + chunk]
 
 
-def _check_bootstrap_values(values, name: str) -> np.ndarray:
+def check_sample(values, name: str) -> np.ndarray:
+    """``values`` as a finite 1-D float array of at least 2 values (per-seed values of one arm),
+    else ValueError naming ``name``."""
     array = as_finite_array(values, name, ndim=1)
     if array.shape[0] < 2:
         raise ValueError(f"{name} needs at least 2 values to bootstrap, got {array.tolist()}")
@@ -165,7 +164,7 @@ def percentile_interval(replicates, confidence: float = 0.95) -> tuple[float, fl
     """The ``(1 - confidence)/2`` and ``(1 + confidence)/2`` quantiles (linear interpolation,
     numpy's and scipy's default) of bootstrap replicate statistics ``(n_resamples,)``."""
     array = as_finite_array(replicates, "replicates", ndim=1)
-    confidence = _check_confidence(confidence)
+    confidence = check_confidence(confidence)
     low, high = np.quantile(array, [(1 - confidence) / 2, (1 + confidence) / 2])
     return float(low), float(high)
 
@@ -191,8 +190,8 @@ def bootstrap_ci(values, statistic: Callable = np.mean, n_resamples: int = 10_00
     of the paper, the percentile interval is narrower than the true one (it cannot see variation
     beyond the five values): read it as a screen, not a guarantee.
     """
-    array = _check_bootstrap_values(values, "values")
-    confidence = _check_confidence(confidence)
+    array = check_sample(values, "values")
+    confidence = check_confidence(confidence)
     if resample_indices is None:
         n_resamples = _check_n_resamples(n_resamples)
         chunks = _index_chunks(array.shape[0], n_resamples, np.random.default_rng(seed))
@@ -228,9 +227,9 @@ def bootstrap_difference(a, b, n_resamples: int = 10_000, confidence: float = 0.
     there is no pairing): all of a's resamples, then all of b's, from one generator, as
     ``scipy.stats.bootstrap((a, b), ...)`` does.
     """
-    a = _check_bootstrap_values(a, "a")
-    b = _check_bootstrap_values(b, "b")
-    confidence = _check_confidence(confidence)
+    a = check_sample(a, "a")
+    b = check_sample(b, "b")
+    confidence = check_confidence(confidence)
     if resample_indices is None:
         n_resamples = _check_n_resamples(n_resamples)
         rng = np.random.default_rng(seed)
@@ -274,8 +273,8 @@ def probability_of_improvement(a, b) -> float:
 def pooled_std(a, b) -> float:
     """Pooled sample std ``sqrt(((na-1) sa^2 + (nb-1) sb^2) / (na + nb - 2))`` of ``a (na,)`` and ``b (nb,)``
     (both >= 2): the std a two-sample t-test assumes both arms share."""
-    a = _check_bootstrap_values(a, "a")
-    b = _check_bootstrap_values(b, "b")
+    a = check_sample(a, "a")
+    b = check_sample(b, "b")
     pooled_var = ((a.shape[0] - 1) * a.var(ddof=1) + (b.shape[0] - 1) * b.var(ddof=1)) / (a.shape[0] + b.shape[0] - 2)
     return float(np.sqrt(pooled_var))
 
@@ -302,7 +301,7 @@ def two_sample_power(effect_size: float, n_a: int, n_b: int, alpha: float = 0.05
     """
     if not (isinstance(effect_size, (int, float, np.floating)) and np.isfinite(effect_size)):
         raise ValueError(f"effect_size must be a finite number, got {effect_size!r}")
-    n_a, n_b = _check_count(n_a, "n_a", 2), _check_count(n_b, "n_b", 2)
+    n_a, n_b = check_count(n_a, "n_a", 2), check_count(n_b, "n_b", 2)
     alpha = _check_probability(alpha, "alpha")
     df = _power_df(n_a, n_b, df_rule)
     noncentrality = abs(float(effect_size)) / np.sqrt(1 / n_a + 1 / n_b)
@@ -350,7 +349,7 @@ def seeds_to_detect(difference: float, std: float, power: float = 0.8, alpha: fl
     if std < 0:
         raise ValueError(f"std must be >= 0, got {std!r}")
     power = _check_probability(power, "power")
-    max_seeds = _check_count(max_seeds, "max_seeds", 2)
+    max_seeds = check_count(max_seeds, "max_seeds", 2)
     if difference == 0:
         return None
     if std == 0:
@@ -369,253 +368,3 @@ def seeds_to_detect(difference: float, std: float, power: float = 0.8, alpha: fl
         middle = (low + high) // 2
         low, high = (low, middle) if enough(middle) else (middle, high)
     return high
-
-
-# --------------------------------------------------------------------------- Welch interval (the verdicts')
-
-INTERVAL_METHOD = "welch_hsu_binomial_floor"
-"""The name of the interval the verdicts use (:func:`welch_difference` with its defaults)."""
-
-INTERVAL_DESCRIPTION = ("unequal-variance (Welch) t interval of the difference of means over model seeds, "
-                        "with Hsu's conservative min(n_a, n_b) − 1 degrees of freedom and each arm's "
-                        "variance at least the binomial variance of its test episodes where the values "
-                        "are success rates")
-"""One sentence for the report."""
-
-
-def binomial_variance_percent(mean_percent, n_episodes: int):
-    """Variance (points^2) of one model's success % over ``n_episodes`` Bernoulli episodes at rate
-    ``mean_percent`` (clipped to [0, 100]): ``m (100 - m) / n``; array in, array out."""
-    n_episodes = _check_count(n_episodes, "n_episodes", 1)
-    m = np.clip(np.asarray(mean_percent, dtype=float), 0.0, 100.0)
-    return m * (100.0 - m) / n_episodes
-
-
-DF_RULES = ("hsu", "satterthwaite")
-"""Degrees of freedom of :func:`welch_arrays`: ``"hsu"`` ``min(na, nb) - 1`` (conservative whatever
-the variance ratio), ``"satterthwaite"`` the Welch-Satterthwaite approximation."""
-
-
-def welch_arrays(a, b, n_episodes: int | None = None, df_rule: str = "hsu"
-                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(mean_diff, se, df)`` of ``mean(a) - mean(b)`` along the last axis, vectorised.
-
-    ``a (..., na)``, ``b (..., nb)`` (``na, nb >= 2``; leading shapes broadcast): per-seed values.
-    Each arm's sample variance (``ddof=1``) is floored at :func:`binomial_variance_percent` of its
-    mean when ``n_episodes`` is given (the values are success rates, %, over that many episodes per
-    model): the episode noise is known to be there even when three seeds happen to tie. ``se`` =
-    ``sqrt(va/na + vb/nb)``; ``df`` by ``df_rule`` (:data:`DF_RULES`; Satterthwaite's is
-    ``na + nb - 2`` where ``se`` is 0).
-    """
-    if df_rule not in DF_RULES:
-        raise ValueError(f"df_rule must be one of {DF_RULES}, got {df_rule!r}")
-    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    na, nb = a.shape[-1], b.shape[-1]
-    if na < 2 or nb < 2:
-        raise ValueError(f"welch_arrays needs >= 2 values per arm, got {na} and {nb}")
-    va, vb = a.var(axis=-1, ddof=1), b.var(axis=-1, ddof=1)
-    if n_episodes is not None:
-        va = np.maximum(va, binomial_variance_percent(a.mean(axis=-1), n_episodes))
-        vb = np.maximum(vb, binomial_variance_percent(b.mean(axis=-1), n_episodes))
-    qa, qb = va / na, vb / nb
-    total = qa + qb
-    denominator = qa ** 2 / (na - 1) + qb ** 2 / (nb - 1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        df = np.where(denominator > 0, total ** 2 / np.where(denominator > 0, denominator, 1.0), na + nb - 2.0)
-    if df_rule == "hsu":
-        df = np.full(np.shape(total), min(na, nb) - 1.0)
-    return a.mean(axis=-1) - b.mean(axis=-1), np.sqrt(total), df
-
-
-def welch_interval_arrays(a, b, confidence: float = 0.95, n_episodes: int | None = None, df_rule: str = "hsu"
-                          ) -> tuple[np.ndarray, np.ndarray]:
-    """``(low, high)`` of the two-sided Welch interval (:func:`welch_arrays`), vectorised over leading axes."""
-    confidence = _check_confidence(confidence)
-    diff, se, df = welch_arrays(a, b, n_episodes, df_rule)
-    half = scipy.stats.t.ppf((1 + confidence) / 2, df) * se
-    return diff - half, diff + half
-
-
-def welch_difference(a, b, confidence: float = 0.95, n_episodes: int | None = None, df_rule: str = "hsu") -> dict:
-    """The verdicts' interval of ``mean(a) - mean(b)`` (:data:`INTERVAL_METHOD`).
-
-    ``a (na,)``, ``b (nb,)``: per-seed values (``>= 2`` each; different seeds train different
-    models, so the arms are independent). Returns ``mean_diff``, ``ci_low``, ``ci_high``, ``se``,
-    ``df``, ``confidence`` and ``method``. Its coverage at 3, 5 and 10 seeds is measured by
-    :func:`coverage_summary` (docs/decisions.md, issue 24).
-    """
-    a = _check_bootstrap_values(a, "a")
-    b = _check_bootstrap_values(b, "b")
-    diff, se, df = welch_arrays(a, b, n_episodes, df_rule)
-    low, high = welch_interval_arrays(a, b, confidence, n_episodes, df_rule)
-    method = f"welch_{df_rule}" + ("_binomial_floor" if n_episodes is not None else "")   # INTERVAL_METHOD with both
-    return {"mean_diff": float(diff), "ci_low": float(low), "ci_high": float(high), "se": float(se),
-            "df": float(df), "confidence": _check_confidence(confidence), "method": method}
-
-
-# --------------------------------------------------------------------------- measured coverage
-
-COVERAGE_SUCCESS_PAIRS = ((0.6, 0.6), (0.8, 0.8), (0.75, 0.9), (0.9, 0.97), (0.6, 0.97), (0.97, 0.97))
-"""The true success rates of the two arms the coverage is measured at (the range of ours, 0.6-0.97)."""
-COVERAGE_SEED_STDS = (0.0, 2.0, 4.0, 6.0)
-"""Seed-to-seed std of the true success rate (points) each arm is simulated with (ours: 0-6 beyond the episodes')."""
-COVERAGE_EPISODES = 100
-"""Test episodes per simulated model, as in our evaluation."""
-
-
-def beta_shapes(success: float, seed_std_points: float) -> tuple[float, float] | None:
-    """Beta ``(alpha, beta)`` with mean ``success`` and std ``seed_std_points / 100``; None where
-    that std needs a shape below 1 (a J-shaped spread, piled at 0 or 1, unlike seeds); ``(inf, inf)`` at std 0."""
-    if seed_std_points == 0:
-        return float("inf"), float("inf")
-    variance = (seed_std_points / 100.0) ** 2
-    k = success * (1 - success) / variance - 1
-    shapes = (success * k, (1 - success) * k)
-    return shapes if min(shapes) >= 1 else None
-
-
-def coverage_grid() -> list[tuple[float, float, float, float]]:
-    """``(success_a, std_a, success_b, std_b)`` over :data:`COVERAGE_SUCCESS_PAIRS` x
-    :data:`COVERAGE_SEED_STDS`\\ ^2, leaving out stds :func:`beta_shapes` rejects."""
-    return [(pa, sa, pb, sb) for pa, pb in COVERAGE_SUCCESS_PAIRS for sa in COVERAGE_SEED_STDS
-            for sb in COVERAGE_SEED_STDS if beta_shapes(pa, sa) and beta_shapes(pb, sb)]
-
-
-def simulate_success_percent(rng: np.random.Generator, success: float, seed_std_points: float, n_seeds: int,
-                             n_repeats: int, n_episodes: int = COVERAGE_EPISODES) -> np.ndarray:
-    """``(n_repeats, n_seeds)`` simulated per-model success rates (%): each model's true rate drawn
-    from a Beta with mean ``success`` and std ``seed_std_points`` (the seed effect), then
-    ``n_episodes`` Bernoulli episodes at that rate. The mean of every value is ``100 success``."""
-    shapes = beta_shapes(success, seed_std_points)
-    if shapes is None:
-        raise ValueError(f"seed std {seed_std_points!r} points is too wide for success {success!r} (see beta_shapes)")
-    size = (_check_count(n_repeats, "n_repeats", 1), _check_count(n_seeds, "n_seeds", 1))
-    rates = np.full(size, float(success)) if seed_std_points == 0 else rng.beta(*shapes, size=size)
-    return 100.0 * rng.binomial(_check_count(n_episodes, "n_episodes", 1), rates) / n_episodes
-
-
-def interval_coverage(interval: Callable, n_seeds: int, n_repeats: int = 4000, seed: int = 0,
-                      n_episodes: int = COVERAGE_EPISODES) -> np.ndarray:
-    """Coverage of the true ``100 (success_a - success_b)`` at each :func:`coverage_grid` configuration.
-
-    ``interval(a (R, n), b (R, n)) -> (low (R,), high (R,))``: a vectorised interval of
-    ``mean(a) - mean(b)``. ``n_seeds`` per arm, ``n_repeats`` simulated experiments per
-    configuration, drawn from ``np.random.default_rng([seed, n_seeds])``. Returns ``(G,)`` shares.
-    """
-    rng = np.random.default_rng([seed, _check_count(n_seeds, "n_seeds", 2)])
-    shares = []
-    for pa, sa, pb, sb in coverage_grid():
-        a = simulate_success_percent(rng, pa, sa, n_seeds, n_repeats, n_episodes)
-        b = simulate_success_percent(rng, pb, sb, n_seeds, n_repeats, n_episodes)
-        low, high = interval(a, b)
-        truth = 100.0 * (pa - pb)
-        shares.append(float(np.mean((low <= truth) & (truth <= high))))
-    return np.array(shares)
-
-
-def verdict_interval(a, b, confidence: float = 0.95, n_episodes: int | None = COVERAGE_EPISODES):
-    """The verdicts' interval (:func:`welch_interval_arrays` with the binomial floor), vectorised."""
-    return welch_interval_arrays(a, b, confidence, n_episodes)
-
-
-def percentile_bootstrap_arrays(a, b, confidence: float = 0.95, n_resamples: int = 1000, seed: int = 0):
-    """The percentile bootstrap interval of ``mean(a) - mean(b)`` for each row of ``a (R, na)``,
-    ``b (R, nb)``, vectorised (the old verdicts' interval, for comparing coverage)."""
-    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    rng = np.random.default_rng(seed)
-    rows = np.arange(a.shape[0])[:, None, None]
-    means_a = a[rows, rng.integers(0, a.shape[1], (a.shape[0], n_resamples, a.shape[1]))].mean(-1)
-    means_b = b[rows, rng.integers(0, b.shape[1], (b.shape[0], n_resamples, b.shape[1]))].mean(-1)
-    low, high = np.quantile(means_a - means_b, [(1 - confidence) / 2, (1 + confidence) / 2], axis=1)
-    return low, high
-
-
-COVERAGE_SEEDS = (3, 5, 10)
-"""The seeds per arm the coverage is measured at."""
-
-
-def coverage_summary(interval: Callable = verdict_interval, seeds: Sequence[int] = COVERAGE_SEEDS,
-                     n_repeats: int = 4000, seed: int = 0) -> dict[int, dict]:
-    """``{n_seeds: {"min", "mean", "worst", "n_configurations"}}``: :func:`interval_coverage` over the grid
-    (``worst``: the ``(success_a, std_a, success_b, std_b)`` of the minimum). Seeded: the same numbers each call."""
-    grid = coverage_grid()
-    summary = {}
-    for n in seeds:
-        shares = interval_coverage(interval, n, n_repeats, seed)
-        summary[int(n)] = {"min": float(shares.min()), "mean": float(shares.mean()),
-                           "worst": grid[int(np.argmin(shares))], "n_configurations": len(grid)}
-    return summary
-
-
-# --------------------------------------------------------------------------- pooled contrasts
-
-def contrast_arrays(cells: Sequence, weights, n_episodes: int | None = None
-                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(estimate, se, df)`` of ``sum_c w_c mean(cells[c])``, vectorised over leading axes.
-
-    ``cells``: per-seed values of independent sets of models, ``(..., n_c)`` each (``n_c >= 2``);
-    ``weights (C,)``. Each cell's variance is floored as in :func:`welch_arrays`; ``se`` =
-    ``sqrt(sum w_c^2 v_c / n_c)``, ``df`` the Welch-Satterthwaite degrees of freedom of that sum
-    (with two cells and weights +1, -1: :func:`welch_arrays`' Satterthwaite df).
-    """
-    weights = np.asarray(weights, dtype=float)
-    if len(cells) != weights.shape[0] or len(cells) == 0:
-        raise ValueError(f"contrast_arrays needs one weight per cell, got {len(cells)} cells and {weights.shape} weights")
-    estimate, terms, dfs = 0.0, [], []
-    for cell, weight in zip(cells, weights):
-        cell = np.asarray(cell, dtype=float)
-        n = cell.shape[-1]
-        if n < 2:
-            raise ValueError(f"contrast_arrays needs >= 2 values per cell, got {n}")
-        variance = cell.var(axis=-1, ddof=1)
-        if n_episodes is not None:
-            variance = np.maximum(variance, binomial_variance_percent(cell.mean(axis=-1), n_episodes))
-        estimate = estimate + weight * cell.mean(axis=-1)
-        terms.append(weight ** 2 * variance / n)
-        dfs.append(n - 1)
-    total = sum(terms)
-    denominator = sum(term ** 2 / df for term, df in zip(terms, dfs))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        df = np.where(denominator > 0, total ** 2 / np.where(denominator > 0, denominator, 1.0), float(sum(dfs)))
-    return estimate, np.sqrt(total), df
-
-
-def contrast_interval(cells: Sequence, weights, confidence: float = 0.95, n_episodes: int | None = None) -> dict:
-    """The interval of a pooled contrast (:func:`contrast_arrays`): ``estimate``, ``ci_low``,
-    ``ci_high``, ``se``, ``df``, ``confidence``. Its coverage: :func:`pooled_coverage_summary`."""
-    confidence = _check_confidence(confidence)
-    estimate, se, df = contrast_arrays([_check_bootstrap_values(c, f"cells[{i}]") for i, c in enumerate(cells)],
-                                       weights, n_episodes)
-    half = scipy.stats.t.ppf((1 + confidence) / 2, df) * se
-    return {"estimate": float(estimate), "ci_low": float(estimate - half), "ci_high": float(estimate + half),
-            "se": float(se), "df": float(df), "confidence": confidence}
-
-
-POOLED_STRATA = 7
-"""Strata (pairs of cells) per simulated pooled contrast: as many as Tables Ia + Ib give latent PI - latent P."""
-POOLED_DRAWS = 12
-"""Random sets of :data:`POOLED_STRATA` grid configurations the pooled coverage is measured on."""
-
-
-def pooled_coverage_summary(seeds: Sequence[int] = COVERAGE_SEEDS, n_repeats: int = 2000, seed: int = 0,
-                            n_episodes: int = COVERAGE_EPISODES, confidence: float = 0.95) -> dict[int, dict]:
-    """Coverage of :func:`contrast_interval` for the mean over :data:`POOLED_STRATA` strata of
-    ``mean(a_k) - mean(b_k)``, each stratum a :func:`coverage_grid` configuration (drawn,
-    :data:`POOLED_DRAWS` times, from ``np.random.default_rng([seed, n, 1])``), simulated as in
-    :func:`interval_coverage`. ``{n_seeds: {"min", "mean", "n_configurations"}}``."""
-    grid = coverage_grid()
-    summary = {}
-    weights = np.concatenate([np.full(POOLED_STRATA, 1.0 / POOLED_STRATA), np.full(POOLED_STRATA, -1.0 / POOLED_STRATA)])
-    for n in seeds:
-        rng = np.random.default_rng([seed, _check_count(n, "n_seeds", 2), 1])
-        shares = []
-        for _ in range(POOLED_DRAWS):
-            configs = [grid[i] for i in rng.choice(len(grid), POOLED_STRATA, replace=False)]
-            a_cells = [simulate_success_percent(rng, pa, sa, n, n_repeats, n_episodes) for pa, sa, _, _ in configs]
-            b_cells = [simulate_success_percent(rng, pb, sb, n, n_repeats, n_episodes) for _, _, pb, sb in configs]
-            estimate, se, df = contrast_arrays(a_cells + b_cells, weights, n_episodes)
-            half = scipy.stats.t.ppf((1 + confidence) / 2, df) * se
-            truth = 100.0 * np.mean([pa - pb for pa, _, pb, _ in configs])
-            shares.append(float(np.mean((estimate - half <= truth) & (truth <= estimate + half))))
-        summary[int(n)] = {"min": float(min(shares)), "mean": float(np.mean(shares)), "n_configurations": POOLED_DRAWS}
-    return summary

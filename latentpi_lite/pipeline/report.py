@@ -2,7 +2,7 @@
 
 The claims are judged in :mod:`latentpi_lite.pipeline.verdicts` (comparisons of two methods in
 one cell, a Welch interval of the difference whose coverage is measured, the claim rule of
-:mod:`latentpi_lite.pipeline.claim_rule` and its simulated error rates, the power of our seeds);
+:mod:`latentpi_lite.experiments.claim_rule` and its simulated error rates, the power of our seeds);
 this module renders them. The report opens with a summary generated from the verdicts (what
 reproduced, what did not, what our seeds are too few to tell, and how far each method is from
 the paper at 100 % data), then each claim's comparisons, the setup, every cell, and where the
@@ -27,22 +27,17 @@ from latentpi_lite import provenance
 
 from latentpi_lite.context import RunContext
 from latentpi_lite.core import statistics
+from latentpi_lite.core import intervals
 from latentpi_lite.experiments.fetchpush import tables as ef
 from latentpi_lite.experiments.fetchpush import layout
+from latentpi_lite.experiments.fetchpush import report_text as fetchpush_report_text
+from latentpi_lite.experiments.letters import report_text as letters_report_text
 from latentpi_lite.experiments.methods import LABELS as METHOD_LABELS  # "latent_pi" -> "latent PI", ...
-from latentpi_lite.pipeline import claim_rule
-from latentpi_lite.pipeline.verdicts import (  # re-exported: notebooks and tests read them from here
-    ALPHA, CLAIM_TEXTS, CLAIM_VERDICTS, INTERVAL_CONFIDENCE, NOT_EVALUATED, NOT_RESOLVED, ON_PAR_MARGIN_POINTS,
-    POWER, TABLE_LABELS, UNDERPOWERED, VERDICTS, ClaimResult, Comparison, PooledContrast, TableValues,
-    combine_verdicts, counts_by_opponent, disturbance_claim, fetchpush_claims, fetchpush_table_values, judge_all,
-    letter_claim, letter_comparisons, paper_mean, pooled_contrasts)
-
-__all__ = ["ALPHA", "CLAIM_TEXTS", "CLAIM_VERDICTS", "NOT_EVALUATED", "NOT_RESOLVED", "ON_PAR_MARGIN_POINTS",
-           "POWER", "TABLE_LABELS", "UNDERPOWERED", "VERDICTS", "ClaimResult", "Comparison", "TableValues",
-           "combine_verdicts", "counts_by_opponent", "disturbance_claim", "fetchpush_claims",
-           "fetchpush_table_values", "judge_all", "letter_claim", "letter_comparisons", "paper_mean",
-           "render_report", "claims_to_json", "write_report", "COVERAGE_REPEATS", "PooledContrast",
-           "pooled_contrasts"]
+from latentpi_lite.experiments import claim_rule
+from latentpi_lite.pipeline.table_values import PooledContrast, TableValues, paper_mean, pooled_contrasts
+from latentpi_lite.pipeline.verdicts import (
+    ALPHA, CLAIM_VERDICTS, INTERVAL_CONFIDENCE, NOT_EVALUATED, NOT_RESOLVED, ON_PAR_MARGIN_POINTS, POWER, UNDERPOWERED, ClaimResult,
+    Comparison, combine_verdicts, counts_by_opponent, judge_all)
 
 COVERAGE_REPEATS = 2000
 """Simulated experiments per configuration behind the coverage the report prints (seeded; a few seconds)."""
@@ -108,11 +103,11 @@ def _coverage_sentence(coverage: dict[int, dict]) -> str:
     parts = ", ".join(f"{n} seeds {100 * entry['min']:.1f} % (mean {100 * entry['mean']:.1f} %)"
                       for n, entry in coverage.items())
     n_configs = next(iter(coverage.values()))["n_configurations"]
-    return (f"Intervals: the {statistics.INTERVAL_DESCRIPTION}. Its measured coverage of the true difference "
+    return (f"Intervals: the {intervals.INTERVAL_DESCRIPTION}. Its measured coverage of the true difference "
             f"(nominal {100 * INTERVAL_CONFIDENCE:.0f} %; the lowest over {n_configs} simulated configurations "
-            f"of success rates {statistics.COVERAGE_SUCCESS_PAIRS[0][0]:g}–0.97, seed stds "
-            f"{min(statistics.COVERAGE_SEED_STDS):g}–{max(statistics.COVERAGE_SEED_STDS):g} points and "
-            f"{statistics.COVERAGE_EPISODES} episodes per model, {COVERAGE_REPEATS:,} experiments each): {parts}.")
+            f"of success rates {intervals.COVERAGE_SUCCESS_PAIRS[0][0]:g}–0.97, seed stds "
+            f"{min(intervals.COVERAGE_SEED_STDS):g}–{max(intervals.COVERAGE_SEED_STDS):g} points and "
+            f"{intervals.COVERAGE_EPISODES} episodes per model, {COVERAGE_REPEATS:,} experiments each): {parts}.")
 
 
 def _n_episodes(claims: Sequence[ClaimResult]) -> int | None:
@@ -138,7 +133,7 @@ def _pooled_section(pooled: Sequence[PooledContrast], coverage: dict[int, dict] 
         parts = ", ".join(f"{n} seeds {100 * e['min']:.1f} % (mean {100 * e['mean']:.1f} %)" for n, e in coverage.items())
         lines += [f"Measured coverage of the pooled interval (nominal 95 %; the lowest over "
                   f"{next(iter(coverage.values()))['n_configurations']} simulated sets of "
-                  f"{statistics.POOLED_STRATA} strata drawn from the comparisons' grid, success rates only): "
+                  f"{intervals.POOLED_STRATA} strata drawn from the comparisons' grid, success rates only): "
                   f"{parts}.", ""]
     return lines
 
@@ -186,7 +181,8 @@ def _underpowered_sentence(claims: Sequence[ClaimResult]) -> str:
     return (f"In {len(parts)} comparisons the paper's own gaps ({_range([c.claim_gap for c in parts])} points) are "
             f"below the smallest difference our {'/'.join(map(str, seeds))} seeds per arm can detect "
             f"({_range([c.detectable_diff for c in parts])} points at {100 * POWER:.0f} % power, two-sided "
-            f"alpha = {ALPHA:g}, the interval's degrees of freedom; our pooled seed std {_range([c.pooled_std for c in parts])} points). Resolving "
+            f"alpha = {ALPHA:g}, the interval's degrees of freedom; our pooled seed std "
+            f"{_range([c.pooled_std for c in parts])} points). Resolving "
             f"them would take {needed}.")
 
 
@@ -279,43 +275,12 @@ def _cells_section(values: TableValues) -> list[str]:
 
 
 def _setup_section(fp, letters) -> list[str]:
-    """What the numbers come from: the settings that differ from, or are missing in, the paper
-    (``fp``: FetchPush's settings, ``letters``: Fig. 2's)."""
-    return ["## What our numbers come from", "",
-            f"* FetchPush: {fp.data.n_train_demos} scripted-expert demonstrations = 100 % (the paper's were never "
-            f"published; the number chosen by BC alone, docs/decisions.md 'Training study'), {fp.n_seeds} model "
-            f"seeds per cell, {fp.budget_text()} by the training study's budget rule, in minibatches of {fp.train.batch_size} at Adam learning rate "
-            f"{fp.train.learning_rate:g} for every method"
-            f"{f', parameters averaged (EMA {fp.train.ema_decay:g})' if fp.train.ema_decay else ''}, latent dim "
-            f"{fp.model.latent_dim}, integral window W = {fp.model.integral_window}, observation normaliser std "
-            f"floored at {fp.model.normalizer_std_floor:g}, {fp.evaluation.n_test_episodes} test episodes per "
-            f"model and noise level, observation-noise grid {list(fp.evaluation.noise_levels)} (in units of each "
-            f"informative channel's training std). Latent P / PI: the paper's ELBO with its action "
-            f"likelihood weighted {fp.model.action_weight:g}"
-            f"{' (a deviation: the paper weights every term 1; why: the training study)' if fp.model.action_weight != 1 else ''}, latent-KL "
-            f"weight {fp.model.kl_latent_weight:g}; PI restarts its integrator window at skill switches "
-            f"in training as at deployment ({fp.model.window_reset_in_training}); kept epoch by validation "
-            f"{'action term' if fp.train.select_by == 'action' else '-ELBO'}.",
-            f"* Letters: one model for {', '.join(letters.letters)} conditioned on the letter, "
-            f"{len(letters.seeds)} seeds per head, {letters.train.max_epochs} epochs, C = {letters.model.n_skills}, "
-            f"W = {letters.model.integral_window}, latent dim {letters.model.latent_dim}; latent-KL weight "
-            f"{letters.model.kl_latent_weight:g} and the letter decoded as a categorical (a deviation from the "
-            f"paper's ELBO); observation-noise levels {list(letters.observation_levels)}, plant-noise "
-            f"levels {list(letters.plant_levels)} (normalised units), {letters.n_rollouts} rollouts per "
-            "letter and level.",
-            "* What changed since the first full-profile run (commit 2ed57fc: 400 demonstrations, 40 epochs, "
-            "about 900 updates at a constant learning rate 3e-3, action weight 10, noise in metres on all 28 "
-            "channels), and why: those models were under-trained and short of data, every method 25-60 points "
-            "below the paper, BC included. The training study (`figures/convergence.md`) chose the number of "
-            "demonstrations by BC alone, the action weight by validation rollouts (the reconstruction term's "
-            "gradient on the encoder outweighs the action term's 56-86 times), a lower rate with parameter "
-            "averaging (single checkpoints swung by up to 18 points) and each method's budget from its curve. "
-            "The noise now goes only on channels that carry information, in units of their training std, on "
-            "a grid calibrated on BC alone (one constant channel used to decide the robustness AUC); Table III "
-            "and claim 6 are new.",
-            "* Settings: `latentpi_lite.experiments.fetchpush.settings.FetchPushSettings` and "
-            "`latentpi_lite.experiments.letters.settings.Fig2Settings`; the measurements behind them: "
-            "`docs/decisions.md`, 'Experiments'.", ""]
+    """What the numbers come from: each experiment's own setup text
+    (:mod:`latentpi_lite.experiments.fetchpush.report_text`, :mod:`latentpi_lite.experiments.letters.report_text`;
+    ``fp``: FetchPush's settings, ``letters``: Fig. 2's)."""
+    return ["## What our numbers come from", "", fetchpush_report_text.setup_text(fp),
+            letters_report_text.setup_text(letters), fetchpush_report_text.history_text(),
+            fetchpush_report_text.settings_text(), ""]
 
 
 def _time_section(stage_runs: dict[str, dict], fetchpush_records: Sequence[dict]) -> list[str]:
@@ -359,7 +324,7 @@ def _time_section(stage_runs: dict[str, dict], fetchpush_records: Sequence[dict]
 def _how_to_read() -> list[str]:
     level = claim_rule.LEVEL
     return ["How to read a comparison: A − B is the difference of the two methods' means over model seeds, "
-            f"with its {100 * INTERVAL_CONFIDENCE:.0f} % interval ({statistics.INTERVAL_DESCRIPTION}; its coverage, "
+            f"with its {100 * INTERVAL_CONFIDENCE:.0f} % interval ({intervals.INTERVAL_DESCRIPTION}; its coverage, "
             "measured by simulation, is in the summary). A comparison is **reproduced** when the whole interval lies "
             "where the claim says, **not reproduced** when it lies wholly on the other side, **inconclusive** when it "
             "straddles the boundary, and **underpowered** when the interval did not confirm the claim and the paper's "
@@ -386,13 +351,13 @@ def render_report(claims: Sequence[ClaimResult], values: TableValues, stage_runs
                   fetchpush_records: Sequence[dict], header: dict[str, Any], setup: Sequence[str] = (),
                   coverage: dict[int, dict] | None = None, pooled_coverage: dict[int, dict] | None = None) -> str:
     """The Markdown report; ``setup``: the lines of the "what our numbers come from" section;
-    ``coverage``: :func:`~latentpi_lite.core.statistics.coverage_summary` of the verdicts' interval
+    ``coverage``: :func:`~latentpi_lite.core.intervals.coverage_summary` of the verdicts' interval
     (None: measured here, :data:`COVERAGE_REPEATS` experiments per configuration, seeded);
-    ``pooled_coverage``: :func:`~latentpi_lite.core.statistics.pooled_coverage_summary` (None: measured here)."""
+    ``pooled_coverage``: :func:`~latentpi_lite.core.intervals.pooled_coverage_summary` (None: measured here)."""
     if coverage is None:
-        coverage = statistics.coverage_summary(n_repeats=COVERAGE_REPEATS)
+        coverage = intervals.coverage_summary(n_repeats=COVERAGE_REPEATS)
     if pooled_coverage is None:
-        pooled_coverage = statistics.pooled_coverage_summary(n_repeats=COVERAGE_REPEATS)
+        pooled_coverage = intervals.pooled_coverage_summary(n_repeats=COVERAGE_REPEATS)
     lines = ["# latentpi reproduction report", "",
              f"Profile **{header['profile']}**, commit `{header['commit']}`, generated {header['date_utc']} "
              f"by `{header['command']}`. Every number below was measured by this repository's code; "
@@ -452,7 +417,7 @@ def claims_to_json(claims: Sequence[ClaimResult]) -> list[dict[str, Any]]:
     A claim :data:`NOT_EVALUATED` (no records) is left out: it has no verdict; ``report.md`` names it.
     """
     return [{"number": c.number, "text": c.text, "verdict": c.verdict, "reason": c.reason, "counts": c.counts(),
-             "note": c.note, "interval_method": statistics.INTERVAL_METHOD,
+             "note": c.note, "interval_method": intervals.INTERVAL_METHOD,
              "false_reproduced_rate_if_equal": c.false_reproduced_rate_if_equal,
              "false_not_reproduced_rate_if_paper_true": c.false_not_reproduced_rate_if_paper_true,
              "power_if_paper_true": c.power_if_paper_true, "size_contradicted": list(c.size_contradicted),

@@ -93,8 +93,9 @@ def _complete_records(jobs: Sequence[Any], produced: dict[str, dict], check_resu
     """The records of ``jobs``: those this run's stages produced, the rest read from the cache under
     ``results_dir`` (:func:`latentpi_lite.runner.sweep.cached_records`: computing nothing; missing ones raise)."""
     from latentpi_lite.runner import sweep
+    from latentpi_lite.runner.jobs import job_key
 
-    keys = [sweep.job_key(job) for job in jobs]
+    keys = [job_key(job) for job in jobs]
     missing = [job for job, key in zip(jobs, keys) if key not in produced]
     cached = {record["key"]: record
               for record in sweep.cached_records(missing, results_dir, check_result=check_result)}
@@ -128,7 +129,7 @@ def _run_report(ctx: RunContext, produced: dict[str, dict[str, dict]], stage_run
     except sweep.MissingResultsError as error:
         warnings.warn(f"claim 6 judged from Tables I-II's seeds only (Table III incomplete: {error})", stacklevel=2)
         disturbance_records = []
-    letter_records = _complete_records(fig2_letters.fig2_jobs(letter_settings),
+    letter_records = _complete_records(fig2_letters.fig2_jobs(letter_settings, fig2_letters.letters_data_file(ctx)),
                                        produced.get(letters_job.EXPERIMENT, {}), letters_job.check_letter_result,
                                        ctx.results_dir)
     files = report.write_report(fetchpush_records, letter_records, fetchpush_settings, letter_settings,
@@ -364,15 +365,40 @@ def _prepare_outputs(args: argparse.Namespace, parser: argparse.ArgumentParser, 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the selected stages in order; 0 if every stage succeeded, 1 if any failed (each failure
     is in the final summary, and the stages after a failed one still run)."""
-    from latentpi_lite.runner import sweep
-
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command == "code-versions":
         return _code_versions_command(args)
-    # The one place the profile is resolved: --profile, else $LATENTPI_PROFILE / $LATENTPI_QUICK,
-    # else quick. It is passed to every stage in the run context; the jobs carry it to the workers.
-    # A bad environment value is a usage error, like a bad option.
+    ctx, selected = _resolve_run(args, parser, argv)
+    print(f"latentpi reproduce: profile={ctx.profile}, stages={selected}, "
+          f"backend={args.backend}, jobs={args.jobs}, output={ctx.figures_dir}, "
+          f"results={ctx.results_dir}")
+    stages = stage_functions()
+    this_run: dict[str, dict] = {}
+    produced: dict[str, dict[str, dict]] = {}      # experiment -> key -> record, from this run's stages
+    run_start = time.perf_counter()
+    bar = tqdm(selected, desc="reproduce", unit="stage")
+    for name in bar:
+        bar.set_postfix_str(name)
+        stage_ctx = ctx.replace(job_log=[])          # what this stage's sweeps computed and read
+        if name == "report":
+            stage_runs = _stage_runs_so_far(ctx, time.perf_counter() - run_start, this_run)
+            run = lambda: _run_report(stage_ctx, produced, stage_runs)  # noqa: E731
+        else:
+            run = lambda: stages[name](stage_ctx)  # noqa: E731
+        this_run[name] = _run_and_record(run, stage_ctx, produced)
+        _say_stage(name, this_run[name])
+    bar.close()
+    return _finish(ctx, this_run, time.perf_counter() - run_start)
+
+
+def _resolve_run(args: argparse.Namespace, parser: argparse.ArgumentParser,
+                 argv: Sequence[str] | None) -> tuple[RunContext, list[str]]:
+    """The run context and the selected stages, or a usage error (exit 2) naming the problem.
+
+    The one place the profile is resolved: ``--profile``, else ``$LATENTPI_PROFILE`` /
+    ``$LATENTPI_QUICK``, else quick. It is passed to every stage in the run context; the jobs carry
+    it to the workers. A bad environment value is a usage error, like a bad option."""
     try:
         profile = args.profile if args.profile is not None else RunContext.from_environment().profile
     except ValueError as error:
@@ -380,62 +406,65 @@ def main(argv: Sequence[str] | None = None) -> int:
     problem = _usage_errors(args)
     if problem:
         parser.error(problem)
-    stages = stage_functions()
     try:
-        selected = parse_only(args.only, list(stages))
+        selected = parse_only(args.only, list(stage_functions()))
     except ValueError as error:
         parser.error(str(error))
     command = "python -m latentpi_lite " + " ".join(argv if argv is not None else sys.argv[1:])
-    ctx = _prepare_outputs(args, parser, profile, command)
-    print(f"latentpi reproduce: profile={profile}, stages={selected}, "
-          f"backend={args.backend}, jobs={args.jobs}, output={ctx.figures_dir}, "
-          f"results={ctx.results_dir}")
-    this_run: dict[str, dict] = {}
-    produced: dict[str, dict[str, dict]] = {}      # experiment -> key -> record, from this run's stages
-    run_start = time.perf_counter()
-    bar = tqdm(selected, desc="reproduce", unit="stage")
-    for name in bar:
-        bar.set_postfix_str(name)
-        if name == "report":
-            try:
-                _write_run_provenance(ctx, time.perf_counter() - run_start, this_run)
-                stage_runs = dict(read_run_provenance(ctx.figures_dir).get("stages", {}))   # earlier runs' stages too
-            except OSError:         # the final write tries again and, failing, says so after the summary
-                stage_runs = dict(read_run_provenance(ctx.figures_dir).get("stages", {}), **this_run)
-        stage_ctx = ctx.replace(job_log=[])          # what this stage's sweeps computed and read
-        if name == "report":
-            run = lambda: _run_report(stage_ctx, produced, stage_runs)  # noqa: E731
-        else:
-            run = lambda: stages[name](stage_ctx)  # noqa: E731
-        start = time.perf_counter()
-        with sweep.stop_workers_on_interrupt():
-            output, stage_warnings, error = _run_stage(run)
-        log = stage_ctx.job_log
-        paths = [] if output is None else output.files
-        for experiment, records in ({} if output is None else output.records).items():
-            produced.setdefault(experiment, {}).update((record["key"], record) for record in records)
-        wall_time_s = time.perf_counter() - start
-        this_run[name] = {
-            "status": "failed" if error else ("warning" if stage_warnings else "ok"),
-            "error": error,
-            "warnings": stage_warnings,
-            "wall_time_s": round(wall_time_s, 3),
-            "jobs_computed": sum(results.n_computed for results in log) if log else None,
-            "jobs_cached": sum(results.n_cached for results in log) if log else None,
-            "files": sorted(Path(path).name for path in paths),
-            "finished_utc": utc_now(),
-            "git_commit": provenance.git_commit().get("commit"),
-            "profile": profile,
-            "backend": args.backend,
-            "n_jobs": args.jobs,
-        }
-        tqdm.write(f"  {name}: " + (f"FAILED after {wall_time_s:.1f} s ({error})" if error else
-                   f"{len(paths)} files in {wall_time_s:.1f} s")
-                   + ("" if not log else f" ({this_run[name]['jobs_computed']} jobs computed, "
-                                         f"{this_run[name]['jobs_cached']} cached)")
-                   + (f"; {len(stage_warnings)} warning(s), in the summary below" if stage_warnings else ""))
-    bar.close()
-    total = time.perf_counter() - run_start
+    return _prepare_outputs(args, parser, profile, command), selected
+
+
+def _stage_runs_so_far(ctx: RunContext, wall_time_s: float, this_run: dict[str, dict]) -> dict[str, dict]:
+    """What the report reads of the stages: the run record written now, with earlier runs' stages
+    (if it cannot be written, the final write tries again and says so after the summary)."""
+    try:
+        _write_run_provenance(ctx, wall_time_s, this_run)
+        return dict(read_run_provenance(ctx.figures_dir).get("stages", {}))
+    except OSError:
+        return dict(read_run_provenance(ctx.figures_dir).get("stages", {}), **this_run)
+
+
+def _run_and_record(run: Callable[[], Any], stage_ctx: RunContext, produced: dict[str, dict[str, dict]]) -> dict:
+    """Run one stage (SIGTERM / Ctrl-C stop its workers), add its records to ``produced``, and return
+    its entry of the run record: status, error, warnings, wall time, jobs computed and cached
+    (from ``stage_ctx.job_log``; None for a stage without sweeps), files, when, commit, options."""
+    from latentpi_lite.runner.backends import stop_workers_on_interrupt
+
+    start = time.perf_counter()
+    with stop_workers_on_interrupt():
+        output, stage_warnings, error = _run_stage(run)
+    log = stage_ctx.job_log
+    paths = [] if output is None else output.files
+    for experiment, records in ({} if output is None else output.records).items():
+        produced.setdefault(experiment, {}).update((record["key"], record) for record in records)
+    return {
+        "status": "failed" if error else ("warning" if stage_warnings else "ok"),
+        "error": error,
+        "warnings": stage_warnings,
+        "wall_time_s": round(time.perf_counter() - start, 3),
+        "jobs_computed": sum(results.n_computed for results in log) if log else None,
+        "jobs_cached": sum(results.n_cached for results in log) if log else None,
+        "files": sorted(Path(path).name for path in paths),
+        "finished_utc": utc_now(),
+        "git_commit": provenance.git_commit().get("commit"),
+        "profile": stage_ctx.profile,
+        "backend": stage_ctx.backend,
+        "n_jobs": stage_ctx.n_jobs,
+    }
+
+
+def _say_stage(name: str, entry: dict) -> None:
+    """One line per finished stage under the progress bar."""
+    jobs = "" if entry["jobs_computed"] is None else \
+        f" ({entry['jobs_computed']} jobs computed, {entry['jobs_cached']} cached)"
+    tqdm.write(f"  {name}: " + (f"FAILED after {entry['wall_time_s']:.1f} s ({entry['error']})" if entry["error"] else
+               f"{len(entry['files'])} files in {entry['wall_time_s']:.1f} s") + jobs
+               + (f"; {len(entry['warnings'])} warning(s), in the summary below" if entry["warnings"] else ""))
+
+
+def _finish(ctx: RunContext, this_run: dict[str, dict], total: float) -> int:
+    """Write the run record, print the summary (and, if the record could not be written, one line
+    saying why); the exit code: 1 if a stage failed or the record was not written, else 0."""
     try:
         _write_run_provenance(ctx, total, this_run)
         not_written = None

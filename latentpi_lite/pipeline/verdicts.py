@@ -3,22 +3,22 @@
 A claim is a list of *comparisons*: one method against another in one cell, e.g. "Table Ia,
 C = 20: latent PI higher than latent P". A comparison (:class:`Comparison`) takes the interval
 of the difference of the two methods' means over seeds that
-:func:`latentpi_lite.core.statistics.welch_difference` gives (:data:`INTERVAL_CONFIDENCE`
+:func:`latentpi_lite.core.intervals.welch_difference` gives (:data:`INTERVAL_CONFIDENCE`
 two-sided; unequal variances, Hsu's min(n) - 1 degrees of freedom, each arm's variance floored
 at its episodes' binomial variance for success rates; its coverage is measured, docs/decisions.md
-issue 24) and reads a verdict off it (:func:`~latentpi_lite.pipeline.claim_rule.claim_verdict`):
+issue 24) and reads a verdict off it (:func:`~latentpi_lite.experiments.claim_rule.claim_verdict`):
 
 * ``reproduced``: the whole interval lies where the claim says;
 * ``not reproduced``: the whole interval lies on the other side;
 * ``inconclusive``: the interval straddles the boundary;
-* ``underpowered`` (:func:`~latentpi_lite.pipeline.claim_rule.powered_verdict`): the interval did not
+* ``underpowered`` (:func:`~latentpi_lite.experiments.claim_rule.powered_verdict`): the interval did not
   confirm the claim, and the gap the paper's own means show in that cell is smaller than the
   smallest difference our seeds can detect (two-sided t-test with the interval's degrees of freedom,
   80 % power, alpha 0.05, from the pooled seed std); the comparison says how many seeds per arm
   would resolve it.
 
 Each comparison also says whether its interval excludes the paper's own difference
-(``contradicts_paper_size``). A claim is decided by :mod:`latentpi_lite.pipeline.claim_rule`:
+(``contradicts_paper_size``). A claim is decided by :mod:`latentpi_lite.experiments.claim_rule`:
 **reproduced** when every comparison holds (intersection-union), **not reproduced** when Holm's
 procedure finds one contradicted, else **not resolved** (reason "underpowered" where a comparison
 is). The rule's error rates, simulated with our seed spreads, ride along
@@ -40,13 +40,16 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from latentpi_lite.core import statistics
-from latentpi_lite.pipeline import claim_rule
-from latentpi_lite.pipeline.claim_rule import (  # the verdict vocabulary, beside the verdicts
+from latentpi_lite.core import intervals
+from latentpi_lite.experiments import claim_rule
+from latentpi_lite.experiments.claim_rule import (  # the verdict vocabulary, beside the verdicts
     CLAIM_DIRECTIONS, CLAIM_VERDICTS, NOT_RESOLVED, UNDERPOWERED, claim_gap, claim_verdict, powered_verdict)
 from latentpi_lite.experiments.fetchpush import tables as ef
 from latentpi_lite.experiments.fetchpush import layout
 from latentpi_lite.experiments.methods import LABELS as METHOD_LABELS  # "latent_pi" -> "latent PI", ...
 from latentpi_lite.experiments.paper import claims as paper_claims
+from latentpi_lite.pipeline.table_values import (METRIC_LABELS, TABLE_LABELS, TableValues, cell_models,
+                                                 fetchpush_table_values, paper_mean)
 
 ON_PAR_MARGIN_POINTS = 2.0
 """Percentage points within which two methods count as on par (the paper's stds are 1-6 points)."""
@@ -67,8 +70,6 @@ OC_REPEATS = 4000
 VERDICTS = (*claim_rule.VERDICTS, UNDERPOWERED)
 NOT_EVALUATED = "not evaluated"
 """A claim with no records to judge it from (claim 6 before any Table III job has run)."""
-
-TABLE_LABELS = {"table_1a": "Table Ia", "table_1b": "Table Ib", "table_2a": "Table IIa", "table_2b": "Table IIb"}
 
 DISTURBANCE_CLAIM_TEXT = ("Latent PI rejects slowly varying disturbances better than latent P "
                           "(the abstract; our Table III: actuation bias, actuation drift, sensor offset).")
@@ -127,7 +128,7 @@ class Comparison:
     one comparison: :func:`distinct_comparisons`). :meth:`judge` fills the rest: the interval
     (``se``, ``df``), the one-sided p-values of the claim rule, the probability of improvement,
     the pooled std and the smallest difference detectable with these seeds, ``claim_gap``
-    (:func:`~latentpi_lite.pipeline.claim_rule.claim_gap` of ``paper_diff``), the seeds per arm that
+    (:func:`~latentpi_lite.experiments.claim_rule.claim_gap` of ``paper_diff``), the seeds per arm that
     would detect that gap, whether the interval excludes the paper's own difference, the interval's
     verdict and the final one. ``holm_contradicts`` is set by the claim (:func:`decide_claim`).
     """
@@ -169,7 +170,7 @@ class Comparison:
         if len(self.a_values) < 2 or len(self.b_values) < 2:
             self.interval_verdict = self.verdict = "inconclusive"   # an interval over one seed says nothing
             return self
-        diff = statistics.welch_difference(self.a_values, self.b_values, INTERVAL_CONFIDENCE, self.n_episodes)
+        diff = intervals.welch_difference(self.a_values, self.b_values, INTERVAL_CONFIDENCE, self.n_episodes)
         self.mean_diff, self.ci_low, self.ci_high = diff["mean_diff"], diff["ci_low"], diff["ci_high"]
         self.se, self.df, self.interval_method = diff["se"], diff["df"], diff["method"]
         holds, contradicts = claim_rule.one_sided_p_values(self.mean_diff, self.se, self.df, self.direction,
@@ -245,7 +246,7 @@ def _p_values(comparisons) -> tuple[np.ndarray, np.ndarray]:
 
 
 def combine_verdicts(comparisons: Iterable) -> str:
-    """The claim rule (:func:`~latentpi_lite.pipeline.claim_rule.decide_claims`) on judged comparisons
+    """The claim rule (:func:`~latentpi_lite.experiments.claim_rule.decide_claims`) on judged comparisons
     (:class:`Comparison` or their JSON dicts): one of :data:`CLAIM_VERDICTS`."""
     comparisons = list(comparisons)
     if not comparisons:
@@ -258,7 +259,7 @@ def decide_claim(number: int, text: str, comparisons: list[Comparison], **fields
     """A :class:`ClaimResult` with the claim rule's verdict, the reason a claim is not resolved
     (``"underpowered"`` where one of its comparisons is, else ``"inconclusive"``), each
     comparison's Holm flag, and the comparisons whose paper size Holm's procedure (two-sided,
-    family-wise 2 x :data:`~latentpi_lite.pipeline.claim_rule.LEVEL`) excludes."""
+    family-wise 2 x :data:`~latentpi_lite.experiments.claim_rule.LEVEL`) excludes."""
     verdict = combine_verdicts(comparisons)
     _, contradicts = _p_values(comparisons)
     for c, flag in zip(comparisons, claim_rule.holm_reject(contradicts)):
@@ -300,7 +301,7 @@ def counts_by_opponent(claims: Iterable[ClaimResult]) -> list[dict]:
 def claim_operating_characteristics(comparisons: Sequence[Comparison], n_repeats: int = OC_REPEATS,
                                     seed: int = 0, holm: bool = True) -> dict[str, float | None]:
     """The claim rule's simulated error rates for these comparisons
-    (:func:`~latentpi_lite.pipeline.claim_rule.operating_characteristics`): each distinct cell
+    (:func:`~latentpi_lite.experiments.claim_rule.operating_characteristics`): each distinct cell
     (``a_cell``/``b_cell``) simulated with our seeds' std and count, and, for "paper true", the
     paper's mean of that cell. None for each rate where a comparison lacks cells, seeds or a paper number."""
     cells: dict[tuple, int] = {}
@@ -326,37 +327,6 @@ def claim_operating_characteristics(comparisons: Sequence[Comparison], n_repeats
 
 # ------------------------------------------------------------------------------ FetchPush claims
 
-TableValues = dict[str, dict[tuple[str, float], np.ndarray]]
-"""table -> (method, column) -> per-seed values (column: C, or the data fraction)."""
-
-
-def fetchpush_table_values(records: Sequence[dict], settings) -> TableValues:
-    """Per-seed values of every cell of the four tables from the FetchPush sweep's records
-    (``settings``: the :class:`~latentpi_lite.experiments.fetchpush.settings.FetchPushSettings` behind them)."""
-    values: TableValues = {}
-    for table in layout.TABLES:
-        data = ef.build_table(table, records, settings)
-        methods = {cell.row: cell.method for cell in ef.table_cells(table)}
-        values[table] = {(methods[row], column): np.array([per_seed[s] for s in sorted(per_seed)])
-                         for (row, column), per_seed in data.values.items()}
-    return values
-
-
-def paper_mean(table: str, method: str, column: float) -> float:
-    """The paper's mean (%) of ``method`` in ``table`` at ``column``."""
-    row = next(cell.row for cell in ef.table_cells(table) if cell.method == method)
-    return ef.PAPER_VALUES[table][(row, method)][column][0]
-
-
-METRIC_LABELS = {"success_percent": "success", "robustness_auc": "robustness AUC"}
-
-
-def _cell(table: str, method: str, column: float) -> tuple:
-    """``(metric, method, n_skills, data_fraction)``: which trained models a table cell reads, and what of them."""
-    cell = next(c for c in ef.table_cells(table) if c.method == method and c.column == column)
-    return (layout.TABLE_SPECS[table]["metric"], method, cell.n_skills, cell.data_fraction)
-
-
 def _compare(values: TableValues, table: str, column: float, a: str, b: str, direction: str,
              margin: float = 0.0, n_episodes: int | None = None) -> Comparison:
     label = ef.column_label(table, column) + ("" if layout.TABLE_SPECS[table]["axis"] == "n_skills" else " data")
@@ -366,8 +336,8 @@ def _compare(values: TableValues, table: str, column: float, a: str, b: str, dir
                       margin, values[table][(a, column)].tolist(), values[table][(b, column)].tolist(),
                       paper_diff=paper_a - paper_b, paper_a=paper_a, paper_b=paper_b,
                       n_episodes=n_episodes if metric == "success_percent" else None,
-                      metric=METRIC_LABELS[metric], a_cell=_cell(table, a, column),
-                      b_cell=_cell(table, b, column)).judge()
+                      metric=METRIC_LABELS[metric], a_cell=cell_models(table, a, column),
+                      b_cell=cell_models(table, b, column)).judge()
 
 
 def fetchpush_claims(values: TableValues, n_episodes: int | None = None, n_repeats: int = OC_REPEATS
@@ -400,74 +370,6 @@ def fetchpush_claims(values: TableValues, n_episodes: int | None = None, n_repea
     return [decide_claim(number, CLAIM_TEXTS[number - 1], parts, note=notes.get(number, ""),
                          **claim_operating_characteristics(parts, n_repeats, seed=number))
             for number, parts in enumerate((claim1, claim2, claim3, claim4), start=1)]
-
-
-@dataclass
-class PooledContrast:
-    """``a`` against ``b`` on one metric, pooled over the distinct cells of two tables: the mean over
-    strata (pairs of cells, each pair once) of ``mean(a) - mean(b)``, with its interval
-    (:func:`~latentpi_lite.core.statistics.contrast_interval`: a model shared by two strata counts
-    once, with the summed weight), the paper's own pooled difference over the same strata, and the
-    probability of improvement averaged over strata (rliable's pooling; a description at 3 seeds)."""
-
-    a_label: str
-    b_label: str
-    metric: str
-    tables: str                        # e.g. "Tables Ia and Ib"
-    strata: list[str]                  # e.g. "Table Ia, C = 5"
-    estimate: float
-    ci_low: float
-    ci_high: float
-    se: float
-    df: float
-    paper_estimate: float
-    mean_prob_improvement: float
-
-    @property
-    def contradicts_paper_size(self) -> bool:
-        return not self.ci_low <= self.paper_estimate <= self.ci_high
-
-
-POOLED_PAIRS = (("latent_pi", "latent_p"), ("latent_pi", "mdn"))
-POOLED_TABLES = {"success": ("table_1a", "table_1b"), "robustness AUC": ("table_2a", "table_2b")}
-
-
-def pooled_contrasts(values: TableValues, n_episodes: int | None = None) -> list[PooledContrast]:
-    """Latent PI - latent P and latent PI - MDN, on success (Tables Ia, Ib) and on AUC (IIa, IIb),
-    each pooled over its distinct strata (:class:`PooledContrast`); ``n_episodes`` floors the
-    success cells' variances as the comparisons' do. Cells with fewer than 2 seeds leave a contrast out."""
-    out = []
-    for metric, tables in POOLED_TABLES.items():
-        for a, b in POOLED_PAIRS:
-            strata: dict[tuple, tuple[str, float, float]] = {}
-            cells: dict[tuple, np.ndarray] = {}
-            for table in tables:
-                for column in layout.table_columns(table):
-                    key = (_cell(table, a, column), _cell(table, b, column))
-                    label = ef.column_label(table, column) + ("" if layout.TABLE_SPECS[table]["axis"] == "n_skills"
-                                                              else " data")
-                    if key not in strata:
-                        strata[key] = (f"{TABLE_LABELS[table]}, {label}", paper_mean(table, a, column),
-                                       paper_mean(table, b, column))
-                        cells.setdefault(key[0], values[table][(a, column)])
-                        cells.setdefault(key[1], values[table][(b, column)])
-            if min(len(v) for v in cells.values()) < 2:
-                continue
-            order = list(cells)
-            weights = np.zeros(len(order))
-            for a_cell, b_cell in strata:
-                weights[order.index(a_cell)] += 1 / len(strata)
-                weights[order.index(b_cell)] -= 1 / len(strata)
-            floor = n_episodes if metric == "success" else None
-            interval = statistics.contrast_interval([cells[c] for c in order], weights, 0.95, floor)
-            out.append(PooledContrast(
-                METHOD_LABELS[a], METHOD_LABELS[b], metric,
-                "Tables " + " and ".join(TABLE_LABELS[t].removeprefix("Table ") for t in tables),
-                [label for label, _, _ in strata.values()], interval["estimate"], interval["ci_low"],
-                interval["ci_high"], interval["se"], interval["df"],
-                float(np.mean([pa - pb for _, pa, pb in strata.values()])),
-                float(np.mean([statistics.probability_of_improvement(cells[ka], cells[kb]) for ka, kb in strata]))))
-    return out
 
 
 # ------------------------------------------------------------------------------ the letter claim

@@ -5,8 +5,8 @@ writes ``<results_dir>/<experiment>/<key>.json`` atomically, inside the worker, 
 ends; so an interrupted sweep loses at most the jobs that were running, and a rerun computes only
 what is missing. The parts: :mod:`~latentpi_lite.runner.jobs` (jobs, keys, records and their
 checks), :mod:`~latentpi_lite.runner.claims` (per-job claims shared by concurrent runs),
-:mod:`~latentpi_lite.runner.backends` (loky, Dask, Ray; interrupts).
-Their public names are importable from here.
+:mod:`~latentpi_lite.runner.backends` (loky, Dask, Ray; interrupts); import their names from
+there.
 
 Jobs run through ``joblib.Parallel`` under ``joblib.parallel_config(backend=...)``: ``"loky"``
 (processes, the default), ``"threading"``, or any registered backend (``"dask"``, ``"ray"``) by
@@ -23,24 +23,18 @@ import pickle
 import time
 import traceback
 from contextlib import contextmanager
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable
 
 from latentpi_lite import config, provenance, validate
 
-from latentpi_lite.runner.backends import Terminated, cluster_backend, stop_local_workers, stop_workers_on_interrupt
-from latentpi_lite.runner.claims import (CLAIM_TIMEOUT_S, claim_heartbeat, exit_with_parent, read_claim,
-                                           release_claim, try_claim, claim_path, claim_stale_reason,
-                                           describe_owner, release_claims)
-from latentpi_lite.runner.jobs import (SAFE_NAME, RESULT_SCHEMA_VERSION, Job, ResultCheck, read_valid_record,
-                                         record_json, utc_now, input_hash, job_fields, job_key, result_path,
-                                         result_problems)
-
-__all__ = ["CLAIM_TIMEOUT_S", "RESULT_SCHEMA_VERSION", "Job", "JobFailedError", "MissingResultsError", "ResultCheck",
-           "cached_records",
-           "SweepResults", "Terminated", "claim_path", "claim_stale_reason", "cluster_backend", "input_hash",
-           "job_fields", "job_key", "load_results", "result_path", "result_problems", "run_jobs",
-           "stop_local_workers", "stop_workers_on_interrupt"]
+from latentpi_lite.runner.backends import cluster_backend, stop_workers_on_interrupt
+from latentpi_lite.runner.claims import (CLAIM_TIMEOUT_S, claim_heartbeat, claim_path, claim_stale_reason,
+                                         describe_owner, exit_with_parent, read_claim, release_claim,
+                                         release_claims, try_claim)
+from latentpi_lite.runner.jobs import (RESULT_SCHEMA_VERSION, SAFE_NAME, ResultCheck, job_fields, job_key,
+                                       read_valid_record, record_json, result_path, result_problems, utc_now)
 
 logger = logging.getLogger(__name__)
 
@@ -109,30 +103,9 @@ def _run_and_store(job: Any, job_fn: Callable[[Any], dict], path: Path, key: str
             return {"key": key, "record": record, "by_other": True}
     except Exception as exc:  # noqa: BLE001 -- e.g. an unwritable results folder
         return {"key": key, "error": _picklable_exception(exc), "traceback": traceback.format_exc()}
-    started = utc_now()
-    start = time.perf_counter()
     try:
         with claim_heartbeat(claim, claim_timeout_s, owner):
-            with _job_environment(job):
-                result = job_fn(job)
-                if not isinstance(result, dict):
-                    raise TypeError(f"job_fn must return a dict, got {type(result).__name__}")
-                wall_time_s = time.perf_counter() - start
-                record = {
-                    "key": key,
-                    "schema_version": RESULT_SCHEMA_VERSION,
-                    "job_type": type(job).__name__,
-                    "job": fields,
-                    "result": result,
-                    "wall_time_s": round(wall_time_s, 6),
-                    "started_utc": started,
-                    "finished_utc": utc_now(),
-                    "provenance": provenance.provenance_record(
-                        command=f"sweep.run_jobs({_callable_name(job_fn)})",
-                        profile=getattr(job, "profile", None),      # the job's, whatever this process's
-                    ),
-                }
-                text = record_json(record)
+            text = _computed_record(job, job_fn, key, fields)
             # Check what a later run will read (the JSON round trip), before it can be cached.
             stored = json.loads(text)
             problems = result_problems(stored["job"], stored["result"], check_result)
@@ -142,6 +115,29 @@ def _run_and_store(job: Any, job_fn: Callable[[Any], dict], path: Path, key: str
         return {"key": key, "record": stored}
     except Exception as exc:  # noqa: BLE001 -- reported to the parent with the job named
         return {"key": key, "error": _picklable_exception(exc), "traceback": traceback.format_exc()}
+
+
+def _computed_record(job: Any, job_fn: Callable[[Any], dict], key: str, fields: dict) -> str:
+    """Run ``job_fn(job)`` seeded (:func:`_job_environment`) and return its record as JSON text:
+    the key, schema version, job fields, result, timing and provenance (naming the job's profile)."""
+    started = utc_now()
+    start = time.perf_counter()
+    with _job_environment(job):
+        result = job_fn(job)
+    if not isinstance(result, dict):
+        raise TypeError(f"job_fn must return a dict, got {type(result).__name__}")
+    return record_json({
+        "key": key,
+        "schema_version": RESULT_SCHEMA_VERSION,
+        "job_type": type(job).__name__,
+        "job": fields,
+        "result": result,
+        "wall_time_s": round(time.perf_counter() - start, 6),
+        "started_utc": started,
+        "finished_utc": utc_now(),
+        "provenance": provenance.provenance_record(command=f"sweep.run_jobs({_callable_name(job_fn)})",
+                                                   profile=getattr(job, "profile", None)),
+    })
 
 
 class SweepResults(list):
@@ -174,7 +170,7 @@ def run_jobs(jobs: Iterable[Any], job_fn: Callable[[Any], dict], results_dir: st
     ============ ================================================================================
     argument     meaning
     ============ ================================================================================
-    jobs         frozen dataclass instances with an ``experiment`` field (e.g. :class:`Job`);
+    jobs         frozen dataclass instances with an ``experiment`` field (e.g. :class:`~latentpi_lite.runner.jobs.Job`);
                  duplicates are computed once
     job_fn       module-level (picklable) ``job_fn(job) -> dict`` of JSON-able values (numpy
                  scalars/arrays are converted): metrics, per-episode outcomes, timings, device
@@ -203,9 +199,29 @@ def run_jobs(jobs: Iterable[Any], job_fn: Callable[[Any], dict], results_dir: st
     raise, the other jobs still run and are cached, then :class:`JobFailedError` names the failed
     jobs (chained from the first job's exception, with its traceback in the message).
     """
-    from tqdm.auto import tqdm
-
     jobs = list(jobs)
+    root = _check_run_arguments(job_fn, results_dir, n_jobs, backend, check_result, claim_timeout_s, log)
+    start = time.perf_counter()
+    keys = [job_key(job) for job in jobs]            # validates every job before anything runs
+    outcome = _Outcome()
+    pending = _read_cache(jobs, keys, root, check_result, outcome)
+    n_cached = len(outcome.records)
+    if pending:
+        _compute(pending, job_fn, root, backend, n_jobs, scheduler_address, check_result, claim_timeout_s,
+                 progress, f"{','.join(sorted({job.experiment for job in pending.values()}))} ({n_cached} cached)",
+                 outcome)
+    _raise_failures(pending, outcome.failures, root)
+    results = SweepResults([outcome.records[key] for key in keys], n_computed=len(outcome.computed_here),
+                           n_cached=n_cached + len(outcome.by_other), wall_time_s=time.perf_counter() - start,
+                           n_by_other_runs=len(outcome.by_other))
+    logger.info("sweep %s", results.summary())
+    if log is not None:
+        log.append(results)
+    return results
+
+
+def _check_run_arguments(job_fn, results_dir, n_jobs, backend, check_result, claim_timeout_s, log) -> Path:
+    """ValueError naming the first bad argument of :func:`run_jobs`; returns the results folder."""
     if not callable(job_fn):
         raise ValueError(f"job_fn must be callable, got {job_fn!r}")
     if check_result is not None and not callable(check_result):
@@ -219,66 +235,78 @@ def run_jobs(jobs: Iterable[Any], job_fn: Callable[[Any], dict], results_dir: st
         raise ValueError(f"claim_timeout_s must be a positive number of seconds, got {claim_timeout_s!r}")
     if log is not None and not isinstance(log, list):
         raise ValueError(f"log must be a list or None, got {log!r}")
-    root = validate.folder_argument(results_dir, "results_dir")
+    return validate.folder_argument(results_dir, "results_dir")
 
-    start = time.perf_counter()
-    keys = [job_key(job) for job in jobs]            # validates every job before anything runs
-    records: dict[str, dict] = {}
-    pending: dict[str, Any] = {}                     # key -> job, first occurrence, input order
+
+@dataclass
+class _Outcome:
+    """What a sweep has so far: ``records`` (key -> record), ``failures`` (key -> ``{"error",
+    "traceback"}``), the keys computed here and those another run computed meanwhile."""
+
+    records: dict[str, dict] = field(default_factory=dict)
+    failures: dict[str, dict] = field(default_factory=dict)
+    computed_here: set[str] = field(default_factory=set)
+    by_other: set[str] = field(default_factory=set)
+
+
+def _read_cache(jobs: list, keys: list[str], root: Path, check_result: ResultCheck | None,
+                outcome: _Outcome) -> dict[str, Any]:
+    """Put every valid cached record into ``outcome.records``; return the rest, key -> job (first
+    occurrence, input order)."""
+    pending: dict[str, Any] = {}
     for job, key in zip(jobs, keys):
-        if key in records or key in pending:
+        if key in outcome.records or key in pending:
             continue
-        path = root / job.experiment / f"{key}.json"
-        record = read_valid_record(path, expected_key=key, expected_fields=job_fields(job),
-                                    check_result=check_result)
+        record = read_valid_record(root / job.experiment / f"{key}.json", expected_key=key,
+                                    expected_fields=job_fields(job), check_result=check_result)
         if record is not None:
-            records[key] = record
+            outcome.records[key] = record
         else:
             pending[key] = job
-    n_cached = len(records)
+    return pending
 
-    failures: dict[str, dict] = {}                  # key -> {"error", "traceback"}
-    computed_here: set[str] = set()
-    by_other: set[str] = set()
-    if pending:
-        experiments = sorted({job.experiment for job in pending.values()})
-        bar = tqdm(total=len(pending), disable=not progress, unit="job",
-                   desc=f"{','.join(experiments)} ({n_cached} cached)")
-        claims = [claim_path(root / job.experiment / f"{key}.json") for key, job in pending.items()]
 
-        def release_own_claims(worker_pids: set[int]) -> None:
-            release_claims(claims, {os.getpid(), *worker_pids})
+def _compute(pending: dict[str, Any], job_fn: Callable, root: Path, backend: str, n_jobs: int,
+             scheduler_address: str | None, check_result: ResultCheck | None, claim_timeout_s: float,
+             progress: bool, description: str, outcome: _Outcome) -> None:
+    """Run ``pending`` on the backend until each has a record or a failure: a pass over the
+    workers, then a wait for the jobs another run holds (those whose claim lapses run again).
+    On an interrupt the workers are stopped and this run's claims removed."""
+    from tqdm.auto import tqdm
 
-        try:
-            with stop_workers_on_interrupt(on_stopped=release_own_claims), \
-                    cluster_backend(backend, n_jobs, scheduler_address):
-                todo = dict(pending)
-                while todo:
-                    claimed = _run_pass(todo, job_fn, root, backend, n_jobs, check_result, claim_timeout_s,
-                                        records, failures, computed_here, by_other, bar)
-                    todo = _wait_for_claims(claimed, root, check_result, claim_timeout_s, records,
-                                            by_other, bar)
-        finally:
-            bar.close()
-    failed_jobs = [job for key, job in pending.items() if key in failures]   # input order
-    if failed_jobs:
-        first_error = failures[job_key(failed_jobs[0])]
-        names = "\n  ".join(repr(job) for job in failed_jobs)
-        message = (
-            f"{len(failed_jobs)} of {len(pending)} jobs failed (the other {len(pending) - len(failed_jobs)} "
-            f"are cached under {root}):\n  {names}\nthe first of them raised "
-            f"{type(first_error['error']).__name__}: {first_error['error']}\n{first_error['traceback']}"
-        )
-        raise JobFailedError(message) from first_error["error"]
+    bar = tqdm(total=len(pending), disable=not progress, unit="job", desc=description)
+    claims = [claim_path(root / job.experiment / f"{key}.json") for key, job in pending.items()]
 
-    wall_time_s = time.perf_counter() - start
-    results = SweepResults([records[key] for key in keys], n_computed=len(computed_here),
-                           n_cached=n_cached + len(by_other), wall_time_s=wall_time_s,
-                           n_by_other_runs=len(by_other))
-    logger.info("sweep %s", results.summary())
-    if log is not None:
-        log.append(results)
-    return results
+    def release_own_claims(worker_pids: set[int]) -> None:
+        release_claims(claims, {os.getpid(), *worker_pids})
+
+    try:
+        with stop_workers_on_interrupt(on_stopped=release_own_claims), \
+                cluster_backend(backend, n_jobs, scheduler_address):
+            todo = dict(pending)
+            while todo:
+                claimed = _run_pass(todo, job_fn, root, backend, n_jobs, check_result, claim_timeout_s,
+                                    outcome.records, outcome.failures, outcome.computed_here, outcome.by_other, bar)
+                todo = _wait_for_claims(claimed, root, check_result, claim_timeout_s, outcome.records,
+                                        outcome.by_other, bar)
+    finally:
+        bar.close()
+
+
+def _raise_failures(pending: dict[str, Any], failures: dict[str, dict], root: Path) -> None:
+    """:class:`JobFailedError` naming every failed job (input order), chained from the first one's
+    exception with its traceback in the message; nothing if none failed."""
+    failed_jobs = [job for key, job in pending.items() if key in failures]
+    if not failed_jobs:
+        return
+    first_error = failures[job_key(failed_jobs[0])]
+    names = "\n  ".join(repr(job) for job in failed_jobs)
+    message = (
+        f"{len(failed_jobs)} of {len(pending)} jobs failed (the other {len(pending) - len(failed_jobs)} "
+        f"are cached under {root}):\n  {names}\nthe first of them raised "
+        f"{type(first_error['error']).__name__}: {first_error['error']}\n{first_error['traceback']}"
+    )
+    raise JobFailedError(message) from first_error["error"]
 
 
 def _run_pass(todo: dict[str, Any], job_fn: Callable, root: Path, backend: str, n_jobs: int,

@@ -47,7 +47,8 @@ from latentpi_lite.experiments.fetchpush import job as fj
 from latentpi_lite.experiments.profiles import replace_fields
 from latentpi_lite.experiments.stage import StageOutput
 from latentpi_lite.runner import sweep
-from latentpi_lite.tasks import fetchpush
+from latentpi_lite.runner.jobs import Job
+from latentpi_lite.tasks.fetchpush import env as fetchpush_env, evaluation as fetchpush_eval
 
 #: Dense candidate levels (training-std units): 0 to 1.2 in steps of 0.02. The scripted expert,
 #: which reads positions only, falls from 100 % to 8 % between 0.03 and 0.12 of the positions' std.
@@ -118,7 +119,7 @@ def calibrate_noise_grid(candidate_levels, bc_success_percent, n_levels: int = N
     no grid within ``tolerance`` of the target) is returned in ``problems`` beside the nearest
     grid, not raised, so a run on tiny settings still reports. Bad input raises ValueError.
     """
-    candidates = fetchpush.check_noise_levels(candidate_levels)
+    candidates = fetchpush_eval.check_noise_levels(candidate_levels)
     if candidates[0] != 0.0:
         raise ValueError(f"candidate_levels must start at 0, got {candidate_levels!r}")
     success = np.atleast_2d(statistics.as_finite_array(bc_success_percent, "bc_success_percent"))
@@ -166,7 +167,7 @@ def calibrate_noise_grid(candidate_levels, bc_success_percent, n_levels: int = N
 # --------------------------------------------------------------------------------------------
 
 def calibration_jobs(settings: fs.FetchPushSettings, results_dir: str | os.PathLike,
-                     candidates=CANDIDATE_NOISE_LEVELS) -> list[sweep.Job]:
+                     candidates=CANDIDATE_NOISE_LEVELS) -> list[Job]:
     """BC at 100 % of the data, one job per seed, with the profile's settings but the candidate
     grid (no disturbances): otherwise the models of Table Ib's BC row (demonstrations under
     ``results_dir``)."""
@@ -188,8 +189,8 @@ def render_markdown(choice: NoiseGridChoice, per_seed: np.ndarray, settings: fs.
     lines = ["# FetchPush: the observation-noise grid, calibrated on BC", "",
              f"BC at 100 % of the data, {len(per_seed)} seeds, the `{settings.profile}` profile's settings, "
              f"{settings.evaluation.n_test_episodes} test episodes per level (env seeds from "
-             f"{fetchpush.DEFAULT_TEST_SEED}). Noise std in units of each channel's std over the training "
-             f"demonstrations, on the channels whose training std exceeds {fetchpush.NOISE_CHANNEL_FLOOR} "
+             f"{fetchpush_env.DEFAULT_TEST_SEED}). Noise std in units of each channel's std over the training "
+             f"demonstrations, on the channels whose training std exceeds {fetchpush_eval.NOISE_CHANNEL_FLOOR} "
              "(raw units), none on the others.", "",
              f"Rule: {len(choice.levels)} levels from 0, the inner ones the candidates nearest to even spacing; "
              f"the first nonzero level leaves BC at least {MIN_FIRST_LEVEL_FRACTION} of its clean success; of those "
@@ -229,7 +230,7 @@ def write_noise_grid(choice: NoiseGridChoice, per_seed: np.ndarray, settings: fs
                "calibrated_noise_levels": list(choice.levels), "auc_ratio": choice.auc_ratio,
                "target_ratio": choice.target_ratio, "first_level_fraction": choice.first_level_fraction,
                "candidate_noise_levels": list(choice.candidates), "problems": list(choice.problems),
-               "noise_channel_floor": fetchpush.NOISE_CHANNEL_FLOOR}
+               "noise_channel_floor": fetchpush_eval.NOISE_CHANNEL_FLOOR}
     return [ctx.write_text(f"{FILE_STEM}{suffix}", text, wall_time_s=wall_time_s, **details)
             for suffix, text in ((".md", render_markdown(choice, per_seed, settings)),
                                  (".csv", render_csv(choice, per_seed)))]

@@ -16,7 +16,9 @@ from typing import Any
 import numpy as np
 
 from latentpi_lite.experiments import methods
-from latentpi_lite.tasks import fetchpush
+from latentpi_lite.tasks.fetchpush import (
+    demonstrations as fetchpush_demos, env as fetchpush_env, evaluation as fetchpush_eval
+)
 
 
 def random_policy_curve(noise_levels, n_episodes: int, n_seeds: int) -> dict[str, np.ndarray]:
@@ -24,8 +26,8 @@ def random_policy_curve(noise_levels, n_episodes: int, n_seeds: int) -> dict[str
     ``{"levels": (L,), "success": (n_seeds, L)}``. It never reads its observation, so observation
     noise cannot change its outcome: each seed is rolled out once, clean, and its success holds at
     every level."""
-    levels = fetchpush.check_noise_levels(noise_levels)
-    success = [fetchpush.evaluate(RandomPolicy(seed), n_episodes, fetchpush.DEFAULT_TEST_SEED).success_percent
+    levels = fetchpush_eval.check_noise_levels(noise_levels)
+    success = [fetchpush_eval.evaluate(RandomPolicy(seed), n_episodes, fetchpush_env.DEFAULT_TEST_SEED).success_percent
                for seed in range(int(n_seeds))]
     return {"levels": levels, "success": np.repeat(np.array(success)[:, None], len(levels), axis=1)}
 
@@ -82,10 +84,10 @@ class RandomPolicy:
         pass
 
     def act(self, obs: np.ndarray) -> np.ndarray:
-        return self.rng.uniform(-1.0, 1.0, size=(len(obs), fetchpush.ACTION_DIM))
+        return self.rng.uniform(-1.0, 1.0, size=(len(obs), fetchpush_env.ACTION_DIM))
 
 
-def demonstration_statistics(demos: fetchpush.Demonstrations) -> dict[str, Any]:
+def demonstration_statistics(demos: fetchpush_demos.Demonstrations) -> dict[str, Any]:
     """What the demonstrations hold, for notebook 03 and for choosing the model settings.
 
     ``obs_std (28,)``: per-dim std (raw units) -- a few dims are nearly constant (the goal's and the
@@ -97,7 +99,7 @@ def demonstration_statistics(demos: fetchpush.Demonstrations) -> dict[str, Any]:
     """
     obs, actions = demos.padded()
     hold = np.all(actions == 0.0, axis=-1)                                       # (E, 50)
-    first_hold = np.where(hold.any(axis=1), hold.argmax(axis=1), fetchpush.EPISODE_STEPS)
+    first_hold = np.where(hold.any(axis=1), hold.argmax(axis=1), fetchpush_env.EPISODE_STEPS)
     final = obs[:, -1]
     return {
         "n_episodes": demos.n_episodes,
@@ -114,7 +116,7 @@ def demonstration_statistics(demos: fetchpush.Demonstrations) -> dict[str, Any]:
     }
 
 
-def plot_demonstration_paths(demos: fetchpush.Demonstrations, n_episodes: int = 8):
+def plot_demonstration_paths(demos: fetchpush_demos.Demonstrations, n_episodes: int = 8):
     """Top view (x, y) and height (z vs step) of the gripper and block paths of the first
     ``n_episodes`` demonstrations, with each goal and the 5 cm success circle."""
     import matplotlib.pyplot as plt
@@ -129,7 +131,7 @@ def plot_demonstration_paths(demos: fetchpush.Demonstrations, n_episodes: int = 
         top.plot(block[:, 0], block[:, 1], "-", color=colours[e], lw=2.5)
         top.plot(*block[0, :2], "s", color=colours[e])
         top.plot(*goal[:2], "*", color=colours[e], ms=14, mec="k")
-        top.add_patch(plt.Circle(goal[:2], fetchpush.SUCCESS_DISTANCE_M, fill=False, color=colours[e], ls=":"))
+        top.add_patch(plt.Circle(goal[:2], fetchpush_env.SUCCESS_DISTANCE_M, fill=False, color=colours[e], ls=":"))
         side.plot(grip[:, 2] - block[:, 2], color=colours[e], lw=1)
     top.set_aspect("equal")
     top.set_xlabel("x (m)")
@@ -143,7 +145,7 @@ def plot_demonstration_paths(demos: fetchpush.Demonstrations, n_episodes: int = 
     return figure
 
 
-def plot_demonstration_actions(demos: fetchpush.Demonstrations, n_episodes: int = 8):
+def plot_demonstration_actions(demos: fetchpush_demos.Demonstrations, n_episodes: int = 8):
     """The actions of the first ``n_episodes`` demonstrations over time, and their histogram."""
     import matplotlib.pyplot as plt
 

@@ -3,8 +3,8 @@
 :func:`run_fetchpush_job` trains one model (method, C, data fraction, seed) on the first
 ``round(fraction x n_train_demos)`` episodes of the cached training demonstrations (nested
 subsets; the trainer holds out 10 % of them, seeded, for early stopping), measures its action
-error on the separate validation demonstrations (:data:`fetchpush.VALIDATION_SEEDS`, never used
-for selection), and rolls it out on the fixed test episodes (``fetchpush.DEFAULT_TEST_SEED``, the
+error on the separate validation demonstrations (:data:`fetchpush_env.VALIDATION_SEEDS`, never used
+for selection), and rolls it out on the fixed test episodes (``fetchpush_env.DEFAULT_TEST_SEED``, the
 same for every method) at every level of the noise grid. Table I reads the clean success rate,
 Table II the robustness AUC (:func:`latentpi_lite.core.metrics.robustness_auc` over the grid).
 
@@ -33,8 +33,8 @@ from latentpi_lite.experiments.fetchpush import protocol as protocol
 from latentpi_lite.experiments.fetchpush import settings as fs
 from latentpi_lite.experiments import methods
 from latentpi_lite import config
-from latentpi_lite.runner import sweep
-from latentpi_lite.tasks import fetchpush
+from latentpi_lite.runner.jobs import Job, input_hash
+from latentpi_lite.tasks.fetchpush import demonstrations as fetchpush_demos, env as fetchpush_env
 
 DEMOS_FOLDER = "fetchpush_demos"
 
@@ -52,11 +52,11 @@ def demonstrations_path(split: str, n_episodes: int, results_dir: str | os.PathL
     """``<results_dir>/fetchpush_demos/<split>_<n>eps_v<format>.npz``; ``split`` is train or validation."""
     if split not in ("train", "validation"):
         raise ValueError(f"split must be 'train' or 'validation', got {split!r}")
-    return Path(results_dir) / DEMOS_FOLDER / f"{split}_{int(n_episodes)}eps_v{fetchpush.FORMAT_VERSION}.npz"
+    return Path(results_dir) / DEMOS_FOLDER / f"{split}_{int(n_episodes)}eps_v{fetchpush_demos.FORMAT_VERSION}.npz"
 
 
-def _split_range(split: str) -> fetchpush.SeedRange:
-    return fetchpush.TRAIN_SEEDS if split == "train" else fetchpush.VALIDATION_SEEDS
+def _split_range(split: str) -> fetchpush_env.SeedRange:
+    return fetchpush_env.TRAIN_SEEDS if split == "train" else fetchpush_env.VALIDATION_SEEDS
 
 
 def ensure_demonstrations(settings: fs.FetchPushSettings, results_dir: str | os.PathLike) -> dict[str, Path]:
@@ -74,7 +74,7 @@ def ensure_demonstrations(settings: fs.FetchPushSettings, results_dir: str | os.
         if path.exists():
             try:
                 problem = None
-                demos = fetchpush.load_demonstrations(path)
+                demos = fetchpush_demos.load_demonstrations(path)
                 if demos.n_episodes != n_episodes:
                     problem = f"{path}: holds {demos.n_episodes} episodes, expected {n_episodes}"
             except ValueError as error:
@@ -84,15 +84,15 @@ def ensure_demonstrations(settings: fs.FetchPushSettings, results_dir: str | os.
                 continue
             logger.warning("collecting the %s demonstrations again: %s", split, problem)
         seed_range = _split_range(split)
-        demos = fetchpush.collect_demonstrations(n_episodes, seed=seed_range.start, seed_range=seed_range)
-        fetchpush.save_demonstrations(demos, path)
+        demos = fetchpush_demos.collect_demonstrations(n_episodes, seed=seed_range.start, seed_range=seed_range)
+        fetchpush_demos.save_demonstrations(demos, path)
         paths[split] = path
     return paths
 
 
 def demonstration_hash(path: Path) -> str:
-    """:func:`fetchpush.demonstrations_sha256` of the file at ``path`` (ValueError naming it if unreadable)."""
-    return fetchpush.demonstrations_sha256(fetchpush.load_demonstrations(path))
+    """:func:`fetchpush_demos.demonstrations_sha256` of the file at ``path`` (ValueError naming it if unreadable)."""
+    return fetchpush_demos.demonstrations_sha256(fetchpush_demos.load_demonstrations(path))
 
 
 def job_inputs(settings: fs.FetchPushSettings, results_dir: str | os.PathLike) -> dict[str, str | None]:
@@ -100,20 +100,20 @@ def job_inputs(settings: fs.FetchPushSettings, results_dir: str | os.PathLike) -
     demonstration files under ``results_dir`` (``None`` for one not collected yet: such a job
     refuses to run) and the FetchPush robot model the evaluation simulates."""
     return {
-        "train_demonstrations": sweep.input_hash(demonstrations_path("train", settings.data.n_train_demos, results_dir),
+        "train_demonstrations": input_hash(demonstrations_path("train", settings.data.n_train_demos, results_dir),
                                                  demonstration_hash),
-        "validation_demonstrations": sweep.input_hash(
+        "validation_demonstrations": input_hash(
             demonstrations_path("validation", settings.data.n_validation_demos, results_dir), demonstration_hash),
-        "robot_model": fetchpush.robot_model_sha256(),
+        "robot_model": fetchpush_env.robot_model_sha256(),
     }
 
 
-def check_job_inputs(job: sweep.Job, train: fetchpush.Demonstrations,
-                     validation: fetchpush.Demonstrations) -> None:
+def check_job_inputs(job: Job, train: fetchpush_demos.Demonstrations,
+                     validation: fetchpush_demos.Demonstrations) -> None:
     """ValueError unless the data a job is about to read is the data its key names."""
-    found = {"train_demonstrations": fetchpush.demonstrations_sha256(train),
-             "validation_demonstrations": fetchpush.demonstrations_sha256(validation),
-             "robot_model": fetchpush.robot_model_sha256()}
+    found = {"train_demonstrations": fetchpush_demos.demonstrations_sha256(train),
+             "validation_demonstrations": fetchpush_demos.demonstrations_sha256(validation),
+             "robot_model": fetchpush_env.robot_model_sha256()}
     for name, digest in found.items():
         listed = job.input_hash(name)
         if listed != digest:
@@ -123,7 +123,7 @@ def check_job_inputs(job: sweep.Job, train: fetchpush.Demonstrations,
 
 
 def load_job_demonstrations(split: str, settings: fs.FetchPushSettings,
-                            results_dir: str | os.PathLike) -> fetchpush.Demonstrations:
+                            results_dir: str | os.PathLike) -> fetchpush_demos.Demonstrations:
     """The cached demonstrations a job trains (``train``) or is checked (``validation``) on.
 
     Raises ValueError naming the file if it is missing (run :func:`ensure_demonstrations`) or
@@ -133,7 +133,7 @@ def load_job_demonstrations(split: str, settings: fs.FetchPushSettings,
     path = demonstrations_path(split, n_episodes, results_dir)
     if not path.exists():
         raise ValueError(f"{path}: no such demonstration file; ensure_demonstrations() collects it")
-    demos = fetchpush.load_demonstrations(path)
+    demos = fetchpush_demos.load_demonstrations(path)
     if demos.n_episodes != n_episodes:
         raise ValueError(f"{path}: holds {demos.n_episodes} episodes, expected {n_episodes}")
     return demos
@@ -165,7 +165,7 @@ def train_config(method: str, seed: int, settings: fs.FetchPushSettings) -> Trai
 
 
 def train_model(method: str, n_skills: int | None, data_fraction: float, seed: int,
-                settings: fs.FetchPushSettings, train: fetchpush.Demonstrations, snapshots: tuple[int, ...] = ()):
+                settings: fs.FetchPushSettings, train: fetchpush_demos.Demonstrations, snapshots: tuple[int, ...] = ()):
     """Train one model on the first episodes of the training demonstrations ``train``
     (:func:`load_job_demonstrations`); returns the fitted :class:`Trainer` (with ``snapshots``: its
     parameters after those numbers of updates, :meth:`Trainer.fit`)."""
@@ -180,7 +180,7 @@ def train_model(method: str, n_skills: int | None, data_fraction: float, seed: i
     return trainer
 
 
-def validation_action_error(trainer, validation: fetchpush.Demonstrations) -> float:
+def validation_action_error(trainer, validation: fetchpush_demos.Demonstrations) -> float:
     """Mean squared action error per step (summed over dx, dy, dz) of the deployed policy's
     deterministic prediction (``model.predict``) on held-out expert episodes, actions clipped to
     [-1, 1] as the env clips them."""
@@ -189,7 +189,7 @@ def validation_action_error(trainer, validation: fetchpush.Demonstrations) -> fl
     return float(np.mean(np.sum((np.clip(predicted, -1.0, 1.0) - actions) ** 2, axis=-1)))
 
 
-def run_fetchpush_job(job: sweep.Job, results_dir: str | os.PathLike) -> dict:
+def run_fetchpush_job(job: Job, results_dir: str | os.PathLike) -> dict:
     """Train, check and evaluate one model on the demonstrations cached under ``results_dir``;
     the sweep runner caches what this returns (bind the folder:
     ``functools.partial(run_fetchpush_job, results_dir=...)``, :func:`job_function`).
@@ -213,7 +213,7 @@ def run_fetchpush_job(job: sweep.Job, results_dir: str | os.PathLike) -> dict:
         return _run_fetchpush_job(job, settings, disturbance_grid, results_dir) | {"torch_threads": torch.get_num_threads()}
 
 
-def _run_fetchpush_job(job: sweep.Job, settings: fs.FetchPushSettings, disturbance_grid: dict,
+def _run_fetchpush_job(job: Job, settings: fs.FetchPushSettings, disturbance_grid: dict,
                        results_dir: str | os.PathLike) -> dict:
     train = load_job_demonstrations("train", settings, results_dir)
     validation = load_job_demonstrations("validation", settings, results_dir)
@@ -271,7 +271,7 @@ RESULT_SCHEMA = {
 
 
 def check_fetchpush_result(fields: dict, result: dict) -> list[str]:
-    """Problems of one job's result (a ``sweep.ResultCheck``): :data:`RESULT_SCHEMA`, then agreement
+    """Problems of one job's result (a ``jobs.ResultCheck``): :data:`RESULT_SCHEMA`, then agreement
     with the job (its noise grid, test-episode count and training-set size) and within itself:
     every derived number recomputed from what the record holds (the clean success is the first
     level's and the per-episode outcomes' rate; ``robustness_auc`` is the area under the record's

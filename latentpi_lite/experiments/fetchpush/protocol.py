@@ -4,7 +4,7 @@
 level of the observation-noise grid (Table II), and, for a Table III cell, at every level of each
 disturbance kind. The noise at level ``s`` has std ``s x`` (the channel's std over all the
 profile's training demonstrations) on each channel whose training std exceeds
-:data:`fetchpush.NOISE_CHANNEL_FLOOR`, and none elsewhere (:func:`fetchpush.noise_channel_scale`);
+:data:`fetchpush_eval.NOISE_CHANNEL_FLOOR`, and none elsewhere (:func:`fetchpush_eval.noise_channel_scale`);
 the stds and the noised channels go into the result. A Table III cell's job carries its
 disturbance grid as the param :data:`DISTURBANCE_PARAM` (set by
 :func:`~latentpi_lite.experiments.fetchpush.tables.table_job` for those cells only, so the other
@@ -24,11 +24,13 @@ import numpy as np
 
 from latentpi_lite import config
 from latentpi_lite.core import metrics, schema
-from latentpi_lite.runner import sweep
-from latentpi_lite.tasks import fetchpush
+from latentpi_lite.runner.jobs import Job
+from latentpi_lite.tasks.fetchpush import (
+    disturbances as fetchpush_disturbances, env as fetchpush_env, evaluation as fetchpush_eval
+)
 
 #: The job param that holds a Table III cell's disturbance grid: ``((kind, (level, ...)), ...)``
-#: in :data:`fetchpush.DISTURBANCE_KINDS` order.
+#: in :data:`fetchpush_disturbances.DISTURBANCE_KINDS` order.
 DISTURBANCE_PARAM = "disturbances"
 
 #: What a noise level multiplies (``result["noise_units"]``): each noised channel's training std.
@@ -39,8 +41,8 @@ NOISE_UNITS = "training_std"
 PROTOCOL_SCHEMA = {
     "noise_units": str,
     "noise_channel_floor": schema.Number(0),
-    "noise_channel_std": schema.Array(1, low=0, shape=(fetchpush.OBS_DIM,)),
-    "noise_channels": schema.ListOf(schema.Number(0, fetchpush.OBS_DIM - 1, integer=True)),
+    "noise_channel_std": schema.Array(1, low=0, shape=(fetchpush_env.OBS_DIM,)),
+    "noise_channels": schema.ListOf(schema.Number(0, fetchpush_env.OBS_DIM - 1, integer=True)),
     "disturbance_levels": schema.MapOf(schema.Array(1, low=0)),
     "disturbance_success_percent": schema.MapOf(schema.Array(1, 0, 100)),
 }
@@ -48,21 +50,22 @@ PROTOCOL_SCHEMA = {
 
 def disturbance_param(levels: Mapping[str, object]) -> tuple:
     """``{kind: levels}`` as the value of :data:`DISTURBANCE_PARAM` (checked; a hashable tuple)."""
-    return tuple((kind, kind_levels) for kind, kind_levels in fetchpush.check_disturbance_levels(levels).items())
+    checked = fetchpush_disturbances.check_disturbance_levels(levels)
+    return tuple((kind, kind_levels) for kind, kind_levels in checked.items())
 
 
-def split_disturbances(job: sweep.Job) -> tuple[sweep.Job, dict[str, tuple[float, ...]]]:
+def split_disturbances(job: Job) -> tuple[Job, dict[str, tuple[float, ...]]]:
     """The job without :data:`DISTURBANCE_PARAM` (what ``FetchPushSettings.from_job`` reads) and
     its disturbance grid ``{kind: levels}`` (empty when it has none)."""
-    grid = fetchpush.check_disturbance_levels(dict(job.param(DISTURBANCE_PARAM, ())))
+    grid = fetchpush_disturbances.check_disturbance_levels(dict(job.param(DISTURBANCE_PARAM, ())))
     rest = tuple((name, value) for name, value in job.params if name != DISTURBANCE_PARAM)
     return dataclasses.replace(job, params=rest), grid
 
 
-def evaluate_policy(policy: fetchpush.BatchPolicy, train_observations: np.ndarray, noise_levels,
+def evaluate_policy(policy: fetchpush_eval.BatchPolicy, train_observations: np.ndarray, noise_levels,
                     n_test_episodes: int, disturbance_grid: Mapping[str, tuple[float, ...]],
                     threads: int = 1) -> dict:
-    """One policy on the test episodes (env seeds from ``fetchpush.DEFAULT_TEST_SEED``): clean and
+    """One policy on the test episodes (env seeds from ``fetchpush_env.DEFAULT_TEST_SEED``): clean and
     noisy (``noise_levels``, training-std units; ``train_observations (N, 28)`` set the unit), then
     under ``disturbance_grid`` (``{kind: levels}``, may be empty). Returns the result entries
     ``success_percent``, ``robustness_auc``, ``noise_levels``, ``success_percent_per_level``,
@@ -74,14 +77,14 @@ def evaluate_policy(policy: fetchpush.BatchPolicy, train_observations: np.ndarra
         return _evaluate_policy(policy, train_observations, noise_levels, n_test_episodes, disturbance_grid)
 
 
-def _evaluate_policy(policy: fetchpush.BatchPolicy, train_observations: np.ndarray, noise_levels,
+def _evaluate_policy(policy: fetchpush_eval.BatchPolicy, train_observations: np.ndarray, noise_levels,
                      n_test_episodes: int, disturbance_grid: Mapping[str, tuple[float, ...]]) -> dict:
     channel_std = np.asarray(train_observations, dtype=np.float64).std(axis=0)
-    scale = fetchpush.noise_channel_scale(train_observations, fetchpush.NOISE_CHANNEL_FLOOR)
-    curve = fetchpush.evaluate_noise_curve(policy, noise_levels, n_test_episodes, fetchpush.DEFAULT_TEST_SEED,
+    scale = fetchpush_eval.noise_channel_scale(train_observations, fetchpush_eval.NOISE_CHANNEL_FLOOR)
+    curve = fetchpush_eval.evaluate_noise_curve(policy, noise_levels, n_test_episodes, fetchpush_env.DEFAULT_TEST_SEED,
                                            noise_scale=scale)
-    disturbed = fetchpush.evaluate_disturbances(policy, disturbance_grid, n_test_episodes,
-                                                fetchpush.DEFAULT_TEST_SEED) if disturbance_grid else {}
+    disturbed = fetchpush_eval.evaluate_disturbances(policy, disturbance_grid, n_test_episodes,
+                                                fetchpush_env.DEFAULT_TEST_SEED) if disturbance_grid else {}
     per_level = [result.success_percent for result in curve]
     return {
         "success_percent": per_level[0],
@@ -89,7 +92,7 @@ def _evaluate_policy(policy: fetchpush.BatchPolicy, train_observations: np.ndarr
         "noise_levels": [float(level) for level in noise_levels],
         "success_percent_per_level": per_level,
         "noise_units": NOISE_UNITS,
-        "noise_channel_floor": fetchpush.NOISE_CHANNEL_FLOOR,
+        "noise_channel_floor": fetchpush_eval.NOISE_CHANNEL_FLOOR,
         "noise_channel_std": channel_std.tolist(),
         "noise_channels": np.flatnonzero(scale).tolist(),
         "disturbance_levels": {kind: list(levels) for kind, levels in disturbance_grid.items()},
@@ -97,7 +100,7 @@ def _evaluate_policy(policy: fetchpush.BatchPolicy, train_observations: np.ndarr
                                         for kind, results in disturbed.items()},
         "clean_success": curve[0].success.tolist(),
         "clean_final_distance_m": np.round(curve[0].final_distance, 5).tolist(),
-        "test_seed": fetchpush.DEFAULT_TEST_SEED,
+        "test_seed": fetchpush_env.DEFAULT_TEST_SEED,
     }
 
 

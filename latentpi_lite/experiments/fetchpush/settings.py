@@ -19,8 +19,8 @@ from latentpi_lite.core.train import TrainConfig
 from latentpi_lite.experiments import methods
 from latentpi_lite.experiments.fetchpush import calibrated
 from latentpi_lite.experiments.profiles import PROFILES, replace_fields, resolve
-from latentpi_lite.runner import sweep
-from latentpi_lite.tasks import fetchpush
+from latentpi_lite.runner.jobs import Job
+from latentpi_lite.tasks.fetchpush import env as fetchpush_env, evaluation as fetchpush_eval
 
 
 @dataclass(frozen=True)
@@ -42,8 +42,8 @@ class FetchPushEvaluation:
     """How a trained model is evaluated: test episodes at every level of an observation-noise grid.
 
     The noise at level ``s`` has std ``s x`` (the channel's std over the training demonstrations)
-    on each channel whose training std exceeds :data:`fetchpush.NOISE_CHANNEL_FLOOR`, and none on
-    the others (:func:`fetchpush.noise_channel_scale`; why: docs/decisions.md, 'FetchPush: the
+    on each channel whose training std exceeds :data:`fetchpush_eval.NOISE_CHANNEL_FLOOR`, and none on
+    the others (:func:`fetchpush_eval.noise_channel_scale`; why: docs/decisions.md, 'FetchPush: the
     noise protocol'). Table III's cells also run a disturbance grid, which
     :func:`~latentpi_lite.experiments.fetchpush.tables.table_job` puts in their params
     (:data:`~latentpi_lite.experiments.fetchpush.protocol.DISTURBANCE_PARAM`), not here, so the other cells' keys do not carry it.
@@ -58,7 +58,7 @@ class FetchPushEvaluation:
         if not validate.is_count(self.n_test_episodes):
             raise ValueError(f"FetchPushEvaluation.n_test_episodes must be an int >= 1, got {self.n_test_episodes!r}")
         levels = tuple(float(level) for level in self.noise_levels)
-        fetchpush.check_noise_levels(levels)                      # >= 2, increasing, from >= 0
+        fetchpush_eval.check_noise_levels(levels)                      # >= 2, increasing, from >= 0
         if levels[0] != 0.0:
             raise ValueError(f"noise_levels must start at 0 (the clean success of Table I), got {levels!r}")
         object.__setattr__(self, "noise_levels", levels)
@@ -66,7 +66,7 @@ class FetchPushEvaluation:
 
 def _full_model() -> ModelConfig:
     """The full profile's model: the head and C are set per job (:func:`~latentpi_lite.experiments.fetchpush.job.model_config`)."""
-    return ModelConfig(obs_dim=fetchpush.OBS_DIM, act_dim=fetchpush.ACTION_DIM, head="pi", n_skills=20,
+    return ModelConfig(obs_dim=fetchpush_env.OBS_DIM, act_dim=fetchpush_env.ACTION_DIM, head="pi", n_skills=20,
                        latent_dim=16, integral_window=3, encoder_hidden=(256, 256), decoder_hidden=(256,),
                        action_std_floor=0.2, n_latent_samples=1, kl_latent_weight=1.0,
                        action_weight=calibrated.load().action_weight,     # the training study's lambda
@@ -184,7 +184,7 @@ class FetchPushSettings:
                 if name.split(".", 1)[0] in EVERY_JOB_READS or name in reads}
 
     @classmethod
-    def from_job(cls, job: sweep.Job) -> "FetchPushSettings":
+    def from_job(cls, job: Job) -> "FetchPushSettings":
         """The settings a job was made with (``n_seeds``: 1): exactly :meth:`job_params` of its
         method is expected. Settings its method does not read keep the class defaults (never read)."""
         values = dict(job.params)

@@ -47,7 +47,8 @@ from latentpi_lite.experiments import methods
 from latentpi_lite.experiments import paper
 from latentpi_lite.experiments.profiles import replace_fields
 from latentpi_lite.runner import code_versions, sweep
-from latentpi_lite.tasks import fetchpush
+from latentpi_lite.runner.jobs import Job, job_key
+from latentpi_lite.tasks.fetchpush import env as fetchpush_env, evaluation as fetchpush_eval
 
 EXPERIMENT = "training_study"
 TASK = "fetchpush"
@@ -60,7 +61,7 @@ CODE_ROOTS = ("latentpi_lite.experiments.fetchpush.study",)
 VARIANT_METHODS = (("latent_pi", 20),)
 #: Validation rollouts start here: inside VALIDATION_SEEDS, past the validation demonstrations'
 #: first seeds, disjoint from the test episodes (TEST_SEEDS).
-VALIDATION_ROLLOUT_SEED = fetchpush.VALIDATION_SEEDS.start + 50_000
+VALIDATION_ROLLOUT_SEED = fetchpush_env.VALIDATION_SEEDS.start + 50_000
 #: The curve part's methods and C (the paper's reported C).
 CURVE_METHODS = tuple((name, method.reported_n_skills) for name, method in methods.METHODS.items())
 WEIGHT_METHODS = (("latent_p", 20), ("latent_pi", 20))
@@ -76,18 +77,18 @@ STUDY_PREFIX = "study."
 
 def make_job(part: str, method: str, n_skills: int | None, data_fraction: float, seed: int,
              recipe: fs.FetchPushSettings, study: tss.StudySettings, inputs: dict,
-             variant: str | None = None) -> sweep.Job:
+             variant: str | None = None) -> Job:
     """One study job: ``recipe``'s job params plus the study's (``study.part``, checkpoints, rollouts)."""
     params = recipe.job_params(method) | {
         f"{STUDY_PREFIX}part": part, f"{STUDY_PREFIX}checkpoints": study.checkpoints_of(part, variant),
         f"{STUDY_PREFIX}n_validation_rollouts": study.n_validation_rollouts}
-    return sweep.Job(experiment=EXPERIMENT, task=TASK, method=method, n_skills=n_skills,
+    return Job(experiment=EXPERIMENT, task=TASK, method=method, n_skills=n_skills,
                      data_fraction=float(data_fraction), seed=seed, profile=study.profile, params=params,
                      inputs=inputs,
                      code_version=code_versions.code_version(EXPERIMENT, CODE_VERSION, CODE_ROOTS))
 
 
-def size_jobs(study: tss.StudySettings, results_dir: str | os.PathLike) -> list[sweep.Job]:
+def size_jobs(study: tss.StudySettings, results_dir: str | os.PathLike) -> list[Job]:
     """The size part's jobs (BC on nested fractions of the size pool), keyed by the demonstrations
     under ``results_dir``; so are the other parts'."""
     recipe = study.part_recipe("size")
@@ -96,7 +97,7 @@ def size_jobs(study: tss.StudySettings, results_dir: str | os.PathLike) -> list[
             for size in study.sizes() for seed in range(study.size_seeds)]
 
 
-def weight_jobs(study: tss.StudySettings, n_demos: int, results_dir: str | os.PathLike) -> list[sweep.Job]:
+def weight_jobs(study: tss.StudySettings, n_demos: int, results_dir: str | os.PathLike) -> list[Job]:
     jobs = []
     for weight in study.action_weights:
         recipe = study.part_recipe("weight", n_demos, weight)
@@ -111,7 +112,7 @@ def weight_jobs(study: tss.StudySettings, n_demos: int, results_dir: str | os.Pa
 
 
 def curve_jobs(study: tss.StudySettings, n_demos: int, action_weight: float,
-               results_dir: str | os.PathLike) -> list[sweep.Job]:
+               results_dir: str | os.PathLike) -> list[Job]:
     recipe = study.part_recipe("curve", n_demos, action_weight)
     inputs = fj.job_inputs(recipe, results_dir)
     return [make_job("curve", method, c, 1.0, seed, recipe, study, inputs)
@@ -119,7 +120,7 @@ def curve_jobs(study: tss.StudySettings, n_demos: int, action_weight: float,
 
 
 def variant_jobs(study: tss.StudySettings, n_demos: int, action_weight: float,
-                 results_dir: str | os.PathLike) -> list[sweep.Job]:
+                 results_dir: str | os.PathLike) -> list[Job]:
     jobs = []
     for variant in tss.VARIANTS:
         recipe = study.part_recipe("variant", n_demos, action_weight, variant)
@@ -129,7 +130,7 @@ def variant_jobs(study: tss.StudySettings, n_demos: int, action_weight: float,
     return jobs
 
 
-def split_job(job: sweep.Job) -> tuple[fs.FetchPushSettings, dict[str, Any]]:
+def split_job(job: Job) -> tuple[fs.FetchPushSettings, dict[str, Any]]:
     """A study job's FetchPush settings and its study params (without the prefix)."""
     params = dict(job.params)
     study = {name[len(STUDY_PREFIX):]: value for name, value in params.items() if name.startswith(STUDY_PREFIX)}
@@ -161,12 +162,12 @@ def encoder_gradient_norms(model, obs, actions, mask) -> dict[str, float]:
 
 def _evaluate(trainer, n_test: int, n_rollouts: int, validation) -> dict[str, float]:
     policy = trainer.policy()
-    return {"test": fetchpush.evaluate(policy, n_test, fetchpush.DEFAULT_TEST_SEED).success_percent,
-            "rollout": fetchpush.evaluate(policy, n_rollouts, VALIDATION_ROLLOUT_SEED).success_percent,
+    return {"test": fetchpush_eval.evaluate(policy, n_test, fetchpush_env.DEFAULT_TEST_SEED).success_percent,
+            "rollout": fetchpush_eval.evaluate(policy, n_rollouts, VALIDATION_ROLLOUT_SEED).success_percent,
             "mse": fj.validation_action_error(trainer, validation)}
 
 
-def run_study_job(job: sweep.Job, results_dir: str | os.PathLike) -> dict:
+def run_study_job(job: Job, results_dir: str | os.PathLike) -> dict:
     """Train one model for ``max(checkpoints)`` updates and evaluate it at each checkpoint and at
     the trainer's kept epoch. Returns (JSON-able) per checkpoint ``test_success_percent``,
     ``validation_rollout_success_percent``, ``validation_action_mse``; the same three as
@@ -320,9 +321,9 @@ def _derived_problems(fields: dict, params: dict, result: dict) -> list[str]:
 # The rules
 # --------------------------------------------------------------------------------------------
 
-def _result(records: list[dict], job: sweep.Job) -> dict:
+def _result(records: list[dict], job: Job) -> dict:
     by_key = {record["key"]: record for record in records}
-    key = sweep.job_key(job)
+    key = job_key(job)
     if key not in by_key:
         raise ValueError(f"training study: no result for {job.method} seed {job.seed} "
                          f"({dict(job.params)[STUDY_PREFIX + 'part']} part); run it first")

@@ -2,12 +2,12 @@
 
 The paper says the integral path "cancels slowly varying disturbances" but measures only noise;
 Table III measures the disturbances themselves (:mod:`latentpi_lite.tasks.fetchpush.disturbances`:
-kinds, units, :data:`fetchpush.DISTURBANCE_LEVELS`). Its cells are exactly Table Ib's at 100 % of
+kinds, units, :data:`fetchpush_disturbances.DISTURBANCE_LEVELS`). Its cells are exactly Table Ib's at 100 % of
 the data (BC, MDN (10), latent P (20), latent PI (20); ``table_3_seeds`` seeds, of which Table Ib
 shows the first ``n_seeds``), so the same jobs serve
 both: :func:`~latentpi_lite.experiments.fetchpush.tables.table_job` gives those cells the disturbance grid, and their
 results carry ``disturbance_success_percent`` and ``disturbance_levels`` (``{kind: [per level]}``).
-The scripted expert (memoryless state feedback, nominal settings, :class:`fetchpush.ExpertPolicy`)
+The scripted expert (memoryless state feedback, nominal settings, :class:`fetchpush_eval.ExpertPolicy`)
 is the reference row, one deterministic run, cached as its own job in :data:`REFERENCE_EXPERIMENT`.
 Every row is rolled out on the same test episodes, each episode with the same disturbance
 direction. :func:`table_3` is the stage: ``figures/table_3.md`` and ``table_3.csv``, with provenance.
@@ -35,7 +35,10 @@ from latentpi_lite.experiments.fetchpush import job as fj
 from latentpi_lite.experiments import methods
 from latentpi_lite.experiments.stage import StageOutput
 from latentpi_lite.runner import code_versions, sweep
-from latentpi_lite.tasks import fetchpush
+from latentpi_lite.runner.jobs import Job, job_key
+from latentpi_lite.tasks.fetchpush import (
+    disturbances as fetchpush_disturbances, env as fetchpush_env, evaluation as fetchpush_eval
+)
 
 TABLE = "table_3"
 REFERENCE_EXPERIMENT = "fetchpush_reference"     # results sub-folder of the scripted expert's job
@@ -68,7 +71,7 @@ def rows() -> list[tuple[str, str, int | None]]:
     return [(methods.LABELS[name] + (f" ({c})" if c else ""), name, c) for name, c in layout.DATA_FRACTION_SKILLS.items()]
 
 
-def table_3_jobs(settings: fs.FetchPushSettings, results_dir: str | os.PathLike) -> list[sweep.Job]:
+def table_3_jobs(settings: fs.FetchPushSettings, results_dir: str | os.PathLike) -> list[Job]:
     """The trained models' jobs: Table Ib's at 100 % of the data (with the disturbance grid), keyed
     by the demonstrations under ``results_dir``."""
     inputs = fj.job_inputs(settings, results_dir)
@@ -77,34 +80,34 @@ def table_3_jobs(settings: fs.FetchPushSettings, results_dir: str | os.PathLike)
 
 
 def expert_job(settings: fs.FetchPushSettings,
-               levels: Mapping[str, tuple[float, ...]] = fetchpush.DISTURBANCE_LEVELS) -> sweep.Job:
+               levels: Mapping[str, tuple[float, ...]] = fetchpush_disturbances.DISTURBANCE_LEVELS) -> Job:
     """The scripted expert's job: the test-episode count and the grid, the robot model's hash."""
     params = {"evaluation.n_test_episodes": settings.evaluation.n_test_episodes,
               fetchpush_protocol.DISTURBANCE_PARAM: fetchpush_protocol.disturbance_param(levels)}
-    return sweep.Job(experiment=REFERENCE_EXPERIMENT, task=ef.TASK, method=EXPERT_METHOD, n_skills=None,
+    return Job(experiment=REFERENCE_EXPERIMENT, task=ef.TASK, method=EXPERT_METHOD, n_skills=None,
                      data_fraction=1.0, seed=0, profile=settings.profile, params=params,
-                     inputs={"robot_model": fetchpush.robot_model_sha256()},
+                     inputs={"robot_model": fetchpush_env.robot_model_sha256()},
                      code_version=code_versions.code_version(REFERENCE_EXPERIMENT, ef.CODE_VERSION,
                                                              REFERENCE_CODE_ROOTS))
 
 
-def run_expert_job(job: sweep.Job) -> dict:
+def run_expert_job(job: Job) -> dict:
     """The nominal scripted expert, clean and under the job's disturbance grid, on the test episodes:
     ``success_percent``, ``clean_success``, ``disturbance_levels``, ``disturbance_success_percent``,
     ``test_seed``, ``eval_wall_time_s``."""
-    if job.input_hash("robot_model") != fetchpush.robot_model_sha256():
+    if job.input_hash("robot_model") != fetchpush_env.robot_model_sha256():
         raise ValueError(f"job {job!r}: the robot model changed since the job was listed")
     _, grid = fetchpush_protocol.split_disturbances(job)
     n_episodes = int(job.param("evaluation.n_test_episodes"))
     started = time.perf_counter()
-    clean = fetchpush.evaluate(fetchpush.ExpertPolicy(), n_episodes, fetchpush.DEFAULT_TEST_SEED)
-    disturbed = fetchpush.evaluate_disturbances(fetchpush.ExpertPolicy(), grid, n_episodes,
-                                                fetchpush.DEFAULT_TEST_SEED)
+    clean = fetchpush_eval.evaluate(fetchpush_eval.ExpertPolicy(), n_episodes, fetchpush_env.DEFAULT_TEST_SEED)
+    disturbed = fetchpush_eval.evaluate_disturbances(fetchpush_eval.ExpertPolicy(), grid, n_episodes,
+                                                fetchpush_env.DEFAULT_TEST_SEED)
     return {"success_percent": clean.success_percent, "clean_success": clean.success.tolist(),
             "disturbance_levels": {kind: list(levels) for kind, levels in grid.items()},
             "disturbance_success_percent": {kind: [result.success_percent for result in results]
                                             for kind, results in disturbed.items()},
-            "test_seed": fetchpush.DEFAULT_TEST_SEED, "eval_wall_time_s": time.perf_counter() - started}
+            "test_seed": fetchpush_env.DEFAULT_TEST_SEED, "eval_wall_time_s": time.perf_counter() - started}
 
 
 EXPERT_SCHEMA = {"success_percent": schema.Number(0, 100), "clean_success": schema.ListOf(bool),
@@ -143,10 +146,10 @@ class Table3Data:
 
 
 def build_table_3(records: Iterable[dict], expert_record: dict, settings: fs.FetchPushSettings,
-                  levels: Mapping[str, tuple[float, ...]] = fetchpush.DISTURBANCE_LEVELS) -> Table3Data:
+                  levels: Mapping[str, tuple[float, ...]] = fetchpush_disturbances.DISTURBANCE_LEVELS) -> Table3Data:
     """Aggregate the trained rows' records and the expert's into Table III; ValueError names any
     missing seed or a result whose grid is not ``levels``."""
-    levels = fetchpush.check_disturbance_levels(levels)
+    levels = fetchpush_disturbances.check_disturbance_levels(levels)
     records = list(records)
     by_key = {record["key"]: record for record in records}
     inputs = ef.record_inputs(records)
@@ -164,7 +167,7 @@ def build_table_3(records: Iterable[dict], expert_record: dict, settings: fs.Fet
 
     for row, method, c in rows():
         for seed in range(settings.table_3_seeds):
-            key = sweep.job_key(ef.table_job(method, c, 1.0, seed, settings, inputs))
+            key = job_key(ef.table_job(method, c, 1.0, seed, settings, inputs))
             if key not in by_key:
                 raise ValueError(f"{TABLE}: no result for {row} (seed {seed}); run the sweep (table_3) first")
             add(row, seed, by_key[key]["result"])
@@ -179,7 +182,7 @@ def render_markdown(table: Table3Data, settings: fs.FetchPushSettings) -> str:
              f"(memoryless state feedback, nominal settings) is one deterministic run. Trained rows: 100 % of the data "
              f"({settings.data.n_train_demos} expert demonstrations), each method at Table Ib's C; seeds "
              f"0-{min(settings.n_seeds, settings.table_3_seeds) - 1} are Table Ib's last column's models. {settings.evaluation.n_test_episodes} test episodes per model and level "
-             f"(env seeds from {fetchpush.DEFAULT_TEST_SEED}), the same for every row; each episode's disturbance "
+             f"(env seeds from {fetchpush_env.DEFAULT_TEST_SEED}), the same for every row; each episode's disturbance "
              "direction in the table plane is fixed by its env seed. No observation noise.", ""]
     for kind, kind_levels in table.levels.items():
         header = ["method", "clean", *(_level_label(kind, level) for level in kind_levels)]
@@ -214,7 +217,7 @@ def render_csv(table: Table3Data) -> str:
         line(row, "clean", 0.0, "", table.clean[row])
         for kind, kind_levels in table.levels.items():
             for index, level in enumerate(kind_levels):
-                line(row, kind, level, fetchpush.DISTURBANCE_UNITS[kind],
+                line(row, kind, level, fetchpush_disturbances.DISTURBANCE_UNITS[kind],
                      {seed: rates[index] for seed, rates in table.values[(row, kind)].items()})
     return buffer.getvalue()
 
@@ -225,7 +228,8 @@ def write_table_3(records: Iterable[dict], expert_record: dict, settings: fs.Fet
     data = build_table_3(records, expert_record, settings)
     details = {"settings": settings.as_params() | {"n_seeds": settings.table_3_seeds},
                "disturbance_levels": {kind: list(levels) for kind, levels in data.levels.items()},
-               "disturbance_units": fetchpush.DISTURBANCE_UNITS, "test_seed": fetchpush.DEFAULT_TEST_SEED}
+               "disturbance_units": fetchpush_disturbances.DISTURBANCE_UNITS,
+               "test_seed": fetchpush_env.DEFAULT_TEST_SEED}
     return [ctx.write_text(f"{TABLE}{suffix}", text, wall_time_s=wall_time_s, **details)
             for suffix, text in ((".md", render_markdown(data, settings)), (".csv", render_csv(data)))]
 

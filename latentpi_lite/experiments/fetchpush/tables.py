@@ -7,7 +7,7 @@ calibration: :mod:`.calibration`). Each one
 
 1. makes sure the demonstration files exist (:func:`.job.ensure_demonstrations`: collected once per
    results cache, under ``<results_dir>/fetchpush_demos``, written atomically);
-2. lists its cells as :class:`latentpi_lite.runner.sweep.Job` s (:func:`table_jobs`) and runs them
+2. lists its cells as :class:`latentpi_lite.runner.jobs.Job` s (:func:`table_jobs`) and runs them
    through :func:`latentpi_lite.runner.sweep.run_jobs` with :func:`.job.run_fetchpush_job` (cached,
    resumable, parallel);
 3. writes ``figures/<table>.md`` and ``.csv`` (ours ``mean ± std`` over seeds beside the paper's, the
@@ -47,12 +47,15 @@ from latentpi_lite.experiments.fetchpush import protocol
 from latentpi_lite.experiments.fetchpush import settings as fs
 from latentpi_lite.context import RunContext
 from latentpi_lite.runner import code_versions, sweep
+from latentpi_lite.runner.jobs import Job, job_key
 from latentpi_lite.experiments import paper
 from latentpi_lite.experiments.fetchpush import layout
 from latentpi_lite.experiments.fetchpush.layout import (DATA_FRACTION_SKILLS, DATA_FRACTIONS, SKILL_COUNTS, TABLE_SPECS,
                                                        TABLES)
 from latentpi_lite.experiments.stage import StageOutput
-from latentpi_lite.tasks import fetchpush
+from latentpi_lite.tasks.fetchpush import (
+    disturbances as fetchpush_disturbances, env as fetchpush_env, evaluation as fetchpush_eval
+)
 
 EXPERIMENT = "fetchpush"      # results sub-folder shared by all the tables (shared cells = one job)
 TASK = "fetchpush"
@@ -90,8 +93,8 @@ PAPER_VALUES: Mapping[str, dict[tuple[str, str], dict[float, tuple[float, float]
 
 def make_job(method: str, n_skills: int | None, data_fraction: float, seed: int,
              settings: fs.FetchPushSettings, inputs: dict[str, str | None],
-             disturbances: Mapping[str, tuple[float, ...]] | None = None) -> sweep.Job:
-    """The :class:`sweep.Job` of one trained model (``n_skills`` is None for BC).
+             disturbances: Mapping[str, tuple[float, ...]] | None = None) -> Job:
+    """The :class:`jobs.Job` of one trained model (``n_skills`` is None for BC).
 
     ``inputs``: the content hashes of the files it reads (:func:`.job.job_inputs`, looked up once
     for many jobs; or a record's, :func:`record_inputs`). ``disturbances``: ``{kind: levels}`` the
@@ -104,7 +107,7 @@ def make_job(method: str, n_skills: int | None, data_fraction: float, seed: int,
     params = settings.job_params(method)
     if disturbances:
         params[protocol.DISTURBANCE_PARAM] = protocol.disturbance_param(disturbances)
-    return sweep.Job(experiment=EXPERIMENT, task=TASK, method=method, n_skills=n_skills,
+    return Job(experiment=EXPERIMENT, task=TASK, method=method, n_skills=n_skills,
                      data_fraction=float(data_fraction), seed=seed, profile=settings.profile,
                      params=params, inputs=inputs,
                      code_version=code_versions.code_version(EXPERIMENT, CODE_VERSION, CODE_ROOTS))
@@ -116,12 +119,13 @@ def is_disturbance_cell(method: str, n_skills: int | None, data_fraction: float)
 
 
 def table_job(method: str, n_skills: int | None, data_fraction: float, seed: int,
-              settings: fs.FetchPushSettings, inputs: dict[str, str | None]) -> sweep.Job:
+              settings: fs.FetchPushSettings, inputs: dict[str, str | None]) -> Job:
     """The job every table lists for this cell: :func:`make_job` with the method's budget
     (:meth:`.settings.FetchPushSettings.for_method`) and the disturbance grid
-    :data:`fetchpush.DISTURBANCE_LEVELS` for Table III's cells (:func:`is_disturbance_cell`), so
+    :data:`fetchpush_disturbances.DISTURBANCE_LEVELS` for Table III's cells (:func:`is_disturbance_cell`), so
     those models are trained once for Tables I, II and III and no other job runs the grid."""
-    disturbances = fetchpush.DISTURBANCE_LEVELS if is_disturbance_cell(method, n_skills, data_fraction) else None
+    disturbances = (fetchpush_disturbances.DISTURBANCE_LEVELS if is_disturbance_cell(method, n_skills, data_fraction)
+                    else None)
     return make_job(method, n_skills, data_fraction, seed, settings.for_method(method), inputs, disturbances)
 
 
@@ -156,18 +160,18 @@ def table_cells(table: str) -> list[Cell]:
 
 
 def table_jobs(settings: fs.FetchPushSettings, results_dir: str | os.PathLike,
-               tables: Iterable[str] = TABLES) -> list[sweep.Job]:
+               tables: Iterable[str] = TABLES) -> list[Job]:
     """The distinct jobs behind ``tables`` (a cell shared by several tables is listed once), keyed
     by the demonstrations under ``results_dir``."""
     if isinstance(tables, str):
         tables = [tables]
     inputs = fj.job_inputs(settings, results_dir)
-    jobs: dict[str, sweep.Job] = {}
+    jobs: dict[str, Job] = {}
     for table in tables:
         for cell in table_cells(table):
             for seed in range(settings.n_seeds):
                 job = table_job(cell.method, cell.n_skills, cell.data_fraction, seed, settings, inputs)
-                jobs.setdefault(sweep.job_key(job), job)
+                jobs.setdefault(job_key(job), job)
     return list(jobs.values())
 
 
@@ -181,7 +185,7 @@ def run_tables(settings: fs.FetchPushSettings, ctx: RunContext, tables: Iterable
 
 
 def record_inputs(records: Iterable[dict]) -> dict[str, str | None]:
-    """The input hashes (:attr:`sweep.Job.inputs`) the ``records`` share: the demonstrations they
+    """The input hashes (:attr:`jobs.Job.inputs`) the ``records`` share: the demonstrations they
     were trained on. ValueError if they name different files (records of two caches mixed), or none."""
     found = {tuple(map(tuple, record["job"]["inputs"])) for record in records}
     if len(found) != 1:
@@ -216,7 +220,7 @@ def build_table(table: str, records: Iterable[dict], settings: fs.FetchPushSetti
     for cell in table_cells(table):
         per_seed = {}
         for seed in range(settings.n_seeds):
-            key = sweep.job_key(table_job(cell.method, cell.n_skills, cell.data_fraction, seed, settings, inputs))
+            key = job_key(table_job(cell.method, cell.n_skills, cell.data_fraction, seed, settings, inputs))
             if key not in by_key:
                 raise ValueError(f"{table}: no result for {cell.row} at {cell.column} (seed {seed}); "
                                  "run the sweep (run_tables) first")
@@ -248,13 +252,13 @@ def render_markdown(table: TableData, settings: fs.FetchPushSettings) -> str:
         lines.append(f"| {row} | " + " | ".join(cells) + " |")
     n_seeds = len(next(iter(table.values.values())))
     lines += ["", f"Ours: {n_seeds} seeds per cell, {settings.evaluation.n_test_episodes} test episodes per model "
-              f"(env seeds from {fetchpush.DEFAULT_TEST_SEED}), {settings.data.n_train_demos} expert "
+              f"(env seeds from {fetchpush_env.DEFAULT_TEST_SEED}), {settings.data.n_train_demos} expert "
               f"demonstrations = 100 %, {settings.budget_text()}."]
     if table.metric == "robustness_auc":
         lines.append(f"Robustness: normalised area under success vs observation-noise level over "
                      f"{list(settings.evaluation.noise_levels)} (the noise std in units of each channel's std over "
                      f"the training demonstrations, on the channels whose training std exceeds "
-                     f"{fetchpush.NOISE_CHANNEL_FLOOR} raw units; none on the others).")
+                     f"{fetchpush_eval.NOISE_CHANNEL_FLOOR} raw units; none on the others).")
     return "\n".join(lines) + "\n"
 
 
@@ -335,7 +339,7 @@ def noise_curves(records: Iterable[dict], settings: fs.FetchPushSettings
     for label, method, n_skills in wanted:
         rows = []
         for seed in range(settings.n_seeds):
-            key = sweep.job_key(table_job(method, n_skills, 1.0, seed, settings, inputs))
+            key = job_key(table_job(method, n_skills, 1.0, seed, settings, inputs))
             if key not in by_key:
                 raise ValueError(f"noise curves: no result for {label} seed {seed}; run the sweep first")
             rows.append(by_key[key]["result"]["success_percent_per_level"])
@@ -376,7 +380,7 @@ def noise_curves_figure(settings: fs.FetchPushSettings, ctx: RunContext) -> tupl
                                                          settings.evaluation.n_test_episodes, settings.n_seeds)
     figure = fetchpush_figures.plot_noise_curves(curves, random_curve)
     details = {"settings": settings.as_params() | {"n_seeds": settings.n_seeds},
-               "noise_units": protocol.NOISE_UNITS, "noise_channel_floor": fetchpush.NOISE_CHANNEL_FLOOR}
+               "noise_units": protocol.NOISE_UNITS, "noise_channel_floor": fetchpush_eval.NOISE_CHANNEL_FLOOR}
     path = ctx.save_figure(figure, "fetchpush_noise_curves.png", wall_time_s=time.perf_counter() - started, **details)
     plt.close(figure)
     table_path = ctx.write_text("fetchpush_noise_curves.csv", noise_curves_csv(curves | {RANDOM_POLICY_LABEL: random_curve}),

@@ -18,8 +18,8 @@ The pipeline, one sweep job per (head, model seed) through :func:`latentpi_lite.
 3. :func:`write_fig2_files` draws ``fig2_frechet.png`` (latent, whitened per model) and
    ``fig2_frechet_position.png`` (the paper's 2 x 4 layout) and their companions
    ``fig2_frechet_difference.png`` / ``fig2_frechet_position_difference.png`` (P - PI per noise
-   level with bootstrap 95 % intervals), writes the CSV behind each figure, a summary CSV (PI vs P
-   per letter, noise kind and level, with bootstrap CIs over seeds), the legibility table
+   level with the verdicts' 95 % intervals), writes the CSV behind each figure, a summary CSV (PI vs P
+   per letter, noise kind and level, with those intervals over seeds), the legibility table
    ``fig2_legibility.{csv,md}`` and the noise-free letters ``fig2_generated.npz``
    (:mod:`.legibility`), each with provenance.
 
@@ -43,7 +43,10 @@ from latentpi_lite.experiments.letters import settings as letters_settings
 from latentpi_lite.experiments.letters import stats as letters_stats
 from latentpi_lite.context import RunContext
 from latentpi_lite.runner import code_versions, sweep
-from latentpi_lite.tasks import letters
+from latentpi_lite.runner.jobs import Job, input_hash
+from latentpi_lite.tasks.letters import (
+    files as letters_files, preprocessing as letters_prep, reading as letters_reading
+)
 from latentpi_lite.tasks.letters.reading import check_letters_file
 from latentpi_lite.experiments.stage import StageOutput
 
@@ -61,38 +64,46 @@ rollouts, the Frechet distance) changes what it computes (:mod:`latentpi_lite.ru
 CODE_ROOTS = ("latentpi_lite.experiments.letters.job",)
 
 
-def letters_data_sha256() -> str:
-    """sha256 of the letter data file the jobs read (:func:`latentpi_lite.tasks.letters.find_letters_file`).
+def letters_data_file(ctx: RunContext) -> Path:
+    """The letter data file of a run: ``ctx.letters_file`` (``$LATENTPI_LETTERS_PATH``), else the
+    first of the known places under ``ctx.cache_home`` (:func:`latentpi_lite.tasks.letters.files.find_letters_file`)."""
+    return letters_files.find_letters_file(ctx.letters_file, cache_home=ctx.cache_home)
+
+
+def letters_data_sha256(data_file: str | Path | None = None) -> str:
+    """sha256 of the letter data file the jobs read (``data_file``; None: the known places of
+    :func:`latentpi_lite.tasks.letters.files.find_letters_file`).
 
     The file is checked first (:func:`~latentpi_lite.tasks.letters.reading.check_letters_file`:
     it exists, matches its pinned hash, reads), so a missing or damaged file fails the listing of
     the jobs with one error naming it, before any job runs.
     """
-    path = check_letters_file()
-    return sweep.input_hash(path, letters.sha256_of_file)
+    path = check_letters_file(data_file)
+    return input_hash(path, letters_files.sha256_of_file)
 
 
 def fig2_job(settings: letters_settings.Fig2Settings, method: str, seed: int,
-             inputs: dict[str, str] | None = None) -> sweep.Job:
-    """The :class:`~latentpi_lite.runner.sweep.Job` that trains ``method``'s model (one of
+             inputs: dict[str, str] | None = None, data_file: str | Path | None = None) -> Job:
+    """The :class:`~latentpi_lite.runner.jobs.Job` that trains ``method``'s model (one of
     :data:`.job.COMPARED_METHODS`) for ``seed`` (one of ``settings.seeds``); ValueError for another.
 
     Its key holds the settings, the letter data file's sha256 (``inputs``, default
-    :func:`letters_data_sha256`) and :data:`CODE_VERSION`.
+    :func:`letters_data_sha256` of ``data_file``) and :data:`CODE_VERSION`.
     """
     if method not in letters_job.COMPARED_METHODS or seed not in settings.seeds:
         raise ValueError(f"Fig. 2's settings train no {method!r} model for seed {seed!r} (methods "
                          f"{letters_job.COMPARED_METHODS}, seeds {settings.seeds})")
-    inputs = {"letters_data": letters_data_sha256()} if inputs is None else inputs
-    return sweep.Job(experiment=letters_job.EXPERIMENT, task="letters", method=method,
+    inputs = {"letters_data": letters_data_sha256(data_file)} if inputs is None else inputs
+    return Job(experiment=letters_job.EXPERIMENT, task="letters", method=method,
                      n_skills=settings.model.n_skills, data_fraction=1.0, seed=seed, profile=settings.profile,
                      params=settings.job_params(), inputs=inputs,
                      code_version=code_versions.code_version(letters_job.EXPERIMENT, CODE_VERSION, CODE_ROOTS))
 
 
-def fig2_jobs(settings: letters_settings.Fig2Settings) -> list[sweep.Job]:
-    """Every Fig. 2 job (:func:`fig2_job`), one per (head, seed): P first, then PI, seeds in order."""
-    inputs = {"letters_data": letters_data_sha256()}
+def fig2_jobs(settings: letters_settings.Fig2Settings, data_file: str | Path | None = None) -> list[Job]:
+    """Every Fig. 2 job (:func:`fig2_job`), one per (head, seed): P first, then PI, seeds in order;
+    keyed by ``data_file`` (None: the known places)."""
+    inputs = {"letters_data": letters_data_sha256(data_file)}
     return [fig2_job(settings, method, seed, inputs) for method in ("latent_p", "latent_pi") for seed in settings.seeds]
 
 
@@ -100,8 +111,9 @@ def run_fig2_jobs(settings: letters_settings.Fig2Settings, ctx: RunContext, prog
                   ) -> sweep.SweepResults:
     """Run (or read from ``ctx``'s results cache) every job of :func:`fig2_jobs`; cached results
     are checked with :func:`.job.check_letter_result`."""
-    job_fn = functools.partial(letters_job.letter_job, results_dir=ctx.results_dir)
-    return sweep.run_jobs(fig2_jobs(settings), job_fn, progress=progress, check_result=letters_job.check_letter_result,
+    data_file = letters_data_file(ctx)
+    job_fn = functools.partial(letters_job.letter_job, results_dir=ctx.results_dir, data_file=data_file)
+    return sweep.run_jobs(fig2_jobs(settings, data_file), job_fn, progress=progress, check_result=letters_job.check_letter_result,
                           **ctx.sweep_args())
 
 
@@ -198,13 +210,13 @@ def _label_panel(axis, row: int, column: int, letter: str, xlabel: str, ylabel: 
         axis.set_ylabel(ylabel)
 
 
-def plot_difference(results: letters_stats.Fig2Results, space: str = "latent", n_resamples: int = 10_000):
+def plot_difference(results: letters_stats.Fig2Results, space: str = "latent"):
     """The companion of :func:`plot_fig2`: per letter (columns) and noise kind (rows), P - PI of the
-    mean-over-time distance against the noise level, mean over seeds with its percentile
-    bootstrap 95 % interval (:func:`.stats.compare_heads`); above 0 = PI closer to the data (the paper's claim)."""
+    mean-over-time distance against the noise level, mean over seeds with the verdicts' 95 %
+    interval (:func:`.stats.compare_heads`); above 0 = PI closer to the data (the paper's claim)."""
     import matplotlib.pyplot as plt
 
-    rows = letters_stats.compare_heads(results, space, n_resamples=n_resamples)
+    rows = letters_stats.compare_heads(results, space)
     figure, axes = plt.subplots(len(letters_settings.NOISE_KINDS), len(results.letters),
                                 figsize=(3.0 * len(results.letters), 5.0), squeeze=False, sharey="row")
     for row_index, kind in enumerate(letters_settings.NOISE_KINDS):
@@ -225,7 +237,7 @@ def plot_difference(results: letters_stats.Fig2Results, space: str = "latent", n
                          f"{kind} noise\nP − PI, mean over time")
     where = "latent space (whitened per model)" if space == "latent" else "position space (data units²)"
     n_seeds = ", ".join(f"{METHOD_LABELS[m]}: {len(s)}" for m, s in results.seeds.items())
-    figure.suptitle(f"P − PI of the squared Fréchet distance, {where}: mean over seeds, bootstrap 95 % "
+    figure.suptitle(f"P − PI of the squared Fréchet distance, {where}: mean over seeds, 95 % Welch "
                     f"interval ({n_seeds})\nblue: PI closer (interval above 0), orange: P closer, grey: "
                     f"inconclusive", fontsize=9)
     figure.tight_layout()
@@ -312,7 +324,7 @@ def _letter_axes(n_rows: int, windows: dict, width_in: float = 12.0, title_in: f
     return figure, axes
 
 
-def plot_data_letters(sequences: letters.LetterSequences, letter_names: tuple[str, ...] | None = None,
+def plot_data_letters(sequences: letters_prep.LetterSequences, letter_names: tuple[str, ...] | None = None,
                       n_per_letter: int = 5):
     """x-y pen paths of the first ``n_per_letter`` samples of each letter, with the per-step mean.
 
@@ -356,7 +368,7 @@ def _leaves(path: np.ndarray, window) -> bool:
     return bool(np.any((path[:, 0] < x0) | (path[:, 0] > x1) | (path[:, 1] < y0) | (path[:, 1] > y1)))
 
 
-def plot_letter_examples(results: letters_stats.Fig2Results, sequences: letters.LetterSequences,
+def plot_letter_examples(results: letters_stats.Fig2Results, sequences: letters_prep.LetterSequences,
                          n_data: int = 5, level_index: int = -1):
     """x-y pen paths: a few data samples per letter, then each head's rollouts (first seed).
 
@@ -430,7 +442,8 @@ def write_fig2_files(results: letters_stats.Fig2Results, ctx: RunContext,
         written.append(ctx.write_text("fig2_frechet_summary.csv", rows_to_csv(summary), wall_time_s=wall_time_s,
                                       **extra))
     # Judged against the data the models were trained on (the same file, letters and scales).
-    sequences = letters.to_padded_sequences(letters.load_character_trajectories(), results.letters)
+    sequences = letters_prep.to_padded_sequences(letters_reading.load_character_trajectories(letters_data_file(ctx)),
+                                            results.letters)
     trained_on = sorted({record["result"]["data"]["sha256"] for record in results.records})
     if trained_on != [sequences.sha256]:
         raise ValueError(f"the letter data ({sequences.source}, sha256 {sequences.sha256}) is not what the "

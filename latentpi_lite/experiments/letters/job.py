@@ -6,10 +6,10 @@ letter's one-hot (the predecessor's setup: the skills are shared across letters 
 sees ~270 sequences instead of 57-83), keeping the parameters that write closest to its
 validation letters (:mod:`latentpi_lite.experiments.letters.training`), then, per letter, rolls out ``n_rollouts``
 closed-loop letters at every noise level in one policy batch
-(:func:`latentpi_lite.tasks.letters.rollout_letter`) and computes the per-step Frechet curves in
+(:func:`latentpi_lite.tasks.letters.rollouts.rollout_letter`) and computes the per-step Frechet curves in
 the model's latent space, whitened by its own training latents so that two models' numbers
-compare (:func:`latentpi_lite.tasks.letters.latent_whitening`), and in the 3-D position space
-(:func:`latentpi_lite.tasks.letters.frechet_curves`). :func:`check_letter_result` checks a
+compare (:func:`latentpi_lite.tasks.letters.rollouts.latent_whitening`), and in the 3-D position space
+(:func:`latentpi_lite.tasks.letters.rollouts.frechet_curves`). :func:`check_letter_result` checks a
 cached result. Which jobs Fig. 2 lists, and their keys: :mod:`latentpi_lite.experiments.letters.figures`.
 
 Its settings: :class:`~latentpi_lite.experiments.letters.settings.Fig2Settings`, sizes per profile
@@ -32,8 +32,10 @@ from latentpi_lite.core.train import TrainConfig
 from latentpi_lite.experiments import methods
 from latentpi_lite.experiments.letters import training as letters_training
 from latentpi_lite.experiments.letters import settings as letters_settings
-from latentpi_lite.runner import sweep
-from latentpi_lite.tasks import letters
+from latentpi_lite.runner.jobs import Job, job_key, result_path
+from latentpi_lite.tasks.letters import (
+    preprocessing as letters_prep, reading as letters_reading, rollouts as letters_rollouts
+)
 
 
 EXPERIMENT = "fig2_letters"
@@ -67,7 +69,7 @@ def positional_spread(positions: np.ndarray) -> float:
     return float(positions.var(axis=0, ddof=1).sum(axis=-1).mean())
 
 
-def letter_model_configs(settings: letters_settings.Fig2Settings, sequences: letters.LetterSequences, head: str,
+def letter_model_configs(settings: letters_settings.Fig2Settings, sequences: letters_prep.LetterSequences, head: str,
                          seed: int) -> tuple[ModelConfig, TrainConfig]:
     """The letter model (MLP + LSTM encoder) and optimiser of Fig. 2 for ``head`` and ``seed``.
 
@@ -80,13 +82,14 @@ def letter_model_configs(settings: letters_settings.Fig2Settings, sequences: let
     return model_config, train_config
 
 
-def letter_model_path(job: sweep.Job, results_dir: str | Path) -> Path:
+def letter_model_path(job: Job, results_dir: str | Path) -> Path:
     """Where a Fig. 2 job keeps its trained model: ``<results>/fig2_letters/models/<key>.pt``
     (the UR5 pages load it from there)."""
-    return sweep.result_path(job, results_dir).parent / "models" / f"{sweep.job_key(job)}.pt"
+    return result_path(job, results_dir).parent / "models" / f"{job_key(job)}.pt"
 
 
-def train_letter_model(settings: letters_settings.Fig2Settings, sequences: letters.LetterSequences, head: str, seed: int):
+def train_letter_model(settings: letters_settings.Fig2Settings, sequences: letters_prep.LetterSequences, head: str,
+                       seed: int):
     """Fit Fig. 2's ``head`` model for ``seed`` on every sequence and keep the parameters
     ``settings.selection`` picks (:func:`~latentpi_lite.experiments.letters.training.fit_letter_model`);
     returns the :class:`~latentpi_lite.core.train.Trainer` (``trainer.selection`` says what was kept)."""
@@ -97,10 +100,12 @@ def train_letter_model(settings: letters_settings.Fig2Settings, sequences: lette
         reset_window_on_switch=settings.reset_window_on_switch)
 
 
-def letter_job(job: sweep.Job, results_dir: str | Path) -> dict[str, Any]:
+def letter_job(job: Job, results_dir: str | Path, data_file: str | Path | None = None) -> dict[str, Any]:
     """Train one model and measure Fig. 2's curves for all its letters and noise levels; the model
     is saved under ``results_dir`` (:func:`letter_model_path`; the sweep binds it with
-    ``functools.partial(letter_job, results_dir=...)``).
+    ``functools.partial(letter_job, results_dir=..., data_file=...)``). ``data_file``: the letter
+    data the job was listed with (None: :func:`~latentpi_lite.tasks.letters.files.find_letters_file`'s
+    known places).
 
     ``job.method`` is ``latent_pi`` or ``latent_p``; ``job.params`` are
     :meth:`letters_settings.Fig2Settings.job_params`. Uses one torch thread (jobs run in parallel processes).
@@ -116,7 +121,7 @@ def letter_job(job: sweep.Job, results_dir: str | Path) -> dict[str, Any]:
     ``curves[space][kind]`` as ``(n_levels, T)`` lists and ``examples[kind]`` (positions
     ``(n_levels, N_EXAMPLE_ROLLOUTS, T, 3)``), ``spread[kind]`` (:func:`positional_spread` of
     the ``n_rollouts`` rollouts per level) and ``data_spread`` (the same for the letter's data);
-    ``bias[space][kind]`` (the curves' squared mean term, :func:`~latentpi_lite.tasks.letters.frechet_curves`);
+    ``bias[space][kind]`` (the curves' squared mean term, :func:`~latentpi_lite.tasks.letters.rollouts.frechet_curves`);
     ``training`` (losses, epochs, the teacher-forced action MSE summed over the 3 normalised
     channels beside the actions' variance, the per-epoch validation terms ``val_terms``, the
     ``selection`` made); ``window_ablation`` (PI: the noise-free letters under the other window
@@ -131,13 +136,13 @@ def letter_job(job: sweep.Job, results_dir: str | Path) -> dict[str, Any]:
     torch.set_num_threads(settings.train.threads)   # the jobs train and evaluate on this count
     try:
         started = time.perf_counter()
-        sequences = _job_sequences(job, settings)
+        sequences = _job_sequences(job, settings, data_file)
         trainer = train_letter_model(settings, sequences, methods.get(job.method).head, job.seed)
         trainer.save(letter_model_path(job, results_dir))           # the UR5 pages deploy these models
         trained = time.perf_counter()
         trainer.model.cpu()        # rollouts step one batch at a time: the CPU is the faster place
 
-        latents_of_data = letters.data_latents(trainer.model, sequences)
+        latents_of_data = letters_rollouts.data_latents(trainer.model, sequences)
         whitening = _training_whitening(latents_of_data, sequences, trainer.history.val_indices)
         action_fit = _teacher_forced_fit(trainer.model, sequences, settings.reset_window_on_switch)
         policy = trainer.policy(reset_window_on_switch=settings.reset_window_on_switch)
@@ -159,26 +164,28 @@ def letter_job(job: sweep.Job, results_dir: str | Path) -> dict[str, Any]:
     }
 
 
-def _job_sequences(job: sweep.Job, settings: letters_settings.Fig2Settings) -> letters.LetterSequences:
-    """The job's padded sequences of ``settings.letters`` (:func:`~latentpi_lite.tasks.letters.to_padded_sequences`),
-    after checking that the letter file's sha256 is the one the job was listed with (ValueError if not)."""
-    dataset = letters.load_character_trajectories()
+def _job_sequences(job: Job, settings: letters_settings.Fig2Settings,
+                   data_file: str | Path | None) -> letters_prep.LetterSequences:
+    """The job's padded sequences of ``settings.letters`` (:func:`~latentpi_lite.tasks.letters.preprocessing.to_padded_sequences`)
+    from ``data_file``, after checking that the file's sha256 is the one the job was listed with
+    (ValueError if not)."""
+    dataset = letters_reading.load_character_trajectories(data_file)
     if dataset.sha256 != job.input_hash("letters_data"):
         raise ValueError(f"{dataset.path}: sha256 {dataset.sha256} is not the letter data this job was "
                          f"listed with ({job.input_hash('letters_data')}); list the jobs again (fig2_jobs)")
-    return letters.to_padded_sequences(dataset, settings.letters)
+    return letters_prep.to_padded_sequences(dataset, settings.letters)
 
 
-def _training_whitening(latents_of_data: np.ndarray, sequences: letters.LetterSequences,
-                        val_indices) -> letters.LatentWhitening:
+def _training_whitening(latents_of_data: np.ndarray, sequences: letters_prep.LetterSequences,
+                        val_indices) -> letters_rollouts.LatentWhitening:
     """The whitening of the model's own training latents (every sequence not in ``val_indices``;
     ``latents_of_data (N, T, d)``): puts each model's latent distances in units of its own spread,
     so two models' numbers compare."""
     training_rows = np.setdiff1d(np.arange(len(sequences)), val_indices)
-    return letters.latent_whitening(latents_of_data, sequences.mask, training_rows)
+    return letters_rollouts.latent_whitening(latents_of_data, sequences.mask, training_rows)
 
 
-def _teacher_forced_fit(model, sequences: letters.LetterSequences, reset_window_on_switch: bool
+def _teacher_forced_fit(model, sequences: letters_prep.LetterSequences, reset_window_on_switch: bool
                         ) -> tuple[float, float]:
     """How well ``model`` fits the demonstrated actions when fed the data (teacher forcing):
     ``(mse, variance)``, the squared error summed over the 3 normalised action channels and
@@ -213,17 +220,17 @@ def _rollout_plan(groups: list[tuple[str, float, float]], n_rollouts: int
     return group_of_rollout, obs_std, plant_std
 
 
-def _measure_groups(rollouts: letters.LetterRollouts, group_of_rollout: np.ndarray, n_groups: int,
-                    sequences: letters.LetterSequences, latents_of_data: np.ndarray,
-                    whitening: letters.LatentWhitening) -> tuple[list, list, list]:
+def _measure_groups(rollouts: letters_rollouts.LetterRollouts, group_of_rollout: np.ndarray, n_groups: int,
+                    sequences: letters_prep.LetterSequences, latents_of_data: np.ndarray,
+                    whitening: letters_rollouts.LatentWhitening) -> tuple[list, list, list]:
     """Per group of one letter's rollouts (``group_of_rollout (B,)``): its Frechet curves
-    (:func:`~latentpi_lite.tasks.letters.frechet_curves`, a dict of ``(T,)`` arrays), its first
+    (:func:`~latentpi_lite.tasks.letters.rollouts.frechet_curves`, a dict of ``(T,)`` arrays), its first
     :data:`N_EXAMPLE_ROLLOUTS` paths ``(k, T, 3)`` (data units) and its :func:`positional_spread`;
     three lists with one entry per group."""
     curves_by_group, examples_by_group, spread_by_group = [], [], []
     for group in range(n_groups):
         subset = rollouts.where(group_of_rollout == group)
-        curves_by_group.append(letters.frechet_curves(subset, sequences, latents_of_data, whitening=whitening))
+        curves_by_group.append(letters_rollouts.frechet_curves(subset, sequences, latents_of_data, whitening=whitening))
         examples_by_group.append(subset.positions[:N_EXAMPLE_ROLLOUTS])
         spread_by_group.append(positional_spread(subset.positions))
     return curves_by_group, examples_by_group, spread_by_group
@@ -257,8 +264,8 @@ def _rows_per_kind(groups: list[tuple[str, float, float]], curves_by_group: list
     return curves, bias, examples, spread
 
 
-def _letter_entry(policy, sequences: letters.LetterSequences, settings: letters_settings.Fig2Settings,
-                  letter_index: int, latents_of_data: np.ndarray, whitening: letters.LatentWhitening,
+def _letter_entry(policy, sequences: letters_prep.LetterSequences, settings: letters_settings.Fig2Settings,
+                  letter_index: int, latents_of_data: np.ndarray, whitening: letters_rollouts.LatentWhitening,
                   seed: int) -> dict[str, Any]:
     """One letter's entry of :func:`letter_job`'s ``letters`` (:data:`LETTER_RESULT_SCHEMA`): the
     letter's rollouts at every noise group in one policy batch (noise seeded by
@@ -268,7 +275,7 @@ def _letter_entry(policy, sequences: letters.LetterSequences, settings: letters_
     group_of_rollout, obs_std, plant_std = _rollout_plan(groups, settings.n_rollouts)
     rows = sequences.labels == letter_index
     n_steps = int(sequences.lengths[rows].max())
-    rollouts = letters.rollout_letter(policy, sequences, letter, n_steps, obs_noise_std=obs_std,
+    rollouts = letters_rollouts.rollout_letter(policy, sequences, letter, n_steps, obs_noise_std=obs_std,
                                       plant_noise_std=plant_std, seed=(seed, letter_index))
     curves_by_group, examples_by_group, spread_by_group = _measure_groups(
         rollouts, group_of_rollout, len(groups), sequences, latents_of_data, whitening)
@@ -288,7 +295,7 @@ def _letter_entry(policy, sequences: letters.LetterSequences, settings: letters_
     }
 
 
-def _window_ablation(trainer, sequences: letters.LetterSequences,
+def _window_ablation(trainer, sequences: letters_prep.LetterSequences,
                      settings: letters_settings.Fig2Settings) -> dict[str, Any]:
     """The labelled ablation (PI only; ``{}`` for P): the same model's noise-free letters under the
     other window convention, ``noise_free[letter]`` positions ``(T_letter, 3)`` (5 digits)."""
@@ -372,7 +379,7 @@ RESULT_SCHEMA = {
 
 
 def check_letter_result(fields: dict, result: dict) -> list[str]:
-    """Problems of one Fig. 2 job's result (a ``sweep.ResultCheck``): :data:`RESULT_SCHEMA`, then
+    """Problems of one Fig. 2 job's result (a ``jobs.ResultCheck``): :data:`RESULT_SCHEMA`, then
     agreement with the job: its letters, noise levels, stress levels and data hash, and each curve
     ``(n_levels, n_steps)`` and example ``(n_levels, k, n_steps, 3)`` array sized for its letter;
     then within itself (:func:`_letter_consistency_problems`)."""

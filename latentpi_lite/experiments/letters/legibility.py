@@ -3,7 +3,7 @@
 :func:`generated_letters` gathers one noise-free letter per head x letter x seed from
 :class:`~latentpi_lite.experiments.letters.stats.Fig2Results` as the arrays of
 ``figures/fig2_generated.npz``; :func:`legibility_rows` reads each with the validated 1-nearest-
-neighbour classifier (:func:`latentpi_lite.tasks.letters.validated_classifier`: references = a
+neighbour classifier (:func:`latentpi_lite.tasks.letters.legibility.validated_classifier`: references = a
 stratified 75 % of the data, its accuracy checked on the other 25 %) and its shape error;
 :func:`legibility_summary` counts, per head and letter, the seeds whose letter is read as
 itself; :func:`write_legibility_files` writes ``fig2_legibility.csv`` (one row per head, letter,
@@ -24,7 +24,7 @@ from latentpi_lite import provenance
 from latentpi_lite.context import RunContext
 from latentpi_lite.experiments import methods
 from latentpi_lite.experiments.letters.stats import Fig2Results
-from latentpi_lite.tasks import letters
+from latentpi_lite.tasks.letters import legibility as letters_legibility, preprocessing as letters_prep
 
 GOAL_FRACTION = 0.9          # a head writes a letter legibly when >= 90 % of its seeds' letters read right
 DEPLOYED = "deployed"
@@ -61,15 +61,15 @@ def generated_letters(results: Fig2Results) -> dict[str, np.ndarray]:
             "seed": np.array([seed for _, _, seed, _ in entries], dtype=np.int64)}
 
 
-def legibility_rows(results: Fig2Results, sequences: letters.LetterSequences,
-                    classifier: letters.LetterClassifier | None = None,
+def legibility_rows(results: Fig2Results, sequences: letters_prep.LetterSequences,
+                    classifier: letters_legibility.LetterClassifier | None = None,
                     report: dict[str, Any] | None = None) -> list[dict[str, Any]]:
     """One row per variant, head, letter and seed: ``read_as`` (the classifier's letter),
     ``legible`` (read as itself), ``shape_error`` (data units, to the nearest reference of the
     letter after centring), ``size_ratio`` (RMS radius over the letter's median) and, beside them,
     the held-out data's own shape error (``data_shape_error_median`` / ``_q90``)."""
     if classifier is None or report is None:
-        classifier, report = letters.validated_classifier(sequences)
+        classifier, report = letters_legibility.validated_classifier(sequences)
     sets = [(DEPLOYED, results.noise_free_paths)]
     if results.ablation_paths:
         sets.append((ablation_variant(results), results.ablation_paths))
@@ -140,11 +140,11 @@ def legibility_markdown(rows: list[dict[str, Any]], report: dict[str, Any]) -> s
     return "\n".join(lines) + "\n"
 
 
-def write_legibility_files(results: Fig2Results, sequences: letters.LetterSequences, rows_to_csv,
+def write_legibility_files(results: Fig2Results, sequences: letters_prep.LetterSequences, rows_to_csv,
                            ctx: RunContext, *, wall_time_s: float | None = None, **extra: Any) -> list[Path]:
     """``fig2_legibility.csv``, ``fig2_legibility.md`` and ``fig2_generated.npz`` in ``ctx.figures_dir``,
     each with provenance (``extra`` included); returns their paths."""
-    classifier, report = letters.validated_classifier(sequences)
+    classifier, report = letters_legibility.validated_classifier(sequences)
     rows = legibility_rows(results, sequences, classifier, report)
     extra = {**extra, "classifier": report}
     written = [ctx.write_text(name, text, wall_time_s=wall_time_s, **extra)

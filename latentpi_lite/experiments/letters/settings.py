@@ -18,8 +18,8 @@ from latentpi_lite.core.model_config import ModelConfig
 from latentpi_lite.core.train import TrainConfig
 from latentpi_lite.experiments.letters import training as letters_training
 from latentpi_lite.experiments.profiles import PROFILES, replace_fields, resolve
-from latentpi_lite.runner import sweep
-from latentpi_lite.tasks import letters
+from latentpi_lite.runner.jobs import Job
+from latentpi_lite.tasks.letters import reading as letters_reading
 
 NOISE_KINDS = ("observation", "plant")
 
@@ -27,7 +27,7 @@ NOISE_KINDS = ("observation", "plant")
 def _letter_model() -> ModelConfig:
     """The full profile's letter model (MLP + LSTM encoder); each job sets the head and the data's
     dimensions (:func:`~latentpi_lite.experiments.letters.job.letter_model_configs`)."""
-    n_letters = len(letters.PAPER_LETTERS)
+    n_letters = len(letters_reading.PAPER_LETTERS)
     return ModelConfig(obs_dim=3 + n_letters, act_dim=3, head="pi",
                        latent_dim=16,              # d; the predecessor's 128 exceeds the 57-83 samples per letter
                        n_skills=10,                # C, the predecessor's letter model
@@ -79,7 +79,7 @@ class Fig2Settings:
     noise levels: docs/decisions.md, 'Experiments' and 'Letters: training and legibility'.
     """
 
-    letters: tuple[str, ...] = letters.PAPER_LETTERS
+    letters: tuple[str, ...] = letters_reading.PAPER_LETTERS
     observation_levels: tuple[float, ...] = (0.01, 0.03, 0.1)    # sigma_obs > 0, ~x3 apart
     plant_levels: tuple[float, ...] = (0.02, 0.05, 0.1)          # sigma_plant > 0, ~x2 apart
     n_rollouts: int = 64                      # N rollouts per letter and level (one batch per letter)
@@ -155,7 +155,7 @@ class Fig2Settings:
         return own | {f"{part}.{name}": value for part, fields in parts.items() for name, value in fields.items()}
 
     @classmethod
-    def from_job(cls, job: sweep.Job) -> "Fig2Settings":
+    def from_job(cls, job: Job) -> "Fig2Settings":
         """The settings one job was made with (its seed only)."""
         return replace_fields(cls(seeds=(job.seed,), profile=job.profile), dict(job.params))
 

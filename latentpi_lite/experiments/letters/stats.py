@@ -12,11 +12,11 @@ from typing import Any
 
 import numpy as np
 
-from latentpi_lite.core import statistics
-from latentpi_lite.pipeline import claim_rule
+from latentpi_lite.core import intervals
+from latentpi_lite.experiments import claim_rule
 from latentpi_lite.experiments.letters.job import COMPARED_METHODS, EXPERIMENT, SPACES
 from latentpi_lite.experiments.letters.settings import NOISE_KINDS
-from latentpi_lite.tasks import letters
+from latentpi_lite.tasks.letters import preprocessing as letters_prep
 
 
 @dataclass
@@ -139,7 +139,7 @@ def path_length(positions: np.ndarray) -> np.ndarray:
     return np.linalg.norm(np.diff(positions, axis=-2), axis=-1).sum(axis=-1)
 
 
-def writing_extent(results: Fig2Results, sequences: letters.LetterSequences) -> list[dict[str, Any]]:
+def writing_extent(results: Fig2Results, sequences: letters_prep.LetterSequences) -> list[dict[str, Any]]:
     """How well the noise-free rollouts write each letter, against the data (data units, 3-D).
 
     Per letter and head, over the model seeds' noise-free rollouts ``paths (S, T, 3)``:
@@ -224,15 +224,15 @@ def mean_over_time(results: Fig2Results, space: str, letter: str, kind: str, met
     return np.nanmean(results.curves[(space, letter, kind, method)], axis=2)
 
 
-def compare_heads(results: Fig2Results, space: str, n_resamples: int = 10_000,
-                  seed: int = 0) -> list[dict[str, Any]]:
+def compare_heads(results: Fig2Results, space: str) -> list[dict[str, Any]]:
     """PI against P per letter, noise kind and level (the paper's claim: PI lies below P).
 
-    Per row: the mean-over-time distance of each head (mean over seeds), ``p_minus_pi``
-    with a percentile bootstrap CI over seeds (:func:`latentpi_lite.core.statistics.bootstrap_difference`;
-    positive = PI closer to the data), ``fraction_steps_pi_below`` (steps where PI's seed-mean
-    curve is below P's) and ``verdict`` of the claim "P - PI > 0"
-    (:func:`latentpi_lite.pipeline.claim_rule.claim_verdict`). Needs >= 2 seeds per head.
+    Per row: the mean-over-time distance of each head (mean over seeds), ``p_minus_pi`` with the
+    verdicts' 95 % interval over seeds (:func:`latentpi_lite.core.intervals.welch_difference`: Welch,
+    Hsu's degrees of freedom, no binomial floor — distances, not success rates; the interval the
+    report judges claim 5 with; positive = PI closer to the data), ``fraction_steps_pi_below``
+    (steps where PI's seed-mean curve is below P's) and ``verdict`` of the claim "P - PI > 0"
+    (:func:`latentpi_lite.experiments.claim_rule.claim_verdict`). Needs >= 2 seeds per head.
     """
     check_space(space)
     missing = [method for method in ("latent_pi", "latent_p") if method not in results.methods]
@@ -246,9 +246,7 @@ def compare_heads(results: Fig2Results, space: str, n_resamples: int = 10_000,
             pi_curve = results.curves[(space, letter, kind, "latent_pi")].mean(axis=0)  # (L, T)
             p_curve = results.curves[(space, letter, kind, "latent_p")].mean(axis=0)
             for level_index, level in enumerate(results.levels[kind]):
-                difference = statistics.bootstrap_difference(
-                    p_over_time[:, level_index], pi_over_time[:, level_index],
-                    n_resamples=n_resamples, seed=seed)
+                difference = intervals.welch_difference(p_over_time[:, level_index], pi_over_time[:, level_index])
                 valid = np.isfinite(pi_curve[level_index]) & np.isfinite(p_curve[level_index])
                 rows.append({
                     "space": space, "letter": letter, "noise_kind": kind, "noise_level": float(level),

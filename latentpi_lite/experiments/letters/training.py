@@ -7,7 +7,7 @@ trainer's own pick, best validation -ELBO) and keeps the copy whose letters are 
 model's *validation* sequences (the trainer's held-out split, never trained on):
 
 1. fewest letters that a 1-nearest-neighbour classifier over the validation sequences
-   (:class:`~latentpi_lite.tasks.letters.LetterClassifier`) reads as another letter, then
+   (:class:`~latentpi_lite.tasks.letters.legibility.LetterClassifier`) reads as another letter, then
 2. the lowest mean over letters of the shape error (data units) to the nearest validation
    sample of that letter; ties go to the earlier copy.
 
@@ -26,12 +26,14 @@ import numpy as np
 
 from latentpi_lite.core.model_config import ModelConfig
 from latentpi_lite.core.train import TrainConfig, Trainer
-from latentpi_lite.tasks import letters
+from latentpi_lite.tasks.letters import (
+    legibility as letters_legibility, preprocessing as letters_prep, rollouts as letters_rollouts
+)
 
 SELECTIONS = ("rollout", "trainer")
 
 
-def noise_free_letters(policy, sequences: letters.LetterSequences,
+def noise_free_letters(policy, sequences: letters_prep.LetterSequences,
                        letter_names: tuple[str, ...] | None = None) -> dict[str, np.ndarray]:
     """``{letter: positions (T_letter, 3)}``: each letter written once without noise by ``policy``
     (a :class:`~latentpi_lite.core.policy.SkillPolicy`), for the letter's length in the data."""
@@ -39,12 +41,12 @@ def noise_free_letters(policy, sequences: letters.LetterSequences,
     written = {}
     for letter in letter_names:
         n_steps = int(sequences.lengths[sequences.labels == sequences.letter_key.index(letter)].max())
-        rollouts = letters.rollout_letter(policy, sequences, letter, n_steps, n_rollouts=1, seed=0)
+        rollouts = letters_rollouts.rollout_letter(policy, sequences, letter, n_steps, n_rollouts=1, seed=0)
         written[letter] = rollouts.positions[0]
     return written
 
 
-def writing_score(written: dict[str, np.ndarray], judge: letters.LetterClassifier) -> dict[str, Any]:
+def writing_score(written: dict[str, np.ndarray], judge: letters_legibility.LetterClassifier) -> dict[str, Any]:
     """How ``written`` (:func:`noise_free_letters`) reads to ``judge``: ``n_misread`` (letters it
     classifies as another letter), ``shape_error`` per letter and their ``mean`` (data units), over
     the letters the judge has references for."""
@@ -60,7 +62,7 @@ def writing_score(written: dict[str, np.ndarray], judge: letters.LetterClassifie
 
 
 def fit_letter_model(model_config: ModelConfig, train_config: TrainConfig,
-                     sequences: letters.LetterSequences, *, selection: str = "rollout",
+                     sequences: letters_prep.LetterSequences, *, selection: str = "rollout",
                      snapshot_every_epochs: int = 10, reset_window_on_switch: bool = True) -> Trainer:
     """Train on every sequence (``Trainer.fit(observations, actions, action_mask)``) and keep the
     parameters ``selection`` picks (module docstring), deployed with ``reset_window_on_switch``.
@@ -85,7 +87,7 @@ def fit_letter_model(model_config: ModelConfig, train_config: TrainConfig,
     if selection == "trainer" or not trainer.history.val_indices:
         return trainer
     started = time.perf_counter()
-    judge = letters.LetterClassifier.from_sequences(sequences, trainer.history.val_indices)
+    judge = letters_legibility.LetterClassifier.from_sequences(sequences, trainer.history.val_indices)
     trainer_pick = {name: tensor.clone() for name, tensor in trainer.model.state_dict().items()}
     candidates = [("trainer", trainer_pick)] + sorted(trainer.snapshots.items())
     scored = []

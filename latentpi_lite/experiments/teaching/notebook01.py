@@ -123,17 +123,28 @@ FIGURES = {"01_linear_vs_p.png": linear_vs_p_figure, "01_integrator_bode.png": i
            "01_steady_state.png": steady_state_figure, "01_skill_switch.png": skill_switch_figure}
 
 
-def notebook01_figures(ctx: RunContext) -> StageOutput:
-    """The ``reproduce`` stage: every ``01_*.png`` into ``ctx.figures_dir`` with provenance (no sweep).
-    The profile only coarsens the ``K_I`` grids and the Bode frequency grid (:data:`GRIDS`)."""
-    import matplotlib.pyplot as plt
-
+def write_figure(ctx: RunContext, name: str):
+    """Draw figure ``name`` (one of :data:`FIGURES`) at ``ctx.profile``'s grid sizes (:data:`GRIDS`)
+    and write it into ``ctx.figures_dir`` with provenance: the one writer of each ``01_*.png``
+    (the stage and the notebook call it). Returns ``(figure, path)``."""
     if ctx.profile not in GRIDS:
         raise ValueError(f"profile must be one of {tuple(GRIDS)}, got {ctx.profile!r}")
+    if name not in FIGURES:
+        raise ValueError(f"figure must be one of {list(FIGURES)}, got {name!r}")
+    started = time.perf_counter()
+    figure = FIGURES[name](GRIDS[ctx.profile])
+    return figure, ctx.save_figure(figure, name, wall_time_s=time.perf_counter() - started)
+
+
+def notebook01_figures(ctx: RunContext) -> StageOutput:
+    """The ``reproduce`` stage: every ``01_*.png`` into ``ctx.figures_dir`` with provenance
+    (:func:`write_figure`; no sweep). The profile only coarsens the ``K_I`` grids and the Bode
+    frequency grid (:data:`GRIDS`)."""
+    import matplotlib.pyplot as plt
+
     written = []
-    for name, draw in FIGURES.items():
-        started = time.perf_counter()
-        figure = draw(GRIDS[ctx.profile])
-        written.append(ctx.save_figure(figure, name, wall_time_s=time.perf_counter() - started))
+    for name in FIGURES:
+        figure, path = write_figure(ctx, name)
+        written.append(path)
         plt.close(figure)
     return StageOutput(written)

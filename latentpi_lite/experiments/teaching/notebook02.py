@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -188,17 +189,27 @@ FIGURES = {"02_elbo_curves.png": elbo_figure, "02_segmentation.png": segmentatio
 def notebook02_figures(ctx: RunContext, settings: Notebook02Config | None = None) -> StageOutput:
     """The ``reproduce`` stage: train, evaluate and write notebook 02's four figures, each with its
     provenance and the numbers it shows (:func:`summary`, under ``"results"``)."""
-    import matplotlib.pyplot as plt
-
     settings = notebook02_config(ctx.profile) if settings is None else settings
     started = time.perf_counter()
     results = run_notebook02(settings)
+    return StageOutput(write_figures(ctx, settings, results, started))
+
+
+def write_figures(ctx: RunContext, settings: Notebook02Config, results: dict[str, Any],
+                  started: float | None = None) -> list[Path]:
+    """Draw notebook 02's four figures from ``results`` (:func:`run_notebook02`'s, or the notebook's
+    built cell by cell) and write them into ``ctx.figures_dir``, each with its provenance and the
+    numbers it shows (:func:`summary`, under ``"results"``): the one writer of each ``02_*.png``
+    (the stage and the notebook call it). ``started``: a ``time.perf_counter()`` value for the wall time."""
+    import matplotlib.pyplot as plt
+
     numbers = summary(settings, results)
     written = []
     for name, draw in FIGURES.items():
         figure = draw(settings, results)
-        written.append(ctx.save_figure(figure, name, wall_time_s=time.perf_counter() - started,
+        written.append(ctx.save_figure(figure, name,
+                                       wall_time_s=None if started is None else time.perf_counter() - started,
                                        settings=dataclasses.asdict(settings) | {"task": repr(settings.task)},
                                        results=numbers))
         plt.close(figure)
-    return StageOutput(written)
+    return written

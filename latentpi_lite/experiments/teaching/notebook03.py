@@ -21,25 +21,25 @@ from latentpi_lite.experiments.fetchpush import job as fetchpush_job
 from latentpi_lite.experiments.fetchpush import settings as fs
 from latentpi_lite.experiments.fetchpush import figures as fetchpush_notebook
 from latentpi_lite.experiments.stage import StageOutput
-from latentpi_lite.tasks import fetchpush
+from latentpi_lite.tasks.fetchpush import demonstrations as fetchpush_demos
 
 N_PLOTTED = 8            # demonstrations drawn in each figure (the first ones of the training file)
 
 
 def train_demonstrations(settings: fs.FetchPushSettings, results_dir: str | os.PathLike
-                         ) -> tuple[fetchpush.Demonstrations, Path]:
+                         ) -> tuple[fetchpush_demos.Demonstrations, Path]:
     """The training demonstrations of ``settings`` under ``results_dir`` and their file (collected on
     the first call, afterwards only checked: :func:`~latentpi_lite.experiments.fetchpush.job.ensure_demonstrations`)."""
     path = fetchpush_job.ensure_demonstrations(settings, results_dir)["train"]
-    return fetchpush.load_demonstrations(path), path
+    return fetchpush_demos.load_demonstrations(path), path
 
 
-def paths_figure(demos: fetchpush.Demonstrations, n_episodes: int = N_PLOTTED):
+def paths_figure(demos: fetchpush_demos.Demonstrations, n_episodes: int = N_PLOTTED):
     """``03_demonstration_paths.png``: gripper and block paths (top view) and the gripper's height."""
     return fetchpush_notebook.plot_demonstration_paths(demos, n_episodes=n_episodes)
 
 
-def actions_figure(demos: fetchpush.Demonstrations, n_episodes: int = N_PLOTTED):
+def actions_figure(demos: fetchpush_demos.Demonstrations, n_episodes: int = N_PLOTTED):
     """``03_demonstration_actions.png``: the actions over time and the histogram of all steps."""
     return fetchpush_notebook.plot_demonstration_actions(demos, n_episodes=n_episodes)
 
@@ -56,23 +56,29 @@ def demonstrations_record(demos_path: Path) -> dict[str, str]:
     return {"file": str(shown), "sha256": fetchpush_job.demonstration_hash(demos_path)}
 
 
-def save_figure(figure, name: str, demonstrations: dict[str, str], ctx: RunContext,
-                wall_time_s: float | None = None, n_plotted: int = N_PLOTTED) -> Path:
-    """:meth:`RunContext.save_figure` with the :func:`demonstrations_record` and ``n_plotted``."""
-    return ctx.save_figure(figure, name, wall_time_s=wall_time_s, n_plotted=n_plotted, demonstrations=demonstrations)
+def write_figure(ctx: RunContext, name: str, demos: fetchpush_demos.Demonstrations, demos_path: Path,
+                 n_plotted: int = N_PLOTTED):
+    """Draw figure ``name`` (one of :data:`FIGURES`) of the first ``n_plotted`` of ``demos`` and write
+    it into ``ctx.figures_dir`` with provenance naming the file they come from
+    (:func:`demonstrations_record`) and ``n_plotted``: the one writer of each ``03_*.png`` (the stage
+    and the notebook call it). Returns ``(figure, path)``."""
+    if name not in FIGURES:
+        raise ValueError(f"figure must be one of {list(FIGURES)}, got {name!r}")
+    started = time.perf_counter()
+    figure = FIGURES[name](demos, n_plotted)
+    return figure, ctx.save_figure(figure, name, wall_time_s=time.perf_counter() - started, n_plotted=n_plotted,
+                                   demonstrations=demonstrations_record(demos_path))
 
 
 def notebook03_figures(ctx: RunContext) -> StageOutput:
-    """The ``reproduce`` stage: both ``03_*.png`` with provenance, from the profile's cached
-    training demonstrations (collected first if absent; no sweep)."""
+    """The ``reproduce`` stage: both ``03_*.png`` with provenance (:func:`write_figure`), from the
+    profile's cached training demonstrations (collected first if absent; no sweep)."""
     import matplotlib.pyplot as plt
 
-    started = time.perf_counter()
     demos, demos_path = train_demonstrations(fs.sweep_settings(ctx.profile), ctx.results_dir)
-    shown = demonstrations_record(demos_path)
     written = []
-    for name, draw in FIGURES.items():
-        figure = draw(demos)
-        written.append(save_figure(figure, name, shown, ctx, wall_time_s=time.perf_counter() - started))
+    for name in FIGURES:
+        figure, path = write_figure(ctx, name, demos, demos_path)
+        written.append(path)
         plt.close(figure)
     return StageOutput(written)

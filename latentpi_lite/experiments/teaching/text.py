@@ -18,7 +18,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from latentpi_lite.core import statistics
-from latentpi_lite.pipeline import claim_rule
+from latentpi_lite.experiments import claim_rule
 
 #: The verdicts a comparison can get, in the order the report counts them.
 VERDICT_ORDER = ("reproduced", "not reproduced", claim_rule.UNDERPOWERED, "inconclusive")

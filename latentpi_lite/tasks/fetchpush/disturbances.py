@@ -1,6 +1,6 @@
 """FetchPush disturbances (Table III): actuation bias, actuation drift and sensor offset.
 
-A :class:`Disturbance` is one kind at one level; :func:`~latentpi_lite.tasks.fetchpush.evaluate`
+A :class:`Disturbance` is one kind at one level; :func:`~latentpi_lite.tasks.fetchpush.evaluation.evaluate`
 applies it to a batch of ``B`` episodes with array operations (no loop over episodes):
 
 =================== ============== ===========================================================

@@ -18,9 +18,10 @@ import zipfile
 from collections.abc import Callable
 from pathlib import Path
 
+from latentpi_lite import config
 from latentpi_lite.provenance import atomic_write_bytes, atomic_write_json
 from latentpi_lite.tasks.letters.files import (
-    LETTERS_PATH_ENV_VAR, UCI_ARCHIVE_SHA256, UCI_ARCHIVE_URL, UCI_MAT_FILENAME, UCI_MAT_SHA256,
+    UCI_ARCHIVE_SHA256, UCI_ARCHIVE_URL, UCI_MAT_FILENAME, UCI_MAT_SHA256,
     LettersChecksumError, default_cache_dir,
 )
 from latentpi_lite.tasks.letters.reading import read_letters_mat
@@ -85,7 +86,7 @@ def _fetch_archive(url: str, timeout_s: float) -> bytes:
         raise ConnectionError(
             f"could not download {url}: {error}. Without network access, download the zip "
             f"elsewhere and pass it as url='file:///path/to/the.zip', or point "
-            f"${LETTERS_PATH_ENV_VAR} at its {UCI_MAT_FILENAME}."
+            f"${config.LETTERS_PATH_ENV_VAR} at its {UCI_MAT_FILENAME}."
         ) from error
 
 

@@ -9,12 +9,13 @@ Williams, Toussaint and Storkey, ICANN 2006 / NIPS 2008) comes as one of two fil
 * the official archive ``character+trajectories.zip`` -> ``mixoutALL_shifted.mat`` (2858
   samples), fetched only by an explicit call of
   :func:`~latentpi_lite.tasks.letters.download.download_character_trajectories` into
-  :func:`default_cache_dir`, and read when asked for (path argument or
-  ``$LATENTPI_LETTERS_PATH``) or when the packaged half is missing.
+  :func:`default_cache_dir`, and read when asked for (a path argument: a run context's
+  ``letters_file``, from ``$LATENTPI_LETTERS_PATH``) or when the packaged half is missing.
 
-:func:`find_letters_file` picks the file to load: an explicit path, ``$LATENTPI_LETTERS_PATH``,
-or the first existing one of :func:`known_locations`; when there is none it lists every place it
-looked and how to get the file. Both .mat files have a pinned SHA-256, checked on every read of a
+:func:`find_letters_file` picks the file to load: an explicit path, or the first existing one of
+:func:`known_locations`; when there is none it lists every place it looked and how to get the
+file. The environment is read by :meth:`latentpi_lite.context.RunContext.from_environment`, never
+here. Both .mat files have a pinned SHA-256, checked on every read of a
 file of that name (:data:`KNOWN_SHA256`); the zip's is checked on download.
 """
 
@@ -25,7 +26,7 @@ import os
 from collections.abc import Sequence
 from pathlib import Path
 
-LETTERS_PATH_ENV_VAR = "LATENTPI_LETTERS_PATH"
+from latentpi_lite import config
 
 UCI_ARCHIVE_URL = "https://archive.ics.uci.edu/static/public/175/character+trajectories.zip"
 UCI_MAT_FILENAME = "mixoutALL_shifted.mat"
@@ -70,40 +71,41 @@ def sha256_of_file(path: str | os.PathLike) -> str:
     return digest.hexdigest()
 
 
-def default_cache_dir() -> Path:
+def default_cache_dir(cache_home: str | os.PathLike | None = None) -> Path:
     """Where :func:`download_character_trajectories` puts the official file by default.
 
-    ``$XDG_CACHE_HOME/latentpi/character_trajectories`` (``~/.cache/...`` when unset): outside
-    the repository, so a download never shows up in ``git status``.
+    ``<cache_home>/latentpi/character_trajectories``; ``cache_home``: the user's cache root (a run
+    context's ``cache_home``, ``$XDG_CACHE_HOME``), ``~/.cache`` when None. Outside the
+    repository, so a download never shows up in ``git status``.
     """
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "latentpi" / "character_trajectories"
+    base = Path(cache_home).expanduser() if cache_home is not None else Path.home() / ".cache"
+    return base / "latentpi" / "character_trajectories"
 
 
-def known_locations() -> list[Path]:
+def known_locations(cache_home: str | os.PathLike | None = None) -> list[Path]:
     """The files :func:`find_letters_file` tries, in order, when no path is given.
 
     1. the labelled half shipped with the package (:data:`PACKAGED_HALF_PATH`): when present it
        wins, so what the package computes depends on no file outside the repository;
-    2. the official ``mixoutALL_shifted.mat`` in :func:`default_cache_dir` (present only after an
-       explicit download), used only when the packaged half is missing. To train on the whole
-       data set, point ``$LATENTPI_LETTERS_PATH`` (or the path argument) at it.
+    2. the official ``mixoutALL_shifted.mat`` in :func:`default_cache_dir` of ``cache_home``
+       (present only after an explicit download), used only when the packaged half is missing. To
+       train on the whole data set, point ``$LATENTPI_LETTERS_PATH`` (or the path argument) at it.
     """
-    return [PACKAGED_HALF_PATH, Path(os.path.abspath(default_cache_dir() / UCI_MAT_FILENAME))]
+    return [PACKAGED_HALF_PATH, Path(os.path.abspath(default_cache_dir(cache_home) / UCI_MAT_FILENAME))]
 
 
-def _how_to_get_the_file() -> str:
+def _how_to_get_the_file(cache_home: str | os.PathLike | None = None) -> str:
     return (
-        "To get the data: call latentpi_lite.tasks.letters.download_character_trajectories() (needs "
+        "To get the data: call latentpi_lite.tasks.letters.download.download_character_trajectories() (needs "
         f"network access to {UCI_ARCHIVE_URL}), or download that zip by hand and put its "
-        f"{UCI_MAT_FILENAME} in {default_cache_dir()}; or restore the packaged {LABELLED_HALF_FILENAME} "
+        f"{UCI_MAT_FILENAME} in {default_cache_dir(cache_home)}; or restore the packaged {LABELLED_HALF_FILENAME} "
         f"({PACKAGED_HALF_PATH}, e.g. `git checkout -- latentpi_lite/data`); or point "
-        f"${LETTERS_PATH_ENV_VAR} (or the path argument) at the .mat file."
+        f"${config.LETTERS_PATH_ENV_VAR} (or the path argument) at the .mat file."
     )
 
 
 def _resolve_given(path: Path, origin: str) -> Path:
-    """An explicit path (argument or env var): a .mat file, or a folder holding a known one."""
+    """An explicit path: a .mat file, or a folder holding a known one."""
     path = path.expanduser()
     if path.is_file():
         return path
@@ -124,29 +126,27 @@ def _resolve_given(path: Path, origin: str) -> Path:
 
 
 def find_letters_file(path: str | os.PathLike | None = None, *,
-                      search_locations: Sequence[str | os.PathLike] | None = None) -> Path:
+                      search_locations: Sequence[str | os.PathLike] | None = None,
+                      cache_home: str | os.PathLike | None = None) -> Path:
     """The Character Trajectories ``.mat`` to load.
 
     Precedence: ``path`` (a file, or a folder holding ``mixoutALL_shifted.mat`` or
-    ``trajectories_train.mat``) > ``$LATENTPI_LETTERS_PATH`` (same) > the first existing file of
-    ``search_locations`` (default :func:`known_locations`). An explicit path or env var that does
-    not exist is an error; it never falls back to the known places.
+    ``trajectories_train.mat``; a run context's ``letters_file``) > the first existing file of
+    ``search_locations`` (default :func:`known_locations` of ``cache_home``). An explicit path that
+    does not exist is an error; it never falls back to the known places.
 
     Raises :class:`LettersDataNotFoundError` (a ``FileNotFoundError``) listing every place looked
     at and how to get the file.
     """
-    if path is not None:
+    if path is not None and str(path).strip():
         return _resolve_given(Path(path), f"path={str(path)!r}")
-    from_env = os.environ.get(LETTERS_PATH_ENV_VAR, "").strip()
-    if from_env:
-        return _resolve_given(Path(from_env), f"${LETTERS_PATH_ENV_VAR}={from_env!r}")
-    locations = [Path(p) for p in (known_locations() if search_locations is None else search_locations)]
+    locations = [Path(p) for p in (known_locations(cache_home) if search_locations is None else search_locations)]
     for candidate in locations:
         if candidate.is_file():
             return candidate
     places = "\n".join(f"  - {place}" for place in locations) or "  (no places given)"
     raise LettersDataNotFoundError(
-        f"No Character Trajectories file found (${LETTERS_PATH_ENV_VAR} is unset). Looked at:\n"
-        f"{places}\n" + _how_to_get_the_file(),
+        f"No Character Trajectories file found (no path given, ${config.LETTERS_PATH_ENV_VAR} unset). Looked at:\n"
+        f"{places}\n" + _how_to_get_the_file(cache_home),
         locations,
     )

@@ -269,16 +269,18 @@ def _dataset_from_contents(contents: dict[str, Any], path: Path, sha256: str) ->
     )
 
 
-def load_character_trajectories(path: str | os.PathLike | None = None, *,
-                                check_hash: bool = True) -> LetterDataset:
-    """Find (:func:`find_letters_file`) and read (:func:`read_letters_mat`) the data set."""
-    return read_letters_mat(find_letters_file(path), check_hash=check_hash)
+def load_character_trajectories(path: str | os.PathLike | None = None, *, check_hash: bool = True,
+                                cache_home: str | os.PathLike | None = None) -> LetterDataset:
+    """Find (:func:`find_letters_file`: ``path``, else the known places under ``cache_home``) and
+    read (:func:`read_letters_mat`) the data set."""
+    return read_letters_mat(find_letters_file(path, cache_home=cache_home), check_hash=check_hash)
 
 
 _CHECKED_FILES: set[tuple[str, int, int, int]] = set()
 
 
-def check_letters_file(path: str | os.PathLike | None = None) -> Path:
+def check_letters_file(path: str | os.PathLike | None = None, *,
+                       cache_home: str | os.PathLike | None = None) -> Path:
     """Find (:func:`find_letters_file`) the data file and check that it can be used: it exists,
     its SHA-256 matches the one pinned for its name (:data:`KNOWN_SHA256`) and it reads as a
     Character Trajectories file (:func:`read_letters_mat`). Returns its path.
@@ -287,7 +289,7 @@ def check_letters_file(path: str | os.PathLike | None = None) -> Path:
     listing a sweep's jobs reads the file once. Raises :class:`LettersDataNotFoundError`,
     :class:`LettersChecksumError` or ``ValueError``, each naming the file.
     """
-    found = find_letters_file(path)
+    found = find_letters_file(path, cache_home=cache_home)
     stat = found.stat()
     version = (str(found.resolve()), stat.st_size, stat.st_mtime_ns, stat.st_ino)
     if version not in _CHECKED_FILES:

@@ -1,11 +1,11 @@
 """Headless Chromium for the pages' PNG stills: finding the browser, its version, a screenshot.
 
-:func:`find_chromium` looks at ``$LATENTPI_CHROMIUM``, then for :data:`CHROMIUM_CANDIDATES` on
-``PATH``, and says how to install one when there is none (:data:`CHROMIUM_INSTALL_HINT`);
+:func:`find_chromium` takes the browser it is given (a run context's ``chromium``, from
+``$LATENTPI_CHROMIUM``), else looks for :data:`CHROMIUM_CANDIDATES` on ``PATH``, and says how to install one when there is none (:data:`CHROMIUM_INSTALL_HINT`);
 :func:`render_page_png` screenshots an HTML page with software WebGL; :func:`read_png` reads a
-PNG back. The candidate list is read from the package :mod:`latentpi_lite.tasks.ur5` at call
-time, so ``ur5.CHROMIUM_CANDIDATES = (...)`` (what tests set to pretend there is no browser)
-changes what is tried.
+PNG back. The candidate list is this module's :data:`CHROMIUM_CANDIDATES`, read at call time, so
+setting it (``monkeypatch.setattr(browser, "CHROMIUM_CANDIDATES", ...)``, what tests do to pretend
+there is no browser) changes what is tried.
 """
 
 from __future__ import annotations
@@ -13,7 +13,6 @@ from __future__ import annotations
 import os
 import shutil
 import subprocess
-import sys
 import tempfile
 from pathlib import Path
 
@@ -28,28 +27,19 @@ CHROMIUM_INSTALL_HINT = ("install Debian's chromium (`sudo apt-get install -y --
                          "Chromium or Chrome executable")
 
 
-def _candidates() -> tuple[str, ...]:
-    """:data:`CHROMIUM_CANDIDATES` as the package ``latentpi_lite.tasks.ur5`` holds it now.
-
-    Read there, at call time, rather than from this module, so that setting the name on the package
-    (``monkeypatch.setattr(ur5, "CHROMIUM_CANDIDATES", ...)``) changes what :func:`find_chromium` tries.
-    """
-    return getattr(sys.modules.get(__package__), "CHROMIUM_CANDIDATES", CHROMIUM_CANDIDATES)
-
-
 class MissingBrowserWarning(UserWarning):
     """No Chromium: the pages are written, their PNG stills are not."""
 
 
-def find_chromium() -> Path:
-    """The Chromium executable (``$LATENTPI_CHROMIUM`` or the first of :data:`CHROMIUM_CANDIDATES`
-    on ``PATH``); raises :class:`FileNotFoundError` saying how to install it."""
-    override = os.environ.get("LATENTPI_CHROMIUM")
-    if override:
-        if not Path(override).is_file():
-            raise FileNotFoundError(f"$LATENTPI_CHROMIUM={override!r} is not a file")
-        return Path(override)
-    candidates = _candidates()
+def find_chromium(chromium: str | os.PathLike | None = None) -> Path:
+    """The Chromium executable: ``chromium`` if given (a run context's, ``$LATENTPI_CHROMIUM``), else
+    the first of :data:`CHROMIUM_CANDIDATES` on ``PATH``; raises :class:`FileNotFoundError` saying
+    how to install one (or that the given one is not a file)."""
+    if chromium is not None and str(chromium).strip():
+        if not Path(chromium).is_file():
+            raise FileNotFoundError(f"the Chromium given ({str(chromium)!r}, e.g. $LATENTPI_CHROMIUM) is not a file")
+        return Path(chromium)
+    candidates = CHROMIUM_CANDIDATES
     for candidate in candidates:
         found = shutil.which(candidate)
         if found:
@@ -58,10 +48,10 @@ def find_chromium() -> Path:
         f"no Chromium found on PATH (tried {', '.join(candidates)}): {CHROMIUM_INSTALL_HINT}")
 
 
-def chromium_available() -> bool:
-    """Whether :func:`find_chromium` finds a browser."""
+def chromium_available(chromium: str | os.PathLike | None = None) -> bool:
+    """Whether :func:`find_chromium` finds a browser (``chromium``: the one given, if any)."""
     try:
-        find_chromium()
+        find_chromium(chromium)
     except FileNotFoundError:
         return False
     return True
@@ -69,7 +59,7 @@ def chromium_available() -> bool:
 
 def chromium_version(chromium: str | os.PathLike | None = None) -> str:
     """What the browser says of its version (e.g. ``"Chromium 156.0.8078.73"``), for provenance."""
-    chromium = find_chromium() if chromium is None else Path(chromium)
+    chromium = find_chromium(chromium)
     completed = subprocess.run([str(chromium), "--version"], capture_output=True, text=True, timeout=60)
     version = completed.stdout.strip().splitlines()[0] if completed.stdout.strip() else ""
     return version or f"{chromium.name} (version unknown: exit {completed.returncode})"
@@ -78,8 +68,9 @@ def chromium_version(chromium: str | os.PathLike | None = None) -> str:
 def render_page_png(page: str | os.PathLike, png_path: str | os.PathLike, *,
                     window_size: tuple[int, int] = (800, 600),
                     virtual_time_budget_ms: int | None = 4000, wait_ms: int | None = None,
-                    timeout_s: float = 120.0) -> Path:
-    """Screenshot ``page`` (an HTML file) in headless Chromium into ``png_path`` (atomically).
+                    timeout_s: float = 120.0, chromium: str | os.PathLike | None = None) -> Path:
+    """Screenshot ``page`` (an HTML file) in headless Chromium (``chromium``, else :func:`find_chromium`'s
+    search) into ``png_path`` (atomically).
 
     Flags that render WebGL here (software, SwiftShader): ``--headless --no-sandbox
     --disable-gpu --enable-unsafe-swiftshader`` and no ``--use-gl=swiftshader`` (that gives a blank
@@ -97,7 +88,7 @@ def render_page_png(page: str | os.PathLike, png_path: str | os.PathLike, *,
     if not page.is_file():
         raise FileNotFoundError(f"no page to render: {page}")
     png_path = Path(png_path)
-    chromium = find_chromium()
+    chromium = find_chromium(chromium)
     with tempfile.TemporaryDirectory(prefix="latentpi_chromium_") as scratch:
         shot = Path(scratch) / "shot.png"
         command = [

@@ -132,13 +132,13 @@ def write_page(runs: dict[str, WritingRun], arms: Sequence[ArmDrawing], name: st
                camera_position_m: Sequence[float] | None = None,
                camera_target_m: Sequence[float] | None = None, lift_after_m: float = 0.1,
                still_titles: dict[str, str] | None = None, still_size_px: int = 600,
-               **extra: Any) -> list[Path]:
+               chromium: str | Path | None = None, **extra: Any) -> list[Path]:
     """Draw ``runs`` (arm name -> run) on ``arms``, animate (ending with the pen lifted
     ``lift_after_m``), export ``directory/name`` (.html) and, with ``still_png``, ``name`` with .png: per arm a
     ``still_size_px`` square panel of the finished letters seen from straight above
     (:func:`top_down_camera`; arms and Meshcat's controls hidden), titled ``still_titles[arm]``
-    (default: the arm's label), side by side. Starts and stops its own Meshcat server. Returns the
-    written paths."""
+    (default: the arm's label), side by side, rendered by ``chromium`` (None: found on ``PATH``).
+    Starts and stops its own Meshcat server. Returns the written paths."""
     start = time.perf_counter()
     arm = load_ur5() if arm is None else arm
     drawings = {drawing.name: drawing for drawing in arms}
@@ -177,13 +177,13 @@ def write_page(runs: dict[str, WritingRun], arms: Sequence[ArmDrawing], name: st
                                              command=command)
                     html = still_page.read_text()
                     still_page.write_text(html.replace("</head>", HIDE_CONTROLS_CSS + "</head>", 1))
-                    shot = render_page_png(still_page, Path(scratch) / f"still_{arm_name}.png",
+                    shot = render_page_png(still_page, Path(scratch) / f"still_{arm_name}.png", chromium=chromium,
                                            window_size=(still_size_px, still_size_px))
                     panels.append(read_png(shot))
                     titles.append((still_titles or {}).get(arm_name, drawings[arm_name].label or arm_name))
                 png = _compose_still(panels, titles, page.with_suffix(".png"))
             provenance.write_provenance(png, command=command, wall_time_s=time.perf_counter() - start,
-                                        rendered_from=page.name, renderer=chromium_version(),
+                                        rendered_from=page.name, renderer=chromium_version(chromium),
                                         **extra)
             paths.append(png)
     return paths

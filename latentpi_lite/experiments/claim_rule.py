@@ -14,7 +14,7 @@
   the rule's measured error rates on simulated seeds (normal per-seed values with our per-cell
   stds), seeded and vectorised.
 
-Every test uses the interval of :func:`latentpi_lite.core.statistics.welch_arrays` (its
+Every test uses the interval of :func:`latentpi_lite.core.intervals.welch_arrays` (its
 ``se`` and ``df``), the one the report prints.
 """
 
@@ -27,6 +27,7 @@ import numpy as np
 import scipy.stats
 
 from latentpi_lite.core import statistics
+from latentpi_lite.core import intervals
 
 VERDICTS = ("reproduced", "not reproduced", "inconclusive")
 """What one comparison's interval says (:func:`claim_verdict`)."""
@@ -63,7 +64,7 @@ def _check_claim(direction: str, margin: float) -> float:
 def claim_verdict(diff_result: dict, direction: str = "greater", margin: float = 0.0) -> str:
     """Turn a confidence interval of ``a - b`` into a verdict on a claim about ``a`` versus ``b``.
 
-    ``diff_result`` is what :func:`latentpi_lite.core.statistics.welch_difference` (or
+    ``diff_result`` is what :func:`latentpi_lite.core.intervals.welch_difference` (or
     ``bootstrap_difference``) returns (only ``ci_low`` and ``ci_high`` are read). ``margin >= 0``
     is the tolerance, in the units of the values (e.g.
     percentage points), within which two methods count as equal. The claimed region of
@@ -152,7 +153,7 @@ def _standardised(mean_diff, se, shift: float) -> np.ndarray:
     """``(mean_diff - shift) / se``; +-inf where ``se`` is 0 (0 where the difference is also 0)."""
     d, se = np.asarray(mean_diff, dtype=float) - shift, np.asarray(se, dtype=float)
     with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(se > 0, d / np.where(se > 0, se, 1.0), np.sign(d) * np.inf)
+        return np.where(se > 0, d / np.where(se > 0, se, 1.0), np.where(d == 0, 0.0, np.sign(d) * np.inf))
 
 
 def one_sided_p_values(mean_diff, se, df, direction: str, margin: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
@@ -265,7 +266,7 @@ def simulate_claim(means, stds, n_seeds: Sequence[int], comparisons: Sequence[Si
     p_holds, p_contradicts = [], []
     for c in comparisons:
         floor = n_episodes[c.a] if n_episodes[c.a] == n_episodes[c.b] else None
-        diff, se, df = statistics.welch_arrays(cells[c.a], cells[c.b], floor)
+        diff, se, df = intervals.welch_arrays(cells[c.a], cells[c.b], floor)
         holds, contradicts = one_sided_p_values(diff, se, df, c.direction, c.margin)
         p_holds.append(holds)
         p_contradicts.append(contradicts)
