@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from latentpi_lite import validate
+
 QUICK_ENV_VAR = "LATENTPI_QUICK"
 PROFILE_ENV_VAR = "LATENTPI_PROFILE"
 #: quick: CI-sized, every code path; full: the committed results, sized for about an hour on a
@@ -45,8 +47,7 @@ def set_seed(seed: int) -> None:
 @contextlib.contextmanager
 def torch_threads(n: int):
     """Run a block with ``n`` torch intra-op CPU threads, then restore the count it had."""
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
-        raise ValueError(f"torch thread count must be an int >= 1, got {n!r}")
+    validate.check_count(n, "torch thread count", 1)
     import torch  # local, as in set_seed
 
     before = torch.get_num_threads()

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from latentpi_lite import config, provenance
+from latentpi_lite import validate
 
 
 @dataclasses.dataclass(frozen=True)
@@ -48,7 +49,7 @@ class RunContext:
     def __post_init__(self) -> None:
         if self.profile not in config.PROFILE_NAMES:
             raise ValueError(f"profile {self.profile!r}: expected one of {', '.join(config.PROFILE_NAMES)}")
-        if isinstance(self.n_jobs, bool) or not isinstance(self.n_jobs, int) or self.n_jobs == 0:
+        if not validate.is_int(self.n_jobs) or self.n_jobs == 0:
             raise ValueError(f"n_jobs must be a non-zero int (-1 = all cores), got {self.n_jobs!r}")
         if not isinstance(self.backend, str) or not self.backend:
             raise ValueError(f"backend must be a joblib backend name, got {self.backend!r}")

@@ -39,3 +39,8 @@ def folder_argument(value: Any, what: str) -> Path:
     if path.exists() and not path.is_dir():
         raise ValueError(f"{what} {path} exists and is not a folder")
     return path
+
+
+def is_number(value: Any) -> bool:
+    """Whether ``value`` is a real number (Python or numpy int or float), and not a bool."""
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))

@@ -38,6 +38,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from latentpi_lite import validate
+
 # torch (for the window sums) and scipy.signal are imported inside the functions that need them,
 # so importing the control side for its algebra stays light.
 
@@ -132,7 +134,7 @@ def window_integral(latent_history: np.ndarray, goal: np.ndarray, window: int) -
     """
     from latentpi_lite.core.integrator import window_sums
 
-    window = _check_window(window)
+    window = validate.check_count(window, "window", 1)
     latent_history, goal = _check_history(latent_history, goal)
     error = goal[..., None, :] - latent_history                       # (..., T, d)
     error_sums, _ = window_sums(error, window)
@@ -157,7 +159,7 @@ def leaky_integral(latent_history: np.ndarray, goal: np.ndarray, leak: float) ->
     """
     from scipy.signal import lfilter
 
-    leak = _check_leak(leak)
+    leak = check_leak(leak)
     latent_history, goal = _check_history(latent_history, goal)
     error = goal[..., None, :] - latent_history
     return lfilter([1.0 - leak], [1.0, -leak], error, axis=-2)
@@ -175,7 +177,9 @@ def _switch_terms(skill_labels: np.ndarray, reset: bool) -> np.ndarray:
     return np.broadcast_to(steps + 1, skill_labels.shape)
 
 
-def _check_switching(latent_history, skill_labels, goal_table):
+def check_switching(latent_history, skill_labels, goal_table):
+    """A switching loop's inputs as arrays: ``latent_history (T, d)``, ``skill_labels (T,)`` ints in
+    ``goal_table``'s rows, ``goal_table (C, d)``; ValueError naming the first bad one."""
     latent_history = np.asarray(latent_history, dtype=float)
     skill_labels = np.asarray(skill_labels)
     goal_table = np.asarray(goal_table, dtype=float)
@@ -224,8 +228,8 @@ def switching_window_integral(latent_history: np.ndarray, skill_labels: np.ndarr
     """
     from latentpi_lite.core.integrator import switch_starts, window_sums
 
-    window = _check_window(window)
-    latent_history, skill_labels, goal_table = _check_switching(latent_history, skill_labels, goal_table)
+    window = validate.check_count(window, "window", 1)
+    latent_history, skill_labels, goal_table = check_switching(latent_history, skill_labels, goal_table)
     goals = goal_table[skill_labels]                                             # (..., T, d)
     starts = switch_starts(skill_labels) if reset else None
     latent_sum, terms = window_sums(latent_history, window, starts=starts)       # (..., T, d), (..., T)
@@ -244,8 +248,8 @@ def switching_leaky_integral(latent_history: np.ndarray, skill_labels: np.ndarra
     """
     from scipy.signal import lfilter
 
-    leak = _check_leak(leak)
-    latent_history, skill_labels, goal_table = _check_switching(latent_history, skill_labels, goal_table)
+    leak = check_leak(leak)
+    latent_history, skill_labels, goal_table = check_switching(latent_history, skill_labels, goal_table)
     goals = goal_table[skill_labels]
     terms = _switch_terms(skill_labels, reset)                             # (..., T)
     filtered = lfilter([1.0], [1.0, -leak], latent_history, axis=-2)            # F_t
@@ -261,14 +265,9 @@ def switching_leaky_integral(latent_history: np.ndarray, skill_labels: np.ndarra
 # Input checks
 # ---------------------------------------------------------------------------------------------
 
-def _check_window(window) -> int:
-    if isinstance(window, bool) or not isinstance(window, (int, np.integer)) or window < 1:
-        raise ValueError(f"window must be an int >= 1, got {window!r}")
-    return int(window)
-
-
-def _check_leak(leak) -> float:
-    if isinstance(leak, bool) or not isinstance(leak, (int, float, np.floating, np.integer)):
+def check_leak(leak) -> float:
+    """``float(leak)`` for a leaky integrator's leak in [0, 1), else ValueError naming it."""
+    if not validate.is_number(leak):
         raise ValueError(f"leak must be a float in [0, 1), got {leak!r}")
     if not 0.0 <= float(leak) < 1.0:
         raise ValueError(f"leak must be in [0, 1) (1 would be a true integrator), got {leak!r}")
@@ -285,4 +284,3 @@ def _check_history(latent_history, goal) -> tuple[np.ndarray, np.ndarray]:
             f"goal last dim {goal.shape} does not match latent_history (..., T, d) = {latent_history.shape}"
         )
     return latent_history, goal
-

@@ -12,7 +12,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from latentpi_lite.core.control_algebra import (_check_leak, _check_switching, _check_window,
+from latentpi_lite import validate
+from latentpi_lite.core.control_algebra import (check_leak, check_switching,
                                                 switching_leaky_integral, switching_window_integral)
 
 # python-control is imported inside the functions that need it: it alone takes seconds to import.
@@ -30,7 +31,7 @@ def window_integrator_tf(window: int, dt: float = 1):
     """
     import control as ct
 
-    window = _check_window(window)
+    window = validate.check_count(window, "window", 1)
     denominator = np.zeros(window)
     denominator[0] = 1.0
     return ct.tf(np.full(window, 1.0 / window), denominator, dt)
@@ -40,7 +41,7 @@ def leaky_integrator_tf(leak: float, dt: float = 1):
     """The leaky average ``(1 - lambda) q / (q - lambda)``: one pole at ``lambda``, DC gain 1."""
     import control as ct
 
-    leak = _check_leak(leak)
+    leak = check_leak(leak)
     return ct.tf([1.0 - leak, 0.0], [1.0, -leak], dt)
 
 
@@ -82,16 +83,16 @@ class LatentController:
             raise ValueError(f"integrator must be one of {_INTEGRATORS}, got {self.integrator!r}")
         for name in ("kp", "ki"):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
+            if not validate.is_number(value) \
                     or not math.isfinite(value):
                 raise ValueError(f"{name} must be a finite number, got {value!r}")
         if self.integrator == "window":
-            _check_window(self.window)
+            validate.check_count(self.window, "window", 1)
         elif self.window is not None:
             raise ValueError(f"window={self.window!r} is only used by integrator='window', "
                              f"not {self.integrator!r}")
         if self.integrator == "leaky":
-            _check_leak(self.leak)
+            check_leak(self.leak)
         elif self.leak is not None:
             raise ValueError(f"leak={self.leak!r} is only used by integrator='leaky', not {self.integrator!r}")
         if self.integrator == "none" and self.ki != 0:
@@ -255,7 +256,8 @@ def spectral_radius(plant: LatentPlant, controller: LatentController) -> float:
     return float(np.max(np.abs(closed_loop_poles(plant, controller))))
 
 
-def _require_stable(plant: LatentPlant, controller: LatentController) -> None:
+def require_stable(plant: LatentPlant, controller: LatentController) -> None:
+    """ValueError naming the loop unless ``plant`` with ``controller`` is stable (spectral radius < 1)."""
     radius = spectral_radius(plant, controller)
     if not radius < 1.0:
         raise ValueError(f"the loop {plant.label} with {controller.label} is unstable "
@@ -270,7 +272,7 @@ def steady_state_offset(plant: LatentPlant, controller: LatentController,
     ``d / C(1)`` for the integrator plant (``P(1) = inf``) and 0 when ``C(1) = inf`` (true PI).
     Raises ValueError if the loop is unstable.
     """
-    _require_stable(plant, controller)
+    require_stable(plant, controller)
     plant_dc, controller_dc = plant.dc_gain(), controller.dc_gain()
     if math.isinf(controller_dc):
         return 0.0
@@ -299,7 +301,7 @@ def ramp_tracking_error(plant: LatentPlant, controller: LatentController, ramp_r
     (``e_inf = inf``, the error grows without bound) unless true PI, where ``K_v = K_I P(1)``.
     Raises ValueError if the loop is unstable.
     """
-    _require_stable(plant, controller)
+    require_stable(plant, controller)
     _, plant_b = plant.difference_equation()
     controller_dc = controller.dc_gain()
     ramp_rate = float(ramp_rate)
@@ -338,8 +340,7 @@ def simulate_loop(plant: LatentPlant, controller: LatentController, steps: int,
     ``t = 0``) or arrays of shape ``(steps,)``."""
     import control as ct
 
-    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 2:
-        raise ValueError(f"steps must be an int >= 2, got {steps!r}")
+    validate.check_count(steps, "steps", 2)
     goal_signal = _signal(goal, steps, "goal")
     disturbance_signal = _signal(disturbance, steps, "disturbance")
     loop = closed_loop(plant, controller)
@@ -383,7 +384,7 @@ def scaled_integral_feature(controller: LatentController, latent_history: np.nda
     if controller.integrator == "true":
         horizon = latent_history.shape[-2]
         return horizon * switching_window_integral(latent_history, skill_labels, goal_table, horizon, reset)
-    _check_switching(latent_history, skill_labels, goal_table)
+    check_switching(latent_history, skill_labels, goal_table)
     return np.zeros_like(latent_history)
 
 
@@ -415,7 +416,7 @@ def simulate_switching_loop(plant: LatentPlant, controller: LatentController, go
     if goal_table.ndim != 2:
         raise ValueError(f"goal_table must have shape (n_skills, d), got {goal_table.shape}")
     steps, latent_dim = skill_labels.shape[0], goal_table.shape[1]
-    _check_switching(np.zeros((steps, latent_dim)), skill_labels, goal_table)
+    check_switching(np.zeros((steps, latent_dim)), skill_labels, goal_table)
     disturbance = np.asarray(disturbance, dtype=float)
     if disturbance.shape not in ((), (latent_dim,), (steps, latent_dim)):
         raise ValueError(f"disturbance must be a scalar, ({latent_dim},) or ({steps}, {latent_dim}), "

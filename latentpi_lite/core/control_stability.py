@@ -14,7 +14,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from latentpi_lite.core.control_loops import (LatentController, LatentPlant, _require_stable,
+from latentpi_lite.core.control_loops import (LatentController, LatentPlant, require_stable,
                                               characteristic_polynomial, simulate_loop)
 
 
@@ -88,7 +88,7 @@ def step_metrics(plant: LatentPlant, controller: LatentController, steps: int,
     simulated step, so a slow response that has not arrived within ``steps`` shows as
     ``settling_step=None``. Raises ValueError if the loop is unstable.
     """
-    _require_stable(plant, controller)
+    require_stable(plant, controller)
     if not 0.0 < band < 1.0:
         raise ValueError(f"band must be in (0, 1), got {band!r}")
     loop_dc = controller.dc_gain() * plant.dc_gain()

@@ -33,11 +33,12 @@ from typing import Any
 import numpy as np
 import torch
 
+from latentpi_lite import validate
+
 
 def check_window(window: Any) -> int:
     """``window`` as an int ``W >= 1``, else ``ValueError`` naming it."""
-    if isinstance(window, bool) or not isinstance(window, (int, np.integer)) or window < 1:
-        raise ValueError(f"window must be an int >= 1, got {window!r}")
+    validate.check_count(window, "window", 1)
     return int(window)
 
 

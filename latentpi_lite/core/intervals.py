@@ -20,6 +20,7 @@ from typing import Callable
 import numpy as np
 import scipy.stats
 
+from latentpi_lite import validate
 from latentpi_lite.core import statistics
 
 
@@ -38,7 +39,7 @@ INTERVAL_DESCRIPTION = ("unequal-variance (Welch) t interval of the difference o
 def binomial_variance_percent(mean_percent, n_episodes: int):
     """Variance (points^2) of one model's success % over ``n_episodes`` Bernoulli episodes at rate
     ``mean_percent`` (clipped to [0, 100]): ``m (100 - m) / n``; array in, array out."""
-    n_episodes = statistics.check_count(n_episodes, "n_episodes", 1)
+    n_episodes = validate.check_count(n_episodes, "n_episodes", 1)
     m = np.clip(np.asarray(mean_percent, dtype=float), 0.0, 100.0)
     return m * (100.0 - m) / n_episodes
 
@@ -141,9 +142,9 @@ def simulate_success_percent(rng: np.random.Generator, success: float, seed_std_
     shapes = beta_shapes(success, seed_std_points)
     if shapes is None:
         raise ValueError(f"seed std {seed_std_points!r} points is too wide for success {success!r} (see beta_shapes)")
-    size = (statistics.check_count(n_repeats, "n_repeats", 1), statistics.check_count(n_seeds, "n_seeds", 1))
+    size = (validate.check_count(n_repeats, "n_repeats", 1), validate.check_count(n_seeds, "n_seeds", 1))
     rates = np.full(size, float(success)) if seed_std_points == 0 else rng.beta(*shapes, size=size)
-    return 100.0 * rng.binomial(statistics.check_count(n_episodes, "n_episodes", 1), rates) / n_episodes
+    return 100.0 * rng.binomial(validate.check_count(n_episodes, "n_episodes", 1), rates) / n_episodes
 
 
 def interval_coverage(interval: Callable, n_seeds: int, n_repeats: int = 4000, seed: int = 0,
@@ -154,7 +155,7 @@ def interval_coverage(interval: Callable, n_seeds: int, n_repeats: int = 4000, s
     ``mean(a) - mean(b)``. ``n_seeds`` per arm, ``n_repeats`` simulated experiments per
     configuration, drawn from ``np.random.default_rng([seed, n_seeds])``. Returns ``(G,)`` shares.
     """
-    rng = np.random.default_rng([seed, statistics.check_count(n_seeds, "n_seeds", 2)])
+    rng = np.random.default_rng([seed, validate.check_count(n_seeds, "n_seeds", 2)])
     shares = []
     for pa, sa, pb, sb in coverage_grid():
         a = simulate_success_percent(rng, pa, sa, n_seeds, n_repeats, n_episodes)
@@ -259,7 +260,7 @@ def pooled_coverage_summary(seeds: Sequence[int] = COVERAGE_SEEDS, n_repeats: in
     summary = {}
     weights = np.concatenate([np.full(POOLED_STRATA, 1.0 / POOLED_STRATA), np.full(POOLED_STRATA, -1.0 / POOLED_STRATA)])
     for n in seeds:
-        rng = np.random.default_rng([seed, statistics.check_count(n, "n_seeds", 2), 1])
+        rng = np.random.default_rng([seed, validate.check_count(n, "n_seeds", 2), 1])
         shares = []
         for _ in range(POOLED_DRAWS):
             configs = [grid[i] for i in rng.choice(len(grid), POOLED_STRATA, replace=False)]

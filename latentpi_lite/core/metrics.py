@@ -19,6 +19,7 @@ import numpy as np
 import scipy.linalg
 
 from latentpi_lite.core.statistics import as_finite_array
+from latentpi_lite import validate
 
 __all__ = ["success_rate", "robustness_auc", "frechet_distance_from_stats", "gaussian_frechet_distance",
            "frechet_distance_per_step"]
@@ -309,7 +310,7 @@ def frechet_distance_per_step(x, y, x_mask=None, y_mask=None, squared: bool = Tr
     squared by default). Padded entries are ignored whatever they hold (NaN padding is fine).
     Sequences of different lengths must first be padded (or cut) to a common ``T``.
     """
-    if isinstance(min_samples, bool) or not isinstance(min_samples, (int, np.integer)) or min_samples < 2:
+    if not validate.is_int(min_samples) or min_samples < 2:
         raise ValueError(f"min_samples must be an int >= 2 (a covariance needs 2 samples), got {min_samples!r}")
     method = _check_method(method)
     x, x_mask = _check_sequences(x, x_mask, "x")

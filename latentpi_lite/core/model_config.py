@@ -14,6 +14,8 @@ from typing import Any
 
 import numpy as np
 
+from latentpi_lite import validate
+
 HEADS = ("pi", "p", "mdn", "bc")
 LATENT_HEADS = ("pi", "p")           # trained on the ELBO (decoder + KL terms)
 MIXTURE_HEADS = ("pi", "p", "mdn")   # have a skill library and a switcher
@@ -54,8 +56,7 @@ class ModelConfig:
         for name in ("obs_dim", "act_dim", "latent_dim", "n_skills", "integral_window",
                      "lstm_hidden", "n_latent_samples"):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-                raise ValueError(f"{name} must be an int >= 1, got {value!r}")
+            validate.check_count(value, f"{name}", 1)
         if not isinstance(self.head, str) or self.head not in HEADS:
             raise ValueError(f"head must be one of {HEADS}, got {self.head!r}")
         for name in ("encoder_hidden", "decoder_hidden"):
@@ -63,7 +64,7 @@ class ModelConfig:
             # A bare int (encoder_hidden=8) or a string would otherwise fail deep inside tuple().
             if not isinstance(widths, (tuple, list)):
                 raise ValueError(f"{name} must be a tuple of layer widths such as (256, 256), got {widths!r}")
-            if any(isinstance(w, bool) or not isinstance(w, (int, np.integer)) or w < 1 for w in widths):
+            if any(not validate.is_int(w) or w < 1 for w in widths):
                 raise ValueError(f"{name} must be positive ints, got {tuple(widths)!r}")
             object.__setattr__(self, name, tuple(int(w) for w in widths))
         for name in ("use_lstm", "window_reset_in_training"):
@@ -79,7 +80,7 @@ class ModelConfig:
         if isinstance(floor, bool) or not (isinstance(floor, (int, float)) and math.isfinite(floor) and floor >= 0):
             raise ValueError(f"normalizer_std_floor must be a float >= 0, got {floor!r}")
         k = self.categorical_obs_dims
-        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 0 <= k <= self.obs_dim:
+        if not validate.is_int(k) or not 0 <= k <= self.obs_dim:
             raise ValueError(f"categorical_obs_dims must be an int in 0..obs_dim={self.obs_dim}, got {k!r}")
         if k == 1:
             raise ValueError("categorical_obs_dims=1 is a one-class categorical; use 0 or >= 2")

@@ -13,6 +13,7 @@ import torch
 from latentpi_lite.core.inputs import as_float_tensor
 from latentpi_lite.core.integrator import RollingWindow
 from latentpi_lite.core.model_config import ModelConfig
+from latentpi_lite import validate
 
 
 class SkillModel(Protocol):
@@ -67,8 +68,7 @@ class SkillPolicy:
 
     def reset(self, batch_size: int) -> None:
         """Start ``batch_size`` fresh rollouts: empty windows, no previous skill, zero LSTM state."""
-        if isinstance(batch_size, bool) or not isinstance(batch_size, (int, np.integer)) or batch_size < 1:
-            raise ValueError(f"batch_size must be an int >= 1, got {batch_size!r}")
+        validate.check_count(batch_size, "batch_size", 1)
         cfg, device = self.model.cfg, self._device()
         self.batch_size = int(batch_size)
         self._window = RollingWindow(self.batch_size, cfg.integral_window, cfg.latent_dim, device)

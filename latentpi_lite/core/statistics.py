@@ -26,6 +26,8 @@ import numpy as np
 import scipy.optimize
 import scipy.stats
 
+from latentpi_lite import validate
+
 # Bootstrap resamples are drawn in chunks of at most this many indices, so 10_000 resamples of a
 # large sample do not allocate one huge index array.
 _BOOTSTRAP_CHUNK_ELEMENTS = 4_000_000
@@ -60,15 +62,8 @@ def check_confidence(confidence: float) -> float:
     return _check_probability(confidence, "confidence")
 
 
-def check_count(value: int, name: str, minimum: int) -> int:
-    """``int(value)`` if an int >= ``minimum`` (not a bool), else ValueError naming ``name``."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-        raise ValueError(f"{name} must be an int >= {minimum}, got {value!r}")
-    return int(value)
-
-
 def _check_n_resamples(n_resamples: int) -> int:
-    return check_count(n_resamples, "n_resamples", 1)
+    return validate.check_count(n_resamples, "n_resamples", 1)
 
 
 # --------------------------------------------------------------------------- over seeds
@@ -111,7 +106,7 @@ def bootstrap_resample_indices(n: int, n_resamples: int, rng: np.random.Generato
     ``b``) draws from ``rng = np.random.default_rng(seed)``; pass them back as
     ``resample_indices`` to bootstrap on chosen resamples (e.g. the ones scipy drew).
     """
-    n = check_count(n, "n", 1)
+    n = validate.check_count(n, "n", 1)
     n_resamples = _check_n_resamples(n_resamples)
     if not isinstance(rng, np.random.Generator):
         raise ValueError(f"rng must be a np.random.Generator, got {type(rng).__name__}")
@@ -301,7 +296,7 @@ def two_sample_power(effect_size: float, n_a: int, n_b: int, alpha: float = 0.05
     """
     if not (isinstance(effect_size, (int, float, np.floating)) and np.isfinite(effect_size)):
         raise ValueError(f"effect_size must be a finite number, got {effect_size!r}")
-    n_a, n_b = check_count(n_a, "n_a", 2), check_count(n_b, "n_b", 2)
+    n_a, n_b = validate.check_count(n_a, "n_a", 2), validate.check_count(n_b, "n_b", 2)
     alpha = _check_probability(alpha, "alpha")
     df = _power_df(n_a, n_b, df_rule)
     noncentrality = abs(float(effect_size)) / np.sqrt(1 / n_a + 1 / n_b)
@@ -349,7 +344,7 @@ def seeds_to_detect(difference: float, std: float, power: float = 0.8, alpha: fl
     if std < 0:
         raise ValueError(f"std must be >= 0, got {std!r}")
     power = _check_probability(power, "power")
-    max_seeds = check_count(max_seeds, "max_seeds", 2)
+    max_seeds = validate.check_count(max_seeds, "max_seeds", 2)
     if difference == 0:
         return None
     if std == 0:

@@ -38,6 +38,7 @@ from latentpi_lite.core.inputs import check_sequences
 from latentpi_lite.core.model import SwitchingSkillModel
 from latentpi_lite.core.model_config import ModelConfig
 from latentpi_lite.core.policy import SkillPolicy
+from latentpi_lite import validate
 
 _FORMAT = "latentpi_lite.trainer/1"
 SELECT_BY = ("loss", "action")
@@ -460,7 +461,7 @@ def _check_snapshots(snapshots: Sequence[int]) -> set[int]:
         raise ValueError(f"snapshots must be a sequence of update counts, got {snapshots!r}")
     counts = list(snapshots)
     for count in counts:
-        if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 1:
+        if not validate.is_int(count) or count < 1:
             raise ValueError(f"snapshots must be update counts >= 1, got {count!r} in {counts!r}")
     return {int(count) for count in counts}
 

@@ -78,6 +78,12 @@ class Method:
         """False for BC (one Gaussian head, ``n_skills`` is None in its jobs)."""
         return self.reported_n_skills is not None
 
+    @property
+    def has_encoder(self) -> bool:
+        """True for the ELBO-trained latent heads (latent P, PI): an encoder maps observations to a
+        latent state (what the training study's encoder-gradient probe measures)."""
+        return set(_ELBO) <= set(self.reads)
+
     def model_config(self, model: ModelConfig, n_skills: int | None) -> ModelConfig:
         """The ModelConfig this method's jobs train: ``model`` (the settings' model) with the
         method's head and C (1 without skills, ``n_skills`` None), and :data:`NEUTRAL_MODEL`'s

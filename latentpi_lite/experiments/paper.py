@@ -24,6 +24,8 @@ import os
 from pathlib import Path
 from typing import Any, Sequence
 
+from latentpi_lite import validate
+
 DATA_DIR = Path(__file__).resolve().parents[1] / "data"
 #: The file read when a function's ``path`` is None (another file, e.g. a copy, must still have
 #: the pinned hash).
@@ -64,7 +66,7 @@ def _check_table(path: Path, table: str, entry: str, spec: Any, shape: Shape) ->
     rows, columns = shape
     found = spec["columns"]
     for column in found:
-        if isinstance(column, bool) or not isinstance(column, (int, float)) or not math.isfinite(column):
+        if not validate.is_number(column) or not math.isfinite(column):
             raise ValueError(f"{path}: {entry} ({table}): column {column!r} is not a finite number")
     if len(set(map(float, found))) != len(found):
         raise ValueError(f"{path}: {entry} ({table}): columns {found} repeat a column")

@@ -115,7 +115,7 @@ class Job:
                 )
         if self.n_skills is not None and not (validate.is_int(self.n_skills) and self.n_skills >= 1):
             raise ValueError(f"Job.n_skills must be None or an int >= 1, got {self.n_skills!r}")
-        if isinstance(self.data_fraction, bool) or not isinstance(self.data_fraction, (int, float, np.number)):
+        if not validate.is_number(self.data_fraction):
             raise ValueError(f"Job.data_fraction must be a number in (0, 1], got {self.data_fraction!r}")
         if not 0.0 < float(self.data_fraction) <= 1.0:
             raise ValueError(f"Job.data_fraction must be in (0, 1], got {self.data_fraction!r}")

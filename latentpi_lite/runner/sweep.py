@@ -226,11 +226,11 @@ def _check_run_arguments(job_fn, results_dir, n_jobs, backend, check_result, cla
         raise ValueError(f"job_fn must be callable, got {job_fn!r}")
     if check_result is not None and not callable(check_result):
         raise ValueError(f"check_result must be callable or None, got {check_result!r}")
-    if isinstance(n_jobs, bool) or not isinstance(n_jobs, int) or n_jobs == 0:
+    if not validate.is_int(n_jobs) or n_jobs == 0:
         raise ValueError(f"n_jobs must be a non-zero int (joblib convention, -1 = all cores), got {n_jobs!r}")
     if not isinstance(backend, str) or not backend:
         raise ValueError(f"backend must be a joblib backend name, got {backend!r}")
-    if isinstance(claim_timeout_s, bool) or not isinstance(claim_timeout_s, (int, float)) \
+    if not validate.is_number(claim_timeout_s) \
             or not claim_timeout_s > 0:
         raise ValueError(f"claim_timeout_s must be a positive number of seconds, got {claim_timeout_s!r}")
     if log is not None and not isinstance(log, list):

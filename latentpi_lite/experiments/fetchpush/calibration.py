@@ -49,6 +49,7 @@ from latentpi_lite.experiments.stage import StageOutput
 from latentpi_lite.runner import sweep
 from latentpi_lite.runner.jobs import Job
 from latentpi_lite.tasks.fetchpush import env as fetchpush_env, evaluation as fetchpush_eval
+from latentpi_lite import validate
 
 #: Dense candidate levels (training-std units): 0 to 1.2 in steps of 0.02. The scripted expert,
 #: which reads positions only, falls from 100 % to 8 % between 0.03 and 0.12 of the positions' std.
@@ -119,6 +120,20 @@ def calibrate_noise_grid(candidate_levels, bc_success_percent, n_levels: int = N
     no grid within ``tolerance`` of the target) is returned in ``problems`` beside the nearest
     grid, not raised, so a run on tiny settings still reports. Bad input raises ValueError.
     """
+    candidates, success = _checked_inputs(candidate_levels, bc_success_percent, n_levels)
+    target = paper_bc_ratio() if target_ratio is None else float(target_ratio)
+    mean = success.mean(axis=0)
+    options = _grid_options(candidates, mean, int(n_levels))
+    chosen, problems = _choose_option(options, candidates, mean[0], target, min_first_fraction, tolerance)
+    return NoiseGridChoice(levels=tuple(float(level) for level in candidates[chosen[1]]), auc_ratio=float(chosen[2]),
+                           target_ratio=target, first_level_fraction=float(chosen[3]),
+                           candidates=tuple(float(level) for level in candidates),
+                           bc_mean=tuple(float(value) for value in mean), problems=tuple(problems))
+
+
+def _checked_inputs(candidate_levels, bc_success_percent, n_levels) -> tuple[np.ndarray, np.ndarray]:
+    """The candidates ``(D,)`` (increasing, from 0) and BC's success ``(S, D)`` in [0, 100], checked;
+    ValueError naming the bad one (``n_levels`` too)."""
     candidates = fetchpush_eval.check_noise_levels(candidate_levels)
     if candidates[0] != 0.0:
         raise ValueError(f"candidate_levels must start at 0, got {candidate_levels!r}")
@@ -126,20 +141,32 @@ def calibrate_noise_grid(candidate_levels, bc_success_percent, n_levels: int = N
     if success.ndim != 2 or success.shape[1] != len(candidates) or np.any(success < 0) or np.any(success > 100):
         raise ValueError(f"bc_success_percent must be (n_seeds, {len(candidates)}) rates in [0, 100], "
                          f"got shape {success.shape}, values in [{success.min()}, {success.max()}]")
-    if isinstance(n_levels, bool) or not isinstance(n_levels, (int, np.integer)) or not 2 <= n_levels <= len(candidates):
+    if not validate.is_int(n_levels) or not 2 <= n_levels <= len(candidates):
         raise ValueError(f"n_levels must be an int in [2, {len(candidates)}], got {n_levels!r}")
-    target = paper_bc_ratio() if target_ratio is None else float(target_ratio)
-    mean = success.mean(axis=0)
+    return candidates, success
+
+
+def _grid_options(candidates: np.ndarray, mean: np.ndarray, n_levels: int) -> list[tuple]:
+    """Every grid of ``n_levels`` levels up to each candidate top: ``(top, indices, BC's AUC / clean,
+    BC's first-level success / clean)`` (NaN ratios when BC's clean success is 0)."""
     clean = mean[0]
-    options = []                    # (top, indices, ratio, first-level fraction)
+    options = []
     for top in range(1, len(candidates)):
-        indices = grid_indices(candidates, top, int(n_levels))
+        indices = grid_indices(candidates, top, n_levels)
         if indices is None:
             continue
         ratio = metrics.robustness_auc(candidates[indices], mean[indices]) / clean if clean > 0 else float("nan")
         options.append((top, indices, ratio, mean[indices[1]] / clean if clean > 0 else float("nan")))
     if not options:
         raise ValueError(f"{len(candidates)} candidates cannot hold a grid of {n_levels} distinct levels")
+    return options
+
+
+def _choose_option(options: list[tuple], candidates: np.ndarray, clean: float, target: float,
+                   min_first_fraction: float, tolerance: float) -> tuple[tuple, list[str]]:
+    """The rule on :func:`_grid_options`: among the grids whose first level keeps at least
+    ``min_first_fraction`` of BC's clean success, the ratio nearest ``target`` (ties: the smaller
+    top); with what the data does not allow as problems (sentences), not errors."""
     problems = []
     feasible = [option for option in options if option[3] >= min_first_fraction]
     if clean <= 0:
@@ -156,10 +183,7 @@ def calibrate_noise_grid(candidate_levels, bc_success_percent, n_levels: int = N
                      if options[-1][2] > target else "no grid comes nearer")
             problems.append(f"BC's AUC / clean is {chosen[2]:.3f}, more than {tolerance} from the target "
                             f"{target:.3f}: {where}")
-    return NoiseGridChoice(levels=tuple(float(level) for level in candidates[chosen[1]]), auc_ratio=float(chosen[2]),
-                           target_ratio=target, first_level_fraction=float(chosen[3]),
-                           candidates=tuple(float(level) for level in candidates),
-                           bc_mean=tuple(float(value) for value in mean), problems=tuple(problems))
+    return chosen, problems
 
 
 # --------------------------------------------------------------------------------------------

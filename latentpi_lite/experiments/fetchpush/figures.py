@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from latentpi_lite.experiments import methods
+from latentpi_lite import validate
 from latentpi_lite.tasks.fetchpush import (
     demonstrations as fetchpush_demos, env as fetchpush_env, evaluation as fetchpush_eval
 )
@@ -76,7 +77,7 @@ class RandomPolicy:
     there). Same seed and same calls -> same actions."""
 
     def __init__(self, seed: int = 0):
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        if not validate.is_int(seed) or seed < 0:
             raise ValueError(f"seed must be a non-negative int, got {seed!r}")
         self.rng = np.random.default_rng(int(seed))
 

@@ -190,7 +190,7 @@ def run_study_job(job: Job, results_dir: str | os.PathLike) -> dict:
     settings = replace_fields(settings, {"train.max_epochs": epochs, "train.patience": epochs})
 
     gradient_norms: dict[str, dict[str, float]] = {}
-    latent = methods.get(job.method).head in ("p", "pi")
+    latent = methods.get(job.method).has_encoder
     demos = train.subset(np.arange(n_episodes))
     probe = validation.subset(np.arange(min(32, validation.n_episodes))).padded()
     probe_mask = np.ones(probe[0].shape[:2], dtype=bool)

@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from latentpi_lite import validate
 from latentpi_lite.core.model_config import ModelConfig
 from latentpi_lite.core.train import TrainConfig, Trainer
 from latentpi_lite.tasks.letters import (
@@ -72,7 +73,7 @@ def fit_letter_model(model_config: ModelConfig, train_config: TrainConfig,
     """
     if selection not in SELECTIONS:
         raise ValueError(f"selection must be one of {SELECTIONS}, got {selection!r}")
-    if isinstance(snapshot_every_epochs, bool) or not isinstance(snapshot_every_epochs, int) \
+    if not validate.is_int(snapshot_every_epochs) \
             or snapshot_every_epochs < 1:
         raise ValueError(f"snapshot_every_epochs must be an int >= 1, got {snapshot_every_epochs!r}")
     trainer = Trainer(model_config, train_config)

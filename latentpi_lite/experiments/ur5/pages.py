@@ -43,6 +43,7 @@ from latentpi_lite.experiments.letters import job as letters_job
 from latentpi_lite.experiments.profiles import PROFILES, replace_fields, resolve
 from latentpi_lite.experiments.stage import StageOutput
 from latentpi_lite.tasks.letters import preprocessing as letters_prep, reading as letters_reading
+from latentpi_lite import validate
 from latentpi_lite.tasks.ur5 import (
     browser as ur5_browser, kinematics as ur5_kinematics, pages as meshcat_pages, scene as ur5_scene,
     writing as ur5_writing
@@ -77,10 +78,8 @@ class Ur5Settings:
             raise ValueError(f"joint_noise_std must be finite and >= 0 radians, got {self.joint_noise_std!r}")
         for name in ("noise_seed", "model_seed"):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
-                raise ValueError(f"{name} must be an int >= 0, got {value!r}")
-        if self.n_steps is not None and (isinstance(self.n_steps, bool) or not isinstance(
-                self.n_steps, (int, np.integer)) or self.n_steps < 2):
+            validate.check_count(value, f"{name}", 0)
+        if self.n_steps is not None and (not validate.is_int(self.n_steps) or self.n_steps < 2):
             raise ValueError(f"n_steps must be None or an int >= 2, got {self.n_steps!r}")
         if not (math.isfinite(self.arm_spacing_m) and self.arm_spacing_m > 0.3):
             raise ValueError(f"arm_spacing_m must exceed 0.3 m (the arms would overlap), got {self.arm_spacing_m!r}")

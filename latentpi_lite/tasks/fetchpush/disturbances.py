@@ -34,6 +34,7 @@ from typing import Mapping
 import numpy as np
 
 from latentpi_lite.tasks.fetchpush.env import ACTION_DIM, EPISODE_STEPS, OBS_DIM, OBS_FIELDS
+from latentpi_lite import validate
 
 DISTURBANCE_KINDS = ("actuation_bias", "actuation_drift", "sensor_offset")
 
@@ -80,7 +81,7 @@ class Disturbance:
         if self.kind not in DISTURBANCE_KINDS:
             raise ValueError(f"disturbance kind must be one of {DISTURBANCE_KINDS}, got {self.kind!r}")
         level = self.level
-        if isinstance(level, bool) or not isinstance(level, (int, float, np.number)) \
+        if not validate.is_number(level) \
                 or not math.isfinite(float(level)) or level < 0:
             raise ValueError(f"disturbance level must be a finite number >= 0, got {level!r}")
         object.__setattr__(self, "level", float(level))

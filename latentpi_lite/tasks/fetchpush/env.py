@@ -106,7 +106,7 @@ N_TEST_EPISODES = 100
 
 def check_seed(seed, what: str = "seed") -> int:
     """``int(seed)`` if it is an int >= 0 (an env seed), else ValueError naming ``what``."""
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+    if not validate.is_int(seed) or seed < 0:
         raise ValueError(f"{what} must be a non-negative int, got {seed!r}")
     return int(seed)
 

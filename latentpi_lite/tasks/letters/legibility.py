@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from latentpi_lite.tasks.letters.preprocessing import LetterSequences, train_validation_split
+from latentpi_lite import validate
 
 N_POINTS = 64                   # points per resampled path: ~3 data steps apart for a 200-step letter
 HELD_OUT_FRACTION = 0.25        # share of each letter's samples that validates the classifier
@@ -41,8 +42,7 @@ def resample_path(path: Any, n_points: int = N_POINTS) -> np.ndarray:
     path = np.asarray(path, dtype=np.float64)
     if path.ndim != 2 or path.shape[1] < 2:
         raise ValueError(f"path must have shape (T, C >= 2), got {path.shape}")
-    if isinstance(n_points, bool) or not isinstance(n_points, (int, np.integer)) or n_points < 2:
-        raise ValueError(f"n_points must be an int >= 2, got {n_points!r}")
+    validate.check_count(n_points, "n_points", 2)
     xy = path[:, :2]
     invalid = np.flatnonzero(~np.all(np.isfinite(xy), axis=1))
     n_valid = int(invalid[0]) if invalid.size else len(xy)

@@ -38,6 +38,7 @@ from typing import ClassVar
 import numpy as np
 
 from latentpi_lite.tasks.letters.reading import LetterDataset
+from latentpi_lite import validate
 
 
 @dataclass(frozen=True, eq=False)
@@ -267,11 +268,10 @@ def train_validation_split(n: int, validation_fraction: float, seed: int, *,
     predecessor held out its first 100 trajectories; a seeded random split avoids depending on
     the file's order.)
     """
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
-        raise ValueError(f"n must be an int >= 1, got {n!r}")
+    validate.check_count(n, "n", 1)
     if not 0.0 <= float(validation_fraction) < 1.0:
         raise ValueError(f"validation_fraction must be in [0, 1), got {validation_fraction!r}")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+    if not validate.is_int(seed) or seed < 0:
         raise ValueError(f"seed must be a non-negative int, got {seed!r}")
     rng = np.random.default_rng(int(seed))
     if labels is None:

@@ -31,6 +31,7 @@ import numpy as np
 
 from latentpi_lite.core import metrics
 from latentpi_lite.tasks.letters.preprocessing import LetterSequences
+from latentpi_lite import validate
 
 
 @dataclass(frozen=True, eq=False)
@@ -88,10 +89,8 @@ def rollout_noise(seed: int | Sequence[int], n_rollouts: int, n_steps: int
     always drawn, so a zero level of one kind leaves the other kind's draws unchanged, and two
     models rolled out with the same seed meet the same noise (common random numbers).
     """
-    if isinstance(n_rollouts, bool) or not isinstance(n_rollouts, (int, np.integer)) or n_rollouts < 1:
-        raise ValueError(f"n_rollouts must be an int >= 1, got {n_rollouts!r}")
-    if isinstance(n_steps, bool) or not isinstance(n_steps, (int, np.integer)) or n_steps < 1:
-        raise ValueError(f"n_steps must be an int >= 1, got {n_steps!r}")
+    validate.check_count(n_rollouts, "n_rollouts", 1)
+    validate.check_count(n_steps, "n_steps", 1)
     rng = np.random.default_rng(seed)
     observation_noise = rng.standard_normal((n_rollouts, n_steps, 3))
     plant_noise = rng.standard_normal((n_rollouts, n_steps, 3))
@@ -153,8 +152,7 @@ def _check_policy_letter_and_steps(policy, sequences: LetterSequences, letter: s
         raise ValueError(f"policy must be a SkillPolicy, got {type(policy).__name__}")
     if letter not in sequences.letter_key:
         raise ValueError(f"letter {letter!r} is not one of the model's letters {sequences.letter_key}")
-    if isinstance(n_steps, bool) or not isinstance(n_steps, (int, np.integer)) or n_steps < 1:
-        raise ValueError(f"n_steps must be an int >= 1, got {n_steps!r}")
+    validate.check_count(n_steps, "n_steps", 1)
 
 
 def _n_rollouts(obs_noise_std, plant_noise_std, n_rollouts: int | None) -> int:

@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from latentpi_lite.tasks.ur5.kinematics import UnreachableTargetError, Ur5Arm
+from latentpi_lite import validate
 
 
 @dataclass(frozen=True)
@@ -122,8 +123,7 @@ class ReplayPolicy:
         self.step = 0
 
     def reset(self, batch_size: int) -> None:
-        if isinstance(batch_size, bool) or not isinstance(batch_size, (int, np.integer)) or batch_size < 1:
-            raise ValueError(f"batch_size must be an int >= 1, got {batch_size!r}")
+        validate.check_count(batch_size, "batch_size", 1)
         self.batch_size, self.step = int(batch_size), 0
 
     def act(self, obs: Any) -> np.ndarray:
@@ -205,7 +205,7 @@ def reference_letter(sequences, letter: str, sample: int | str = "medoid") -> np
         if sample == "mean":
             return mean
         return samples[np.argmin(np.linalg.norm(samples - mean, axis=-1).mean(axis=1))]
-    if isinstance(sample, bool) or not isinstance(sample, (int, np.integer)) or not 0 <= sample < len(rows):
+    if not validate.is_int(sample) or not 0 <= sample < len(rows):
         raise ValueError(f"sample {sample!r} out of range: {len(rows)} samples of {letter!r}")
     return samples[sample]
 
@@ -257,8 +257,7 @@ def _check_letter_steps_and_noise(sequences, letter: str, n_steps: int, joint_no
     ``joint_noise_std`` a finite number >= 0 (radians)."""
     if letter not in sequences.letter_key:
         raise ValueError(f"letter {letter!r} is not one of the policy's letters {sequences.letter_key}")
-    if isinstance(n_steps, bool) or not isinstance(n_steps, (int, np.integer)) or n_steps < 2:
-        raise ValueError(f"n_steps must be an int >= 2, got {n_steps!r}")
+    validate.check_count(n_steps, "n_steps", 2)
     if not (np.isfinite(joint_noise_std) and joint_noise_std >= 0):
         raise ValueError(f"joint_noise_std must be finite and >= 0 radians, got {joint_noise_std!r}")
 
