@@ -251,45 +251,69 @@ def render_markdown(study: tss.StudySettings, results: ts.StudyResults, toleranc
              f"Recipe: {study.recipe.train.batch_size} sequences a batch, learning rate "
              f"{study.recipe.train.learning_rate:g} ({study.recipe.train.schedule}), "
              f"{study.recipe.evaluation.n_test_episodes} clean test episodes and "
-             f"{study.n_validation_rollouts} validation rollouts per checkpoint.", "",
-             "## Data size (BC alone)", "",
+             f"{study.n_validation_rollouts} validation rollouts per checkpoint.", ""]
+    lines += _size_section(study, results)
+    lines += _weight_section(study, results)
+    lines += _curve_section(study, results, tolerance)
+    lines += _rules_section(results)
+    if results.records.get("variant"):
+        lines += _variant_section(study, results)
+    lines += _seconds_section(results)
+    return "\n".join(lines) + "\n"
+
+
+def _size_section(study: tss.StudySettings, results: ts.StudyResults) -> list[str]:
+    """Markdown lines: BC's plateau per data size and seed, and the chosen N."""
+    lines = ["## Data size (BC alone)", "",
              f"BC plateau = test success of the parameters early stopping keeps (best validation loss) "
              f"over {study.size_checkpoints[-1]} updates, {study.size_seeds} seeds.", "",
              "| demonstrations | BC plateau per seed | mean |", "|---|---|---|"]
     sizes = ts.bc_sizes(study, results.records["size"], results.results_dir)
     for size in sorted(sizes):
         lines.append(f"| {size} | {', '.join(f'{v:.1f}' for v in sizes[size])} | {np.mean(sizes[size]):.1f} |")
-    lines += ["", "Root-mean-square distance of BC's row (25 / 50 / 75 / 100 % of N) from the paper's "
-              f"{list(ts.paper_bc_row())}: " + ", ".join(f"N = {n}: {d:.1f}" for n, d in results.n_demos_distances.items())
-              + f". **Chosen N = {results.n_demos}.**", "",
-              "## Action weight (latent P and PI, C = 20)", "",
-              "Success at the last weight checkpoint, seed means of the averaged parameters (validation "
-              "rollouts / test; the rule below reads the raw parameters' validation rollouts); the encoder "
-              "gradient ratio is ||d reconstruction / d encoder|| : ||d action / d encoder|| (unweighted "
-              "terms, seed means, at initialisation / after training).", "",
-              "| method | normaliser floor | lambda | validation / test | gradient ratio initial / final |",
-              "|---|---|---|---|---|"]
+    return lines + ["", "Root-mean-square distance of BC's row (25 / 50 / 75 / 100 % of N) from the paper's "
+                    f"{list(ts.paper_bc_row())}: " + ", ".join(f"N = {n}: {d:.1f}" for n, d in results.n_demos_distances.items())
+                    + f". **Chosen N = {results.n_demos}.**", ""]
+
+
+def _weight_section(study: tss.StudySettings, results: ts.StudyResults) -> list[str]:
+    """Markdown lines: success and encoder-gradient ratios per action weight, and the chosen lambda."""
+    lines = ["## Action weight (latent P and PI, C = 20)", "",
+             "Success at the last weight checkpoint, seed means of the averaged parameters (validation "
+             "rollouts / test; the rule below reads the raw parameters' validation rollouts); the encoder "
+             "gradient ratio is ||d reconstruction / d encoder|| : ||d action / d encoder|| (unweighted "
+             "terms, seed means, at initialisation / after training).", "",
+             "| method | normaliser floor | lambda | validation / test | gradient ratio initial / final |",
+             "|---|---|---|---|---|"]
     table, ratios = weight_table(results.records["weight"]), gradient_ratios(results.records["weight"])
     for (method, weight, floor), cell in sorted(table.items(), key=lambda item: (item[0][2] == 0, item[0])):
         ratio = ratios.get((method, weight, floor), {})
         lines.append(f"| {methods.LABELS[method]} | {floor:g} | {weight:g} | {cell['validation']:.1f} / "
                      f"{cell['test']:.1f} | {ratio.get('initial', float('nan')):.1f} / "
                      f"{ratio.get('final', float('nan')):.1f} |")
-    lines += ["", f"Rule: highest mean validation success over both heads and {study.n_seeds} seeds, at the "
-              f"recipe's normaliser floor ({study.recipe.model.normalizer_std_floor:g}). "
-              f"**Chosen lambda = {results.action_weight:g}.**", "",
-              "## Success against updates", "", "| method | " + " | ".join(str(c) for c in study.checkpoints)
-              + " | paper (100 %) |", "|---|" + "---|" * (len(study.checkpoints) + 1)]
+    return lines + ["", f"Rule: highest mean validation success over both heads and {study.n_seeds} seeds, at the "
+                    f"recipe's normaliser floor ({study.recipe.model.normalizer_std_floor:g}). "
+                    f"**Chosen lambda = {results.action_weight:g}.**", ""]
+
+
+def _curve_section(study: tss.StudySettings, results: ts.StudyResults, tolerance: float) -> list[str]:
+    """Markdown lines: success against updates per method (averaged and raw parameters) and the budgets."""
+    lines = ["## Success against updates", "", "| method | " + " | ".join(str(c) for c in study.checkpoints)
+             + " | paper (100 %) |", "|---|" + "---|" * (len(study.checkpoints) + 1)]
     for average in (True, False):
         for method, (checkpoints, success) in mean_curves(results.records["curve"], average).items():
             lines.append(f"| {methods.LABELS[method]} ({'average' if average else 'raw'}) | " + " | ".join(
                 f"{m:.1f} ± {s:.1f}" for m, s in zip(success.mean(0), success.std(0, ddof=1)))
                 + f" | {paper_full_data()[method]:.1f} |")
     budgets = plateau_budgets(results.records["curve"], tolerance)
-    lines += ["", f"Budget: the first checkpoint within {tolerance:g} points of the plateau (the best "
-              "seed mean over the checkpoints): " + ", ".join(
-                  f"{methods.LABELS[m]} {b['updates']} ({b['plateau']:.1f} %)" for m, b in budgets.items()) + ".", "",
-              "## Selection rules (mean test success)", ""]
+    return lines + ["", f"Budget: the first checkpoint within {tolerance:g} points of the plateau (the best "
+                    "seed mean over the checkpoints): " + ", ".join(
+                        f"{methods.LABELS[m]} {b['updates']} ({b['plateau']:.1f} %)" for m, b in budgets.items()) + ".", ""]
+
+
+def _rules_section(results: ts.StudyResults) -> list[str]:
+    """Markdown lines: mean test success of each checkpoint-selection rule per method."""
+    lines = ["## Selection rules (mean test success)", ""]
     rules_table = selection_rules(results.records["curve"])
     names = [name for name in ("final", "final_average", "kept", "validation_rollouts",
                                "average_validation_rollouts", "best_test")
@@ -297,35 +321,43 @@ def render_markdown(study: tss.StudySettings, results: ts.StudyResults, toleranc
     lines += ["| method | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
     for method, rules in rules_table.items():
         lines.append(f"| {methods.LABELS[method]} | " + " | ".join(f"{rules[name]:.1f}" for name in names) + " |")
-    lines += ["", "kept = the trainer's parameters (best validation loss; of the average where the run keeps "
-              "one); best_test peeks at the test episodes (a reference, not a rule)."]
-    if results.records.get("variant"):
-        lines += ["", "## Variants (test success, seed means)", "",
-                  "| method | variant | sequences seen | test | constant batch-16 at the same sequences |",
-                  "|---|---|---|---|---|"]
-        curves = mean_curves(results.records["curve"], average=True) or mean_curves(results.records["curve"])
-        groups: dict[tuple[str, str], list[dict]] = {}
-        for record in results.records["variant"]:
-            groups.setdefault((record["job"]["method"], _variant(dict(record["job"]["params"]))), []).append(record)
-        for (method, variant), group in groups.items():
-            batch = int(dict(group[0]["job"]["params"])["train.batch_size"])
-            checkpoints, success = curves[method]
-            last = group[0]["result"]["checkpoints"][-1]
-            seen = last * batch
-            reference = success.mean(0)[list(checkpoints * study.recipe.train.batch_size).index(seen)] \
-                if seen in list(checkpoints * study.recipe.train.batch_size) else float("nan")
-            final = [(r["result"]["ema_test_success_percent"] or r["result"]["test_success_percent"])[-1] for r in group]
-            lines.append(f"| {methods.LABELS[method]} | {variant} | {seen} | {np.mean(final):.1f} | {reference:.1f} |")
+    return lines + ["", "kept = the trainer's parameters (best validation loss; of the average where the run keeps "
+                    "one); best_test peeks at the test episodes (a reference, not a rule)."]
+
+
+def _variant_section(study: tss.StudySettings, results: ts.StudyResults) -> list[str]:
+    """Markdown lines: each training variant's test success beside constant batch 16 at the same sequences."""
+    lines = ["", "## Variants (test success, seed means)", "",
+             "| method | variant | sequences seen | test | constant batch-16 at the same sequences |",
+             "|---|---|---|---|---|"]
+    curves = mean_curves(results.records["curve"], average=True) or mean_curves(results.records["curve"])
+    groups: dict[tuple[str, str], list[dict]] = {}
+    for record in results.records["variant"]:
+        groups.setdefault((record["job"]["method"], _variant(dict(record["job"]["params"]))), []).append(record)
+    for (method, variant), group in groups.items():
+        batch = int(dict(group[0]["job"]["params"])["train.batch_size"])
+        checkpoints, success = curves[method]
+        last = group[0]["result"]["checkpoints"][-1]
+        seen = last * batch
+        reference = success.mean(0)[list(checkpoints * study.recipe.train.batch_size).index(seen)] \
+            if seen in list(checkpoints * study.recipe.train.batch_size) else float("nan")
+        final = [(r["result"]["ema_test_success_percent"] or r["result"]["test_success_percent"])[-1] for r in group]
+        lines.append(f"| {methods.LABELS[method]} | {variant} | {seen} | {np.mean(final):.1f} | {reference:.1f} |")
+    return lines
+
+
+def _seconds_section(results: ts.StudyResults) -> list[str]:
+    """Markdown lines: median milliseconds per update by method, batch size and precision."""
     seconds = {}
     for record in results.all_records():
         key = (record["job"]["method"], int(dict(record["job"]["params"])["train.batch_size"]),
                dict(record["job"]["params"])["train.precision"])
         seconds.setdefault(key, []).append(record["result"]["seconds_per_update"])
-    lines += ["", "## Seconds per update (one thread)", "", "| method | batch | precision | ms per update |",
-              "|---|---|---|---|"]
+    lines = ["", "## Seconds per update (one thread)", "", "| method | batch | precision | ms per update |",
+             "|---|---|---|---|"]
     for (method, batch, precision), values in sorted(seconds.items()):
         lines.append(f"| {methods.LABELS[method]} | {batch} | {precision} | {1000 * np.median(values):.1f} |")
-    return "\n".join(lines) + "\n"
+    return lines
 
 
 def convergence(ctx: RunContext, study: tss.StudySettings | None = None, progress: bool = True) -> StageOutput:
