@@ -177,7 +177,15 @@ def plot_study(study: tss.StudySettings, results: ts.StudyResults):
 
     figure, axes = plt.subplots(1, 3, figsize=(16, 4.8), constrained_layout=True)
     colours = dict(zip(methods.METHODS, ("tab:gray", "tab:green", "tab:orange", "tab:blue")))
-    ax = axes[0]
+    _plot_curves(axes[0], study, results, colours)
+    _plot_sizes(axes[1], study, results, colours)
+    _plot_weights(axes[2], study, results, colours)
+    return figure
+
+
+def _plot_curves(ax, study: tss.StudySettings, results: ts.StudyResults, colours: dict[str, str]) -> None:
+    """Panel (a): success against updates per method (parameter average: seeds and mean; raw
+    parameters dashed; the paper dotted), the variants as markers."""
     averaged = mean_curves(results.records["curve"], average=True)
     for method, (checkpoints, success) in mean_curves(results.records["curve"]).items():
         main = averaged.get(method, (checkpoints, success))[1]
@@ -206,7 +214,9 @@ def plot_study(study: tss.StudySettings, results: ts.StudyResults):
     ax.set_ylim(0, 100)
     ax.legend(fontsize=8, loc="lower right")
 
-    ax = axes[1]
+
+def _plot_sizes(ax, study: tss.StudySettings, results: ts.StudyResults, colours: dict[str, str]) -> None:
+    """Panel (b): BC's plateau against the number of demonstrations, with the paper's BC row at the chosen N."""
     sizes = ts.bc_sizes(study, results.records["size"], results.results_dir)
     xs = np.array(sorted(sizes))
     ax.plot(xs, [np.mean(sizes[x]) for x in xs], color=colours["bc"], marker="o", label="BC plateau (ours)")
@@ -220,7 +230,9 @@ def plot_study(study: tss.StudySettings, results: ts.StudyResults):
     ax.set_title("(b) BC at its plateau vs data size (the rule that picks N)", fontsize=9)
     ax.legend(fontsize=8)
 
-    ax = axes[2]
+
+def _plot_weights(ax, study: tss.StudySettings, results: ts.StudyResults, colours: dict[str, str]) -> None:
+    """Panel (c): validation (and test) success of the latent models against the action weight."""
     table = weight_table(results.records["weight"])
     floor = study.recipe.model.normalizer_std_floor
     arms = [(method, floor, "-", "") for method, _ in ts.WEIGHT_METHODS]
@@ -241,7 +253,6 @@ def plot_study(study: tss.StudySettings, results: ts.StudyResults):
     ax.set_title(f"(c) latent models vs lambda after {study.weight_checkpoints[-1]} updates (seed means)",
                  fontsize=9)
     ax.legend(fontsize=8)
-    return figure
 
 
 def render_markdown(study: tss.StudySettings, results: ts.StudyResults, tolerance: float = 3.0) -> str:
