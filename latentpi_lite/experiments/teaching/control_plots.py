@@ -138,10 +138,18 @@ def plot_stability(plants, kp: float, ki_values, windows=(1, 2, 5, 10, 20), pole
     log_axis = bool(np.all(ki_values > 0))
     fig = _new_figure(4.6 + 4.4 * len(plants), 8.0)
     grid = fig.add_gridspec(2, 1 + len(plants))
-    pole_axis = fig.add_subplot(grid[:, 0])
+    _plot_poles(fig, fig.add_subplot(grid[:, 0]), plants[0], kp, pole_window, pole_ki_values)
+    for column, plant in enumerate(plants, start=1):
+        _plot_radius_column(fig.add_subplot(grid[0, column]), fig.add_subplot(grid[1, column]), plant, kp,
+                            ki_values, list(windows) + [None], log_axis, zoom)
+    return fig
+
+
+def _plot_poles(fig, pole_axis, plant, kp: float, pole_window: int, pole_ki_values) -> None:
+    """The left panel of :func:`plot_stability`: the window-PI loop's closed-loop poles for each
+    ``K_I`` of ``pole_ki_values`` (colour), on the unit circle, with the P loop's pole and the limit."""
     angle = np.linspace(0, 2 * np.pi, 200)
     pole_axis.plot(np.cos(angle), np.sin(angle), color="black", lw=0.8)
-    plant = plants[0]
     poles = [np.roots(characteristic_polynomial(plant, LatentController(kp, float(ki), "window",
                                                                        window=pole_window)))
              for ki in pole_ki_values]              # K_I = 0 has fewer poles (no integrator)
@@ -164,41 +172,43 @@ def plot_stability(plants, kp: float, ki_values, windows=(1, 2, 5, 10, 20), pole
     pole_axis.legend(fontsize=7.5, loc="lower center", bbox_to_anchor=(0.5, 1.0))
     pole_axis.set_title(f"closed-loop poles, {plant.kind} plant,\nwindow W={pole_window}, K_P={kp:g}",
                         pad=42)
-    sweep_windows = list(windows) + [None]
-    for column, plant in enumerate(plants, start=1):
-        full_axis, zoom_axis = fig.add_subplot(grid[0, column]), fig.add_subplot(grid[1, column])
-        radius = spectral_radius_sweep(plant, kp, ki_values, sweep_windows)
-        p_only = float(np.max(np.abs(np.roots(characteristic_polynomial(plant, LatentController(kp))))))
-        for row, window in enumerate(sweep_windows):
-            controller = (LatentController(kp, 0.1, "true") if window is None
-                          else LatentController(kp, 0.1, "window", window=window))
-            limit = ki_stability_limit(plant, controller)
-            name = "true integral" if window is None else f"W={window}"
-            style = {"color": f"C{row}", "lw": 2.4 if window is None else 1.6,
-                     "ls": "--" if window is None else "-"}
-            for axis in (full_axis, zoom_axis):
-                axis.plot(ki_values, radius[row], label=f"{name}: stable for K_I < {limit:.3g}", **style)
-                if ki_values.min() <= limit <= ki_values.max():
-                    axis.plot([limit], [1.0], "o", color=f"C{row}", ms=6, mec="black", mew=0.6, zorder=5)
+
+
+def _plot_radius_column(full_axis, zoom_axis, plant, kp: float, ki_values, sweep_windows, log_axis: bool,
+                        zoom) -> None:
+    """One plant's column of :func:`plot_stability`: the spectral radius against ``K_I`` for each
+    window (None: the true integral), each line's stability limit marked; below, zoomed to ``zoom``."""
+    radius = spectral_radius_sweep(plant, kp, ki_values, sweep_windows)
+    p_only = float(np.max(np.abs(np.roots(characteristic_polynomial(plant, LatentController(kp))))))
+    for row, window in enumerate(sweep_windows):
+        controller = (LatentController(kp, 0.1, "true") if window is None
+                      else LatentController(kp, 0.1, "window", window=window))
+        limit = ki_stability_limit(plant, controller)
+        name = "true integral" if window is None else f"W={window}"
+        style = {"color": f"C{row}", "lw": 2.4 if window is None else 1.6,
+                 "ls": "--" if window is None else "-"}
         for axis in (full_axis, zoom_axis):
-            axis.axhline(1.0, color="black", lw=0.9, ls=":", label="rho = 1 (stability boundary)")
-            axis.axhline(p_only, color="grey", lw=1.2, ls=(0, (6, 3)), label=f"P only, K_I = 0: rho = {p_only:g}")
-            if log_axis:
-                axis.set_xscale("log")
-            axis.set_ylabel("spectral radius rho = max |pole|")
-        full_axis.set_ylim(0, 1.8)
-        full_axis.set_xlabel("K_I")
-        full_axis.set_title(f"{plant.label}, K_P={kp:g}\n(dots: where each curve reaches rho = 1)")
-        zoom_axis.set_ylim(*zoom)
-        zoom_axis.set_xlabel("K_I (Eq. 6 scaling: the weight of each error in the sum)")
-        zoom_axis.set_title(f"zoom near rho = 1 ({zoom[0]:g} to {zoom[1]:g})", fontsize=10)
-        a, b = plant.difference_equation()
-        full_axis.annotate("true integral, weak K_I: its slow pole is\n~ 1 - b K_I / (1 - a + b K_P), so rho -> 1",
-                           xy=(ki_values[0], 1.0 - b * ki_values[0] / (1.0 - a + b * kp)),
-                           xytext=(0.03, 0.95), textcoords="axes fraction", fontsize=7.5, va="top",
-                           arrowprops={"arrowstyle": "->", "lw": 0.8})
-        zoom_axis.legend(fontsize=7.5, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2)
-    return fig
+            axis.plot(ki_values, radius[row], label=f"{name}: stable for K_I < {limit:.3g}", **style)
+            if ki_values.min() <= limit <= ki_values.max():
+                axis.plot([limit], [1.0], "o", color=f"C{row}", ms=6, mec="black", mew=0.6, zorder=5)
+    for axis in (full_axis, zoom_axis):
+        axis.axhline(1.0, color="black", lw=0.9, ls=":", label="rho = 1 (stability boundary)")
+        axis.axhline(p_only, color="grey", lw=1.2, ls=(0, (6, 3)), label=f"P only, K_I = 0: rho = {p_only:g}")
+        if log_axis:
+            axis.set_xscale("log")
+        axis.set_ylabel("spectral radius rho = max |pole|")
+    full_axis.set_ylim(0, 1.8)
+    full_axis.set_xlabel("K_I")
+    full_axis.set_title(f"{plant.label}, K_P={kp:g}\n(dots: where each curve reaches rho = 1)")
+    zoom_axis.set_ylim(*zoom)
+    zoom_axis.set_xlabel("K_I (Eq. 6 scaling: the weight of each error in the sum)")
+    zoom_axis.set_title(f"zoom near rho = 1 ({zoom[0]:g} to {zoom[1]:g})", fontsize=10)
+    a, b = plant.difference_equation()
+    full_axis.annotate("true integral, weak K_I: its slow pole is\n~ 1 - b K_I / (1 - a + b K_P), so rho -> 1",
+                       xy=(ki_values[0], 1.0 - b * ki_values[0] / (1.0 - a + b * kp)),
+                       xytext=(0.03, 0.95), textcoords="axes fraction", fontsize=7.5, va="top",
+                       arrowprops={"arrowstyle": "->", "lw": 0.8})
+    zoom_axis.legend(fontsize=7.5, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2)
 
 
 def plot_steady_state(plants, kp: float, ki: float, windows=(1, 2, 5, 10, 20), steps: int = 800,
