@@ -167,49 +167,34 @@ def _evaluate(trainer, n_test: int, n_rollouts: int, validation) -> dict[str, fl
             "mse": fj.validation_action_error(trainer, validation)}
 
 
-def run_study_job(job: Job, results_dir: str | os.PathLike) -> dict:
-    """Train one model for ``max(checkpoints)`` updates and evaluate it at each checkpoint and at
-    the trainer's kept epoch. Returns (JSON-able) per checkpoint ``test_success_percent``,
-    ``validation_rollout_success_percent``, ``validation_action_mse``; the same three as
-    ``kept_*`` with ``kept_update``; ``encoder_gradient_norms`` (``{"initial": ..., "final": ...}``,
-    latent heads; empty otherwise); sizes and timings."""
+def _for_updates(settings: fs.FetchPushSettings, n_episodes: int, updates: int) -> tuple[fs.FetchPushSettings, int]:
+    """``settings`` trained for at least ``updates`` Adam updates on ``n_episodes`` episodes (the
+    epochs that take, no early stop before them), and the updates per epoch."""
+    n_fit = n_episodes - (max(1, round(settings.train.val_fraction * n_episodes)) if n_episodes >= 2 else 0)
+    per_epoch = math.ceil(n_fit / settings.train.batch_size)
+    epochs = math.ceil(updates / per_epoch)
+    return replace_fields(settings, {"train.max_epochs": epochs, "train.patience": epochs}), per_epoch
+
+
+def _initial_gradient_norms(job: Job, settings: fs.FetchPushSettings, demos, probe, probe_mask) -> dict[str, float]:
+    """:func:`encoder_gradient_norms` of the parameters ``train_model`` starts from (same seed), its
+    observation normaliser fitted on ``demos`` as training fits it, on the validation ``probe``."""
     import torch
 
     from latentpi_lite.core.train import Trainer
 
-    settings, study = split_job(job)
-    checkpoints = list(study["checkpoints"])
-    torch.set_num_threads(settings.train.threads)   # the jobs train and evaluate on this count
-    train = fj.load_job_demonstrations("train", settings, results_dir)
-    validation = fj.load_job_demonstrations("validation", settings, results_dir)
-    fj.check_job_inputs(job, train, validation)
-    n_episodes = fj.n_episodes_for_fraction(job.data_fraction, settings.data.n_train_demos)
-    n_fit = n_episodes - (max(1, round(settings.train.val_fraction * n_episodes)) if n_episodes >= 2 else 0)
-    per_epoch = math.ceil(n_fit / settings.train.batch_size)
-    epochs = math.ceil(checkpoints[-1] / per_epoch)
-    settings = replace_fields(settings, {"train.max_epochs": epochs, "train.patience": epochs})
+    config.set_seed(job.seed)
+    initial = Trainer(fj.model_config(job.method, job.n_skills, settings),
+                      fj.train_config(job.method, job.seed, settings))
+    demo_obs = torch.as_tensor(demos.padded()[0]).float()
+    initial.model.normalizer.fit(demo_obs, torch.ones(demo_obs.shape[:2], dtype=torch.bool))
+    return encoder_gradient_norms(initial.model, *probe, probe_mask)
 
-    gradient_norms: dict[str, dict[str, float]] = {}
-    latent = methods.get(job.method).has_encoder
-    demos = train.subset(np.arange(n_episodes))
-    probe = validation.subset(np.arange(min(32, validation.n_episodes))).padded()
-    probe_mask = np.ones(probe[0].shape[:2], dtype=bool)
-    if latent:                  # the same initial parameters train_model starts from
-        config.set_seed(job.seed)
-        initial = Trainer(fj.model_config(job.method, job.n_skills, settings),
-                          fj.train_config(job.method, job.seed, settings))
-        demo_obs = torch.as_tensor(demos.padded()[0]).float()
-        initial.model.normalizer.fit(demo_obs, torch.ones(demo_obs.shape[:2], dtype=torch.bool))
-        gradient_norms["initial"] = encoder_gradient_norms(initial.model, *probe, probe_mask)
 
-    started = time.perf_counter()
-    trainer = fj.train_model(job.method, job.n_skills, job.data_fraction, job.seed, settings, train,
-                             snapshots=checkpoints)
-    train_wall_time_s = time.perf_counter() - started
-    trainer.model.cpu()
-    n_test, n_rollouts = settings.evaluation.n_test_episodes, int(study["n_validation_rollouts"])
-
-    started = time.perf_counter()
+def _evaluate_checkpoints(trainer, checkpoints: list[int], n_test: int, n_rollouts: int, validation):
+    """Evaluate the kept parameters, then each checkpoint's raw and averaged snapshot
+    (:func:`_evaluate`); returns ``({"numbers": kept's, "state": the kept state}, per_checkpoint,
+    per_average)``. The model is left at the last snapshot evaluated."""
     kept_state = {name: tensor.clone() for name, tensor in trainer.model.state_dict().items()}
     kept = _evaluate(trainer, n_test, n_rollouts, validation)
     per_checkpoint, per_average = [], []
@@ -219,9 +204,46 @@ def run_study_job(job: Job, results_dir: str | os.PathLike) -> dict:
                 trainer.model.load_state_dict(states[count])
                 trainer.model.eval()
                 out.append(_evaluate(trainer, n_test, n_rollouts, validation))
+    return {"numbers": kept, "state": kept_state}, per_checkpoint, per_average
+
+
+def run_study_job(job: Job, results_dir: str | os.PathLike) -> dict:
+    """Train one model for ``max(checkpoints)`` updates and evaluate it at each checkpoint and at
+    the trainer's kept epoch. Returns (JSON-able) per checkpoint ``test_success_percent``,
+    ``validation_rollout_success_percent``, ``validation_action_mse``; the same three as
+    ``kept_*`` with ``kept_update``; ``encoder_gradient_norms`` (``{"initial": ..., "final": ...}``,
+    latent heads; empty otherwise); sizes and timings."""
+    import torch
+
+    settings, study = split_job(job)
+    checkpoints = list(study["checkpoints"])
+    torch.set_num_threads(settings.train.threads)   # the jobs train and evaluate on this count
+    train = fj.load_job_demonstrations("train", settings, results_dir)
+    validation = fj.load_job_demonstrations("validation", settings, results_dir)
+    fj.check_job_inputs(job, train, validation)
+    n_episodes = fj.n_episodes_for_fraction(job.data_fraction, settings.data.n_train_demos)
+    settings, per_epoch = _for_updates(settings, n_episodes, checkpoints[-1])
+    latent = methods.get(job.method).has_encoder
+    probe = validation.subset(np.arange(min(32, validation.n_episodes))).padded()
+    probe_mask = np.ones(probe[0].shape[:2], dtype=bool)
+    gradient_norms: dict[str, dict[str, float]] = {}
+    if latent:
+        gradient_norms["initial"] = _initial_gradient_norms(job, settings, train.subset(np.arange(n_episodes)),
+                                                            probe, probe_mask)
+
+    started = time.perf_counter()
+    trainer = fj.train_model(job.method, job.n_skills, job.data_fraction, job.seed, settings, train,
+                             snapshots=checkpoints)
+    train_wall_time_s = time.perf_counter() - started
+    trainer.model.cpu()
+    n_test, n_rollouts = settings.evaluation.n_test_episodes, int(study["n_validation_rollouts"])
+
+    started = time.perf_counter()
+    kept, per_checkpoint, per_average = _evaluate_checkpoints(trainer, checkpoints, n_test, n_rollouts, validation)
     if latent:
         gradient_norms["final"] = encoder_gradient_norms(trainer.model, *probe, probe_mask)
-    trainer.model.load_state_dict(kept_state)
+    trainer.model.load_state_dict(kept["state"])
+    kept = kept["numbers"]
     history = trainer.history
     return {
         "part": study["part"],
